@@ -1,0 +1,3 @@
+from gcs_alliance.cli import main
+
+raise SystemExit(main())

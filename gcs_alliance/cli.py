@@ -1,0 +1,84 @@
+"""The ``gcs-alliance`` command line.
+
+Each subcommand lives in the module of its layer, which exposes ``configure(parser)`` to add
+its arguments and ``main(args) -> int`` to run it; this module only dispatches, and turns
+every :class:`~gcs_alliance.errors.GcsAllianceError` into a one-line message and its exit code
+(0 ok, 1 run failed, 2 bad input, 130 interrupted), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from gcs_alliance import __version__
+from gcs_alliance.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, GcsAllianceError
+
+# name -> (module, one-line help). Modules are imported only when their command runs.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "mission": ("gcs_alliance.mission.cli", "validate, upload, download or clear mission files"),
+    "simulate": ("gcs_alliance.sim.cli", "fly a mission in-process on the point-mass model"),
+    "plot": ("gcs_alliance.record.cli", "redraw the figures of a run directory"),
+    "run": ("gcs_alliance.orchestrator.cli", "fly a mission on a fleet over MAVLink"),
+    "demo": ("gcs_alliance.orchestrator.demo", "fly the paper's mission on a mock swarm"),
+    "status": ("gcs_alliance.fleet.cli", "live table of the vehicles at some URLs"),
+    "sitl": ("sitl_mock.cli", "run a MAVLink point-mass swarm (mock SITL)"),
+}
+
+EPILOG = """\
+exit status: 0 success, 1 the run failed, 2 bad input (mission file, URL, argument),
+130 interrupted. Run 'gcs-alliance COMMAND --help' for a command's options.
+Connection URLs: udpin:HOST:PORT, udpout:HOST:PORT, udp:, tcp:HOST:PORT, tcpin:HOST:PORT,
+/dev/ttyUSB0[,BAUD] (pymavlink) or udpin://HOST:PORT, udpout://, udp://, tcp://, tcpout://,
+serial:///dev/ttyUSB0:BAUD (MAVSDK)."""
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gcs-alliance",
+        description="Ground station for multi-UAV alliance formation flight over MAVLink "
+        "(ACPPA partitioning, ICCM leader election, improved APF control).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"gcs-alliance {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (module_name, help_text) in COMMANDS.items():
+        p = sub.add_parser(
+            name,
+            help=help_text,
+            description=help_text[:1].upper() + help_text[1:] + ".",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        if only is None or name == only:
+            module = importlib.import_module(module_name)
+            module.configure(p)
+            p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    # Import only the module of the command asked for, so that one command's imports never
+    # slow down or break another; '--help' on the top level needs none of them.
+    first = next((a for a in args_list if not a.startswith("-")), None)
+    only = first if first in COMMANDS else "__none__"
+    parser = build_parser(only)
+    try:
+        args = parser.parse_args(args_list)
+        code: int = args._module.main(args)
+        return code
+    except GcsAllianceError as exc:
+        print(f"gcs-alliance: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("gcs-alliance: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

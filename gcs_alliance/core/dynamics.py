@@ -1,0 +1,98 @@
+"""Point-mass vehicle model (SPEC section 3, paper eq. 1-3).
+
+``x' = v``, ``v' = u`` with ``|u| <= u_max`` and ``v_min <= |v| <= v_max`` (``v_min`` > 0 for
+fixed-wing vehicles, 0 for multirotors). Integration is semi-implicit Euler, velocity first and
+then position with the new velocity (SPEC section 8: explicit Euler is unstable with the gains).
+
+The in-process simulator and ``sitl_mock`` both step vehicles with :func:`step_point_mass`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+_TINY = 1e-12
+
+
+def norms(vectors: FloatArray) -> FloatArray:
+    """Row norms of an ``(n, dim)`` array, shape ``(n,)``."""
+    return np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+
+
+def saturate(vectors: FloatArray, limit: ArrayLike) -> FloatArray:
+    """Scale each row of ``vectors`` (n, dim) down to norm ``limit`` (scalar or (n,)) if larger.
+
+    Eq. (2)-(3): a vector longer than the limit keeps its direction and gets the limit's length.
+    """
+    n = norms(vectors)
+    lim = np.broadcast_to(np.asarray(limit, dtype=np.float64), n.shape)
+    scale = np.ones_like(n)
+    over = n > lim
+    scale[over] = lim[over] / n[over]
+    return vectors * scale[:, None]
+
+
+def clamp_speed(
+    velocities: FloatArray,
+    v_min: ArrayLike,
+    v_max: ArrayLike,
+    heading_hint: FloatArray | None = None,
+) -> FloatArray:
+    """Keep each row's speed in ``[v_min, v_max]`` (scalars or shape (n,)), direction unchanged.
+
+    A vehicle that must fly (``v_min > 0``) but has a zero velocity takes the direction of
+    ``heading_hint`` (n, dim) when given, else north.
+    """
+    v = saturate(velocities, v_max)
+    lo = np.broadcast_to(np.asarray(v_min, dtype=np.float64), (v.shape[0],))
+    if not np.any(lo > 0.0):
+        return v
+    speed = norms(v)
+    slow = speed < lo
+    if not np.any(slow):
+        return v
+    v = v.copy()
+    direction = np.zeros((int(slow.sum()), v.shape[1]))
+    moving = speed[slow] > _TINY
+    direction[moving] = v[slow][moving] / speed[slow][moving, None]
+    if np.any(~moving):
+        if heading_hint is not None:
+            hint = heading_hint[slow][~moving]
+            hn = norms(hint)
+            fallback = np.zeros_like(hint)
+            fallback[:, 0] = 1.0
+            ok = hn > _TINY
+            fallback[ok] = hint[ok] / hn[ok, None]
+            direction[~moving] = fallback
+        else:
+            direction[~moving, 0] = 1.0
+    v[slow] = direction * lo[slow, None]
+    return v
+
+
+def step_point_mass(
+    positions: FloatArray,
+    velocities: FloatArray,
+    accelerations: FloatArray,
+    dt: float,
+    v_min: ArrayLike,
+    v_max: ArrayLike,
+    u_max: ArrayLike,
+) -> tuple[FloatArray, FloatArray]:
+    """Advance every vehicle by ``dt`` seconds; returns new ``(positions, velocities)``.
+
+    ``positions``, ``velocities``, ``accelerations``: (n, dim). The acceleration is saturated to
+    ``u_max``, the new velocity clamped to ``[v_min, v_max]``, then the position advances with
+    the new velocity (semi-implicit Euler, SPEC section 8).
+    """
+    u = saturate(accelerations, u_max)
+    v_new = clamp_speed(velocities + u * dt, v_min, v_max, heading_hint=velocities)
+    return positions + v_new * dt, v_new
+
+
+def heading_of(velocities: FloatArray) -> FloatArray:
+    """Heading (yaw) in radians of each horizontal velocity, ``atan2(v_east, v_north)``, (n,)."""
+    return np.arctan2(velocities[:, 1], velocities[:, 0])

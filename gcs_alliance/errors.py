@@ -1,0 +1,95 @@
+"""The project's error hierarchy (STYLE 13).
+
+Every error a user can cause derives from :class:`GcsAllianceError`; the CLI turns it into a
+one-line message and the exit code below, never a traceback.
+
+Exit codes (documented in the README and in ``--help``):
+
+- 0: success
+- 1: the run failed (mission not completed, a vehicle lost for good, a refused command)
+- 2: bad input (a mission file, a URL, a command-line argument)
+- 130: interrupted by Ctrl-C
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class GcsAllianceError(Exception):
+    """Base of every error this package raises on purpose."""
+
+    exit_code: int = EXIT_FAILED
+
+
+@dataclass(frozen=True)
+class FieldError:
+    """One rule broken at one place of a mission file.
+
+    ``path`` is the dotted/indexed path of the field (``objectives[1].required_uavs``),
+    ``message`` the rule and the offending value (``must be >= 1, got 0``).
+    """
+
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}" if self.path else self.message
+
+
+class MissionFileError(GcsAllianceError):
+    """A mission file that cannot be read or breaks a rule; carries every error found."""
+
+    exit_code = EXIT_BAD_INPUT
+
+    def __init__(self, source: str, errors: list[FieldError]) -> None:
+        self.source = source
+        self.errors = errors
+        lines = "\n".join(f"  {e}" for e in errors)
+        super().__init__(f"{source}: {len(errors)} error(s)\n{lines}")
+
+
+class UsageError(GcsAllianceError):
+    """A wrong command-line argument."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
+class LinkError(GcsAllianceError):
+    """A connection URL that is malformed, or a link that cannot be opened."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
+class CommandError(GcsAllianceError):
+    """A vehicle refused a command or did not answer it.
+
+    ``sysid`` names the vehicle, ``command`` the MAV_CMD name, ``result`` the MAV_RESULT name
+    (or ``"TIMEOUT"``).
+    """
+
+    def __init__(self, sysid: int, command: str, result: str, detail: str = "") -> None:
+        self.sysid = sysid
+        self.command = command
+        self.result = result
+        msg = f"vehicle {sysid}: {command} refused: {result}"
+        super().__init__(f"{msg} ({detail})" if detail else msg)
+
+
+class MissionProtocolError(GcsAllianceError):
+    """A mission upload/download/clear that did not complete on a vehicle."""
+
+    def __init__(self, sysid: int, operation: str, reason: str) -> None:
+        self.sysid = sysid
+        self.operation = operation
+        self.reason = reason
+        super().__init__(f"vehicle {sysid}: mission {operation} failed: {reason}")
+
+
+class FleetError(GcsAllianceError):
+    """The fleet is not as the mission needs it (a vehicle missing, lost or not ready)."""

@@ -1,0 +1,251 @@
+"""The mission file's typed model (issue: mission file; SPEC sections 4, 5 and 10).
+
+A mission YAML is parsed and validated once, at the edge, into these frozen models; nothing
+downstream sees a raw dict (STYLE 12). Units are in the field names: ``_m`` metres, ``_s``
+seconds, ``_mps`` m/s, ``_mps2`` m/s^2, ``_deg`` degrees, ``_hz`` hertz. Positions are
+``[north, east]`` in metres about ``origin`` (the mission frame, SPEC section 2).
+
+The format is documented field by field in ``docs/mission-format.md``.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Position = tuple[float, float]
+PositiveFloat = Annotated[float, Field(gt=0)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class VehicleKind(str, Enum):
+    """Airframe: a fixed-wing keeps its speed in [v_min, v_max]; a multirotor may stop."""
+
+    FIXED_WING = "fixed_wing"
+    MULTIROTOR = "multirotor"
+
+
+class Origin(_Model):
+    """Geodetic origin of the mission frame (NED about this point)."""
+
+    lat_deg: float = Field(ge=-90.0, le=90.0)
+    lon_deg: float = Field(ge=-180.0, le=180.0)
+    alt_m: float = Field(default=0.0, ge=-500.0, le=9000.0, description="AMSL altitude")
+
+
+class Vehicle(_Model):
+    """One vehicle of the fleet: its MAVLink system id, where it starts, what it is."""
+
+    sysid: int = Field(ge=1, le=255)
+    start_m: Position
+    kind: VehicleKind = VehicleKind.FIXED_WING
+    url: str | None = Field(default=None, min_length=1)
+
+
+FormationShape = Literal["v", "line", "column", "echelon", "zigzag", "wedge", "circle", "grid", "offsets"]
+
+
+class Formation(_Model):
+    """A formation: slots for n members at ``spacing_m`` about the formation's reference.
+
+    ``heading_deg`` is the direction of flight the formation is laid out for (0 = north,
+    90 = east). ``arm_angle_deg`` (v, wedge, echelon) is the angle of the arms from the heading:
+    below 90 the arms reach forward (the open end of the V leads, as in the paper's start),
+    above 90 they trail (a classic V with its apex leading). ``offsets_m`` gives explicit slots
+    (shape ``offsets``).
+    """
+
+    shape: FormationShape
+    spacing_m: PositiveFloat = 100.0
+    heading_deg: float = 0.0
+    arm_angle_deg: float = Field(default=135.0, gt=0.0, lt=180.0)
+    offsets_m: tuple[Position, ...] | None = None
+
+    @model_validator(mode="after")
+    def _offsets_when_explicit(self) -> Formation:
+        if self.shape == "offsets" and not self.offsets_m:
+            raise ValueError("shape 'offsets' needs offsets_m: a list of [north, east] slots")
+        if self.shape != "offsets" and self.offsets_m is not None:
+            raise ValueError(f"offsets_m is only for shape 'offsets', not '{self.shape}'")
+        return self
+
+
+class Task(_Model):
+    """What an alliance does at its objective, for ``duration_s`` of vehicle time."""
+
+    kind: Literal["orbit", "hold"] = "orbit"
+    duration_s: PositiveFloat
+    orbit_radius_m: PositiveFloat = 300.0
+
+
+class Objective(_Model):
+    """A stationary mission place O_k needing ``required_uavs`` UAVs (SPEC sections 1, 5).
+
+    It becomes active when a UAV comes within ``detection_radius_m`` of it, or at
+    ``activation_time_s`` of mission time, whichever comes first (at least one is needed).
+    """
+
+    name: str = Field(min_length=1)
+    position_m: Position
+    required_uavs: int = Field(ge=1)
+    detection_radius_m: PositiveFloat | None = None
+    activation_time_s: float | None = Field(default=None, ge=0.0)
+    zone_radius_m: PositiveFloat
+    task: Task
+    formation: Formation = Formation(shape="line", spacing_m=100.0)
+
+    @model_validator(mode="after")
+    def _has_trigger(self) -> Objective:
+        if self.detection_radius_m is None and self.activation_time_s is None:
+            raise ValueError("needs detection_radius_m or activation_time_s (or both)")
+        if self.task.kind == "orbit" and self.task.orbit_radius_m >= self.zone_radius_m:
+            raise ValueError(
+                f"task.orbit_radius_m ({self.task.orbit_radius_m:g}) must be smaller than "
+                f"zone_radius_m ({self.zone_radius_m:g})"
+            )
+        return self
+
+
+class Regroup(_Model):
+    """Where the alliances meet after their tasks, and the fleet's final formation."""
+
+    position_m: Position
+    radius_m: PositiveFloat = 600.0
+    formation: Formation
+    settle_time_s: PositiveFloat = Field(
+        default=60.0, description="time the final formation must hold its tolerance"
+    )
+    formation_tolerance_m: PositiveFloat = Field(
+        default=2.0, description="mean pair formation error that counts as settled"
+    )
+    max_final_time_s: PositiveFloat = Field(
+        default=600.0, description="time allowed from the merge to a settled final formation"
+    )
+
+
+class Parameters(_Model):
+    """The algorithm's parameters (SPEC section 10, paper Table 1), SI units."""
+
+    d_wing_m: PositiveFloat = 6.0
+    d_expect_m: PositiveFloat = 290.0
+    lambda_c: float = Field(default=1.2, ge=1.0, description="d_commu = lambda_c * d_expect")
+    v_min_mps: float = Field(default=40 / 3.6, ge=0.0, description="fixed-wing minimum speed")
+    v_max_mps: PositiveFloat = 60 / 3.6
+    u_max_mps2: PositiveFloat = 1.5
+    cruise_speed_mps: PositiveFloat = 12.5
+    dt_s: PositiveFloat = Field(default=1.0, description="discrete step of eq. (5)")
+    a_potential: float = Field(default=5.0, ge=0.0, description="potential gain a (energy)")
+    b_repulsion: float = Field(default=4.0, ge=0.0, description="repulsion force gain b")
+    alpha: float = Field(default=6.0, ge=0.0)
+    beta: float = Field(default=5.0, ge=0.0)
+    h: float = Field(default=0.2, ge=0.0, lt=1.0)
+    lambda_1: float = Field(default=0.5, ge=0.0, description="position coordination gain, s^-2")
+    lambda_2: float = Field(default=5.0, ge=0.0, description="anti-collision gain")
+    k_v: float = Field(default=1.0, ge=0.0, description="velocity coordination gain, s^-1")
+    k_0: float = Field(default=0.1, ge=0.0, description="pinning-to-leader gain, s^-2")
+    sigma_1: float = Field(default=1.0, ge=0.0)
+    sigma_2: float = Field(default=1.0, ge=0.0)
+    velocity_consensus: Literal["leader", "neighbours"] = "leader"
+    d_safe_m: PositiveFloat | None = Field(default=None, description="default 3 * d_wing_m")
+    nav_gain_per_s: PositiveFloat = Field(default=0.5, description="leader's velocity gain")
+
+    @property
+    def d_commu_m(self) -> float:
+        return self.lambda_c * self.d_expect_m
+
+    @property
+    def d_safe(self) -> float:
+        return self.d_safe_m if self.d_safe_m is not None else 3.0 * self.d_wing_m
+
+    def eq5_bound_m(self) -> float:
+        """Right-hand side of eq. (5): D_wing + v_max^2 / u_max + 2 v_max dt (SPEC section 4)."""
+        v, u, dt = self.v_max_mps, self.u_max_mps2, self.dt_s
+        return self.d_wing_m + v * v / u + 2.0 * v * dt
+
+
+class Acppa(_Model):
+    """ACPPA's search budget (SPEC section 6)."""
+
+    ants: int = Field(default=32, ge=1, le=10_000)
+    max_rounds: int = Field(default=50, ge=1, le=10_000)
+    iterations: int = Field(default=4, ge=1, le=1_000)
+
+
+class Control(_Model):
+    """Control loop: rate in vehicle time (SPEC section 2)."""
+
+    rate_hz: float = Field(default=10.0, gt=0.0, le=100.0)
+
+
+class Flight(_Model):
+    """Altitudes and the end of the flight."""
+
+    altitude_m: float = Field(default=100.0, gt=0.0, le=5000.0, description="above origin")
+    altitude_step_m: float = Field(default=0.0, ge=0.0, description="extra per alliance layer")
+    on_done: Literal["hold", "land", "rtl"] = "hold"
+
+
+class Cruise(_Model):
+    """The initial formation and the direction the fleet flies before any objective."""
+
+    formation: Formation
+    heading_deg: float = 0.0
+
+
+class Mission(_Model):
+    """A whole mission file."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    seed: int = Field(default=0, ge=0)
+    origin: Origin
+    fleet: tuple[Vehicle, ...] = Field(min_length=1)
+    parameters: Parameters = Parameters()
+    acppa: Acppa = Acppa()
+    control: Control = Control()
+    flight: Flight = Flight()
+    cruise: Cruise
+    objectives: tuple[Objective, ...] = Field(min_length=1)
+    regroup: Regroup
+    shortfall: Literal["refuse", "queue"] = Field(
+        default="refuse",
+        description="refuse a mission whose objectives need more UAVs than the fleet has, "
+        "or queue objectives until UAVs free up",
+    )
+    max_time_s: PositiveFloat = Field(default=3600.0, description="mission timeout, vehicle time")
+
+    @field_validator("fleet")
+    @classmethod
+    def _unique_sysids(cls, fleet: tuple[Vehicle, ...]) -> tuple[Vehicle, ...]:
+        seen: dict[int, int] = {}
+        for i, v in enumerate(fleet):
+            if v.sysid in seen:
+                raise ValueError(
+                    f"duplicate sysid {v.sysid} (fleet[{seen[v.sysid]}] and fleet[{i}])"
+                )
+            seen[v.sysid] = i
+        return fleet
+
+    @field_validator("objectives")
+    @classmethod
+    def _unique_names(cls, objectives: tuple[Objective, ...]) -> tuple[Objective, ...]:
+        names = [o.name for o in objectives]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate objective names: {', '.join(dup)}")
+        return objectives
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        return tuple(v.sysid for v in self.fleet)
+
+    def vehicle(self, sysid: int) -> Vehicle:
+        for v in self.fleet:
+            if v.sysid == sysid:
+                return v
+        raise KeyError(sysid)
