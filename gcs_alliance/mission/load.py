@@ -61,6 +61,8 @@ def _describe(value: object) -> str:
         return "a mapping"
     if isinstance(value, list | tuple):
         return f"a list of {len(value)}"
+    if isinstance(value, float):
+        return f"{value:g}"
     return str(value)
 
 
@@ -73,7 +75,9 @@ def _field_errors(exc: ValidationError) -> list[FieldError]:
             msg = str(err["msg"]).removeprefix("Value error, ")
         elif kind in _RULES:
             try:
-                msg = _RULES[kind].format(**err.get("ctx", {}))
+                ctx = {k: f"{v:g}" if isinstance(v, float) else v
+                       for k, v in err.get("ctx", {}).items()}
+                msg = _RULES[kind].format(**ctx)
             except (KeyError, IndexError):
                 msg = str(err["msg"])
             if kind not in ("missing", "extra_forbidden"):
