@@ -1,0 +1,76 @@
+"""Geodetic (WGS-84) positions to the mission's local NED frame about its origin.
+
+The conversion is the proper one: geodetic -> ECEF -> NED rotation at the origin, so it has no
+flat-earth error (which grows as d^2 / R: about 2 m at 5 km for the equirectangular
+approximation). Heights are whatever the inputs are (GLOBAL_POSITION_INT's ``alt`` is AMSL, and
+so is the mission origin's ``alt_m``); using AMSL for both keeps the geoid separation out of the
+difference to well under a millimetre over a mission area.
+Works elementwise on floats or numpy arrays.
+"""
+
+from __future__ import annotations
+
+from typing import TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+_A = 6378137.0
+_F = 1.0 / 298.257223563
+_E2 = _F * (2.0 - _F)
+
+FloatOrArray = TypeVar("FloatOrArray", float, npt.NDArray[np.float64])
+
+
+def _ecef(
+    lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, h: npt.ArrayLike
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
+    lon = np.radians(np.asarray(lon_deg, dtype=np.float64))
+    hh = np.asarray(h, dtype=np.float64)
+    s, c = np.sin(lat), np.cos(lat)
+    n = _A / np.sqrt(1.0 - _E2 * s * s)
+    return (n + hh) * c * np.cos(lon), (n + hh) * c * np.sin(lon), (n * (1.0 - _E2) + hh) * s
+
+
+def geodetic_to_ned(
+    lat_deg: npt.ArrayLike,
+    lon_deg: npt.ArrayLike,
+    alt_m: npt.ArrayLike,
+    origin_lat_deg: float,
+    origin_lon_deg: float,
+    origin_alt_m: float,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(north, east, down) in metres of points (degrees, degrees, metres) about the origin.
+
+    Inputs broadcast as numpy arrays; outputs have their shape (0-d for scalars).
+    """
+    x, y, z = _ecef(lat_deg, lon_deg, alt_m)
+    x0, y0, z0 = _ecef(origin_lat_deg, origin_lon_deg, origin_alt_m)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    lat0, lon0 = np.radians(origin_lat_deg), np.radians(origin_lon_deg)
+    sl, cl, so, co = np.sin(lat0), np.cos(lat0), np.sin(lon0), np.cos(lon0)
+    north = -sl * co * dx - sl * so * dy + cl * dz
+    east = -so * dx + co * dy
+    up = cl * co * dx + cl * so * dy + sl * dz
+    return north, east, -up
+
+
+def ned_to_geodetic(
+    north: float,
+    east: float,
+    down: float,
+    origin_lat_deg: float,
+    origin_lon_deg: float,
+    origin_alt_m: float,
+) -> tuple[float, float, float]:
+    """Inverse of :func:`geodetic_to_ned` for one point (iterative; test helper and tools)."""
+    lat, lon, alt = origin_lat_deg, origin_lon_deg, origin_alt_m - down
+    for _ in range(6):  # fixed-point on the small residual; converges to < 1e-9 m in 3-4
+        n, e, d = geodetic_to_ned(lat, lon, alt, origin_lat_deg, origin_lon_deg, origin_alt_m)
+        r_n = _A * (1 - _E2) / (1 - _E2 * np.sin(np.radians(lat)) ** 2) ** 1.5
+        r_e = _A / np.sqrt(1 - _E2 * np.sin(np.radians(lat)) ** 2) * np.cos(np.radians(lat))
+        lat += float(np.degrees((north - float(n)) / r_n))
+        lon += float(np.degrees((east - float(e)) / r_e))
+        alt += float(d) - down
+    return lat, lon, alt

@@ -1,0 +1,375 @@
+"""Fleet state: one :class:`Vehicle` per (link, sysid), the last message of each type with its
+receive time, and the fleet as arrays for the core (issue 4 item 2; STYLE 5).
+
+The hot path (:meth:`Vehicle.record`, called by the link layer for every frame) only stores the
+message object and its monotonic receive time in two dicts whose keys already exist after the
+first frame of each type; everything else (position in the mission frame, mode, armed, battery,
+health) is decoded on demand from those messages. So staleness is a query on timestamps, and a
+telemetry burst costs two dict stores per frame.
+
+Frames and units: positions are NED metres in the *mission frame*; velocities NED m/s;
+altitude is metres up above the mission origin; times are seconds. Vehicle time is the
+``time_boot_ms`` of the message (seconds since the vehicle booted, its own clock); receive time
+is our monotonic clock at arrival.
+
+Position source (:class:`FleetConfig.position_source`):
+
+- ``"local"``: LOCAL_POSITION_NED as is. This is the mission frame only if every vehicle's
+  local origin *is* the mission origin (a mock started with the mission's origin, or vehicles
+  whose EKF origin was set to it); real autopilots put it at their own EKF origin.
+- ``"global"``: GLOBAL_POSITION_INT (lat/lon degE7, alt AMSL mm, velocity cm/s) converted about
+  ``origin`` with the exact WGS-84 NED conversion of :mod:`gcs_alliance.fleet.geodesy`.
+
+The default (``None``) is ``"global"`` when an origin is given, ``"local"`` otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.geodesy import geodetic_to_ned
+from gcs_alliance.fleet.modes import (
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    autopilot_name,
+    mode_name,
+)
+from gcs_alliance.link.health import HealthPolicy, LinkHealth, classify
+
+Message = Any  # a pymavlink message object
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+class VehicleKey(NamedTuple):
+    """A vehicle's identity: the link it is on (its index in the network) and its sysid."""
+
+    link: int
+    sysid: int
+
+
+VehicleRef = int | VehicleKey  # a bare sysid when it is unique in the fleet
+
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    """The mission frame's origin (degrees, degrees, metres AMSL)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    origin: GeoOrigin | None = None
+    position_source: Literal["local", "global"] | None = None
+    health: HealthPolicy = field(default_factory=HealthPolicy)
+
+    def __post_init__(self) -> None:
+        if self.position_source == "global" and self.origin is None:
+            raise ValueError("position_source 'global' needs an origin")
+
+    @property
+    def source(self) -> Literal["local", "global"]:
+        if self.position_source is not None:
+            return self.position_source
+        return "global" if self.origin is not None else "local"
+
+    @property
+    def position_message(self) -> str:
+        return "GLOBAL_POSITION_INT" if self.source == "global" else "LOCAL_POSITION_NED"
+
+
+class Vehicle:
+    """One vehicle: identity, where to reach it, and the last message of each type.
+
+    ``last[type]`` is the last message of that type from the vehicle's autopilot component,
+    ``rx[type]`` its receive time (monotonic s). The properties decode them on demand.
+    """
+
+    __slots__ = ("_config", "compid", "discovered_at", "key", "last", "link", "peer", "rx", "sysid")
+
+    def __init__(
+        self, key: VehicleKey, compid: int, peer: Hashable, config: FleetConfig, now: float
+    ) -> None:
+        self.key = key
+        self.link = key.link
+        self.sysid = key.sysid
+        self.compid = compid
+        self.peer = peer
+        self.discovered_at = now
+        self.last: dict[str, Message] = {}
+        self.rx: dict[str, float] = {}
+        self._config = config
+
+    def record(self, msg_type: str, msg: Message, now: float) -> None:
+        """Keep ``msg`` as the last of its type (the link layer inlines this on its hot path)."""
+        self.last[msg_type] = msg
+        self.rx[msg_type] = now
+
+    def message(self, msg_type: str) -> Message | None:
+        return self.last.get(msg_type)
+
+    def age(self, msg_type: str, now: float) -> float:
+        """Seconds since the last ``msg_type`` arrived (inf if never)."""
+        t = self.rx.get(msg_type)
+        return math.inf if t is None else now - t
+
+    def vehicle_time(self, msg_type: str | None = None) -> float | None:
+        """The vehicle's clock (s since boot) stamped on the last ``msg_type`` (default: the
+        position message); ``None`` if it has not come or has no ``time_boot_ms``."""
+        m = self.last.get(msg_type or self._config.position_message)
+        t = getattr(m, "time_boot_ms", None)
+        return None if t is None else t / 1000.0
+
+    # --- heartbeat --------------------------------------------------------------------------
+
+    @property
+    def heartbeat(self) -> Message:
+        return self.last["HEARTBEAT"]
+
+    @property
+    def autopilot(self) -> int:
+        return int(self.heartbeat.autopilot)
+
+    @property
+    def autopilot_name(self) -> str:
+        return autopilot_name(self.autopilot)
+
+    @property
+    def mav_type(self) -> int:
+        return int(self.heartbeat.type)
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.heartbeat.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def custom_mode(self) -> int:
+        return int(self.heartbeat.custom_mode)
+
+    @property
+    def mode(self) -> str:
+        hb = self.heartbeat
+        return mode_name(hb.autopilot, hb.type, hb.custom_mode)
+
+    @property
+    def system_status(self) -> int:
+        return int(self.heartbeat.system_status)
+
+    # --- telemetry --------------------------------------------------------------------------
+
+    @property
+    def battery(self) -> tuple[float | None, float | None]:
+        """(voltage V, remaining %) from BATTERY_STATUS, else SYS_STATUS; None if unknown."""
+        bs = self.last.get("BATTERY_STATUS")
+        if bs is not None:
+            cells = [c for c in bs.voltages if c != 0xFFFF]
+            volts = sum(cells) / 1000.0 if cells else None
+            rem = None if bs.battery_remaining < 0 else float(bs.battery_remaining)
+            return volts, rem
+        ss = self.last.get("SYS_STATUS")
+        if ss is not None:
+            volts = None if ss.voltage_battery == 0xFFFF else ss.voltage_battery / 1000.0
+            rem = None if ss.battery_remaining < 0 else float(ss.battery_remaining)
+            return volts, rem
+        return None, None
+
+    @property
+    def yaw(self) -> float | None:
+        """Yaw from the last ATTITUDE (rad), None if none came."""
+        att = self.last.get("ATTITUDE")
+        return None if att is None else float(att.yaw)
+
+    def state_ned(self) -> tuple[float, float, float, float, float, float] | None:
+        """(north, east, down, vn, ve, vd) in the mission frame, or None before any position."""
+        cfg = self._config
+        if cfg.source == "local":
+            lp = self.last.get("LOCAL_POSITION_NED")
+            if lp is None:
+                return None
+            return (lp.x, lp.y, lp.z, lp.vx, lp.vy, lp.vz)
+        gp = self.last.get("GLOBAL_POSITION_INT")
+        if gp is None:
+            return None
+        o = cfg.origin
+        assert o is not None
+        n, e, d = geodetic_to_ned(
+            gp.lat * 1e-7, gp.lon * 1e-7, gp.alt * 1e-3, o.lat_deg, o.lon_deg, o.alt_m
+        )
+        return (float(n), float(e), float(d), gp.vx * 0.01, gp.vy * 0.01, gp.vz * 0.01)
+
+    def health(self, now: float, policy: HealthPolicy | None = None) -> LinkHealth:
+        return classify(
+            now,
+            self.rx.get("HEARTBEAT"),
+            self.rx.get(self._config.position_message),
+            policy or self._config.health,
+        )
+
+    def __repr__(self) -> str:
+        return f"Vehicle(link={self.link}, sysid={self.sysid}, compid={self.compid})"
+
+
+@dataclass(frozen=True)
+class FleetArrays:
+    """The fleet as the core wants it, rows in the order of the keys asked for.
+
+    Shapes (n = len(keys)): ``positions`` (n, 2) north, east m in the mission frame;
+    ``velocities`` (n, 2) m/s; ``altitude`` (n,) m up above the origin; ``climb_rate`` (n,) m/s up;
+    ``yaw`` (n,) rad (ATTITUDE); ``vehicle_time`` (n,) s since the vehicle's boot, of the
+    position message; ``receive_time`` (n,) monotonic s of that message; ``fresh`` (n,) the
+    health is OK (position recent, heartbeat recent); ``alive`` (n,) not LOST; ``armed`` (n,).
+    Rows of vehicles unknown or without position are NaN with ``fresh``/``alive`` False.
+    """
+
+    keys: tuple[VehicleKey | None, ...]
+    positions: FloatArray
+    velocities: FloatArray
+    altitude: FloatArray
+    climb_rate: FloatArray
+    yaw: FloatArray
+    vehicle_time: FloatArray
+    receive_time: FloatArray
+    fresh: BoolArray
+    alive: BoolArray
+    armed: BoolArray
+
+
+class Fleet:
+    """Owns every :class:`Vehicle`, keyed by (link, sysid) (no globals; STYLE 5)."""
+
+    def __init__(self, config: FleetConfig | None = None) -> None:
+        self.config = config or FleetConfig()
+        self._vehicles: dict[VehicleKey, Vehicle] = {}
+        self._by_sysid: dict[int, list[Vehicle]] = {}
+
+    # --- membership -------------------------------------------------------------------------
+
+    def add(self, link: int, sysid: int, compid: int, peer: Hashable, now: float) -> Vehicle:
+        key = VehicleKey(link, sysid)
+        v = self._vehicles.get(key)
+        if v is None:
+            v = Vehicle(key, compid, peer, self.config, now)
+            self._vehicles[key] = v
+            self._by_sysid.setdefault(sysid, []).append(v)
+        return v
+
+    def __len__(self) -> int:
+        return len(self._vehicles)
+
+    def __iter__(self) -> Iterator[Vehicle]:
+        return iter(list(self._vehicles.values()))
+
+    def __contains__(self, ref: object) -> bool:
+        if isinstance(ref, VehicleKey):
+            return ref in self._vehicles
+        return isinstance(ref, int) and bool(self._by_sysid.get(ref))
+
+    def keys(self) -> list[VehicleKey]:
+        return list(self._vehicles)
+
+    def find(self, ref: VehicleRef) -> Vehicle | None:
+        """The vehicle for a key, or for a sysid that is unique; None if unknown.
+        FleetError if a bare sysid is on several links."""
+        if isinstance(ref, VehicleKey):
+            return self._vehicles.get(ref)
+        found = self._by_sysid.get(ref)
+        if not found:
+            return None
+        if len(found) > 1:
+            links = ", ".join(str(v.link) for v in found)
+            raise FleetError(
+                f"sysid {ref} is on links {links}; name the link: VehicleKey(link, {ref})"
+            )
+        return found[0]
+
+    def get(self, ref: VehicleRef) -> Vehicle:
+        v = self.find(ref)
+        if v is None:
+            raise FleetError(f"vehicle {_ref_text(ref)} has not been discovered (no heartbeat)")
+        return v
+
+    def matches(self, ref: VehicleRef, link: int, sysid: int) -> bool:
+        if isinstance(ref, VehicleKey):
+            return ref.link == link and ref.sysid == sysid
+        return ref == sysid
+
+    # --- the core's view --------------------------------------------------------------------
+
+    def snapshot(self, refs: Sequence[VehicleRef], now: float) -> FleetArrays:
+        """The vehicles ``refs`` as arrays (see :class:`FleetArrays`) at receive time ``now``."""
+        n = len(refs)
+        cfg = self.config
+        pos_type = cfg.position_message
+        policy = cfg.health
+        nan = math.nan
+        raw = np.full((n, 6), nan)
+        yaw = np.full(n, nan)
+        vt = np.full(n, nan)
+        rt = np.full(n, nan)
+        fresh = np.zeros(n, dtype=bool)
+        alive = np.zeros(n, dtype=bool)
+        armed = np.zeros(n, dtype=bool)
+        keys: list[VehicleKey | None] = []
+        glob = cfg.source == "global"
+        for i, ref in enumerate(refs):
+            v = self.find(ref)
+            keys.append(None if v is None else v.key)
+            if v is None:
+                continue
+            last = v.last
+            h = classify(now, v.rx.get("HEARTBEAT"), v.rx.get(pos_type), policy)
+            fresh[i] = h is LinkHealth.OK
+            alive[i] = h is not LinkHealth.LOST
+            hb = last.get("HEARTBEAT")
+            armed[i] = hb is not None and bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            att = last.get("ATTITUDE")
+            if att is not None:
+                yaw[i] = att.yaw
+            m = last.get(pos_type)
+            if m is None:
+                continue
+            vt[i] = m.time_boot_ms / 1000.0
+            rt[i] = v.rx[pos_type]
+            if glob:
+                raw[i] = (m.lat, m.lon, m.alt, m.vx, m.vy, m.vz)
+            else:
+                raw[i] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        if glob:
+            o = cfg.origin
+            assert o is not None
+            north, east, down = geodetic_to_ned(
+                raw[:, 0] * 1e-7, raw[:, 1] * 1e-7, raw[:, 2] * 1e-3, o.lat_deg, o.lon_deg, o.alt_m
+            )
+            vel = raw[:, 3:6] * 0.01
+        else:
+            north, east, down = raw[:, 0], raw[:, 1], raw[:, 2]
+            vel = raw[:, 3:6]
+        return FleetArrays(
+            keys=tuple(keys),
+            positions=np.stack([north, east], axis=1),
+            velocities=np.ascontiguousarray(vel[:, :2]),
+            altitude=-np.asarray(down, dtype=np.float64),
+            climb_rate=-vel[:, 2],
+            yaw=yaw,
+            vehicle_time=vt,
+            receive_time=rt,
+            fresh=fresh,
+            alive=alive,
+            armed=armed,
+        )
+
+    def healths(self, now: float) -> Iterable[tuple[VehicleKey, LinkHealth]]:
+        return [(v.key, v.health(now)) for v in self._vehicles.values()]
+
+
+def _ref_text(ref: VehicleRef) -> str:
+    return f"{ref.sysid} on link {ref.link}" if isinstance(ref, VehicleKey) else str(ref)

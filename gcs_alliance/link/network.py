@@ -1,0 +1,870 @@
+"""The :class:`Network`: owns the links, dispatches inbound frames by (link, sysid) into the
+:class:`~gcs_alliance.fleet.Fleet`, sends our heartbeat, runs commands through the retry cycle,
+and offers the request/response primitives (``expecting``/``expect``) that protocol clients
+(missions, parameters) build on. The API is documented in ``docs/link-layer.md``.
+
+Inbound path (per datagram, the hot path): the peer's :class:`FrameParser` parses the bytes;
+for each message: count it by type, record it on its vehicle (two dict stores), call the
+handler of its type from the dispatch table (HEARTBEAT, COMMAND_ACK; every other type is
+"record only"), then the subscribers of its type if any. Nothing is copied into per-message
+dicts; decoding of state is done on demand by :mod:`gcs_alliance.fleet.state`.
+
+Outbound: each :class:`Link` has a bounded queue for messages that must all go out (commands,
+protocol messages: ``await send()`` waits for room) and a table of superseded streams
+(setpoints, heartbeats: a newer sample replaces an unsent older one, and the drop is counted),
+drained by the link's writer task.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, Literal
+
+from gcs_alliance.errors import CommandError, FleetError
+from gcs_alliance.fleet.modes import (
+    MAV_AUTOPILOT_PX4,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    mode_name,
+    mode_request,
+)
+from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleRef
+from gcs_alliance.link import messages as msgs
+from gcs_alliance.link.codec import (
+    BAD_DATA_TYPE,
+    Encoder,
+    FrameParser,
+    LinkCounters,
+    MAVLinkMessage,
+    command_name,
+    merge_counters,
+    message_id,
+    result_name,
+)
+from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
+from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker
+from gcs_alliance.link.messages import OutMessage
+from gcs_alliance.link.tlog import TlogWriter
+from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
+from gcs_alliance.link.urls import LinkUrl, parse_url
+
+log = logging.getLogger(__name__)
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+
+DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
+    ("LOCAL_POSITION_NED", 10.0),
+    ("GLOBAL_POSITION_INT", 10.0),
+    ("ATTITUDE", 10.0),
+    ("SYS_STATUS", 1.0),
+    ("BATTERY_STATUS", 1.0),
+)
+
+MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
+Predicate = Callable[[MAVLinkMessage], bool]
+TransportFactory = Callable[[LinkUrl, Sink], Transport]
+Clock = Callable[[], float]
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Settings of a :class:`Network` (seconds, hertz; MAVLINK.md for the defaults).
+
+    ``command_attempts`` counts transmissions (3 = MAVSDK's "0.5 s x 3"). ``telemetry_hz``
+    is requested with SET_MESSAGE_INTERVAL from each vehicle when it is discovered (if
+    ``request_telemetry``). ``origin``/``position_source`` set the mission frame of the fleet
+    (see :mod:`gcs_alliance.fleet.state`). ``send_queue_size`` bounds each link's command queue.
+    """
+
+    gcs_sysid: int = 255
+    gcs_compid: int = 190
+    heartbeat_hz: float = 1.0
+    stale_after_s: float = 3.0
+    lost_after_s: float = 5.0
+    command_timeout_s: float = 0.5
+    command_attempts: int = 3
+    command_in_progress_timeout_s: float = 3.0
+    mode_timeout_s: float = 3.0
+    tlog_path: Path | None = None
+    telemetry_hz: tuple[tuple[str, float], ...] = DEFAULT_TELEMETRY_HZ
+    request_telemetry: bool = True
+    origin: GeoOrigin | None = None
+    position_source: Literal["local", "global"] | None = None
+    send_queue_size: int = 1024
+    health_interval_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not (1 <= self.gcs_sysid <= 255 and 0 <= self.gcs_compid <= 255):
+            raise ValueError("gcs_sysid must be 1..255 and gcs_compid 0..255")
+        if self.heartbeat_hz <= 0:
+            raise ValueError("heartbeat_hz must be > 0")
+
+    @property
+    def retry(self) -> RetryPolicy:
+        return RetryPolicy(
+            self.command_timeout_s, self.command_attempts, self.command_in_progress_timeout_s
+        )
+
+    @property
+    def fleet(self) -> FleetConfig:
+        return FleetConfig(
+            origin=self.origin,
+            position_source=self.position_source,
+            health=HealthPolicy(self.stale_after_s, self.lost_after_s),
+        )
+
+
+class Link:
+    """One connection (a URL): its transport, parsers, vehicles, counters and send queues."""
+
+    def __init__(
+        self,
+        link_id: int,
+        url: LinkUrl,
+        encoder: Encoder,
+        queue_size: int,
+        frame_log: Callable[[bytes], None] | None,
+    ) -> None:
+        self.id = link_id
+        self.url = url
+        self.counters = LinkCounters()
+        self.parsers: dict[Peer, FrameParser] = {}
+        self.vehicles: dict[int, Vehicle] = {}
+        self.transport: Transport | None = None
+        self._encoder = encoder
+        self._frame_log = frame_log
+        self._queue: asyncio.Queue[tuple[OutMessage, Peer | None]] = asyncio.Queue(queue_size)
+        self._streams: dict[Hashable, tuple[OutMessage, Peer | None]] = {}
+        self._wake = asyncio.Event()
+
+    def __repr__(self) -> str:
+        return f"Link({self.id}, {str(self.url)!r})"
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        return None if self.transport is None else self.transport.local_address
+
+    async def send(self, message: OutMessage, peer: Peer | None = None) -> None:
+        """Queue a message that must go out; waits while the queue is full."""
+        await self._queue.put((message, peer))
+        self._wake.set()
+
+    def offer(self, stream: Hashable, message: OutMessage, peer: Peer | None = None) -> None:
+        """Queue the newest sample of a superseded stream: an unsent older one is dropped."""
+        if stream in self._streams:
+            self.counters.tx_dropped += 1
+        self._streams[stream] = (message, peer)
+        self._wake.set()
+
+    def write_now(self, message: OutMessage, peer: Peer | None = None) -> bool:
+        """Encode and send at once (the writer's step; also for tests and benchmarks)."""
+        frame = self._encoder.encode(message)
+        c = self.counters
+        assert self.transport is not None
+        if not self.transport.send(frame, peer):
+            c.tx_errors += 1
+            return False
+        c.tx_frames += 1
+        c.tx_bytes += len(frame)
+        c.tx_by_type[message.name] = c.tx_by_type.get(message.name, 0) + 1
+        if self._frame_log is not None:
+            self._frame_log(frame)
+        return True
+
+    async def _writer(self) -> None:
+        queue, streams = self._queue, self._streams
+        while True:
+            await self._wake.wait()
+            self._wake.clear()
+            while not queue.empty():
+                self.write_now(*queue.get_nowait())
+            while streams:
+                key = next(iter(streams))
+                self.write_now(*streams.pop(key))
+
+    async def run(self) -> None:
+        assert self.transport is not None
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self.transport.run())
+            tg.create_task(self._writer())
+
+
+class Expectation:
+    """A registered wait for the first inbound message matching types, vehicle and predicate.
+
+    Created by :meth:`Network.expecting` (registered at once, before anything is sent); use as
+    a context manager so it is unregistered on every path.
+    """
+
+    def __init__(
+        self,
+        net: Network,
+        types: Collection[str],
+        predicate: Predicate | None,
+        ref: VehicleRef | None,
+    ) -> None:
+        self._net = net
+        self.types = tuple(types)
+        self._predicate = predicate
+        self._ref = ref
+        self.future: asyncio.Future[MAVLinkMessage] = asyncio.get_running_loop().create_future()
+        for t in self.types:
+            net.on_message(t, self._check)
+
+    def _check(self, msg: MAVLinkMessage, link: Link) -> None:
+        if self.future.done():
+            return
+        if self._ref is not None and not self._net.fleet.matches(
+            self._ref, link.id, msg._header.srcSystem
+        ):
+            return
+        if self._predicate is not None and not self._predicate(msg):
+            return
+        self.future.set_result(msg)
+
+    async def wait(self, timeout: float) -> MAVLinkMessage:
+        """The matching message; TimeoutError after ``timeout`` seconds."""
+        try:
+            async with asyncio.timeout(timeout):
+                return await asyncio.shield(self.future)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        for t in self.types:
+            self._net.off_message(t, self._check)
+
+    def __enter__(self) -> Expectation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Network:
+    """Links, fleet, heartbeat, commands and dispatch. Use ``async with Network(cfg) as net``
+    or run ``net.run()`` in a TaskGroup and ``await net.started.wait()``."""
+
+    def __init__(
+        self,
+        config: NetworkConfig | None = None,
+        *,
+        clock: Clock = time.monotonic,
+        transport_factory: TransportFactory = make_transport,
+    ) -> None:
+        self.config = config or NetworkConfig()
+        self.fleet = Fleet(self.config.fleet)
+        self.started = asyncio.Event()
+        self._clock = clock
+        self._t0 = clock()
+        self._transport_factory = transport_factory
+        self._links: list[Link] = []
+        self._tg: asyncio.TaskGroup | None = None
+        self._tasks: set[asyncio.Task[Any]] = set()
+        self._tlog: TlogWriter | None = None
+        self._listeners: dict[str, tuple[MessageCallback, ...]] = {}
+        self._acks: dict[tuple[int, int, int, int], asyncio.Queue[int]] = {}
+        self._command_locks: dict[tuple[int, int, int, int], asyncio.Lock] = {}
+        self._discovery_waiters: list[tuple[VehicleRef, asyncio.Future[Vehicle]]] = []
+        self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
+        self._health_callbacks: list[Callable[[HealthChange], None]] = []
+        self._health = HealthTracker()
+        self._unknown_types: set[str] = set()
+        self.command_stats: dict[str, int] = {
+            "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
+            "telemetry_requests_failed": 0,
+        }  # fmt: skip
+        self._handlers: dict[str, Callable[[Link, Vehicle | None, MAVLinkMessage, Peer], None]] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "COMMAND_ACK": self._on_command_ack,
+        }
+
+    # --- life cycle -------------------------------------------------------------------------
+
+    async def __aenter__(self) -> Network:
+        self._tg = asyncio.TaskGroup()
+        await self._tg.__aenter__()
+        if self.config.tlog_path is not None:
+            self._tlog = TlogWriter(self.config.tlog_path)
+        self._spawn(self._heartbeats())
+        self._spawn(self._watch_health())
+        self.started.set()
+        return self
+
+    async def __aexit__(self, *exc_info: Any) -> None:
+        for task in list(self._tasks):
+            task.cancel()
+        exc = exc_info[1]
+        try:
+            assert self._tg is not None
+            if exc is None or isinstance(exc, asyncio.CancelledError):
+                await self._tg.__aexit__(*exc_info)
+            else:
+                # The body's own error (a CommandError, say) propagates as itself, not wrapped
+                # in an ExceptionGroup; our tasks were cancelled above.
+                await self._tg.__aexit__(None, None, None)
+        finally:
+            for link in self._links:
+                if link.transport is not None:
+                    link.transport.close()
+            if self._tlog is not None:
+                self._tlog.close()
+            self.started.clear()
+
+    async def run(self) -> None:
+        """Serve until cancelled (for a parent TaskGroup)."""
+        async with self:
+            await asyncio.Event().wait()
+
+    def _spawn(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
+        if self._tg is None:
+            coro.close()
+            raise RuntimeError("the Network is not running (use 'async with net' or net.run())")
+        task = self._tg.create_task(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        return task
+
+    @property
+    def links(self) -> list[Link]:
+        return list(self._links)
+
+    def now(self) -> float:
+        """The network's monotonic clock (receive times are on it)."""
+        return self._clock()
+
+    def time_boot_ms(self) -> int:
+        """Our own boot clock in ms (stamped on setpoints)."""
+        return int((self._clock() - self._t0) * 1000.0)
+
+    async def add_link(self, url: str | LinkUrl) -> Link:
+        """Open a link (bind/connect now, LinkError if that fails) and start serving it; our
+        heartbeat goes out on it at once (a udpout link announces us this way)."""
+        parsed = parse_url(url) if isinstance(url, str) else url
+        tlog = self._tlog
+        link = Link(
+            len(self._links),
+            parsed,
+            Encoder(self.config.gcs_sysid, self.config.gcs_compid),
+            self.config.send_queue_size,
+            None if tlog is None else tlog.write,
+        )
+        transport = self._transport_factory(parsed, partial(self._ingest, link))
+        await transport.open()
+        link.transport = transport
+        self._links.append(link)
+        self._spawn(link.run())
+        link.offer("HEARTBEAT", self._heartbeat)
+        return link
+
+    # --- inbound (hot path) -----------------------------------------------------------------
+
+    def _ingest(self, link: Link, data: bytes, peer: Peer) -> None:
+        parser = link.parsers.get(peer)
+        if parser is None:
+            parser = link.parsers[peer] = FrameParser()
+        c = link.counters
+        c.rx_bytes += len(data)
+        batch = parser.parse(data)
+        if not batch:
+            return
+        now = self._clock()
+        by_type = c.rx_by_type
+        vehicles = link.vehicles
+        handlers = self._handlers
+        listeners = self._listeners
+        tlog = self._tlog
+        for m in batch:
+            t = m._type
+            if t == BAD_DATA_TYPE:
+                c.rx_malformed += 1
+                continue
+            c.rx_frames += 1
+            by_type[t] = by_type.get(t, 0) + 1
+            if tlog is not None:
+                tlog.write(m._msgbuf)
+            hdr = m._header
+            v = vehicles.get(hdr.srcSystem)
+            if v is None:
+                if t == "HEARTBEAT":
+                    v = self._discover(link, m, peer, now)
+                if v is None:
+                    c.rx_unrouted += 1
+            elif hdr.srcComponent == v.compid:
+                v.last[t] = m
+                v.rx[t] = now
+            h = handlers.get(t)
+            if h is not None:
+                try:
+                    h(link, v, m, peer)
+                except Exception:
+                    c.handler_errors += 1
+                    log.exception("handler for %s failed", t)
+            elif t.startswith("UNKNOWN_") and t not in self._unknown_types:
+                self._unknown_types.add(t)
+                log.info("link %d: message %s is not in the dialect (ignored)", link.id, t)
+            ls = listeners.get(t)
+            if ls:
+                for cb in ls:
+                    try:
+                        cb(m, link)
+                    except Exception:
+                        c.handler_errors += 1
+                        log.exception("subscriber of %s failed", t)
+
+    def _discover(self, link: Link, hb: MAVLinkMessage, peer: Peer, now: float) -> Vehicle | None:
+        if hb.type == MAV_TYPE_GCS or hb.autopilot == MAV_AUTOPILOT_INVALID:
+            return None  # another ground station, or a component that is not an autopilot
+        hdr = hb._header
+        v = self.fleet.add(link.id, hdr.srcSystem, hdr.srcComponent, peer, now)
+        link.vehicles[v.sysid] = v
+        v.record("HEARTBEAT", hb, now)
+        log.info("link %d: vehicle %d discovered (%s)", link.id, v.sysid, v.autopilot_name)
+        for ref, fut in list(self._discovery_waiters):
+            if not fut.done() and self.fleet.matches(ref, link.id, v.sysid):
+                fut.set_result(v)
+        for cb in self._discovery_callbacks:
+            try:
+                cb(v)
+            except Exception:
+                link.counters.handler_errors += 1
+                log.exception("discovery callback failed")
+        if self.config.request_telemetry and self.config.telemetry_hz and self._tg is not None:
+            self._spawn(self._request_telemetry(v))
+        return v
+
+    def _on_heartbeat(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
+        if v is not None and m._header.srcComponent == v.compid:
+            v.peer = peer  # a vehicle that moved to another address is answered there
+
+    def _on_command_ack(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
+        target = getattr(m, "target_system", 0)
+        if target not in (0, self.config.gcs_sysid):
+            return  # an ack for another ground station
+        hdr = m._header
+        inbox = self._acks.get((link.id, hdr.srcSystem, hdr.srcComponent, m.command))
+        if inbox is None:
+            return
+        if inbox.full():
+            inbox.get_nowait()
+        inbox.put_nowait(int(m.result))
+
+    # --- subscriptions and request/response -------------------------------------------------
+
+    def on_message(self, msg_type: str, callback: MessageCallback) -> Callable[[], None]:
+        """Call ``callback(msg, link)`` for every inbound ``msg_type`` (any sysid/compid);
+        returns a function that unsubscribes. A callback that raises is logged and counted."""
+        self._listeners[msg_type] = (*self._listeners.get(msg_type, ()), callback)
+        return lambda: self.off_message(msg_type, callback)
+
+    def off_message(self, msg_type: str, callback: MessageCallback) -> None:
+        rest = tuple(cb for cb in self._listeners.get(msg_type, ()) if cb is not callback)
+        if rest:
+            self._listeners[msg_type] = rest
+        else:
+            self._listeners.pop(msg_type, None)
+
+    def on_vehicle(self, callback: Callable[[Vehicle], None]) -> None:
+        """Call ``callback(vehicle)`` when a vehicle is discovered."""
+        self._discovery_callbacks.append(callback)
+
+    def on_health_change(self, callback: Callable[[HealthChange], None]) -> None:
+        """Call ``callback(change)`` on every health transition (checked every
+        ``health_interval_s``)."""
+        self._health_callbacks.append(callback)
+
+    def expecting(
+        self,
+        msg_types: str | Collection[str],
+        predicate: Predicate | None = None,
+        *,
+        ref: VehicleRef | None = None,
+    ) -> Expectation:
+        """Register, now, a wait for the first message of ``msg_types`` from ``ref`` (any
+        vehicle if None) that satisfies ``predicate``. Send the request after this."""
+        types = (msg_types,) if isinstance(msg_types, str) else tuple(msg_types)
+        return Expectation(self, types, predicate, ref)
+
+    async def expect(
+        self,
+        msg_types: str | Collection[str],
+        predicate: Predicate | None = None,
+        *,
+        ref: VehicleRef | None = None,
+        timeout: float,
+        send: OutMessage | None = None,
+    ) -> MAVLinkMessage:
+        """Register a wait, then send ``send`` (to ``ref``) if given, then wait; TimeoutError."""
+        with self.expecting(msg_types, predicate, ref=ref) as exp:
+            if send is not None:
+                if ref is None:
+                    raise ValueError("expect(send=...) needs ref, the vehicle to send to")
+                await self.send(ref, send)
+            return await exp.wait(timeout)
+
+    async def request(
+        self,
+        ref: VehicleRef,
+        message: OutMessage,
+        msg_types: str | Collection[str],
+        predicate: Predicate | None = None,
+        *,
+        timeout: float | None = None,
+        attempts: int | None = None,
+    ) -> MAVLinkMessage:
+        """Send ``message`` and wait for the answer, resending after ``timeout`` up to
+        ``attempts`` times (defaults: the command policy); TimeoutError when none came."""
+        timeout = self.config.command_timeout_s if timeout is None else timeout
+        attempts = self.config.command_attempts if attempts is None else attempts
+        with self.expecting(msg_types, predicate, ref=ref) as exp:
+            for _ in range(attempts):
+                await self.send(ref, message)
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(timeout):
+                        return await asyncio.shield(exp.future)
+        raise TimeoutError(f"no {msg_types} from vehicle {ref} after {attempts} x {timeout} s")
+
+    # --- vehicles ---------------------------------------------------------------------------
+
+    async def wait_vehicle(self, ref: VehicleRef, timeout: float) -> Vehicle:
+        """The vehicle, once its heartbeat was seen; FleetError after ``timeout`` s."""
+        return (await self.wait_vehicles([ref], timeout))[0]
+
+    async def wait_vehicles(self, refs: Iterable[VehicleRef], timeout: float) -> list[Vehicle]:
+        refs = list(refs)
+        loop = asyncio.get_running_loop()
+        waiters: list[tuple[VehicleRef, asyncio.Future[Vehicle]]] = []
+        for ref in refs:
+            fut: asyncio.Future[Vehicle] = loop.create_future()
+            v = self.fleet.find(ref)
+            if v is not None:
+                fut.set_result(v)
+            waiters.append((ref, fut))
+        self._discovery_waiters.extend(waiters)
+        try:
+            async with asyncio.timeout(timeout):
+                return list(await asyncio.gather(*(f for _, f in waiters)))
+        except TimeoutError:
+            missing = [str(r) for r, f in waiters if not f.done()]
+            where = ", ".join(str(link.url) for link in self._links) or "no links"
+            raise FleetError(
+                f"vehicle(s) {', '.join(missing)} not seen within {timeout:g} s "
+                f"(no heartbeat on {where})"
+            ) from None
+        finally:
+            for w in waiters:
+                self._discovery_waiters.remove(w)
+
+    def health(self, ref: VehicleRef) -> str:
+        return self.fleet.get(ref).health(self._clock()).value
+
+    # --- outbound ---------------------------------------------------------------------------
+
+    def _link_of(self, v: Vehicle) -> Link:
+        return self._links[v.link]
+
+    async def send(self, ref: VehicleRef, message: OutMessage) -> None:
+        """Send a message to a discovered vehicle (waits for room in its link's queue)."""
+        v = self.fleet.get(ref)
+        await self._links[v.link].send(message, v.peer)
+
+    def stream(self, ref: VehicleRef, stream: Hashable, message: OutMessage) -> None:
+        """Send the newest sample of a superseded stream (non-blocking, drop-oldest)."""
+        v = self.fleet.get(ref)
+        self._links[v.link].offer((v.sysid, stream), message, v.peer)
+
+    def send_setpoint(
+        self,
+        ref: VehicleRef,
+        *,
+        position: msgs.Vec3 | None = None,
+        z: float | None = None,
+        velocity: msgs.Vec3 | None = None,
+        acceleration: msgs.Vec3 | None = None,
+        yaw: float | None = None,
+        yaw_rate: float | None = None,
+        type_mask: int | None = None,
+        frame: int = msgs.MAV_FRAME_LOCAL_NED,
+    ) -> None:
+        """Stream a SET_POSITION_TARGET_LOCAL_NED to a vehicle (non-blocking; an unsent older
+        setpoint for it is dropped and counted). Units and mask: see
+        :func:`gcs_alliance.link.messages.set_position_target_local_ned`."""
+        v = self.fleet.get(ref)
+        message = msgs.set_position_target_local_ned(
+            v.sysid,
+            time_boot_ms=self.time_boot_ms(),
+            position=position,
+            z=z,
+            velocity=velocity,
+            acceleration=acceleration,
+            yaw=yaw,
+            yaw_rate=yaw_rate,
+            type_mask=type_mask,
+            frame=frame,
+            target_component=v.compid,
+        )
+        self._links[v.link].offer((v.sysid, "SETPOINT"), message, v.peer)
+
+    @property
+    def _heartbeat(self) -> OutMessage:
+        return msgs.heartbeat()
+
+    async def _heartbeats(self) -> None:
+        period = 1.0 / self.config.heartbeat_hz
+        hb = self._heartbeat
+        while True:
+            await asyncio.sleep(period)
+            for link in self._links:
+                link.offer("HEARTBEAT", hb)
+
+    async def _watch_health(self) -> None:
+        while True:
+            await asyncio.sleep(self.config.health_interval_s)
+            now = self._clock()
+            for v in self.fleet:
+                change = self._health.update(v.key, v.health(now))
+                if change is None:
+                    continue
+                log.info("vehicle %d (link %d): %s", v.sysid, v.link, change.event)
+                for cb in self._health_callbacks:
+                    try:
+                        cb(change)
+                    except Exception:
+                        log.exception("health callback failed")
+            if self._tlog is not None:
+                self._tlog.flush()
+
+    # --- commands ---------------------------------------------------------------------------
+
+    async def command(
+        self,
+        ref: VehicleRef,
+        command: int,
+        p1: float = 0.0,
+        p2: float = 0.0,
+        p3: float = 0.0,
+        p4: float = 0.0,
+        p5: float = 0.0,
+        p6: float = 0.0,
+        p7: float = 0.0,
+        *,
+        compid: int | None = None,
+        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
+        policy: RetryPolicy | None = None,
+    ) -> int:
+        """Send a COMMAND_LONG through the retry cycle; the MAV_RESULT if it is in ``accept``,
+        else CommandError(sysid, command name, result name) (result "TIMEOUT" if no ack)."""
+        v = self.fleet.get(ref)
+        target = v.compid if compid is None else compid
+        message = msgs.command_long(
+            v.sysid, command, (p1, p2, p3, p4, p5, p6, p7), target_component=target
+        )
+        return await self._command(v, message, command, target, accept, policy)
+
+    async def command_int(
+        self,
+        ref: VehicleRef,
+        command: int,
+        *,
+        frame: int,
+        params: tuple[float, ...] = (),
+        x: int = 0,
+        y: int = 0,
+        z: float = 0.0,
+        compid: int | None = None,
+        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
+        policy: RetryPolicy | None = None,
+    ) -> int:
+        """As :meth:`command`, with COMMAND_INT (lat/lon as degE7 ``x``/``y``)."""
+        v = self.fleet.get(ref)
+        target = v.compid if compid is None else compid
+        message = msgs.command_int(
+            v.sysid, command, frame=frame, params=params, x=x, y=y, z=z, target_component=target
+        )
+        return await self._command(v, message, command, target, accept, policy)
+
+    async def send_command(
+        self,
+        ref: VehicleRef,
+        message: OutMessage,
+        *,
+        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
+    ) -> int:
+        """Run a prebuilt COMMAND_LONG/COMMAND_INT (from :mod:`messages`) through the cycle."""
+        v = self.fleet.get(ref)
+        command, target = int(message["command"]), int(message["target_component"])
+        return await self._command(v, message, command, target, accept, None)
+
+    async def _command(
+        self,
+        v: Vehicle,
+        message: OutMessage,
+        command: int,
+        compid: int,
+        accept: Collection[int],
+        policy: RetryPolicy | None,
+    ) -> int:
+        key = (v.link, v.sysid, compid, command)
+        link = self._links[v.link]
+        stats = self.command_stats
+        stats["commands"] += 1
+
+        async def send(m: OutMessage) -> None:
+            stats["transmissions"] += 1
+            await link.send(m, v.peer)
+
+        lock = self._command_locks.setdefault(key, asyncio.Lock())
+        async with lock:
+            inbox: asyncio.Queue[int] = asyncio.Queue(16)
+            self._acks[key] = inbox  # registered before the first send
+            try:
+                state = await run_command(send, inbox, message, policy or self.config.retry)
+            finally:
+                del self._acks[key]
+        name = command_name(command)
+        if state.phase is CommandPhase.TIMED_OUT:
+            stats["timeouts"] += 1
+            attempts = state.attempt
+            raise CommandError(v.sysid, name, "TIMEOUT", f"no COMMAND_ACK after {attempts} sends")
+        assert state.result is not None
+        if state.result not in accept:
+            stats["refused"] += 1
+            raise CommandError(v.sysid, name, result_name(state.result))
+        stats["accepted"] += 1
+        return state.result
+
+    async def set_mode(self, ref: VehicleRef, mode: str, *, timeout: float | None = None) -> None:
+        """Switch mode (DO_SET_MODE with the autopilot's numbers) and wait until the
+        vehicle's heartbeat shows it; CommandError if refused, unknown or not reached."""
+        v = self.fleet.get(ref)
+        wanted = mode.strip().upper()
+        try:
+            custom, sub = mode_request(v.autopilot, v.mav_type, wanted)
+        except ValueError as exc:
+            raise CommandError(v.sysid, "MAV_CMD_DO_SET_MODE", "UNKNOWN_MODE", str(exc)) from None
+
+        def shows_mode(hb: MAVLinkMessage) -> bool:
+            return bool(
+                hb._header.srcComponent == v.compid
+                and mode_name(hb.autopilot, hb.type, hb.custom_mode) == wanted
+            )
+
+        with self.expecting("HEARTBEAT", shows_mode, ref=v.key) as exp:
+            await self._command(
+                v,
+                msgs.do_set_mode(v.sysid, custom, sub),
+                176,
+                v.compid,
+                (MAV_RESULT_ACCEPTED,),
+                None,
+            )
+            try:
+                await exp.wait(self.config.mode_timeout_s if timeout is None else timeout)
+            except TimeoutError:
+                raise CommandError(
+                    v.sysid,
+                    "MAV_CMD_DO_SET_MODE",
+                    "MODE_NOT_REACHED",
+                    f"wanted {wanted}, heartbeat shows {v.mode}",
+                ) from None
+
+    async def arm(
+        self,
+        ref: VehicleRef,
+        *,
+        arm: bool = True,
+        force: bool = False,
+        timeout: float | None = None,
+    ) -> None:
+        """Arm (or disarm) and wait until the heartbeat shows it."""
+        v = self.fleet.get(ref)
+        name = "MAV_CMD_COMPONENT_ARM_DISARM"
+
+        def shows(hb: MAVLinkMessage) -> bool:
+            armed = bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            return bool(hb._header.srcComponent == v.compid and armed == arm)
+
+        with self.expecting("HEARTBEAT", shows, ref=v.key) as exp:
+            await self._command(
+                v,
+                msgs.arm(v.sysid, arm=arm, force=force),
+                400,
+                v.compid,
+                (MAV_RESULT_ACCEPTED,),
+                None,
+            )
+            try:
+                await exp.wait(self.config.mode_timeout_s if timeout is None else timeout)
+            except TimeoutError:
+                raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
+
+    async def takeoff(self, ref: VehicleRef, altitude_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF: ArduPilot climbs to ``altitude_m`` (relative, in GUIDED); PX4
+        is sent NaN params and uses its MIS_TAKEOFF_ALT (MAVLINK.md "Commands")."""
+        v = self.fleet.get(ref)
+        alt = None if v.autopilot == MAV_AUTOPILOT_PX4 else altitude_m
+        return await self._command(
+            v, msgs.takeoff(v.sysid, alt), 22, v.compid, (MAV_RESULT_ACCEPTED,), None
+        )
+
+    async def land(self, ref: VehicleRef) -> int:
+        v = self.fleet.get(ref)
+        return await self._command(
+            v, msgs.land(v.sysid), 21, v.compid, (MAV_RESULT_ACCEPTED,), None
+        )
+
+    async def set_message_interval(
+        self, ref: VehicleRef, msg_type: str, rate_hz: float | None
+    ) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for one message (``None`` default rate, 0 off)."""
+        v = self.fleet.get(ref)
+        m = msgs.set_message_interval(v.sysid, message_id(msg_type), rate_hz)
+        return await self._command(v, m, 511, v.compid, (MAV_RESULT_ACCEPTED,), None)
+
+    async def request_telemetry(
+        self, ref: VehicleRef, rates_hz: Iterable[tuple[str, float]] | None = None
+    ) -> dict[str, str]:
+        """Ask for each (message, Hz) — default ``config.telemetry_hz`` — concurrently;
+        returns message -> "ACCEPTED" or the error text (never raises for a refusal)."""
+        rates = list(self.config.telemetry_hz if rates_hz is None else rates_hz)
+
+        async def one(name: str, hz: float) -> str:
+            try:
+                await self.set_message_interval(ref, name, hz)
+                return "ACCEPTED"
+            except CommandError as exc:
+                self.command_stats["telemetry_requests_failed"] += 1
+                return exc.result
+
+        results = await asyncio.gather(*(one(n, hz) for n, hz in rates))
+        return {n: r for (n, _), r in zip(rates, results, strict=True)}
+
+    async def _request_telemetry(self, v: Vehicle) -> None:
+        results = await self.request_telemetry(v.key)
+        refused = {k: r for k, r in results.items() if r != "ACCEPTED"}
+        if refused:
+            log.warning("vehicle %d: message intervals not set: %s", v.sysid, refused)
+
+    # --- counters ---------------------------------------------------------------------------
+
+    @property
+    def counters(self) -> dict[str, Any]:
+        """Everything received, sent, dropped and malformed: ``total`` (summed), ``links``
+        (per link id), ``commands`` (command_stats), ``vehicles`` (count)."""
+        return {
+            "total": merge_counters(link.counters for link in self._links),
+            "links": {link.id: link.counters.as_dict() for link in self._links},
+            "commands": dict(self.command_stats),
+            "vehicles": len(self.fleet),
+            "tlog_records": 0 if self._tlog is None else self._tlog.records,
+        }
+
+
+__all__ = ["DEFAULT_TELEMETRY_HZ", "Expectation", "Link", "Network", "NetworkConfig"]
