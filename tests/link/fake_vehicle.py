@@ -41,12 +41,17 @@ class FakeVehicle(asyncio.DatagramProtocol):
         self._parser.robust_parsing = True
 
     @classmethod
-    async def start(cls, *sysids: int, gcs_addr: tuple[str, int] | None = None,
-                    autopilot: int = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA) -> FakeVehicle:
+    async def start(
+        cls,
+        *sysids: int,
+        gcs_addr: tuple[str, int] | None = None,
+        autopilot: int = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    ) -> FakeVehicle:
         fake = cls(gcs_addr=gcs_addr)
         for s in sysids:
-            fake.systems[s] = FakeSystem(s, autopilot=autopilot,
-                                         mav=mavlink.MAVLink(None, srcSystem=s, srcComponent=1))
+            fake.systems[s] = FakeSystem(
+                s, autopilot=autopilot, mav=mavlink.MAVLink(None, srcSystem=s, srcComponent=1)
+            )
         loop = asyncio.get_running_loop()
         await loop.create_datagram_endpoint(lambda: fake, local_addr=("127.0.0.1", 0))
         return fake
@@ -81,12 +86,27 @@ class FakeVehicle(asyncio.DatagramProtocol):
 
     def heartbeat(self, sysid: int) -> bytes:
         s = self.systems[sysid]
-        return self.send(sysid, mavlink.MAVLink_heartbeat_message(
-            s.mav_type, s.autopilot, s.base_mode, s.custom_mode, 4, 3))
+        return self.send(
+            sysid,
+            mavlink.MAVLink_heartbeat_message(
+                s.mav_type, s.autopilot, s.base_mode, s.custom_mode, 4, 3
+            ),
+        )
 
-    def local_position(self, sysid: int, t_ms: int, x: float, y: float, z: float,
-                       vx: float = 0.0, vy: float = 0.0, vz: float = 0.0) -> bytes:
-        return self.send(sysid, mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, vx, vy, vz))
+    def local_position(
+        self,
+        sysid: int,
+        t_ms: int,
+        x: float,
+        y: float,
+        z: float,
+        vx: float = 0.0,
+        vy: float = 0.0,
+        vz: float = 0.0,
+    ) -> bytes:
+        return self.send(
+            sysid, mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, vx, vy, vz)
+        )
 
     # --- receiving ---------------------------------------------------------------------------
 

@@ -1,0 +1,57 @@
+"""WGS-84 NED conversion about the mission origin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs_alliance.fleet.geodesy import geodetic_to_ned, ned_to_geodetic
+
+LAT0, LON0, ALT0 = 47.397742, 8.545594, 488.0
+
+
+def test_origin_is_zero() -> None:
+    n, e, d = geodetic_to_ned(LAT0, LON0, ALT0, LAT0, LON0, ALT0)
+    assert abs(float(n)) < 1e-6 and abs(float(e)) < 1e-6 and abs(float(d)) < 1e-6
+
+
+def test_one_arc_second_north_and_east() -> None:
+    # meridian and prime-vertical radii of curvature at LAT0 (WGS-84), at height ALT0
+    a, e2 = 6378137.0, 6.69437999014e-3
+    s = math.sin(math.radians(LAT0))
+    r_n = a * (1 - e2) / (1 - e2 * s * s) ** 1.5
+    r_e = a / math.sqrt(1 - e2 * s * s) * math.cos(math.radians(LAT0))
+    arcsec = math.radians(1 / 3600)
+    n, e, _ = geodetic_to_ned(LAT0 + 1 / 3600, LON0, ALT0, LAT0, LON0, ALT0)
+    assert abs(float(n) - (r_n + ALT0) * arcsec) < 1e-4 and abs(float(e)) < 1e-6
+    n, e, _ = geodetic_to_ned(LAT0, LON0 + 1 / 3600, ALT0, LAT0, LON0, ALT0)
+    assert (
+        abs(float(e) - (r_e + ALT0 * math.cos(math.radians(LAT0))) * arcsec) < 1e-4
+        and abs(float(n)) < 1e-4
+    )  # curvature: d^2 tan(lat) / 2R
+
+
+def test_up_is_minus_down_and_arrays_broadcast() -> None:
+    n, _e, d = geodetic_to_ned(
+        np.array([LAT0, LAT0]),
+        np.array([LON0, LON0]),
+        np.array([ALT0 + 100, ALT0 - 5]),
+        LAT0,
+        LON0,
+        ALT0,
+    )
+    np.testing.assert_allclose(d, [-100.0, 5.0], atol=1e-6)
+    assert n.shape == (2,)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-300, 300))
+def test_round_trip(north: float, east: float, down: float) -> None:
+    lat, lon, alt = ned_to_geodetic(north, east, down, LAT0, LON0, ALT0)
+    n, e, d = geodetic_to_ned(lat, lon, alt, LAT0, LON0, ALT0)
+    assert (
+        abs(float(n) - north) < 1e-3 and abs(float(e) - east) < 1e-3 and abs(float(d) - down) < 1e-3
+    )

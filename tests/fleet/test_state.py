@@ -1,0 +1,154 @@
+"""Fleet state: last message per type with vehicle and receive time, decoded on demand, arrays."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet import Fleet, FleetConfig, GeoOrigin, VehicleKey
+from gcs_alliance.fleet.geodesy import ned_to_geodetic
+from gcs_alliance.link.health import HealthPolicy, LinkHealth
+
+ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
+
+
+def hb(base_mode: int = 1, custom_mode: int = 4, autopilot: int = 3) -> object:
+    return mavlink.MAVLink_heartbeat_message(2, autopilot, base_mode, custom_mode, 4, 3)
+
+
+def lpn(
+    t_ms: int, x: float, y: float, z: float, vx: float = 0, vy: float = 0, vz: float = 0
+) -> object:
+    return mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, vx, vy, vz)
+
+
+def test_record_keeps_last_per_type_with_both_times() -> None:
+    f = Fleet()
+    v = f.add(0, 1, 1, "peer", now=10.0)
+    v.record("HEARTBEAT", hb(), 10.0)
+    v.record("LOCAL_POSITION_NED", lpn(5000, 1, 2, -3), 10.5)
+    v.record("LOCAL_POSITION_NED", lpn(5100, 2, 2, -3), 10.6)
+    assert v.message("LOCAL_POSITION_NED").x == 2
+    assert v.vehicle_time() == pytest.approx(5.1)
+    assert v.vehicle_time("HEARTBEAT") is None
+    assert v.age("LOCAL_POSITION_NED", 11.0) == pytest.approx(0.4)
+    assert v.age("ATTITUDE", 11.0) == math.inf
+    assert (v.mode, v.armed, v.autopilot_name, v.mav_type) == ("GUIDED", False, "ArduPilot", 2)
+    v.record("HEARTBEAT", hb(base_mode=129, custom_mode=6), 11.0)
+    assert (v.mode, v.armed) == ("RTL", True)
+
+
+def test_battery_prefers_battery_status() -> None:
+    v = Fleet().add(0, 1, 1, None, 0.0)
+    assert v.battery == (None, None)
+    v.record(
+        "SYS_STATUS",
+        mavlink.MAVLink_sys_status_message(0, 0, 0, 0, 12600, 0, 87, 0, 0, 0, 0, 0, 0),
+        0.0,
+    )
+    assert v.battery == (12.6, 87.0)
+    cells = [4100, 4100, 4100] + [0xFFFF] * 7
+    v.record(
+        "BATTERY_STATUS",
+        mavlink.MAVLink_battery_status_message(0, 0, 0, 0, cells, 0, 0, 0, 55),
+        0.0,
+    )
+    assert v.battery == (pytest.approx(12.3), 55.0)
+
+
+def test_health_is_a_query_on_receive_times() -> None:
+    f = Fleet(FleetConfig(health=HealthPolicy(stale_after_s=3.0, lost_after_s=5.0)))
+    v = f.add(0, 1, 1, None, 0.0)
+    v.record("HEARTBEAT", hb(), 100.0)
+    assert v.health(100.0) is LinkHealth.STALE  # no position yet
+    v.record("LOCAL_POSITION_NED", lpn(0, 0, 0, 0), 100.0)
+    assert v.health(102.9) is LinkHealth.OK
+    assert v.health(103.1) is LinkHealth.STALE
+    assert v.health(105.1) is LinkHealth.LOST
+    assert dict(f.healths(100.0)) == {VehicleKey(0, 1): LinkHealth.OK}
+
+
+def test_snapshot_local() -> None:
+    f = Fleet()
+    for sysid, (x, y) in {1: (0.0, 0.0), 2: (10.0, -5.0)}.items():
+        v = f.add(0, sysid, 1, None, 0.0)
+        v.record("HEARTBEAT", hb(base_mode=129 if sysid == 2 else 1), 1.0)
+        v.record("LOCAL_POSITION_NED", lpn(2000 * sysid, x, y, -100.0, 12.5, 0.5, -1.0), 1.0)
+        v.record("ATTITUDE", mavlink.MAVLink_attitude_message(0, 0, 0, 0.1 * sysid, 0, 0, 0), 1.0)
+    a = f.snapshot([2, 1, 7, VehicleKey(0, 1)], now=2.0)
+    assert a.keys == (VehicleKey(0, 2), VehicleKey(0, 1), None, VehicleKey(0, 1))
+    np.testing.assert_allclose(a.positions[[0, 1, 3]], [[10, -5], [0, 0], [0, 0]])
+    assert np.isnan(a.positions[2]).all()
+    np.testing.assert_allclose(a.velocities[0], [12.5, 0.5])
+    np.testing.assert_allclose(a.altitude[[0, 1]], [100.0, 100.0])
+    np.testing.assert_allclose(a.climb_rate[0], 1.0)
+    np.testing.assert_allclose(a.yaw[[0, 1]], [0.2, 0.1])
+    np.testing.assert_allclose(a.vehicle_time[[0, 1]], [4.0, 2.0])
+    np.testing.assert_allclose(a.receive_time[[0, 1]], [1.0, 1.0])
+    assert a.fresh.tolist() == [True, True, False, True]
+    assert a.alive.tolist() == [True, True, False, True]
+    assert a.armed.tolist() == [True, False, False, False]
+    assert a.positions.shape == (4, 2) and a.altitude.shape == (4,)
+    later = f.snapshot([1, 2], now=4.5)
+    assert later.fresh.tolist() == [False, False] and later.alive.tolist() == [True, True]
+
+
+def test_snapshot_global_about_the_origin() -> None:
+    f = Fleet(FleetConfig(origin=ORIGIN))
+    assert f.config.source == "global"
+    v = f.add(0, 4, 1, None, 0.0)
+    v.record("HEARTBEAT", hb(), 0.0)
+    lat, lon, alt = ned_to_geodetic(
+        1200.0, -800.0, -100.0, ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m
+    )
+    gpi = mavlink.MAVLink_global_position_int_message(
+        7000, round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 100000, 1250, -50, 20, 0
+    )
+    v.record("GLOBAL_POSITION_INT", gpi, 0.0)
+    a = f.snapshot([4], now=0.0)
+    # degE7 quantisation is ~1.1 cm in latitude
+    np.testing.assert_allclose(a.positions[0], [1200.0, -800.0], atol=0.02)
+    np.testing.assert_allclose(a.altitude[0], 100.0, atol=0.002)
+    np.testing.assert_allclose(a.velocities[0], [12.5, -0.5])
+    np.testing.assert_allclose(a.climb_rate[0], -0.2)
+    assert a.vehicle_time[0] == 7.0
+    n, e, d, vn, ve, vd = v.state_ned()  # type: ignore[misc]
+    assert abs(n - 1200.0) < 0.02 and abs(e + 800.0) < 0.02 and abs(d + 100.0) < 0.002
+    assert (vn, ve, vd) == (12.5, -0.5, 0.2)
+
+
+def test_local_source_ignores_global_and_vice_versa() -> None:
+    f = Fleet(FleetConfig(origin=ORIGIN, position_source="local"))
+    v = f.add(0, 1, 1, None, 0.0)
+    v.record("HEARTBEAT", hb(), 0.0)
+    v.record(
+        "GLOBAL_POSITION_INT",
+        mavlink.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 0),
+        0.0,
+    )
+    assert v.state_ned() is None and v.health(0.0) is LinkHealth.STALE
+    v.record("LOCAL_POSITION_NED", lpn(0, 3, 4, -5), 0.0)
+    assert v.state_ned() == (3, 4, -5, 0, 0, 0)
+    with pytest.raises(ValueError, match="needs an origin"):
+        FleetConfig(position_source="global")
+
+
+def test_keys_and_refs() -> None:
+    f = Fleet()
+    f.add(0, 1, 1, None, 0.0)
+    f.add(1, 1, 1, None, 0.0)
+    f.add(1, 2, 1, None, 0.0)
+    assert len(f) == 3 and VehicleKey(1, 2) in f and 2 in f and 9 not in f
+    assert f.get(2).key == VehicleKey(1, 2)
+    assert f.get(VehicleKey(0, 1)).link == 0
+    with pytest.raises(FleetError, match="sysid 1 is on links 0, 1"):
+        f.get(1)
+    with pytest.raises(FleetError, match="vehicle 9 has not been discovered"):
+        f.get(9)
+    assert f.find(9) is None
+    assert f.add(1, 2, 1, None, 5.0) is f.get(VehicleKey(1, 2))  # adding again keeps it
+    assert sorted(f.keys()) == [VehicleKey(0, 1), VehicleKey(1, 1), VehicleKey(1, 2)]

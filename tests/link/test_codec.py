@@ -1,0 +1,77 @@
+"""Codec: frames round-trip; bad CRC and garbage bytes are counted as malformed, never raised."""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.link import messages as m
+from gcs_alliance.link.codec import (
+    Encoder,
+    FrameParser,
+    LinkCounters,
+    command_name,
+    decode_all,
+    is_malformed,
+    merge_counters,
+    message_id,
+    result_name,
+)
+
+
+def _frames(n: int) -> list[bytes]:
+    enc = Encoder(7, 1)
+    return [enc.encode(m.heartbeat(type=2, autopilot=3)) for _ in range(n)]
+
+
+def test_encoder_counts_sequence_and_names_source() -> None:
+    enc = Encoder(9, 42)
+    frames = [enc.encode(m.heartbeat()) for _ in range(300)]
+    decoded = decode_all(b"".join(frames))
+    assert len(decoded) == 300
+    assert [d.get_seq() for d in decoded[:3]] == [0, 1, 2]
+    assert decoded[256].get_seq() == 0
+    assert enc.seq == 300 % 256
+    assert {(d.get_srcSystem(), d.get_srcComponent()) for d in decoded} == {(9, 42)}
+
+
+def test_bad_crc_and_garbage_are_malformed_and_the_rest_parses() -> None:
+    good = _frames(3)
+    bad = bytearray(good[1])
+    bad[-1] ^= 0xFF  # break the CRC
+    data = good[0] + b"\x00\x01garbage!" + bytes(bad) + good[2]
+    out = FrameParser().parse(data) or []
+    kinds = ["BAD" if is_malformed(x) else x.get_type() for x in out]
+    assert kinds == ["HEARTBEAT", "BAD", "BAD", "HEARTBEAT"]
+
+
+def test_a_frame_split_across_datagrams_is_reassembled_per_parser() -> None:
+    (frame,) = _frames(1)
+    p = FrameParser()
+    assert not p.parse(frame[:5])
+    out = p.parse(frame[5:]) or []
+    assert [x.get_type() for x in out] == ["HEARTBEAT"]
+
+
+def test_unknown_message_id_is_not_malformed() -> None:
+    raw = bytearray(_frames(1)[0])
+    raw[7:10] = (60000).to_bytes(3, "little")  # an id not in the dialect (CRC unchecked then)
+    (msg,) = FrameParser().parse(bytes(raw)) or []
+    assert not is_malformed(msg) and msg.get_type().startswith("UNKNOWN_")
+
+
+def test_names() -> None:
+    assert message_id("LOCAL_POSITION_NED") == 32
+    assert command_name(400) == "MAV_CMD_COMPONENT_ARM_DISARM"
+    assert command_name(65000) == "MAV_CMD_65000"
+    assert result_name(mavlink.MAV_RESULT_DENIED) == "MAV_RESULT_DENIED"
+    assert result_name(99) == "MAV_RESULT_99"
+
+
+def test_merge_counters() -> None:
+    a, b = (
+        LinkCounters(rx_frames=2, rx_by_type={"X": 2}),
+        LinkCounters(rx_frames=3, tx_dropped=1, rx_by_type={"X": 1, "Y": 2}),
+    )
+    total = merge_counters([a, b])
+    assert total["rx_frames"] == 5 and total["tx_dropped"] == 1
+    assert total["rx_by_type"] == {"X": 3, "Y": 2}

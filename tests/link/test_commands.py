@@ -1,0 +1,247 @@
+"""The command retry cycle: the pure machine, and the Network driving it over an in-memory
+transport (no sockets)."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.errors import CommandError
+from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link.commands import (
+    Ack,
+    CommandPhase,
+    CommandState,
+    RetryPolicy,
+    Sent,
+    Timeout,
+    start,
+    step,
+)
+from gcs_alliance.link.urls import LinkUrl, parse_url
+from tests.link.memory import MemoryTransport, ScriptedVehicle
+
+POLICY = RetryPolicy(timeout_s=0.5, attempts=3, in_progress_timeout_s=3.0)
+ACCEPTED, DENIED, IN_PROGRESS = (
+    mavlink.MAV_RESULT_ACCEPTED,
+    mavlink.MAV_RESULT_DENIED,
+    mavlink.MAV_RESULT_IN_PROGRESS,
+)
+
+
+def run_events(*events: Sent | Ack | Timeout) -> CommandState:
+    s = start()
+    for e in events:
+        s = step(s, e, POLICY)
+    return s
+
+
+def test_accepted_first_time() -> None:
+    s = run_events(Sent(), Ack(ACCEPTED))
+    assert (s.phase, s.attempt, s.result) == (CommandPhase.DONE, 1, ACCEPTED)
+    assert s.finished
+
+
+def test_timeouts_resend_until_attempts_are_spent() -> None:
+    s = run_events(Sent(), Timeout())
+    assert (s.phase, s.attempt) == (CommandPhase.SEND, 2)
+    s = run_events(Sent(), Timeout(), Sent(), Timeout(), Sent())
+    assert (s.phase, s.attempt, s.wait_s) == (CommandPhase.WAIT_ACK, 3, 0.5)
+    s = step(s, Timeout(), POLICY)
+    assert (s.phase, s.attempt, s.result) == (CommandPhase.TIMED_OUT, 3, None)
+
+
+def test_in_progress_extends_the_wait_without_resending() -> None:
+    s = run_events(Sent(), Ack(IN_PROGRESS))
+    assert (s.phase, s.wait_s, s.attempt) == (CommandPhase.IN_PROGRESS, 3.0, 1)
+    s = step(s, Ack(IN_PROGRESS), POLICY)
+    assert (s.phase, s.in_progress_acks) == (CommandPhase.IN_PROGRESS, 2)
+    assert step(s, Ack(ACCEPTED), POLICY).result == ACCEPTED
+    assert step(s, Timeout(), POLICY).phase is CommandPhase.TIMED_OUT
+
+
+def test_refusal_ends_the_cycle_with_its_result() -> None:
+    s = run_events(Sent(), Timeout(), Sent(), Ack(DENIED))
+    assert (s.phase, s.attempt, s.result) == (CommandPhase.DONE, 2, DENIED)
+
+
+@pytest.mark.parametrize(
+    ("state", "event"),
+    [
+        (start(), Ack(ACCEPTED)),
+        (start(), Timeout()),
+        (run_events(Sent()), Sent()),
+        (run_events(Sent(), Ack(ACCEPTED)), Ack(ACCEPTED)),
+        (run_events(Sent(), Ack(ACCEPTED)), Timeout()),
+    ],
+)
+def test_impossible_events_are_rejected(state: CommandState, event: Sent | Ack | Timeout) -> None:
+    with pytest.raises(ValueError, match="cannot take"):
+        step(state, event, POLICY)
+
+
+def test_policy_validation() -> None:
+    with pytest.raises(ValueError):
+        RetryPolicy(attempts=0)
+    with pytest.raises(ValueError):
+        RetryPolicy(timeout_s=0)
+
+
+# --- the Network's command path over an in-memory transport -------------------------------
+
+
+FAST = NetworkConfig(
+    command_timeout_s=0.05,
+    command_attempts=3,
+    command_in_progress_timeout_s=0.3,
+    request_telemetry=False,
+    mode_timeout_s=0.5,
+)
+
+
+class Rig:
+    def __init__(self) -> None:
+        self.transports: list[MemoryTransport] = []
+
+    def factory(self, url: LinkUrl, sink: object) -> MemoryTransport:
+        t = MemoryTransport(url, sink)  # type: ignore[arg-type]
+        self.transports.append(t)
+        return t
+
+
+@pytest.fixture
+async def rig() -> AsyncIterator[tuple[Network, ScriptedVehicle]]:
+    r = Rig()
+    async with asyncio.timeout(20):
+        async with Network(FAST, transport_factory=r.factory) as net:
+            await net.add_link(parse_url("udpout:127.0.0.1:9"))
+            vehicle = ScriptedVehicle(r.transports[0], sysid=3)
+            vehicle.heartbeat()
+            await net.wait_vehicle(3, timeout=1.0)
+            yield net, vehicle
+
+
+async def test_command_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+    assert await net.command(3, 400, 1.0) == ACCEPTED
+    assert len(veh.commands) == 1 and veh.commands[0].confirmation == 0
+    assert net.command_stats["accepted"] == 1
+
+
+async def test_command_retried_after_silence(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+    veh.script[400] = [None, None, ACCEPTED]
+    assert await net.command(3, 400, 1.0) == ACCEPTED
+    assert [c.confirmation for c in veh.commands] == [0, 1, 2]
+    assert net.command_stats["transmissions"] == 3
+
+
+async def test_command_timeout_names_vehicle_and_command(
+    rig: tuple[Network, ScriptedVehicle],
+) -> None:
+    net, veh = rig
+    veh.script[21] = [None]
+    with pytest.raises(CommandError) as info:
+        await net.land(3)
+    e = info.value
+    assert (e.sysid, e.command, e.result) == (3, "MAV_CMD_NAV_LAND", "TIMEOUT")
+    assert len(veh.commands) == 3
+    assert "vehicle 3: MAV_CMD_NAV_LAND refused: TIMEOUT" in str(e)
+
+
+async def test_refusal_raises_with_the_mav_result(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+    veh.script[400] = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
+    with pytest.raises(CommandError) as info:
+        await net.command(3, 400, 1.0)
+    assert (info.value.sysid, info.value.command, info.value.result) == (
+        3,
+        "MAV_CMD_COMPONENT_ARM_DISARM",
+        "MAV_RESULT_TEMPORARILY_REJECTED",
+    )
+    assert len(veh.commands) == 1  # a refusal is an answer: no retry
+    assert await net.command(3, 400, 1.0, accept=(1,)) == 1  # accepted as the caller allows
+
+
+async def test_in_progress_then_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+    # IN_PROGRESS at once, then nothing for longer than the plain timeout, then the final ack
+    veh.script[22] = [IN_PROGRESS]
+
+    async def finish_later() -> None:
+        await asyncio.sleep(0.15)  # > 0.05 s command timeout, < 0.3 s in-progress timeout
+        veh.transport.inject(
+            veh.frame(mavlink.MAVLink_command_ack_message(22, ACCEPTED, 0, 0, 255, 190))
+        )
+
+    task = asyncio.create_task(finish_later())
+    assert await net.command(3, 22, p7=10.0) == ACCEPTED
+    await task
+    assert len(veh.commands) == 1
+
+
+async def test_in_progress_without_final_ack_times_out(
+    rig: tuple[Network, ScriptedVehicle],
+) -> None:
+    net, veh = rig
+    veh.script[22] = [IN_PROGRESS]
+    with pytest.raises(CommandError, match="TIMEOUT"):
+        await net.command(3, 22)
+    assert len(veh.commands) == 1
+
+
+async def test_ack_for_another_gcs_or_command_is_ignored(
+    rig: tuple[Network, ScriptedVehicle],
+) -> None:
+    net, veh = rig
+    veh.script[400] = [None, ACCEPTED]
+    other_gcs = veh.frame(mavlink.MAVLink_command_ack_message(400, DENIED, 0, 0, 200, 190))
+    other_cmd = veh.frame(mavlink.MAVLink_command_ack_message(21, DENIED, 0, 0, 255, 190))
+
+    async def noise() -> None:
+        await asyncio.sleep(0)
+        veh.transport.inject(other_gcs + other_cmd)
+
+    task = asyncio.create_task(noise())
+    assert await net.command(3, 400, 1.0) == ACCEPTED
+    await task
+    assert len(veh.commands) == 2
+
+
+async def test_concurrent_commands_to_one_vehicle(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+    results = await asyncio.gather(
+        net.command(3, 400, 1.0), net.command(3, 511, 32, 100000), net.command(3, 400, 1.0)
+    )
+    assert results == [ACCEPTED] * 3
+    assert [c.command for c in veh.commands].count(400) == 2
+
+
+async def test_set_mode_waits_for_the_heartbeat(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, veh = rig
+
+    def answer_with_heartbeat(m: object) -> None:
+        on_send(m)
+        if getattr(m, "command", None) == 176:
+            asyncio.get_running_loop().call_soon(veh.heartbeat, 1, int(m.param2))  # type: ignore[attr-defined]
+
+    on_send = veh.transport.on_send
+    assert on_send is not None
+    veh.transport.on_send = answer_with_heartbeat
+    await net.set_mode(3, "guided")
+    assert net.fleet.get(3).mode == "GUIDED"
+
+
+async def test_set_mode_not_reached_and_unknown(rig: tuple[Network, ScriptedVehicle]) -> None:
+    net, _veh = rig
+    with pytest.raises(CommandError) as info:
+        await net.set_mode(3, "LOITER", timeout=0.1)  # acked, but the heartbeat never shows it
+    assert info.value.result == "MODE_NOT_REACHED" and "heartbeat shows STABILIZE" in str(
+        info.value
+    )
+    with pytest.raises(CommandError) as info:
+        await net.set_mode(3, "WARP")
+    assert info.value.result == "UNKNOWN_MODE" and "GUIDED" in str(info.value)
