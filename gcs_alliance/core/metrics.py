@@ -1,0 +1,169 @@
+"""Formation and safety metrics (SPEC sections 4 and 9, paper Definition 2 and eq. 21-23).
+
+- :func:`formation_error`: ``sum_{i != j} |(x_i - x_j) - (p_i - p_j)|`` over ordered pairs
+  (each unordered pair counts twice, as the paper's sum is written); metres.
+- :func:`mean_pair_formation_error`: that sum over ``m (m - 1)``, the per-pair mean reported as
+  ``final_formation_error_m``.
+- :func:`velocity_disagreement`: ``sum_{i != j} |v_i - v_j|`` over ordered pairs; m/s.
+- :func:`min_separation`: the smallest distance between two vehicles (KD-tree, cheap at
+  N = 5000); must stay above D_wing.
+- :func:`energy`: E(t) of SPEC section 9 for one alliance.
+- :func:`communications_count`: the paper's Fig. 7 count of SPEC section 4.
+
+Pairwise sums are computed in row blocks, so memory stays ``O(block * m)``, not ``O(m^2)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from gcs_alliance.core.dynamics import norms
+from gcs_alliance.core.graph import adjacency_weight, degrees, neighbour_pairs
+
+FloatArray = NDArray[np.float64]
+
+_BLOCK = 256
+_MIN_DISTANCE_M = 1e-6
+
+
+def _as_rows(values: ArrayLike, name: str) -> FloatArray:
+    a = np.asarray(values, dtype=np.float64)
+    if a.ndim != 2:
+        raise ValueError(f"{name} must have shape (m, d), got {a.shape}")
+    return a
+
+
+def _ordered_pair_distance_sum(e: FloatArray) -> float:
+    """``sum_{i != j} |e_i - e_j|`` for the rows of ``e`` (m, d)."""
+    total = 0.0
+    for start in range(0, e.shape[0], _BLOCK):
+        block = e[start : start + _BLOCK]
+        diff = block[:, None, :] - e[None, :, :]
+        total += float(np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)).sum())
+    return total
+
+
+def formation_error(positions: ArrayLike, offsets: ArrayLike) -> float:
+    """``sum_{i != j} |(x_i - x_j) - (p_i - p_j)|`` in metres (SPEC section 9).
+
+    ``positions``: ``(m, d)`` metres of the alliance's members; ``offsets``: their desired
+    relative positions ``p_i``, ``(m, d)``, in the same (mission) frame.
+    """
+    x, p = _as_rows(positions, "positions"), _as_rows(offsets, "offsets")
+    if x.shape != p.shape:
+        raise ValueError(f"positions {x.shape} and offsets {p.shape} must have the same shape")
+    return _ordered_pair_distance_sum(x - p)
+
+
+def mean_pair_formation_error(positions: ArrayLike, offsets: ArrayLike) -> float:
+    """:func:`formation_error` divided by the number of ordered pairs ``m (m - 1)``; 0 if m < 2."""
+    m = int(np.asarray(positions).shape[0])
+    if m < 2:
+        return 0.0
+    return formation_error(positions, offsets) / (m * (m - 1))
+
+
+def velocity_disagreement(velocities: ArrayLike) -> float:
+    """``sum_{i != j} |v_i - v_j|`` in m/s over the members' velocities ``(m, d)``."""
+    return _ordered_pair_distance_sum(_as_rows(velocities, "velocities"))
+
+
+def min_separation(positions: ArrayLike) -> float:
+    """Smallest distance in metres between any two of ``positions`` ``(n, d)``; inf if n < 2."""
+    x = _as_rows(positions, "positions")
+    if x.shape[0] < 2:
+        return float("inf")
+    distance, _ = cKDTree(x).query(x, k=2)
+    return float(distance[:, 1].min())
+
+
+def energy(
+    positions: ArrayLike,
+    velocities: ArrayLike,
+    offsets: ArrayLike,
+    leader: int,
+    *,
+    d_expect: float,
+    h: float,
+    lambda_1: float,
+    lambda_2: float,
+    k_0: float,
+    a_potential: float,
+) -> float:
+    """E(t) of SPEC section 9 for ONE alliance of m members (paper eq. 21-23 with our k_0).
+
+    ``E = sum_i [ lambda_1/2 sum_{j != i} a_ij |xbar_i - xbar_j|^2 + 1/2 |vbar_i|^2
+    + k_0/2 |xbar_i|^2 + lambda_2 sum_{j != i} U(d_ij) ]`` with
+    ``xbar_i = x_i - x_L - (p_i - p_L)``, ``vbar_i = v_i - v_L`` (L = ``leader``, an index into
+    the members), ``a_ij = f(d_ij / d_expect)`` (SPEC section 8) and
+    ``U(d) = a_potential/2 (1/d - 1/d_expect)^2`` for ``d < d_expect``, else 0.
+    The double sums run over ordered pairs, as written: each unordered pair counts twice.
+    Distances are clipped to >= 1e-6 m so that coincident members give a large, finite E.
+    ``positions``, ``velocities``, ``offsets``: ``(m, d)``, SI units; ``d_expect`` metres.
+    """
+    x, v = _as_rows(positions, "positions"), _as_rows(velocities, "velocities")
+    p = _as_rows(offsets, "offsets")
+    if not x.shape == v.shape == p.shape:
+        raise ValueError(f"shapes differ: positions {x.shape}, velocities {v.shape}, {p.shape}")
+    if not 0 <= leader < x.shape[0]:
+        raise ValueError(f"leader index {leader} outside 0..{x.shape[0] - 1}")
+    xbar = x - x[leader] - (p - p[leader])
+    vbar = v - v[leader]
+    total = 0.5 * float(np.einsum("ij,ij->", vbar, vbar))
+    total += 0.5 * k_0 * float(np.einsum("ij,ij->", xbar, xbar))
+    pairs = neighbour_pairs(x, d_expect)  # a_ij and U vanish beyond d_expect
+    if pairs.shape[0]:
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = np.maximum(norms(x[i] - x[j]), _MIN_DISTANCE_M)
+        a = adjacency_weight(d, d_expect, h)
+        gap = xbar[i] - xbar[j]
+        consensus = float(np.sum(a * np.einsum("ij,ij->i", gap, gap)))
+        close = d < d_expect
+        potential = float(np.sum(0.5 * a_potential * (1.0 / d[close] - 1.0 / d_expect) ** 2))
+        # Ordered pairs: every unordered pair appears twice in sum_i sum_j.
+        total += 2.0 * (0.5 * lambda_1 * consensus + lambda_2 * potential)
+    return total
+
+
+def communications_count(
+    positions: ArrayLike,
+    alliance_id: ArrayLike,
+    leader_index: ArrayLike,
+    d_commu: float,
+) -> int:
+    """The number of broadcasts received in one time step (SPEC section 4, paper Fig. 7).
+
+    ``positions``: ``(n, d)`` metres of every vehicle; ``alliance_id``: ``(n,)`` alliance per
+    vehicle, -1 for none; ``leader_index``: ``(n,)`` index (into the n vehicles) of each
+    vehicle's leader, itself for a leader, -1 for none; ``d_commu`` in metres.
+
+    Links exist between vehicles of the same alliance within ``d_commu``. A follower that the
+    leader reaches along these links (the BFS tree from the leader) counts one: it receives the
+    guided message from its parent. Any other vehicle of an alliance (no leader, or cut off
+    from it) counts one per neighbour it hears in its alliance. Ours: vehicles with no alliance
+    (-1) are treated as one leaderless group, each counting one per unallied neighbour.
+    """
+    x = _as_rows(positions, "positions")
+    group = np.asarray(alliance_id).astype(np.intp).reshape(-1)
+    lead = np.asarray(leader_index).astype(np.intp).reshape(-1)
+    n = x.shape[0]
+    if group.shape[0] != n or lead.shape[0] != n:
+        raise ValueError("alliance_id and leader_index need one entry per vehicle")
+    if n == 0:
+        return 0
+    pairs = neighbour_pairs(x, d_commu)
+    pairs = pairs[group[pairs[:, 0]] == group[pairs[:, 1]]]
+    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    everyone = np.arange(n)
+    is_leader = (lead == everyone) & (group >= 0)
+    led_components = np.zeros(n, dtype=bool)
+    led_components[component[is_leader]] = True
+    guided = led_components[component] & (group >= 0)
+    followers = int(np.count_nonzero(guided & ~is_leader))
+    hearing = int(degrees(n, pairs)[~guided].sum())
+    return followers + hearing
