@@ -1,0 +1,142 @@
+"""MAVLink 2 encoding and decoding for the mock: pymavlink objects, plus a fast path.
+
+pymavlink only encodes and decodes here (STYLE 2). :class:`Encoder` packs any pymavlink message
+with one vehicle's sequence counter. :class:`FastPacker` builds the frames of the hot telemetry
+messages (LOCAL_POSITION_NED, ATTITUDE) straight from their values with ``struct`` and the same
+CRC function pymavlink uses, skipping the message object; it produces byte-identical frames
+(tests/sitl/test_codec.py). :class:`FrameParser` decodes datagrams and accounts for every byte.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections import Counter
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_mcrf4xx = getattr(mavlink, "mcrf4xx", None)
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/MCRF4XX as MAVLink uses it (pymavlink's native one when available)."""
+    if _mcrf4xx is not None:
+        return int(_mcrf4xx(data, 0xFFFF))
+    return int(mavlink.x25crc(data).crc)
+
+
+class Encoder:
+    """Packs messages for one (sysid, compid) with its own MAVLink sequence counter."""
+
+    def __init__(self, sysid: int, compid: int = 1) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.sysid = sysid
+        self.compid = compid
+
+    def pack(self, msg: Any) -> bytes:
+        frame = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        return frame
+
+    def next_seq(self) -> int:
+        seq = int(self.mav.seq)
+        self.mav.seq = (seq + 1) & 0xFF
+        return seq
+
+
+class FastPacker:
+    """MAVLink 2 frames of one message type from field values in wire order, no objects."""
+
+    def __init__(self, msg_cls: Any) -> None:
+        self.payload = struct.Struct(msg_cls.unpacker.format)
+        self.fields: tuple[str, ...] = tuple(msg_cls.ordered_fieldnames)
+        self.msgid: int = msg_cls.id
+        self.crc_extra = bytes([msg_cls.crc_extra])
+
+    def pack(self, seq: int, sysid: int, compid: int, values: tuple[Any, ...] | list[Any]) -> bytes:
+        payload = self.payload.pack(*values).rstrip(b"\0") or b"\0"
+        header = _HEADER.pack(
+            253, len(payload), 0, 0, seq, sysid, compid, self.msgid & 0xFFFF, self.msgid >> 16
+        )
+        body = header + payload
+        return body + _CRC.pack(crc16(body[1:] + self.crc_extra))
+
+
+LOCAL_POSITION_NED = FastPacker(mavlink.MAVLink_local_position_ned_message)
+ATTITUDE = FastPacker(mavlink.MAVLink_attitude_message)
+
+_HEADER_LEN_V1 = 6
+
+
+class FrameParser:
+    """Decodes MAVLink 1/2 frames and accounts for every byte in ``counters``.
+
+    Per datagram (UDP) the parser starts afresh, since a datagram carries whole frames:
+    ``rx_bytes == rx_good_bytes + rx_bad_bytes + rx_garbage_bytes + rx_truncated_bytes``.
+    ``rx_frames`` good frames (``rx_unknown`` of them with a message id pymavlink does not
+    know), ``rx_bad_crc`` frames with a wrong checksum, ``rx_bad_frames`` other undecodable
+    frames (bad length, flags, payload), ``rx_garbage_bytes`` bytes outside any frame, and
+    ``rx_truncated`` datagrams ending inside a frame (those bytes in ``rx_truncated_bytes``).
+    """
+
+    def __init__(self, counters: Counter[str]) -> None:
+        self.mav = mavlink.MAVLink(None)
+        self.mav.robust_parsing = True
+        self.counters = counters
+
+    def _reset(self) -> None:
+        m = self.mav
+        m.buf = bytearray()
+        m.buf_index = 0
+        m.expected_length = _HEADER_LEN_V1 + 2
+        m.have_prefix_error = False
+
+    def feed_datagram(self, data: bytes) -> list[Any]:
+        self._reset()
+        c = self.counters
+        c["rx_datagrams"] += 1
+        c["rx_bytes"] += len(data)
+        msgs = self._parse(data)
+        left = self.mav.buf_len()
+        if left:
+            c["rx_truncated"] += 1
+            c["rx_truncated_bytes"] += left
+        self._reset()
+        return msgs
+
+    def feed_stream(self, data: bytes) -> list[Any]:
+        """TCP: frames may span reads, so the buffer carries over."""
+        self.counters["rx_bytes"] += len(data)
+        return self._parse(data)
+
+    def _parse(self, data: bytes) -> list[Any]:
+        c = self.counters
+        try:
+            parsed = self.mav.parse_buffer(data) or []
+        except Exception:  # pymavlink raised where robust parsing should not: count, drop
+            c["rx_parser_errors"] += 1
+            c["rx_bad_bytes"] += self.mav.buf_len()
+            self._reset()
+            return []
+        good: list[Any] = []
+        for m in parsed:
+            if isinstance(m, mavlink.MAVLink_bad_data):
+                n = len(m.data)
+                if m.reason == "Bad prefix":
+                    c["rx_garbage_bytes"] += n
+                elif m.reason.startswith("invalid MAVLink CRC"):
+                    c["rx_bad_crc"] += 1
+                    c["rx_bad_bytes"] += n
+                else:
+                    c["rx_bad_frames"] += 1
+                    c["rx_bad_bytes"] += n
+                continue
+            c["rx_frames"] += 1
+            c["rx_good_bytes"] += len(m.get_msgbuf())
+            if isinstance(m, mavlink.MAVLink_unknown):
+                c["rx_unknown"] += 1
+                continue
+            good.append(m)
+        return good

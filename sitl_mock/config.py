@@ -1,0 +1,156 @@
+"""Configuration of a mock swarm: frozen dataclasses, validated once at construction.
+
+Units are SI and in the names. Positions are NED metres about ``origin`` (the mission frame,
+SPEC section 2): a vehicle that starts at ``start_ned = (n, e, 0)`` reports
+``LOCAL_POSITION_NED`` x = n, y = e, so the ground station's positions match the mission.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+from gcs_alliance.errors import UsageError
+
+if TYPE_CHECKING:
+    from gcs_alliance.mission.model import Mission
+
+Autopilot = Literal["ardupilot", "px4"]
+Kind = Literal["fixed_wing", "multirotor"]
+
+#: SPEC section 10: speed range [40, 60] km/h, u_max 1.5 m/s^2.
+DEFAULT_V_MIN = 40.0 / 3.6
+DEFAULT_V_MAX = 60.0 / 3.6
+DEFAULT_U_MAX = 1.5
+#: Where the vehicles are when nothing says otherwise (a field near Zurich, 488 m AMSL).
+DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
+MAX_VEHICLES = 5000
+
+
+@dataclass(frozen=True)
+class VehicleInit:
+    """One vehicle at start: its MAVLink system id, where it stands (NED m), its airframe."""
+
+    sysid: int
+    start_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    kind: Kind = "multirotor"
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.sysid <= 255:
+            raise UsageError(f"sysid must be in 1..255, got {self.sysid}")
+        if self.kind not in ("fixed_wing", "multirotor"):
+            raise UsageError(f"kind must be fixed_wing or multirotor, got {self.kind!r}")
+        if len(self.start_ned) != 3 or not all(math.isfinite(v) for v in self.start_ned):
+            raise UsageError(f"start_ned must be 3 finite numbers, got {self.start_ned}")
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """A whole mock swarm.
+
+    ``count`` vehicles with sysid 1..count on UDP ports ``base_port + i - 1`` (``base_port = 0``
+    picks free ports), unless ``vehicles`` lists them explicitly (then ``count`` is ignored).
+    ``speedup`` K: the simulation clock runs K times wall time (``math.inf`` = as fast as the
+    CPU allows). ``sim_rate_hz`` is the fixed physics rate in simulation time.
+    ``v_min`` applies to fixed-wing vehicles only (multirotors have v_min = 0).
+    ``stream_rates`` overrides default stream rates by message name (Hz of sim time, 0 = off).
+    ``ready_after_s``: sim seconds after boot before GPS fix and pre-arm checks pass.
+    ``shared_port``: one UDP port for all vehicles instead of one each; ``tcp``: also serve each
+    vehicle over TCP.
+    """
+
+    count: int = 1
+    base_port: int = 0
+    speedup: float = 1.0
+    autopilot: Autopilot = "ardupilot"
+    origin: tuple[float, float, float] = DEFAULT_ORIGIN
+    seed: int = 0
+    sim_rate_hz: float = 50.0
+    vehicles: Sequence[VehicleInit] | None = None
+    v_min: float = DEFAULT_V_MIN
+    v_max: float = DEFAULT_V_MAX
+    u_max: float = DEFAULT_U_MAX
+    cruise_speed: float = 12.5
+    stream_rates: Mapping[str, float] = field(default_factory=dict)
+    ready_after_s: float = 1.0
+    shared_port: bool = False
+    tcp: bool = False
+    host: str = "127.0.0.1"
+    client_timeout_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.autopilot not in ("ardupilot", "px4"):
+            raise UsageError(f"autopilot must be ardupilot or px4, got {self.autopilot!r}")
+        if not (self.speedup > 0):
+            raise UsageError(f"speedup must be > 0, got {self.speedup}")
+        if not (0 < self.sim_rate_hz <= 1000):
+            raise UsageError(f"sim_rate_hz must be in (0, 1000], got {self.sim_rate_hz}")
+        if not 0 <= self.base_port <= 65535:
+            raise UsageError(f"base_port must be in 0..65535, got {self.base_port}")
+        if not (0 <= self.v_min <= self.v_max and self.v_max > 0 and self.u_max > 0):
+            raise UsageError("need 0 <= v_min <= v_max, v_max > 0 and u_max > 0")
+        inits = self.vehicle_inits()
+        if not inits:
+            raise UsageError("a swarm needs at least one vehicle")
+        sysids = [v.sysid for v in inits]
+        if self.vehicles is not None and len(set(sysids)) != len(sysids):
+            raise UsageError(f"duplicate sysids in {sysids}")
+        if self.shared_port and len(set(sysids)) != len(sysids):
+            raise UsageError("a shared port holds at most 255 vehicles (one sysid each)")
+        if self.base_port and not self.shared_port and self.base_port + len(inits) - 1 > 65535:
+            raise UsageError("base_port + count - 1 exceeds 65535")
+        lat, lon, _alt = self.origin
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            raise UsageError(f"origin out of range: {self.origin}")
+
+    def vehicle_inits(self) -> list[VehicleInit]:
+        """The vehicles, explicit or ``count`` multirotors on a 20 m grid, 100 a row east.
+
+        Beyond 255 vehicles (one port each) sysids wrap, ``1 + (i - 1) % 255``: each port is its
+        own MAVLink network (MAVLINK.md, Identity); the swarm then keys vehicles by number.
+        """
+        if self.vehicles is not None:
+            return list(self.vehicles)
+        if not 1 <= self.count <= MAX_VEHICLES:
+            raise UsageError(f"count must be in 1..{MAX_VEHICLES}, got {self.count}")
+        return [
+            VehicleInit(
+                sysid=1 + (i - 1) % 255,
+                start_ned=(20.0 * ((i - 1) // 100), 20.0 * ((i - 1) % 100), 0.0),
+            )
+            for i in range(1, self.count + 1)
+        ]
+
+    def vehicle_keys(self) -> list[int]:
+        """The key of each vehicle in the API: its sysid, or its number 1..N past 255 vehicles."""
+        inits = self.vehicle_inits()
+        if self.vehicles is not None or len(inits) <= 255:
+            return [v.sysid for v in inits]
+        return list(range(1, len(inits) + 1))
+
+    @classmethod
+    def from_mission(cls, mission: Mission, **overrides: object) -> SwarmConfig:
+        """Vehicles (sysid, start, kind), origin and speed limits from a validated mission."""
+        o = mission.origin
+        p = mission.parameters
+        vehicles = [
+            VehicleInit(
+                sysid=v.sysid,
+                start_ned=(float(v.start_m[0]), float(v.start_m[1]), 0.0),
+                kind="fixed_wing" if v.kind.value == "fixed_wing" else "multirotor",
+            )
+            for v in mission.fleet
+        ]
+        kwargs: dict[str, object] = {
+            "count": len(vehicles),
+            "origin": (o.lat_deg, o.lon_deg, o.alt_m),
+            "vehicles": vehicles,
+            "v_min": p.v_min_mps,
+            "v_max": p.v_max_mps,
+            "u_max": p.u_max_mps2,
+            "cruise_speed": p.cruise_speed_mps,
+        }
+        kwargs.update(overrides)
+        return cls(**kwargs)  # type: ignore[arg-type]

@@ -1,0 +1,316 @@
+"""The vehicle side of the MAVLink mission protocol (MAVLINK.md, Missions), one per vehicle.
+
+No I/O: each handler takes a decoded message (and the wall time) and returns the messages to
+send. Upload: MISSION_COUNT -> MISSION_REQUEST_INT(seq) per item -> MISSION_ITEM(_INT) ->
+MISSION_ACK; download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST(_INT) ->
+MISSION_ITEM(_INT); MISSION_CLEAR_ALL; MISSION_SET_CURRENT. Mission types 0 (mission),
+1 (fence) and 2 (rally) are kept apart. Items are stored and sent back verbatim (in their
+``MISSION_ITEM_INT`` form), so an upload downloads back identical.
+
+The upload is the only transaction with state. Its timer is wall-clock (link timing, like the
+clients' own retries): a request not answered within :data:`RESEND_S` is sent again, up to
+:data:`MAX_RESENDS` times, then the upload is abandoned and the old mission kept.
+
+Faults (issue 5) make the server misbehave on purpose; see :class:`MissionFault`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from enum import StrEnum
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+RESEND_S = 1.0
+MAX_RESENDS = 5
+CAPACITY = 724  # items per mission type, as a small ArduPilot board
+
+# MAV_MISSION_RESULT
+ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE = 0, 1, 2, 3, 4
+INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
+
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # GLOBAL*, *_INT, TERRAIN
+LOCAL_FRAMES = frozenset({1, 7})
+MISSION_FRAME = 2
+
+
+class MissionFaultKind(StrEnum):
+    """Mission-protocol faults the mock can produce (issue 5's acceptance list)."""
+
+    NO_RESPONSE = "no_response"  # ignore every mission message
+    WRONG_SEQ = "wrong_seq"  # request seq + 1 instead of seq (at item ``seq``)
+    OUT_OF_RANGE_SEQ = "out_of_range_seq"  # request seq = count + 5 (at item ``seq``)
+    NACK_ITEM = "nack_item"  # answer item ``seq`` with MISSION_ACK(MAV_MISSION_ERROR)
+    EARLY_ACK = "early_ack"  # MISSION_ACK(ACCEPTED) right after item ``seq``, before the end
+    DUPLICATE_ACK = "duplicate_ack"  # the final MISSION_ACK sent twice
+    WRONG_MISSION_TYPE = "wrong_mission_type"  # answers carry (mission_type + 1) % 3
+
+
+@dataclass(frozen=True)
+class MissionFault:
+    """A mission fault; ``count`` is how many times it fires (-1: every time)."""
+
+    kind: MissionFaultKind
+    seq: int = 0
+    count: int = -1
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One stored item, as MISSION_ITEM_INT carries it."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int
+
+
+def item_from_message(msg: Any) -> MissionItem:
+    """A MISSION_ITEM_INT as is; a (float) MISSION_ITEM with lat/lon scaled by 1e7 (local: 1e4)."""
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":
+        scale = 1e7 if msg.frame in GLOBAL_FRAMES else 1e4
+        x, y = round(x * scale), round(y * scale)
+    return MissionItem(
+        seq=msg.seq,
+        frame=msg.frame,
+        command=msg.command,
+        current=msg.current,
+        autocontinue=msg.autocontinue,
+        param1=msg.param1,
+        param2=msg.param2,
+        param3=msg.param3,
+        param4=msg.param4,
+        x=int(x),
+        y=int(y),
+        z=msg.z,
+        mission_type=getattr(msg, "mission_type", 0),
+    )
+
+
+def item_to_message(item: MissionItem, target: tuple[int, int], as_int: bool) -> Any:
+    ts, tc = target
+    x: float = item.x
+    y: float = item.y
+    cls = mavlink.MAVLink_mission_item_int_message
+    if not as_int:
+        scale = 1e7 if item.frame in GLOBAL_FRAMES else 1e4
+        x, y = item.x / scale, item.y / scale
+        cls = mavlink.MAVLink_mission_item_message
+    return cls(
+        ts, tc, item.seq, item.frame, item.command, item.current, item.autocontinue,
+        item.param1, item.param2, item.param3, item.param4, x, y, item.z, item.mission_type,
+    )  # fmt: skip
+
+
+@dataclass
+class _Upload:
+    mission_type: int
+    count: int
+    items: list[MissionItem]
+    peer: tuple[int, int]
+    last_activity: float
+    resends: int = 0
+
+
+class MissionServer:
+    """Missions of one vehicle and its upload transaction.
+
+    ``fault`` is read on every message (the faults API may change it at any time);
+    ``on_changed(mission_type)`` is called when a stored mission is replaced or cleared.
+    """
+
+    def __init__(
+        self,
+        fault: Callable[[], MissionFault | None],
+        on_changed: Callable[[int], None],
+        first_current: int = 0,
+    ) -> None:
+        self.missions: dict[int, list[MissionItem]] = {0: [], 1: [], 2: []}
+        self.current = 0
+        self._first_current = first_current
+        self._upload: _Upload | None = None
+        self._fault = fault
+        self._on_changed = on_changed
+        self._fired: dict[MissionFaultKind, int] = {}
+        self.counters: dict[str, int] = {}
+
+    # -- faults ---------------------------------------------------------------------------
+    def _active(self, kind: MissionFaultKind, seq: int | None = None) -> bool:
+        f = self._fault()
+        if f is None or f.kind != kind or (seq is not None and f.seq != seq):
+            return False
+        fired = self._fired.get(kind, 0)
+        if f.count >= 0 and fired >= f.count:
+            return False
+        self._fired[kind] = fired + 1
+        self.counters["mission_faults_fired"] = self.counters.get("mission_faults_fired", 0) + 1
+        return True
+
+    def reset_faults(self) -> None:
+        self._fired.clear()
+
+    def _mtype(self, mission_type: int) -> int:
+        if self._active(MissionFaultKind.WRONG_MISSION_TYPE):
+            return (mission_type + 1) % 3
+        return mission_type
+
+    # -- messages -------------------------------------------------------------------------
+    def handle(self, msg: Any, now: float) -> list[Any]:
+        """Answer one mission-protocol message; ``now`` is wall time in seconds."""
+        if self._active(MissionFaultKind.NO_RESPONSE):
+            return []
+        name = msg.get_type()
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = getattr(msg, "mission_type", 0)
+        if mtype not in self.missions:
+            return [self._ack(peer, mtype, UNSUPPORTED)]
+        if name == "MISSION_COUNT":
+            return self._on_count(msg.count, mtype, peer, now)
+        if name in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            return self._on_item(msg, mtype, peer, now)
+        if name == "MISSION_REQUEST_LIST":
+            return [mavlink.MAVLink_mission_count_message(
+                peer[0], peer[1], len(self.missions[mtype]), self._mtype(mtype))]  # fmt: skip
+        if name in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            items = self.missions[mtype]
+            if not 0 <= msg.seq < len(items):
+                return [self._ack(peer, mtype, INVALID_SEQUENCE)]
+            item = items[msg.seq]
+            if self._mtype(mtype) != mtype:
+                item = replace(item, mission_type=(mtype + 1) % 3)
+            return [item_to_message(item, peer, as_int=name == "MISSION_REQUEST_INT")]
+        if name == "MISSION_CLEAR_ALL":
+            self._upload = None
+            self._replace(mtype, [])
+            return [self._ack(peer, mtype, ACCEPTED)]
+        if name == "MISSION_SET_CURRENT":
+            return self.set_current(msg.seq)
+        return []  # MISSION_ACK from a client ends its download: nothing to do
+
+    def set_current(self, seq: int) -> list[Any]:
+        """Make item ``seq`` of the mission current; MISSION_CURRENT, or nothing if invalid."""
+        if not 0 <= seq < len(self.missions[0]):
+            return []
+        self.current = seq
+        return [self.current_message(active=True)]
+
+    def current_message(self, active: bool) -> Any:
+        total = len(self.missions[0])
+        state = 1 if total == 0 else (3 if active else 2)
+        return mavlink.MAVLink_mission_current_message(self.current, total, state, 0)
+
+    def tick(self, now: float) -> list[Any]:
+        """Resend an unanswered request, or give the upload up (wall time ``now``)."""
+        up = self._upload
+        if up is None or now - up.last_activity < RESEND_S:
+            return []
+        if up.resends >= MAX_RESENDS:
+            self._upload = None
+            self.counters["mission_uploads_abandoned"] = (
+                self.counters.get("mission_uploads_abandoned", 0) + 1
+            )
+            return []
+        up.resends += 1
+        up.last_activity = now
+        return [self._request(up, len(up.items))]
+
+    # -- upload ---------------------------------------------------------------------------
+    def _ack(self, peer: tuple[int, int], mtype: int, result: int) -> Any:
+        return mavlink.MAVLink_mission_ack_message(peer[0], peer[1], result, self._mtype(mtype))
+
+    def _request(self, up: _Upload, seq: int) -> Any:
+        if self._active(MissionFaultKind.WRONG_SEQ, seq):
+            seq += 1
+        elif self._active(MissionFaultKind.OUT_OF_RANGE_SEQ, seq):
+            seq = up.count + 5
+        return mavlink.MAVLink_mission_request_int_message(
+            up.peer[0], up.peer[1], seq, self._mtype(up.mission_type)
+        )
+
+    def _on_count(self, count: int, mtype: int, peer: tuple[int, int], now: float) -> list[Any]:
+        self._upload = None
+        if count == 0:
+            self._replace(mtype, [])
+            return [self._ack(peer, mtype, ACCEPTED)]
+        if count > CAPACITY:
+            return [self._ack(peer, mtype, NO_SPACE)]
+        self._upload = _Upload(mtype, count, [], peer, now)
+        return [self._request(self._upload, 0)]
+
+    def _on_item(self, msg: Any, mtype: int, peer: tuple[int, int], now: float) -> list[Any]:
+        up = self._upload
+        if up is None or up.mission_type != mtype:
+            self.counters["mission_items_unexpected"] = (
+                self.counters.get("mission_items_unexpected", 0) + 1
+            )
+            return []
+        expected = len(up.items)
+        if msg.seq != expected:
+            # a duplicate or early item: ask again for the one we need (MAVLink mission spec)
+            up.last_activity = now
+            return [self._request(up, expected)]
+        item = item_from_message(msg)
+        if not _valid_item(item):
+            self._upload = None
+            frame_ok = item.frame in GLOBAL_FRAMES | LOCAL_FRAMES | {MISSION_FRAME}
+            return [self._ack(peer, mtype, ERROR if frame_ok else UNSUPPORTED_FRAME)]
+        if self._active(MissionFaultKind.NACK_ITEM, msg.seq):
+            self._upload = None
+            return [self._ack(peer, mtype, ERROR)]
+        up.items.append(item)
+        up.last_activity = now
+        up.resends = 0
+        if len(up.items) < up.count:
+            if self._active(MissionFaultKind.EARLY_ACK, msg.seq):
+                self._upload = None
+                self._replace(mtype, list(up.items))
+                return [self._ack(peer, mtype, ACCEPTED)]
+            return [self._request(up, len(up.items))]
+        self._upload = None
+        self._replace(mtype, up.items)
+        acks = [self._ack(peer, mtype, ACCEPTED)]
+        if self._active(MissionFaultKind.DUPLICATE_ACK):
+            acks.append(self._ack(peer, mtype, ACCEPTED))
+        return acks
+
+    def _replace(self, mtype: int, items: list[MissionItem]) -> None:
+        self.missions[mtype] = items
+        if mtype == 0:
+            self.current = min(self._first_current, max(len(items) - 1, 0))
+        self._on_changed(mtype)
+
+
+def _valid_item(item: MissionItem) -> bool:
+    if item.frame not in GLOBAL_FRAMES | LOCAL_FRAMES | {MISSION_FRAME}:
+        return False
+    on_earth = -90e7 <= item.x <= 90e7 and -180e7 <= item.y <= 180e7
+    if item.frame in GLOBAL_FRAMES and item.command in NAV_COMMANDS and not on_earth:
+        return False
+    return all(math.isfinite(v) or math.isnan(v) for v in (item.param1, item.z))
+
+
+# Navigation commands the mock flies (others are skipped): MAV_CMD_NAV_*
+NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF = (
+    16,
+    17,
+    19,
+    20,
+    21,
+    22,
+)
+NAV_COMMANDS = frozenset(
+    {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF}
+)

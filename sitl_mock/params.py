@@ -1,0 +1,121 @@
+"""The vehicle's parameter set: a few real parameters of each autopilot, in their own units.
+
+Each :class:`ParamSpec` maps a wire name (``WPNAV_SPEED``, in cm/s) to one internal quantity
+(``cruise_speed``, in m/s): ``wire = internal * scale``. Integer parameters travel as
+``MAV_PARAM_TYPE_INT32`` encoded the autopilot's way: ArduPilot casts the integer to the float
+field (C cast), PX4 copies its bytes (bytewise), as MAVSDK expects of each.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    key: str  # internal quantity
+    scale: float = 1.0
+    integer: bool = False
+    lo: float = -math.inf
+    hi: float = math.inf
+    read_only: bool = False
+
+
+_AP: tuple[ParamSpec, ...] = (
+    ParamSpec("SYSID_THISMAV", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    ParamSpec("PILOT_TKOFF_ALT", "takeoff_alt", 100.0, lo=0, hi=1_000_000),
+    ParamSpec("GUID_TIMEOUT", "setpoint_timeout", lo=0.1, hi=5.0),
+    ParamSpec("WPNAV_SPEED", "cruise_speed", 100.0, lo=10, hi=10_000),
+    ParamSpec("WPNAV_SPEED_UP", "climb_rate", 100.0, lo=10, hi=1_000),
+    ParamSpec("WPNAV_SPEED_DN", "descent_rate", 100.0, lo=10, hi=500),
+    ParamSpec("WPNAV_RADIUS", "wp_radius", 100.0, lo=5, hi=100_000),
+    ParamSpec("RTL_ALT", "rtl_alt", 100.0, lo=200, hi=800_000),
+    ParamSpec("FS_GCS_ENABLE", "gcs_failsafe", integer=True, lo=0, hi=7),
+    ParamSpec("FS_GCS_TIMEOUT", "gcs_timeout", lo=2, hi=120),
+    ParamSpec("FENCE_ENABLE", "fence_enable", integer=True, lo=0, hi=1),
+    ParamSpec("FENCE_ALT_MAX", "fence_alt_max", lo=10, hi=1000),
+    ParamSpec("FENCE_ACTION", "fence_action", integer=True, lo=0, hi=7),
+    ParamSpec("BATT_CAPACITY", "battery_capacity", lo=0, hi=1_000_000),
+    ParamSpec("SIM_V_MIN", "v_min", lo=0, hi=100),
+    ParamSpec("SIM_V_MAX", "v_max", lo=0.1, hi=200),
+    ParamSpec("SIM_U_MAX", "u_max", lo=0.01, hi=50),
+    ParamSpec("SIM_SPEEDUP", "speedup", read_only=True),
+)
+
+_PX4: tuple[ParamSpec, ...] = (
+    ParamSpec("MAV_SYS_ID", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    ParamSpec("MIS_TAKEOFF_ALT", "takeoff_alt", lo=0, hi=10_000),
+    ParamSpec("COM_OF_LOSS_T", "setpoint_timeout", lo=0.1, hi=60),
+    ParamSpec("MPC_XY_CRUISE", "cruise_speed", lo=0.1, hi=100),
+    ParamSpec("MPC_Z_VEL_MAX_UP", "climb_rate", lo=0.1, hi=10),
+    ParamSpec("MPC_Z_VEL_MAX_DN", "descent_rate", lo=0.1, hi=5),
+    ParamSpec("NAV_ACC_RAD", "wp_radius", lo=0.05, hi=1000),
+    ParamSpec("RTL_RETURN_ALT", "rtl_alt", lo=0, hi=10_000),
+    ParamSpec("NAV_DLL_ACT", "gcs_failsafe", integer=True, lo=0, hi=7),
+    ParamSpec("COM_DL_LOSS_T", "gcs_timeout", lo=1, hi=300),
+    ParamSpec("GF_ACTION", "fence_enable", integer=True, lo=0, hi=5),
+    ParamSpec("GF_MAX_VER_DIST", "fence_alt_max", lo=0, hi=10_000),
+    ParamSpec("BAT1_CAPACITY", "battery_capacity", lo=-1, hi=100_000),
+    ParamSpec("SIM_V_MIN", "v_min", lo=0, hi=100),
+    ParamSpec("SIM_V_MAX", "v_max", lo=0.1, hi=200),
+    ParamSpec("SIM_U_MAX", "u_max", lo=0.01, hi=50),
+    ParamSpec("SIM_SPEEDUP", "speedup", read_only=True),
+)
+
+PARAM_TABLES: Mapping[str, tuple[ParamSpec, ...]] = {"ardupilot": _AP, "px4": _PX4}
+
+
+def encode_value(value: float, integer: bool, bytewise: bool) -> float:
+    """The float that carries ``value`` in PARAM_VALUE.param_value."""
+    if integer and bytewise:
+        return float(struct.unpack("<f", struct.pack("<i", round(value)))[0])
+    return float(round(value)) if integer else float(value)
+
+
+def decode_value(wire: float, integer: bool, bytewise: bool) -> float:
+    """Inverse of :func:`encode_value` for a PARAM_SET's param_value."""
+    if integer and bytewise:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)
+
+
+class ParamStore:
+    """One vehicle's parameters: internal values by key, served by wire name and index."""
+
+    def __init__(self, table: tuple[ParamSpec, ...], values: Mapping[str, float], bytewise: bool):
+        self.table = table
+        self.bytewise = bytewise
+        self._by_name = {p.name: i for i, p in enumerate(table)}
+        self.values: dict[str, float] = {p.key: float(values[p.key]) for p in table}
+
+    def __len__(self) -> int:
+        return len(self.table)
+
+    def index_of(self, name: str) -> int | None:
+        return self._by_name.get(name)
+
+    def wire(self, index: int) -> tuple[str, float, int]:
+        """(name, encoded value, MAV_PARAM_TYPE) of parameter ``index``."""
+        p = self.table[index]
+        value = self.values[p.key] * p.scale
+        ptype = MAV_PARAM_TYPE_INT32 if p.integer else MAV_PARAM_TYPE_REAL32
+        return p.name, encode_value(value, p.integer, self.bytewise), ptype
+
+    def set_wire(self, index: int, wire_value: float) -> bool:
+        """Set from a PARAM_SET value; False (unchanged) if read-only or not a finite number."""
+        p = self.table[index]
+        value = decode_value(wire_value, p.integer, self.bytewise)
+        if p.read_only or not math.isfinite(value):
+            return False
+        value = min(max(value, p.lo), p.hi)
+        if p.integer:
+            value = float(round(value))
+        self.values[p.key] = value / p.scale
+        return True

@@ -1,0 +1,276 @@
+"""Vectorised flight of the whole swarm: one numpy state for N vehicles (SPEC section 3).
+
+Horizontal motion is the point-mass model of SPEC section 3 in 2-D (north, east), stepped with
+:func:`gcs_alliance.core.dynamics.step_point_mass`: ``|u| <= u_max``, speed clamped to
+``[v_min, v_max]``, ``v_min`` applying to fixed-wing vehicles once they have reached it. The
+vertical channel is separate and simpler: the climb rate follows a target altitude (or a
+commanded vertical speed) within the climb/descent rate limits and a vertical acceleration
+limit :data:`AZ_MAX`.
+
+Each vehicle is in one control mode (:class:`Ctrl`), chosen by its protocol code; the step
+turns every vehicle's mode and targets into an acceleration at once. Arrays are ``(N, 3)`` NED
+metres and m/s unless noted; ``(N,)`` per vehicle. The state is updated in place: the vehicles'
+protocol handlers write their targets into the same arrays and at N = 1000 and 50 Hz the
+allocation of a fresh state every step is not free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from gcs_alliance.core.dynamics import FloatArray, norms, saturate, step_point_mass
+
+#: Vertical acceleration limit, m/s^2.
+AZ_MAX = 3.0
+#: Gain from velocity error to acceleration, 1/s.
+K_VEL = 1.5
+#: Gain from altitude error to climb rate, 1/s.
+K_ALT = 1.0
+#: Gain from horizontal position error to velocity, 1/s (multirotor hold and approach).
+K_POS = 0.8
+#: Gravity, m/s^2 (only for the attitude a point mass would show).
+G = 9.80665
+#: Takeoff is done within this many metres of its altitude.
+TAKEOFF_TOLERANCE_M = 0.5
+
+BoolArray = np.ndarray
+
+
+class Ctrl(IntEnum):
+    """Control mode of one vehicle in the physics step."""
+
+    GROUND = 0  # on the ground, not moving
+    TAKEOFF = 1  # climb to hold_z; fixed-wing gathers speed along its heading
+    HOLD = 2  # multirotor: hold hold_xy; fixed-wing: loiter around hold_xy
+    VELOCITY = 3  # track target_vel (xy), feed-forward target_acc if use_acc_ff
+    ACCEL = 4  # apply target_acc (xy) as is
+    GOTO = 5  # fly to target_pos at cruise speed, then hold/loiter there
+    LAND = 6  # descend at descent_rate; disarms on touchdown
+
+
+def _zeros(n: int, *shape: int) -> FloatArray:
+    return np.zeros((n, *shape), dtype=np.float64)
+
+
+@dataclass
+class FleetState:
+    """The true state of every vehicle, and its control targets."""
+
+    n: int
+    pos: FloatArray = field(init=False)
+    vel: FloatArray = field(init=False)
+    acc: FloatArray = field(init=False)  # acceleration applied in the last step
+    yaw: FloatArray = field(init=False)  # rad, 0 = north
+    yaw_rate: FloatArray = field(init=False)
+    ctrl: np.ndarray = field(init=False)  # (N,) int8 Ctrl
+    fixed_wing: BoolArray = field(init=False)
+    flying_fw: BoolArray = field(init=False)  # fixed-wing that has reached v_min
+    target_pos: FloatArray = field(init=False)
+    target_vel: FloatArray = field(init=False)
+    target_acc: FloatArray = field(init=False)
+    use_acc_ff: BoolArray = field(init=False)
+    use_vz: BoolArray = field(init=False)  # follow target_vel[:, 2] instead of hold_z
+    hold_z: FloatArray = field(init=False)
+    hold_xy: FloatArray = field(init=False)  # (N, 2)
+    yaw_target: FloatArray = field(init=False)  # NaN = yaw follows the velocity
+    v_min: FloatArray = field(init=False)
+    v_max: FloatArray = field(init=False)
+    u_max: FloatArray = field(init=False)
+    cruise: FloatArray = field(init=False)
+    climb_rate: FloatArray = field(init=False)
+    descent_rate: FloatArray = field(init=False)
+    loiter_radius: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        n = self.n
+        for name in ("pos", "vel", "acc", "target_pos", "target_vel", "target_acc"):
+            setattr(self, name, _zeros(n, 3))
+        self.hold_xy = _zeros(n, 2)
+        for name in ("yaw", "yaw_rate", "hold_z", "v_min", "v_max", "u_max", "cruise"):
+            setattr(self, name, _zeros(n))
+        self.climb_rate = np.full(n, 2.5)
+        self.descent_rate = np.full(n, 1.5)
+        self.loiter_radius = np.full(n, 100.0)
+        self.yaw_target = np.full(n, np.nan)
+        self.ctrl = np.zeros(n, dtype=np.int8)
+        self.fixed_wing = np.zeros(n, dtype=bool)
+        self.flying_fw = np.zeros(n, dtype=bool)
+        self.use_acc_ff = np.zeros(n, dtype=bool)
+        self.use_vz = np.zeros(n, dtype=bool)
+
+    @property
+    def airborne(self) -> BoolArray:
+        out: BoolArray = self.ctrl != Ctrl.GROUND
+        return out
+
+
+@dataclass(frozen=True)
+class StepEvents:
+    """Indices (into the state arrays) of vehicles for which something happened in a step."""
+
+    takeoff_done: np.ndarray
+    touched_down: np.ndarray
+
+
+def _unit_heading(yaw: FloatArray) -> FloatArray:
+    return np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+
+
+def loiter_velocity(
+    pos_xy: FloatArray, center: FloatArray, radius: FloatArray, speed: FloatArray
+) -> FloatArray:
+    """Velocity (k, 2) that flies a clockwise circle of ``radius`` about ``center`` at ``speed``.
+
+    Tangent plus a radial correction proportional to the radius error, scaled to ``speed``.
+    """
+    r = pos_xy - center
+    dist = norms(r)
+    u = np.zeros_like(r)
+    ok = dist > 1e-6
+    u[ok] = r[ok] / dist[ok, None]
+    u[~ok, 0] = 1.0
+    tangent = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    radial = np.clip((radius - dist) / np.maximum(radius, 1.0), -1.0, 1.0)
+    d = tangent + 2.0 * radial[:, None] * u
+    return d / np.maximum(norms(d), 1e-9)[:, None] * speed[:, None]
+
+
+def _approach_velocity(
+    pos_xy: FloatArray, target_xy: FloatArray, cruise: FloatArray, u_max: FloatArray
+) -> FloatArray:
+    """Velocity (k, 2) toward a target: cruise speed, slowing so as to stop at it."""
+    d = target_xy - pos_xy
+    dist = norms(d)
+    speed = np.minimum(np.minimum(cruise, np.sqrt(u_max * dist)), K_POS * dist * 2.0)
+    out = np.zeros_like(d)
+    ok = dist > 1e-6
+    out[ok] = d[ok] / dist[ok, None] * speed[ok, None]
+    return out
+
+
+def desired_horizontal(s: FleetState) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per vehicle: desired velocity (N, 2), feed-forward acceleration (N, 2), gain (N,)."""
+    n = s.n
+    pxy = s.pos[:, :2]
+    vd = np.zeros((n, 2))
+    aff = np.zeros((n, 2))
+    kv = np.full(n, K_VEL)
+    ctrl = s.ctrl
+    fw = s.fixed_wing
+    fw_speed = np.maximum(s.v_min, np.minimum(s.cruise, s.v_max))
+
+    m = ctrl == Ctrl.HOLD
+    mr = m & ~fw
+    if mr.any():
+        vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
+    mf = m & fw
+    if mf.any():
+        vd[mf] = loiter_velocity(pxy[mf], s.hold_xy[mf], s.loiter_radius[mf], s.v_min[mf])
+
+    m = ctrl == Ctrl.VELOCITY
+    if m.any():
+        vd[m] = s.target_vel[m, :2]
+        ff = m & s.use_acc_ff
+        aff[ff] = s.target_acc[ff, :2]
+
+    m = ctrl == Ctrl.ACCEL
+    if m.any():
+        aff[m] = s.target_acc[m, :2]
+        kv[m] = 0.0
+
+    m = ctrl == Ctrl.GOTO
+    if m.any():
+        mr = m & ~fw
+        vd[mr] = _approach_velocity(pxy[mr], s.target_pos[mr, :2], s.cruise[mr], s.u_max[mr])
+        mf = m & fw
+        if mf.any():
+            d = s.target_pos[mf, :2] - pxy[mf]
+            dist = norms(d)
+            far = dist > s.loiter_radius[mf]
+            v_far = d / np.maximum(dist, 1e-9)[:, None] * fw_speed[mf, None]
+            v_near = loiter_velocity(
+                pxy[mf], s.target_pos[mf, :2], s.loiter_radius[mf], s.v_min[mf]
+            )
+            vd[mf] = np.where(far[:, None], v_far, v_near)
+
+    # Takeoff and landing: a multirotor holds its spot, a fixed-wing flies its heading.
+    m = (ctrl == Ctrl.TAKEOFF) | (ctrl == Ctrl.LAND)
+    mr = m & ~fw
+    if mr.any():
+        vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
+    mf = m & fw
+    if mf.any():
+        vd[mf] = _unit_heading(s.yaw[mf]) * s.v_min[mf, None]
+        # gather speed at full acceleration (a runway run in the air, SPEC has no ground roll)
+        kv[mf] = np.where(s.flying_fw[mf], K_VEL, 1e3)
+    return vd, aff, kv
+
+
+def desired_climb(s: FleetState) -> FloatArray:
+    """Desired vertical speed (N,), m/s down-positive (NED)."""
+    vz = np.clip(K_ALT * (s.hold_z - s.pos[:, 2]), -s.climb_rate, s.descent_rate)
+    vz = np.where(s.use_vz & (s.ctrl == Ctrl.VELOCITY), s.target_vel[:, 2], vz)
+    vz = np.where(s.ctrl == Ctrl.LAND, s.descent_rate, vz)
+    return np.where(s.ctrl == Ctrl.GROUND, 0.0, vz)
+
+
+def step(s: FleetState, dt: float) -> StepEvents:
+    """Advance every vehicle by ``dt`` sim seconds, in place; returns what happened."""
+    ground = s.ctrl == Ctrl.GROUND
+    vd, aff, kv = desired_horizontal(s)
+    vxy = s.vel[:, :2]
+    a = saturate(aff + kv[:, None] * (vd - vxy), s.u_max)
+    v_min_eff = np.where(s.fixed_wing & s.flying_fw & ~ground, s.v_min, 0.0)
+    pxy, vxy_new = step_point_mass(s.pos[:, :2], vxy, a, dt, v_min_eff, s.v_max, s.u_max)
+
+    vz_des = desired_climb(s)
+    vz = s.vel[:, 2]
+    vz_new = vz + np.clip(vz_des - vz, -AZ_MAX * dt, AZ_MAX * dt)
+    z_new = s.pos[:, 2] + vz_new * dt
+    # the ground: z = 0 is the take-off level (the mission origin's altitude)
+    below = z_new > 0.0
+    z_new[below] = 0.0
+    vz_new[below] = np.minimum(vz_new[below], 0.0)
+
+    a_full = np.zeros_like(s.acc)
+    a_full[:, :2] = (vxy_new - vxy) / dt
+    a_full[:, 2] = (vz_new - vz) / dt
+    pxy[ground] = s.pos[ground, :2]
+    vxy_new[ground] = 0.0
+    vz_new[ground] = 0.0
+    z_new[ground] = s.pos[ground, 2]
+    a_full[ground] = 0.0
+
+    s.pos[:, :2] = pxy
+    s.pos[:, 2] = z_new
+    s.vel[:, :2] = vxy_new
+    s.vel[:, 2] = vz_new
+    s.acc[:] = a_full
+
+    speed = norms(vxy_new)
+    s.flying_fw |= s.fixed_wing & ~ground & (speed >= s.v_min - 1e-6)
+    new_yaw = np.where(speed > 0.3, np.arctan2(vxy_new[:, 1], vxy_new[:, 0]), s.yaw)
+    has_target = np.isfinite(s.yaw_target) & ~s.fixed_wing & (speed <= 0.3)
+    new_yaw = np.where(has_target, s.yaw_target, new_yaw)
+    dyaw = (new_yaw - s.yaw + np.pi) % (2 * np.pi) - np.pi
+    s.yaw_rate[:] = dyaw / dt
+    s.yaw[:] = new_yaw
+
+    takeoff_done = np.flatnonzero(
+        (s.ctrl == Ctrl.TAKEOFF)
+        & (s.pos[:, 2] <= s.hold_z + TAKEOFF_TOLERANCE_M)
+        & (~s.fixed_wing | s.flying_fw)
+    )
+    touched_down = np.flatnonzero((s.ctrl == Ctrl.LAND) & (s.pos[:, 2] >= -1e-3) & (vz_new >= 0))
+    return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
+
+
+def attitude(s: FleetState) -> tuple[FloatArray, FloatArray]:
+    """Roll and pitch (N,) rad a point mass would fly with its last acceleration."""
+    c, sn = np.cos(s.yaw), np.sin(s.yaw)
+    a_fwd = s.acc[:, 0] * c + s.acc[:, 1] * sn
+    a_lat = -s.acc[:, 0] * sn + s.acc[:, 1] * c
+    return np.arctan2(a_lat, G), -np.arctan2(a_fwd, G)

@@ -1,0 +1,555 @@
+"""The Python API of the mock: a :class:`Swarm` of vehicles in one asyncio process.
+
+::
+
+    async with Swarm(SwarmConfig(count=3, speedup=10.0)) as swarm:
+        url = swarm.urls(2)["mavsdk"]          # udpout://127.0.0.1:PORT
+        await swarm.wait_sim_time(5.0, timeout=5.0)
+        swarm.faults(2).set(loss=0.2)
+        print(swarm.true_state().positions, swarm.counters(2))
+
+The simulation clock advances in fixed steps of ``1 / sim_rate_hz`` sim seconds, each step
+scheduled at ``wall0 + k * dt / speedup``; if the CPU cannot keep up, the sim clock falls behind
+(``lag_s``) rather than taking larger steps. Vehicles are keyed by sysid (or by number 1..N
+for more than 255 vehicles, see :meth:`SwarmConfig.vehicle_keys`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import heapq
+import math
+import random
+import time
+from collections import Counter
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from gcs_alliance.core.dynamics import norms
+from gcs_alliance.errors import LinkError, UsageError
+from sitl_mock import physics
+from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser
+from sitl_mock.config import SwarmConfig
+from sitl_mock.faults import FaultConfig, plan_delivery, updated
+from sitl_mock.geo import FlatEarth
+from sitl_mock.personality import PERSONALITIES
+from sitl_mock.streams import STREAMS, StreamTable
+from sitl_mock.transport import TcpLink, UdpLink, open_udp
+from sitl_mock.vehicle import BATTERY_ENDURANCE_S, SimContext, Vehicle
+
+#: Checks that need not run every step (loiter timers, failsafes, upload resends), per sim s.
+SLOW_TICK_HZ = 5.0
+#: A loop that falls this far behind its wall schedule stops trying to catch up.
+MAX_CATCH_UP_S = 0.5
+_MSGID_LPN = 32
+_MSGID_ATT = 30
+
+
+@dataclass(frozen=True)
+class TrueState:
+    """A snapshot of the simulation's truth. Arrays are (N, 3) NED m / m/s, or (N,)."""
+
+    sim_time: float
+    keys: tuple[int, ...]
+    sysids: tuple[int, ...]
+    positions: np.ndarray
+    velocities: np.ndarray
+    yaw: np.ndarray
+    armed: np.ndarray
+    alive: np.ndarray
+    airborne: np.ndarray
+    battery: np.ndarray
+    modes: tuple[str, ...]
+
+    def index(self, key: int) -> int:
+        return self.keys.index(key)
+
+
+class FaultHandle:
+    """Faults of one vehicle or of all (``Swarm.faults(key_or_None)``)."""
+
+    def __init__(self, swarm: Swarm, vehicles: list[Vehicle]) -> None:
+        self._swarm = swarm
+        self._vehicles = vehicles
+
+    def set(self, **changes: Any) -> None:
+        """Change faults; names as :class:`~sitl_mock.faults.FaultConfig` fields, plus
+        ``mission_fault`` (a kind name), ``mission_fault_seq`` and ``mission_fault_count``."""
+        for v in self._vehicles:
+            new = updated(v.faults, changes)
+            if new.mission_fault != v.faults.mission_fault:
+                v.mission.reset_faults()
+            v.faults = new
+            self._swarm._ctx.drain[v.index] = new.battery_drain_per_s
+
+    def clear(self) -> None:
+        for v in self._vehicles:
+            v.faults = FaultConfig()
+            v.mission.reset_faults()
+            self._swarm._ctx.drain[v.index] = 0.0
+
+    @property
+    def config(self) -> FaultConfig:
+        return self._vehicles[0].faults
+
+
+class Swarm:
+    """A mock swarm (see the module docstring). Start with ``async with`` or :meth:`start`."""
+
+    def __init__(self, cfg: SwarmConfig) -> None:
+        self.cfg = cfg
+        self.personality = PERSONALITIES[cfg.autopilot]
+        inits = cfg.vehicle_inits()
+        self.keys: tuple[int, ...] = tuple(cfg.vehicle_keys())
+        n = len(inits)
+        self.n = n
+        self.state = physics.FleetState(n)
+        self._t = 0.0
+        self._rng = np.random.default_rng(cfg.seed)
+        self._ctx = SimContext(
+            cfg=cfg,
+            personality=self.personality,
+            state=self.state,
+            streams=StreamTable(n, cfg.stream_rates, self._rng),
+            geo=FlatEarth(cfg.origin),
+            now=lambda: self._t,
+            wall=time.monotonic,
+            battery=np.ones(n),
+            drain=np.zeros(n),
+            sp_deadline=np.full(n, math.inf),
+            wp_active=np.zeros(n, dtype=bool),
+            wp_radius=np.full(n, 2.0),
+            armed=np.zeros(n, dtype=bool),
+        )
+        self.connected = np.zeros(n, dtype=bool)
+        self.alive = np.ones(n, dtype=bool)
+        self.vehicles: list[Vehicle] = [
+            Vehicle(
+                i,
+                self.keys[i],
+                init,
+                self._ctx,
+                self._emitter(i),
+                random.Random(cfg.seed * 100_003 + i),
+            )
+            for i, init in enumerate(inits)
+        ]
+        self._by_key = {k: v for k, v in zip(self.keys, self.vehicles, strict=True)}
+        self._by_sysid = {v.sysid: v for v in self.vehicles}
+        self._udp: list[UdpLink] = []
+        self._tcp: list[TcpLink] = []
+        self._udp_of: list[UdpLink | None] = [None] * n
+        self._tcp_of: list[TcpLink | None] = [None] * n
+        self._parsers: list[FrameParser] = [FrameParser(v.counters) for v in self.vehicles]
+        self.shared_counters: Counter[str] = Counter()
+        self._shared_parser = FrameParser(self.shared_counters)
+        self._waiters: list[tuple[float, int, asyncio.Future[None]]] = []
+        self._waiter_seq = 0
+        self._task: asyncio.Task[None] | None = None
+        self._failure: BaseException | None = None
+        self.lag_s = 0.0
+        self.steps = 0
+
+    # -- lifecycle --------------------------------------------------------------------------
+    async def __aenter__(self) -> Swarm:
+        await self.start()
+        return self
+
+    async def __aexit__(
+        self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        await self.stop()
+
+    async def start(self) -> None:
+        """Open every vehicle's ports and start the simulation clock."""
+        if self._task is not None:
+            raise UsageError("swarm already started")
+        try:
+            await self._open_links()
+        except OSError as exc:
+            await self._close_links()
+            raise LinkError(f"cannot open the mock's ports: {exc}") from exc
+        self._task = asyncio.get_running_loop().create_task(self._run(), name="sitl_mock")
+
+    async def stop(self) -> None:
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        await self._close_links()
+        self._fail_waiters(UsageError("swarm stopped"))
+
+    async def run(self) -> None:
+        """Start, run until cancelled, stop (for a parent TaskGroup, STYLE 6)."""
+        await self.start()
+        try:
+            assert self._task is not None
+            await asyncio.shield(self._task)
+        finally:
+            await self.stop()
+
+    async def _open_links(self) -> None:
+        cfg = self.cfg
+        host = cfg.host
+        if cfg.shared_port:
+            link = await open_udp(
+                host, cfg.base_port, self._on_shared_datagram, cfg.client_timeout_s
+            )
+            self._udp.append(link)
+            self._udp_of = [link] * self.n
+        else:
+            for i in range(self.n):
+                port = cfg.base_port + i if cfg.base_port else 0
+                link = await open_udp(host, port, self._datagram_handler(i), cfg.client_timeout_s)
+                self._udp.append(link)
+                self._udp_of[i] = link
+        if cfg.tcp:
+            for i in range(self.n):
+                tcp = TcpLink(self._tcp_handler(i))
+                await tcp.start(host, self._udp_of[i].port if cfg.base_port else 0)  # type: ignore[union-attr]
+                self._tcp.append(tcp)
+                self._tcp_of[i] = tcp
+
+    async def _close_links(self) -> None:
+        for link in self._udp:
+            link.close()
+        for tcp in self._tcp:
+            await tcp.close()
+        self._udp.clear()
+        self._tcp.clear()
+
+    # -- API --------------------------------------------------------------------------------
+    @property
+    def sim_time(self) -> float:
+        return self._t
+
+    @property
+    def ports(self) -> dict[int, int]:
+        """UDP port of each vehicle, by key."""
+        return {k: link.port for k, link in zip(self.keys, self._udp_of, strict=True) if link}
+
+    @property
+    def tcp_ports(self) -> dict[int, int]:
+        return {k: t.port for k, t in zip(self.keys, self._tcp_of, strict=True) if t}
+
+    def vehicle(self, key: int) -> Vehicle:
+        try:
+            return self._by_key[key]
+        except KeyError:
+            raise UsageError(
+                f"no vehicle {key} in this swarm (keys {self.keys[0]}..{self.keys[-1]})"
+            ) from None
+
+    def urls(self, key: int) -> dict[str, str]:
+        """Connection URLs of a vehicle. The vehicle listens; clients send first (udpout)."""
+        v = self.vehicle(key)
+        port = self.ports[key]
+        host = self.cfg.host
+        urls = {"pymavlink": f"udpout:{host}:{port}", "mavsdk": f"udpout://{host}:{port}"}
+        tcp = self._tcp_of[v.index]
+        if tcp is not None:
+            urls["pymavlink_tcp"] = f"tcp:{host}:{tcp.port}"
+            urls["mavsdk_tcp"] = f"tcpout://{host}:{tcp.port}"
+        return urls
+
+    def counters(self, key: int) -> dict[str, int]:
+        v = self.vehicle(key)
+        out: dict[str, int] = dict(v.counters)
+        out.update(v.mission.counters)
+        return out
+
+    def faults(self, key: int | None = None) -> FaultHandle:
+        return FaultHandle(self, list(self.vehicles) if key is None else [self.vehicle(key)])
+
+    def true_state(self) -> TrueState:
+        s = self.state
+        return TrueState(
+            sim_time=self._t,
+            keys=self.keys,
+            sysids=tuple(v.sysid for v in self.vehicles),
+            positions=s.pos.copy(),
+            velocities=s.vel.copy(),
+            yaw=s.yaw.copy(),
+            armed=self._ctx.armed.copy(),
+            alive=self.alive.copy(),
+            airborne=s.airborne.copy(),
+            battery=self._ctx.battery.copy(),
+            modes=tuple(v.mode.name for v in self.vehicles),
+        )
+
+    async def wait_sim_time(self, t: float, timeout: float | None = None) -> None:
+        """Wait until the sim clock reaches ``t`` (event-driven); TimeoutError after ``timeout``
+        wall seconds."""
+        if self._failure is not None:
+            raise self._failure
+        if self._t >= t:
+            return
+        if self._task is None:
+            raise UsageError("swarm not running")
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiter_seq += 1
+        heapq.heappush(self._waiters, (t, self._waiter_seq, fut))
+        async with asyncio.timeout(timeout):
+            await fut
+
+    def _fail_waiters(self, exc: BaseException) -> None:
+        for _, _, fut in self._waiters:
+            if not fut.done():
+                fut.set_exception(exc)
+        self._waiters.clear()
+
+    # -- outbound ---------------------------------------------------------------------------
+    def _emitter(self, i: int) -> Any:
+        def emit(frame: bytes) -> None:
+            v = self.vehicles[i]
+            c = v.counters
+            f = v.faults
+            if v.dead:
+                c["dropped_by_fault"] += 1
+                return
+            if f.perfect_link:
+                self._send_now(i, frame)
+                return
+            delays = plan_delivery(f, v.rng, self._t)
+            if not delays:
+                c["dropped_by_fault"] += 1
+                return
+            if len(delays) > 1:
+                c["duplicated_by_fault"] += 1
+            loop = asyncio.get_running_loop()
+            for d in delays:
+                if d <= 0:
+                    self._send_now(i, frame)
+                else:
+                    loop.call_later(self._wall(d), self._send_now, i, frame)
+
+        return emit
+
+    def _wall(self, sim_s: float) -> float:
+        return sim_s / self.cfg.speedup if math.isfinite(self.cfg.speedup) else 0.0
+
+    def _send_now(self, i: int, frame: bytes) -> None:
+        c = self.vehicles[i].counters
+        c["tx_frames"] += 1
+        udp = self._udp_of[i]
+        if udp is not None:
+            c["tx_datagrams"] += udp.send(frame)
+        tcp = self._tcp_of[i]
+        if tcp is not None:
+            tcp.send(frame)
+
+    # -- inbound ----------------------------------------------------------------------------
+    def _datagram_handler(self, i: int) -> Any:
+        def on_datagram(data: bytes, addr: Any) -> None:
+            self.connected[i] = True
+            v = self.vehicles[i]
+            if v.dead:
+                v.counters["rx_while_dead"] += 1
+                return
+            if v.faults.perfect_link:
+                self._deliver(i, data)
+                return
+            delays = plan_delivery(v.faults, v.rng, self._t)
+            if not delays:
+                v.counters["rx_dropped_by_fault"] += 1
+                return
+            loop = asyncio.get_running_loop()
+            for d in delays:
+                loop.call_later(self._wall(d), self._deliver, i, data)
+
+        return on_datagram
+
+    def _deliver(self, i: int, data: bytes) -> None:
+        v = self.vehicles[i]
+        if v.dead:
+            return
+        for msg in self._parsers[i].feed_datagram(data):
+            v.handle(msg)
+
+    def _on_shared_datagram(self, data: bytes, addr: Any) -> None:
+        self.connected[:] = True
+        for msg in self._shared_parser.feed_datagram(data):
+            target = getattr(msg, "target_system", 0)
+            if target:
+                v = self._by_sysid.get(target)
+                if v is None:
+                    self.shared_counters["rx_wrong_target"] += 1
+                    continue
+                self._deliver_message(v, msg)
+            else:
+                for v in self.vehicles:
+                    self._deliver_message(v, msg)
+
+    def _deliver_message(self, v: Vehicle, msg: Any) -> None:
+        if v.dead:
+            v.counters["rx_while_dead"] += 1
+            return
+        v.counters["rx_frames"] += 1
+        if v.faults.perfect_link:
+            v.handle(msg)
+            return
+        delays = plan_delivery(v.faults, v.rng, self._t)
+        if not delays:
+            v.counters["rx_dropped_by_fault"] += 1
+        loop = asyncio.get_running_loop()
+        for d in delays:
+            loop.call_later(self._wall(d), v.handle, msg)
+
+    def _tcp_handler(self, i: int) -> Any:
+        parsers: dict[Any, FrameParser] = {}
+
+        def on_data(data: bytes, conn: Any) -> None:
+            self.connected[i] = True
+            v = self.vehicles[i]
+            parser = parsers.get(conn)
+            if parser is None:
+                parser = parsers[conn] = FrameParser(v.counters)
+            for msg in parser.feed_stream(data):
+                if v.dead:
+                    continue
+                delays = (
+                    (0.0,) if v.faults.perfect_link else plan_delivery(v.faults, v.rng, self._t)
+                )
+                for d in delays:
+                    if d <= 0:
+                        v.handle(msg)
+                    else:
+                        asyncio.get_running_loop().call_later(self._wall(d), v.handle, msg)
+
+        return on_data
+
+    # -- the simulation loop ----------------------------------------------------------------
+    async def _run(self) -> None:
+        try:
+            await self._loop()
+        except asyncio.CancelledError:
+            raise
+        except BaseException as exc:  # surface a crash to every waiter, then to stop()
+            self._failure = exc
+            self._fail_waiters(exc)
+            raise
+
+    async def _loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        cfg = self.cfg
+        dt = 1.0 / cfg.sim_rate_hz
+        wall_dt = self._wall(dt)
+        wall0 = loop.time()
+        slow_every = max(1, round(cfg.sim_rate_hz / SLOW_TICK_HZ))
+        next_expiry = time.monotonic() + 1.0
+        k = 0
+        while True:
+            if wall_dt > 0:
+                delay = wall0 + (k + 1) * wall_dt - loop.time()
+                if delay < -MAX_CATCH_UP_S:
+                    self.lag_s += -delay - MAX_CATCH_UP_S
+                    wall0 += -delay - MAX_CATCH_UP_S
+                await asyncio.sleep(max(delay, 0.0))
+            else:
+                await asyncio.sleep(0)
+            k += 1
+            self._step(dt, slow=k % slow_every == 0)
+            now = time.monotonic()
+            if now >= next_expiry:
+                next_expiry = now + 1.0
+                self._expire_clients(now)
+
+    def _expire_clients(self, now: float) -> None:
+        for link in self._udp:
+            link.expire_clients(now)
+        for i in range(self.n):
+            udp, tcp = self._udp_of[i], self._tcp_of[i]
+            self.connected[i] = bool(
+                (udp is not None and udp.clients) or (tcp is not None and tcp.writers)
+            )
+
+    def _step(self, dt: float, slow: bool) -> None:
+        s = self.state
+        ctx = self._ctx
+        self._t += dt
+        t = self._t
+        self.steps += 1
+        ev = physics.step(s, dt)
+        for i in ev.takeoff_done.tolist():
+            self.vehicles[i].on_takeoff_done()
+        for i in ev.touched_down.tolist():
+            self.vehicles[i].on_touchdown()
+        for i in np.flatnonzero(ctx.sp_deadline <= t).tolist():
+            self.vehicles[i].on_setpoint_timeout()
+        if ctx.wp_active.any():
+            d = norms(s.pos[:, :2] - s.target_pos[:, :2])
+            vert_ok = np.abs(s.pos[:, 2] - s.target_pos[:, 2]) <= np.maximum(
+                2.0, 0.1 * ctx.wp_radius
+            )
+            for i in np.flatnonzero(ctx.wp_active & (d <= ctx.wp_radius) & vert_ok).tolist():
+                self.vehicles[i].on_target_reached()
+        ctx.battery -= dt * (ctx.armed / BATTERY_ENDURANCE_S + ctx.drain)
+        np.maximum(ctx.battery, 0.0, out=ctx.battery)
+        if slow:
+            wall = time.monotonic()
+            for v in self.vehicles:
+                if v.faults.die_at is not None and not v.dead and v.faults.dead(t):
+                    self._kill(v)
+                v.slow_tick(t, wall)
+        self._stream(t)
+        self._wake(t)
+
+    def _kill(self, v: Vehicle) -> None:
+        v.dead = True
+        self.alive[v.index] = False
+        v.counters["died"] = 1
+        s = self.state
+        s.ctrl[v.index] = physics.Ctrl.GROUND  # a dead vehicle is out of the sky for good
+        s.vel[v.index] = 0.0
+        self._ctx.sp_deadline[v.index] = math.inf
+        self._ctx.wp_active[v.index] = False
+
+    def _stream(self, t: float) -> None:
+        eligible = self.connected & self.alive
+        if not eligible.any():
+            return
+        for j, rows in self._ctx.streams.due(t, eligible):
+            msgid = STREAMS[j].msgid
+            if msgid == _MSGID_LPN:
+                self._stream_local_position(rows, t)
+            elif msgid == _MSGID_ATT:
+                self._stream_attitude(rows, t)
+            else:
+                for i in rows.tolist():
+                    v = self.vehicles[i]
+                    m = v.build(msgid)
+                    if m is not None:
+                        v.send(m)
+
+    def _stream_local_position(self, rows: np.ndarray, t: float) -> None:
+        s = self.state
+        tb = int(t * 1000.0) & 0xFFFFFFFF
+        values = np.concatenate([s.pos[rows], s.vel[rows]], axis=1).tolist()
+        for i, row in zip(rows.tolist(), values, strict=True):
+            v = self.vehicles[i]
+            v.send_frame(LOCAL_POSITION_NED.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
+
+    def _stream_attitude(self, rows: np.ndarray, t: float) -> None:
+        s = self.state
+        tb = int(t * 1000.0) & 0xFFFFFFFF
+        roll, pitch = physics.attitude(s)
+        yaw = (s.yaw[rows] + np.pi) % (2 * np.pi) - np.pi
+        zeros = np.zeros(len(rows))
+        values = np.stack(
+            [roll[rows], pitch[rows], yaw, zeros, zeros, s.yaw_rate[rows]], 1
+        ).tolist()
+        for i, row in zip(rows.tolist(), values, strict=True):
+            v = self.vehicles[i]
+            v.send_frame(ATTITUDE.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
+
+    def _wake(self, t: float) -> None:
+        w = self._waiters
+        while w and w[0][0] <= t:
+            _, _, fut = heapq.heappop(w)
+            if not fut.done():
+                fut.set_result(None)
