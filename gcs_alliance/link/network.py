@@ -314,6 +314,7 @@ class Network:
             for link in self._links:
                 if link.transport is not None:
                     link.transport.close()
+            await asyncio.sleep(0)  # let the transports' connection_lost callbacks run
             if self._tlog is not None:
                 self._tlog.close()
             self.started.clear()
@@ -552,7 +553,7 @@ class Network:
             async with asyncio.timeout(timeout):
                 return list(await asyncio.gather(*(f for _, f in waiters)))
         except TimeoutError:
-            missing = [str(r) for r, f in waiters if not f.done()]
+            missing = [str(r) for r, f in waiters if f.cancelled() or not f.done()]
             where = ", ".join(str(link.url) for link in self._links) or "no links"
             raise FleetError(
                 f"vehicle(s) {', '.join(missing)} not seen within {timeout:g} s "

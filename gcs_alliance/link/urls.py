@@ -59,7 +59,7 @@ class LinkUrl:
         return self.kind in _LISTENING
 
     def __str__(self) -> str:
-        """Canonical pymavlink form: ``udpin:0.0.0.0:14550``, ``tcp:H:P``, ``/dev/ttyUSB0,57600``."""
+        """Canonical pymavlink form: ``udpin:0.0.0.0:14550``, ``tcp:H:P``, ``/dev/ttyS0,57600``."""
         if self.kind == "serial":
             return f"{self.device},{self.baud}"
         kind = "udpbcast" if self.broadcast else "tcp" if self.kind == "tcpout" else self.kind

@@ -35,6 +35,7 @@ class FakeVehicle(asyncio.DatagramProtocol):
     received: list[Any] = field(default_factory=list)
     transport: asyncio.DatagramTransport | None = None
     got: asyncio.Event = field(default_factory=asyncio.Event)
+    hooks: dict[str, Any] = field(default_factory=dict)  # msg type -> callable(fake, msg)
 
     def __post_init__(self) -> None:
         self._parser = mavlink.MAVLink(None)
@@ -118,7 +119,10 @@ class FakeVehicle(asyncio.DatagramProtocol):
                 continue
             self.received.append(m)
             self.got.set()
-            if m.get_type() == "COMMAND_LONG":
+            hook = self.hooks.get(m.get_type())
+            if hook is not None:
+                hook(self, m)
+            elif m.get_type() == "COMMAND_LONG":
                 self._on_command(m)
 
     def _on_command(self, m: Any) -> None:
