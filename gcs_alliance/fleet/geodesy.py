@@ -6,6 +6,13 @@ approximation). Heights are whatever the inputs are (GLOBAL_POSITION_INT's ``alt
 so is the mission origin's ``alt_m``); using AMSL for both keeps the geoid separation out of the
 difference to well under a millimetre over a mission area.
 Works elementwise on floats or numpy arrays.
+
+:func:`flat_earth_to_ned` is the equirectangular approximation some simulators and autopilots
+use internally (``n = dlat R``, ``e = dlon R cos(lat0)``, ``d = alt0 - alt``): ArduPilot's
+``Location`` uses R = 6378100 m (its LOCATION_SCALING_FACTOR), sitl_mock the mean radius
+6371000 m. Against such a vehicle, the same approximation reproduces its own LOCAL_POSITION_NED
+exactly, where WGS-84 differs by up to ~0.3 % of the distance (the east scale: the prime-vertical
+radius at 47 deg is 6388.8 km, not 6371 km).
 """
 
 from __future__ import annotations
@@ -54,6 +61,27 @@ def geodetic_to_ned(
     east = -so * dx + co * dy
     up = cl * co * dx + cl * so * dy + sl * dz
     return north, east, -up
+
+
+def flat_earth_to_ned(
+    lat_deg: npt.ArrayLike,
+    lon_deg: npt.ArrayLike,
+    alt_m: npt.ArrayLike,
+    origin_lat_deg: float,
+    origin_lon_deg: float,
+    origin_alt_m: float,
+    radius_m: float,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(north, east, down) by the equirectangular approximation on a sphere of ``radius_m``."""
+    k = np.radians(1.0) * radius_m
+    north = (np.asarray(lat_deg, dtype=np.float64) - origin_lat_deg) * k
+    east = (
+        (np.asarray(lon_deg, dtype=np.float64) - origin_lon_deg)
+        * k
+        * np.cos(np.radians(origin_lat_deg))
+    )
+    down = origin_alt_m - np.asarray(alt_m, dtype=np.float64)
+    return north, east, down
 
 
 def ned_to_geodetic(

@@ -18,7 +18,10 @@ Position source (:class:`FleetConfig.position_source`):
   local origin *is* the mission origin (a mock started with the mission's origin, or vehicles
   whose EKF origin was set to it); real autopilots put it at their own EKF origin.
 - ``"global"``: GLOBAL_POSITION_INT (lat/lon degE7, alt AMSL mm, velocity cm/s) converted about
-  ``origin`` with the exact WGS-84 NED conversion of :mod:`gcs_alliance.fleet.geodesy`.
+  ``origin`` with the exact WGS-84 NED conversion of :mod:`gcs_alliance.fleet.geodesy`
+  (``geodesy="wgs84"``), or with the flat-earth approximation on a sphere of
+  ``earth_radius_m`` (``geodesy="flat"``) to match a vehicle that converts that way itself
+  (sitl_mock: 6371000 m; ArduPilot: 6378100 m).
 
 The default (``None``) is ``"global"`` when an origin is given, ``"local"`` otherwise.
 """
@@ -34,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.geodesy import geodetic_to_ned
+from gcs_alliance.fleet.geodesy import flat_earth_to_ned, geodetic_to_ned
 from gcs_alliance.fleet.modes import (
     MAV_MODE_FLAG_SAFETY_ARMED,
     autopilot_name,
@@ -71,10 +74,27 @@ class FleetConfig:
     origin: GeoOrigin | None = None
     position_source: Literal["local", "global"] | None = None
     health: HealthPolicy = field(default_factory=HealthPolicy)
+    geodesy: Literal["wgs84", "flat"] = "wgs84"
+    earth_radius_m: float = 6_371_000.0
 
     def __post_init__(self) -> None:
         if self.position_source == "global" and self.origin is None:
             raise ValueError("position_source 'global' needs an origin")
+        if self.geodesy not in ("wgs84", "flat"):
+            raise ValueError(f"geodesy must be 'wgs84' or 'flat', got {self.geodesy!r}")
+
+    def to_mission_frame(
+        self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, alt_m: npt.ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Geodetic (deg, deg, m AMSL) -> mission-frame NED (m) about ``origin``."""
+        o = self.origin
+        if o is None:
+            raise ValueError("no origin: the mission frame is the vehicles' local frame")
+        if self.geodesy == "flat":
+            return flat_earth_to_ned(
+                lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m, self.earth_radius_m
+            )
+        return geodetic_to_ned(lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m)
 
     @property
     def source(self) -> Literal["local", "global"]:
@@ -199,11 +219,7 @@ class Vehicle:
         gp = self.last.get("GLOBAL_POSITION_INT")
         if gp is None:
             return None
-        o = cfg.origin
-        assert o is not None
-        n, e, d = geodetic_to_ned(
-            gp.lat * 1e-7, gp.lon * 1e-7, gp.alt * 1e-3, o.lat_deg, o.lon_deg, o.alt_m
-        )
+        n, e, d = cfg.to_mission_frame(gp.lat * 1e-7, gp.lon * 1e-7, gp.alt * 1e-3)
         return (float(n), float(e), float(d), gp.vx * 0.01, gp.vy * 0.01, gp.vz * 0.01)
 
     def health(self, now: float, policy: HealthPolicy | None = None) -> LinkHealth:
@@ -344,10 +360,8 @@ class Fleet:
             else:
                 raw[i] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
         if glob:
-            o = cfg.origin
-            assert o is not None
-            north, east, down = geodetic_to_ned(
-                raw[:, 0] * 1e-7, raw[:, 1] * 1e-7, raw[:, 2] * 1e-3, o.lat_deg, o.lon_deg, o.alt_m
+            north, east, down = cfg.to_mission_frame(
+                raw[:, 0] * 1e-7, raw[:, 1] * 1e-7, raw[:, 2] * 1e-3
             )
             vel = raw[:, 3:6] * 0.01
         else:

@@ -97,6 +97,8 @@ class NetworkConfig:
     request_telemetry: bool = True
     origin: GeoOrigin | None = None
     position_source: Literal["local", "global"] | None = None
+    geodesy: Literal["wgs84", "flat"] = "wgs84"
+    earth_radius_m: float = 6_371_000.0
     send_queue_size: int = 1024
     health_interval_s: float = 0.2
 
@@ -118,6 +120,8 @@ class NetworkConfig:
             origin=self.origin,
             position_source=self.position_source,
             health=HealthPolicy(self.stale_after_s, self.lost_after_s),
+            geodesy=self.geodesy,
+            earth_radius_m=self.earth_radius_m,
         )
 
 
@@ -807,10 +811,15 @@ class Network:
                 raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
 
     async def takeoff(self, ref: VehicleRef, altitude_m: float) -> int:
-        """MAV_CMD_NAV_TAKEOFF: ArduPilot climbs to ``altitude_m`` (relative, in GUIDED); PX4
-        is sent NaN params and uses its MIS_TAKEOFF_ALT (MAVLINK.md "Commands")."""
+        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above the vehicle. ArduPilot: p7 is that
+        relative altitude (in GUIDED). PX4: p7 is AMSL, so it is the vehicle's
+        GLOBAL_POSITION_INT altitude plus ``altitude_m``; without one, NaN params make PX4 use
+        its MIS_TAKEOFF_ALT (MAVLINK.md "Commands")."""
         v = self.fleet.get(ref)
-        alt = None if v.autopilot == MAV_AUTOPILOT_PX4 else altitude_m
+        alt: float | None = altitude_m
+        if v.autopilot == MAV_AUTOPILOT_PX4:
+            gp = v.message("GLOBAL_POSITION_INT")
+            alt = None if gp is None else gp.alt / 1000.0 + altitude_m
         return await self._command(
             v, msgs.takeoff(v.sysid, alt), 22, v.compid, (MAV_RESULT_ACCEPTED,), None
         )

@@ -55,3 +55,17 @@ def test_round_trip(north: float, east: float, down: float) -> None:
     assert (
         abs(float(n) - north) < 1e-3 and abs(float(e) - east) < 1e-3 and abs(float(d) - down) < 1e-3
     )
+
+
+def test_flat_earth_matches_a_spherical_simulator() -> None:
+    from gcs_alliance.fleet.geodesy import flat_earth_to_ned
+
+    r = 6_371_000.0
+    k = math.radians(1.0) * r
+    lat = LAT0 + 1000.0 / k
+    lon = LON0 + 500.0 / (k * math.cos(math.radians(LAT0)))
+    n, e, d = flat_earth_to_ned(lat, lon, ALT0 + 20.0, LAT0, LON0, ALT0, r)
+    assert abs(float(n) - 1000.0) < 1e-6 and abs(float(e) - 500.0) < 1e-6 and float(d) == -20.0
+    # and WGS-84 puts the same point ~0.3 % further east (prime-vertical vs mean radius)
+    _n, e84, _d = geodetic_to_ned(lat, lon, ALT0 + 20.0, LAT0, LON0, ALT0)
+    assert 1.002 < float(e84) / 500.0 < 1.004

@@ -152,3 +152,14 @@ def test_keys_and_refs() -> None:
     assert f.find(9) is None
     assert f.add(1, 2, 1, None, 5.0) is f.get(VehicleKey(1, 2))  # adding again keeps it
     assert sorted(f.keys()) == [VehicleKey(0, 1), VehicleKey(1, 1), VehicleKey(1, 2)]
+
+
+def test_flat_geodesy_option() -> None:
+    cfg = FleetConfig(origin=ORIGIN, geodesy="flat", earth_radius_m=6_378_100.0)
+    k = math.radians(1.0) * 6_378_100.0
+    n, e, d = cfg.to_mission_frame(ORIGIN.lat_deg + 100.0 / k, ORIGIN.lon_deg, ORIGIN.alt_m + 5)
+    assert abs(float(n) - 100.0) < 1e-9 and float(e) == 0.0 and float(d) == -5.0
+    with pytest.raises(ValueError, match="no origin"):
+        FleetConfig().to_mission_frame(0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="geodesy must be"):
+        FleetConfig(geodesy="round")  # type: ignore[arg-type]

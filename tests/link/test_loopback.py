@@ -126,6 +126,11 @@ async def test_px4_personality_mode_numbers() -> None:
         assert net.fleet.get(5).mode == "HOLD"
         await net.takeoff(5, 30.0)
         assert np.isnan(fake.of_type("COMMAND_LONG")[-1].param7)  # PX4: MIS_TAKEOFF_ALT
+        seen = net.expecting("GLOBAL_POSITION_INT")
+        fake.send(5, mavlink.MAVLink_global_position_int_message(0, 0, 0, 488_000, 0, 0, 0, 0, 0))
+        await seen.wait(2.0)
+        await net.takeoff(5, 30.0)
+        assert fake.of_type("COMMAND_LONG")[-1].param7 == 518.0  # PX4: AMSL
     fake.close()
 
 

@@ -1,0 +1,187 @@
+"""The link layer against sitl_mock (the project's MAVLink swarm simulator) over real UDP."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+
+import numpy as np
+import pytest
+
+from gcs_alliance.errors import CommandError
+from gcs_alliance.fleet import GeoOrigin
+from gcs_alliance.link import Network, NetworkConfig
+from sitl_mock import Swarm, SwarmConfig, VehicleInit
+
+pytestmark = pytest.mark.network
+
+SPEEDUP = 10.0
+STARTS = [(0.0, 0.0, 0.0), (30.0, -20.0, 0.0), (-15.0, 45.0, 0.0)]
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+async def swarm(request: pytest.FixtureRequest) -> AsyncIterator[Swarm]:
+    cfg = SwarmConfig(
+        vehicles=[VehicleInit(i + 1, s) for i, s in enumerate(STARTS)],
+        speedup=SPEEDUP,
+        autopilot=request.param,
+        ready_after_s=1.0,
+    )
+    async with Swarm(cfg) as s:
+        yield s
+
+
+async def connected(swarm: Swarm, cfg: NetworkConfig) -> Network:
+    net = Network(cfg)
+    await net.__aenter__()
+    for key in swarm.keys:
+        await net.add_link(swarm.urls(key)["pymavlink"])
+    await net.wait_vehicles(list(swarm.keys), timeout=5.0)
+    return net
+
+
+async def test_discovery_and_telemetry_into_fleet_arrays(swarm: Swarm) -> None:
+    cfg = NetworkConfig(telemetry_hz=(("LOCAL_POSITION_NED", 10.0), ("GLOBAL_POSITION_INT", 10.0)))
+    async with asyncio.timeout(20):
+        net = await connected(swarm, cfg)
+        try:
+            for v in net.fleet:
+                assert v.autopilot == (3 if swarm.cfg.autopilot == "ardupilot" else 12)
+                assert v.mode == ("STABILIZE" if swarm.cfg.autopilot == "ardupilot" else "HOLD")
+                assert not v.armed
+            await net.expect("LOCAL_POSITION_NED", ref=3, timeout=5.0)
+            await net.expect("LOCAL_POSITION_NED", ref=1, timeout=5.0)
+            await net.expect("LOCAL_POSITION_NED", ref=2, timeout=5.0)
+            a = net.fleet.snapshot([1, 2, 3], net.now())
+            np.testing.assert_allclose(a.positions, [s[:2] for s in STARTS], atol=1e-3)
+            assert a.fresh.all() and a.alive.all()
+            assert np.all(a.vehicle_time > 0)
+            total = net.counters["total"]
+            assert total["rx_malformed"] == 0 and total["rx_frames"] > 10
+            assert net.command_stats["timeouts"] == 0
+        finally:
+            await net.__aexit__(None, None, None)
+
+
+@pytest.mark.parametrize("geodesy", ["flat", "wgs84"])
+async def test_global_positions_about_the_origin_agree_with_local(
+    swarm: Swarm, geodesy: str
+) -> None:
+    lat, lon, alt = swarm.cfg.origin
+    cfg = NetworkConfig(
+        origin=GeoOrigin(lat, lon, alt),
+        request_telemetry=False,
+        geodesy=geodesy,  # type: ignore[arg-type]
+        earth_radius_m=6_371_000.0,
+    )
+    async with asyncio.timeout(20):
+        net = await connected(swarm, cfg)
+        try:
+            for key in swarm.keys:
+                await net.expect("GLOBAL_POSITION_INT", ref=key, timeout=5.0)
+            a = net.fleet.snapshot(list(swarm.keys), net.now())
+            truth = np.array([s[:2] for s in STARTS])
+            if geodesy == "flat":  # the mock's own conversion: exact up to degE7 quantisation
+                np.testing.assert_allclose(a.positions, truth, atol=0.02)
+            else:  # WGS-84 against the mock's sphere: east scale differs by 0.28 % at 47 deg
+                err = np.linalg.norm(a.positions - truth, axis=1)
+                assert np.all(err <= 0.0035 * np.linalg.norm(truth, axis=1) + 0.02)
+            np.testing.assert_allclose(a.altitude, 0.0, atol=0.01)
+        finally:
+            await net.__aexit__(None, None, None)
+
+
+async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
+    px4 = swarm.cfg.autopilot == "px4"
+    async with asyncio.timeout(30):
+        net = await connected(swarm, NetworkConfig())
+        try:
+            await swarm.wait_sim_time(1.5, timeout=5.0)  # ready_after_s: GPS fix, pre-arm ok
+            if px4:
+                await net.arm(2)
+                await net.takeoff(2, 20.0)  # PX4: TAKEOFF mode, then HOLD at the altitude
+            else:
+                await net.set_mode(2, "GUIDED")
+                await net.arm(2)
+                await net.takeoff(2, 20.0)
+            v = net.fleet.get(2)
+            assert v.armed
+
+            def high(m: object) -> bool:
+                return bool(m.z < -19.0)  # type: ignore[attr-defined]
+
+            await net.expect("LOCAL_POSITION_NED", high, ref=2, timeout=10.0)
+            if px4:  # offboard needs setpoints streaming before the switch
+                for _ in range(5):
+                    net.send_setpoint(2, velocity=(0.0, 0.0, 0.0))
+                    await asyncio.sleep(0.02)
+                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+                await net.set_mode(2, "OFFBOARD")
+            else:
+                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+
+            def moving_north(m: object) -> bool:
+                return bool(abs(m.vx - 5.0) < 0.3 and abs(m.vy) < 0.3)  # type: ignore[attr-defined]
+
+            await net.expect("LOCAL_POSITION_NED", moving_north, ref=2, timeout=10.0)
+            stream.cancel()
+            a = net.fleet.snapshot([2], net.now())
+            assert a.velocities[0, 0] == pytest.approx(5.0, abs=0.3)
+            assert a.altitude[0] == pytest.approx(20.0, abs=1.5)
+            assert net.links[1].counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] > 0
+        finally:
+            await net.__aexit__(None, None, None)
+
+
+async def _stream(net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
+    while True:
+        net.send_setpoint(sysid, velocity=vel)
+        await asyncio.sleep(0.02)
+
+
+async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> None:
+    async with asyncio.timeout(20):
+        net = await connected(swarm, NetworkConfig(request_telemetry=False))
+        try:
+            with pytest.raises(CommandError) as info:
+                await net.takeoff(3, 20.0)  # not armed
+            expected = (
+                "MAV_RESULT_FAILED" if swarm.cfg.autopilot == "ardupilot" else "MAV_RESULT_DENIED"
+            )
+            assert (info.value.sysid, info.value.command, info.value.result) == (
+                3,
+                "MAV_CMD_NAV_TAKEOFF",
+                expected,
+            )
+            assert str(info.value) == f"vehicle 3: MAV_CMD_NAV_TAKEOFF refused: {expected}"
+            assert not net.fleet.get(3).armed
+        finally:
+            await net.__aexit__(None, None, None)
+
+
+async def test_a_dead_vehicle_goes_stale_then_lost() -> None:
+    cfg = SwarmConfig(count=2, speedup=SPEEDUP)
+    net_cfg = NetworkConfig(
+        request_telemetry=False, stale_after_s=0.3, lost_after_s=0.6, health_interval_s=0.05
+    )
+    async with asyncio.timeout(20), Swarm(cfg) as swarm:
+        net = await connected(swarm, net_cfg)
+        try:
+            lost = asyncio.Event()
+            events: list[str] = []
+
+            def on_change(c: object) -> None:
+                if c.key.sysid == 2:  # type: ignore[attr-defined]
+                    events.append(c.event)  # type: ignore[attr-defined]
+                    if c.event == "lost":  # type: ignore[attr-defined]
+                        lost.set()
+
+            net.on_health_change(on_change)
+            await net.expect("LOCAL_POSITION_NED", ref=2, timeout=5.0)
+            swarm.faults(2).set(die_at=swarm.sim_time)
+            await lost.wait()
+            a = net.fleet.snapshot([1, 2], net.now())
+            assert a.alive.tolist() == [True, False] and not a.fresh[1]
+            assert events[-1] == "lost"
+        finally:
+            await net.__aexit__(None, None, None)
