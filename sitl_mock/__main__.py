@@ -1,0 +1,24 @@
+"""``python -m sitl_mock``: the same command as ``gcs-alliance sitl``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from gcs_alliance.errors import GcsAllianceError
+from sitl_mock import cli
+
+
+def run(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sitl_mock", description=cli.__doc__)
+    cli.configure(parser)
+    args = parser.parse_args(argv)
+    try:
+        return cli.main(args)
+    except GcsAllianceError as exc:
+        print(f"sitl_mock: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    raise SystemExit(run())

@@ -1,0 +1,162 @@
+"""``gcs-alliance sitl`` / ``python -m sitl_mock``: run a mock swarm until Ctrl-C.
+
+Prints each vehicle's sysid and URLs (pymavlink and MAVSDK syntax), then a live line of
+counters (rewritten in place on a terminal, one line every few seconds otherwise). Ctrl-C (or
+SIGTERM) is the normal way to stop it: the swarm closes its ports and the command exits 0.
+Bad arguments exit 2 with a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import math
+import signal
+import sys
+import time
+from typing import Any, TextIO
+
+from gcs_alliance.errors import EXIT_OK, UsageError
+from sitl_mock.config import SwarmConfig, VehicleInit
+from sitl_mock.faults import parse_fault_spec
+from sitl_mock.swarm import Swarm
+
+TTY_PERIOD_S = 0.5
+LOG_PERIOD_S = 5.0
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--count", "-n", type=int, default=3, help="vehicles (default 3)")
+    parser.add_argument(
+        "--base-port",
+        type=int,
+        default=14540,
+        help="UDP port of vehicle 1; vehicle i listens on base+i-1 (0 = free ports; default 14540)",
+    )
+    parser.add_argument("--speedup", type=float, default=1.0, help="sim clock / wall clock")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    parser.add_argument("--mission", metavar="FILE", help="take vehicles, origin, kinds from it")
+    parser.add_argument("--origin", metavar="LAT,LON,ALT", help="mission-frame origin (WGS84)")
+    parser.add_argument("--kind", choices=("multirotor", "fixed_wing"), default="multirotor")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sim-rate", type=float, default=50.0, help="physics rate, sim Hz")
+    parser.add_argument("--shared-port", action="store_true", help="one UDP port for all")
+    parser.add_argument("--tcp", action="store_true", help="also serve each vehicle over TCP")
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="[SYSID:]NAME=VALUE,...",
+        help="inject faults, e.g. 'loss=0.1,latency_s=0.05' or '2:die_at=60' (repeatable)",
+    )
+    parser.add_argument("--duration", type=float, help="stop after this many sim seconds")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no live counters line")
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--origin must be LAT,LON[,ALT], got {text!r}") from None
+    if len(parts) == 2:
+        parts.append(0.0)
+    if len(parts) != 3 or not all(math.isfinite(p) for p in parts):
+        raise UsageError(f"--origin must be LAT,LON[,ALT], got {text!r}")
+    return parts[0], parts[1], parts[2]
+
+
+def config_from_args(args: argparse.Namespace) -> SwarmConfig:
+    common: dict[str, Any] = {
+        "base_port": args.base_port,
+        "speedup": args.speedup,
+        "autopilot": args.autopilot,
+        "seed": args.seed,
+        "sim_rate_hz": args.sim_rate,
+        "shared_port": args.shared_port,
+        "tcp": args.tcp,
+    }
+    if args.origin:
+        common["origin"] = parse_origin(args.origin)
+    if args.mission:
+        from gcs_alliance.mission import load_mission
+
+        return SwarmConfig.from_mission(load_mission(args.mission), **common)
+    if args.kind != "multirotor":
+        base = SwarmConfig(count=args.count, **common)
+        common["vehicles"] = [
+            VehicleInit(v.sysid, v.start_ned, args.kind) for v in base.vehicle_inits()
+        ]
+    return SwarmConfig(count=args.count, **common)
+
+
+def print_urls(swarm: Swarm, out: TextIO) -> None:
+    kind = {v.key: v.init.kind for v in swarm.vehicles}
+    print(
+        f"sitl_mock: {swarm.n} vehicle(s), {swarm.cfg.autopilot}, speedup {swarm.cfg.speedup:g}, "
+        f"origin {swarm.cfg.origin}",
+        file=out,
+    )
+    for key in swarm.keys:
+        urls = swarm.urls(key)
+        v = swarm.vehicle(key)
+        extra = f"  tcp {urls['pymavlink_tcp']}" if "pymavlink_tcp" in urls else ""
+        print(
+            f"  sysid {v.sysid:3d} ({kind[key]}): pymavlink {urls['pymavlink']}  "
+            f"mavsdk {urls['mavsdk']}{extra}",
+            file=out,
+        )
+    out.flush()
+
+
+def counters_line(swarm: Swarm, wall_elapsed: float) -> str:
+    total: dict[str, int] = {}
+    for v in swarm.vehicles:
+        for k in ("rx_frames", "tx_frames", "rx_bad_crc", "rx_garbage_bytes", "dropped_by_fault"):
+            total[k] = total.get(k, 0) + v.counters[k]
+    ratio = swarm.sim_time / wall_elapsed if wall_elapsed > 0 else 0.0
+    linked = int(swarm.connected.sum())
+    armed = int(swarm.true_state().armed.sum())
+    return (
+        f"t={swarm.sim_time:8.1f}s x{ratio:5.1f}  linked {linked}/{swarm.n} armed {armed}  "
+        f"rx {total['rx_frames']} tx {total['tx_frames']} bad_crc {total['rx_bad_crc']} "
+        f"garbage {total['rx_garbage_bytes']}B dropped {total['dropped_by_fault']}"
+    )
+
+
+async def serve(cfg: SwarmConfig, args: argparse.Namespace, out: TextIO) -> int:
+    swarm = Swarm(cfg)
+    for spec in args.fault:
+        target, changes = parse_fault_spec(spec)
+        swarm.faults(target).set(**changes)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    tty = out.isatty()
+    period = TTY_PERIOD_S if tty else LOG_PERIOD_S
+    async with swarm:
+        print_urls(swarm, out)
+        t0 = time.monotonic()
+        try:
+            while not stop.is_set():
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(period):
+                        await stop.wait()
+                if not args.quiet:
+                    line = counters_line(swarm, time.monotonic() - t0)
+                    out.write(f"\r{line}\x1b[K" if tty else line + "\n")
+                    out.flush()
+                if args.duration is not None and swarm.sim_time >= args.duration:
+                    break
+        finally:
+            if tty and not args.quiet:
+                out.write("\n")
+    print("sitl_mock: stopped", file=out)
+    return EXIT_OK
+
+
+def main(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    return asyncio.run(serve(cfg, args, sys.stdout))

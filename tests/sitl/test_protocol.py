@@ -1,0 +1,276 @@
+"""The mock on the wire, driven with pymavlink over real loopback UDP (both personalities)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_mock import Swarm
+from sitl_mock.personality import PERSONALITIES
+
+from .conftest import Client
+
+pytestmark = pytest.mark.network
+
+ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+VEL_ONLY = 0x0DC7
+ACC_ONLY = 0x0C3F
+VEL_ACC_Z = 0x0C03  # velocity xy + acceleration, z position held
+
+
+def mode_number(autopilot: str, name: str) -> int:
+    return PERSONALITIES[autopilot].mode(name).custom_mode
+
+
+async def set_mode(c: Client, autopilot: str, name: str) -> int:
+    cm = mode_number(autopilot, name)
+    if autopilot == "px4":
+        return await c.command(176, 1, (cm >> 16) & 0xFF, (cm >> 24) & 0xFF, target=2)
+    return await c.command(176, 1, cm, target=2)
+
+
+def setpoint(vx: float = 0.0, vy: float = 0.0, z: float = -10.0, mask: int = VEL_ACC_Z,
+             ax: float = 0.0, ay: float = 0.0, target: int = 2) -> mavlink.MAVLink_message:  # fmt: skip
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        0, target, 1, 1, mask, 0, 0, z, vx, vy, 0, ax, ay, 0, 0, 0
+    )
+
+
+async def take_off(swarm: Swarm, c: Client, autopilot: str, alt: float = 10.0) -> None:
+    await swarm.wait_sim_time(1.5, timeout=5)
+    if autopilot == "ardupilot":
+        assert await set_mode(c, autopilot, "GUIDED") == ACCEPTED
+        assert await c.command(400, 1, target=2) == ACCEPTED
+        assert await c.command(22, 0, 0, 0, 0, 0, 0, alt, target=2) == ACCEPTED
+    else:
+        assert await c.command(400, 1, target=2) == ACCEPTED
+        amsl = swarm.cfg.origin[2] + alt
+        assert await c.command(22, math.nan, 0, 0, math.nan, math.nan, math.nan, amsl, target=2) == ACCEPTED
+    await c.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == 2, timeout=10)
+    assert swarm.true_state().positions[1, 2] == pytest.approx(-alt, abs=0.6)
+
+
+async def enter_guided(swarm: Swarm, c: Client, autopilot: str, vx: float, vy: float) -> None:
+    """Stream a first setpoint, then switch to GUIDED/OFFBOARD."""
+    c.send(setpoint(vx, vy))
+    if autopilot == "px4":
+        assert await set_mode(c, autopilot, "OFFBOARD") == ACCEPTED
+
+
+async def stream_setpoints(swarm: Swarm, c: Client, seconds: float, **kw: float) -> None:
+    """Send a setpoint every 0.1 s of sim time for ``seconds`` of sim time."""
+    t_end = swarm.sim_time + seconds
+    while swarm.sim_time < t_end:
+        c.send(setpoint(**kw))
+        await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
+
+
+async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autopilot: str) -> None:
+    p = PERSONALITIES[autopilot]
+    hb = await client.wait("HEARTBEAT")
+    assert hb.get_srcSystem() == 2 and hb.get_srcComponent() == 1
+    assert hb.autopilot == p.autopilot and hb.type == 2
+    assert hb.custom_mode == p.mode(p.default_mode).custom_mode
+    assert hb.base_mode & 1 and not hb.base_mode & 128 and hb.system_status == 3
+    t0 = swarm.sim_time
+    await swarm.wait_sim_time(t0 + 5, timeout=5)
+    names = {m.get_type() for m in client.received}
+    for name in ("SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
+                 "LOCAL_POSITION_NED", "ATTITUDE", "EXTENDED_SYS_STATE", "HOME_POSITION"):  # fmt: skip
+        assert name in names, name
+    lpn = [m for m in client.received if m.get_type() == "LOCAL_POSITION_NED"]
+    assert (lpn[-1].x, lpn[-1].y, lpn[-1].z) == (0.0, 20.0, 0.0)  # vehicle 2 starts at (0, 20)
+    gpi = [m for m in client.received if m.get_type() == "GLOBAL_POSITION_INT"][-1]
+    assert gpi.lat == round(swarm.cfg.origin[0] * 1e7) and gpi.alt == round(swarm.cfg.origin[2] * 1000)
+    ss = [m for m in client.received if m.get_type() == "SYS_STATUS"][-1]
+    assert ss.onboard_control_sensors_health & 0x10000020 == 0x10000020  # pre-arm + GPS healthy
+    # time_boot_ms follows the sim clock (speedup 20)
+    assert lpn[-1].time_boot_ms / 1000 == pytest.approx(swarm.sim_time, abs=0.5)
+    rate = sum(1 for m in lpn if m.time_boot_ms >= t0 * 1000) / 5.0
+    assert 3.0 <= rate <= 5.0  # default 4 Hz of sim time
+
+
+async def test_message_interval_and_data_stream(swarm: Swarm, client: Client, autopilot: str) -> None:
+    assert await client.command(511, 32, 20_000, target=2) == ACCEPTED  # LPN at 50 Hz
+    assert await client.command(511, 30, -1, target=2) == ACCEPTED  # ATTITUDE off
+    mi = client.expect("MESSAGE_INTERVAL")
+    assert await client.command(510, 32, target=2) == ACCEPTED
+    assert (await asyncio.wait_for(mi, 5)).interval_us == 20_000
+    assert await client.command(511, 9999, 1000, target=2) != ACCEPTED  # cannot stream that
+    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
+    client.received.clear()
+    t0 = swarm.sim_time
+    await swarm.wait_sim_time(t0 + 2.0, timeout=5)
+    counts = {n: sum(1 for m in client.received if m.get_type() == n) for n in ("LOCAL_POSITION_NED", "ATTITUDE")}
+    assert 90 <= counts["LOCAL_POSITION_NED"] <= 110
+    assert counts["ATTITUDE"] == 0
+    if autopilot == "ardupilot":  # REQUEST_DATA_STREAM: EXTRA1 (ATTITUDE) at 10 Hz
+        client.send(mavlink.MAVLink_request_data_stream_message(2, 1, 10, 10, 1))
+        await swarm.wait_sim_time(swarm.sim_time + 0.3, timeout=5)
+        client.received.clear()
+        t0 = swarm.sim_time
+        await swarm.wait_sim_time(t0 + 2.0, timeout=5)
+        n_att = sum(1 for m in client.received if m.get_type() == "ATTITUDE")
+        assert 18 <= n_att <= 22
+
+
+async def test_request_message(swarm: Swarm, client: Client, autopilot: str) -> None:
+    av = client.expect("AUTOPILOT_VERSION")
+    assert await client.command(512, 148, target=2) == ACCEPTED
+    caps = (await asyncio.wait_for(av, 5)).capabilities
+    assert caps & 4 and caps & 8192  # MISSION_INT, MAVLINK2
+    home = client.expect("HOME_POSITION")
+    assert await client.command(512, 242, target=2) == ACCEPTED
+    h = await asyncio.wait_for(home, 5)
+    assert (h.x, h.y, h.z) == (0.0, 20.0, 0.0)
+    assert await client.command(512, 12345, target=2) == PERSONALITIES[autopilot].refusal
+
+
+async def test_params(swarm: Swarm, client: Client, autopilot: str) -> None:
+    first = client.expect("PARAM_VALUE", lambda m: m.param_index == 0)
+    client.send(mavlink.MAVLink_param_request_list_message(2, 1))
+    count = (await asyncio.wait_for(first, 5)).param_count
+    await client.wait("PARAM_VALUE", lambda m: m.param_index == count - 1)
+    names = {m.param_id for m in client.received if m.get_type() == "PARAM_VALUE"}
+    assert len(names) == count >= 10
+    name = "WPNAV_SPEED" if autopilot == "ardupilot" else "MPC_XY_CRUISE"
+    value = 800.0 if autopilot == "ardupilot" else 8.0
+    echo = await client.request(
+        mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 9), "PARAM_VALUE",
+        lambda m: m.param_id == name,
+    )  # fmt: skip
+    assert echo.param_value == pytest.approx(value) and echo.param_count == count
+    read = await client.request(
+        mavlink.MAVLink_param_request_read_message(2, 1, name.encode(), -1), "PARAM_VALUE",
+        lambda m: m.param_id == name,
+    )  # fmt: skip
+    assert read.param_value == pytest.approx(value)
+    assert swarm.state.cruise[1] == pytest.approx(8.0)
+    sysid_name = "SYSID_THISMAV" if autopilot == "ardupilot" else "MAV_SYS_ID"
+    ro = await client.request(
+        mavlink.MAVLink_param_request_read_message(2, 1, sysid_name.encode(), -1), "PARAM_VALUE",
+        lambda m: m.param_id == sysid_name,
+    )  # fmt: skip
+    assert ro.param_type == 6  # INT32
+
+
+async def test_refusals(swarm: Swarm, client: Client, autopilot: str) -> None:
+    refusal = PERSONALITIES[autopilot].refusal
+    assert swarm.sim_time < swarm.cfg.ready_after_s
+    assert await client.command(400, 1, target=2) == refusal  # not ready: no position yet
+    await swarm.wait_sim_time(1.5, timeout=5)
+    assert await client.command(22, 0, 0, 0, 0, 0, 0, 10, target=2) == refusal  # disarmed
+    assert await client.command(31999, target=2) == UNSUPPORTED
+    assert await set_mode(client, autopilot, "AUTO" if autopilot == "ardupilot" else "MISSION") == refusal
+    if autopilot == "px4":  # OFFBOARD without a setpoint stream
+        assert await set_mode(client, autopilot, "OFFBOARD") == TEMP_REJECTED
+    # a command for vehicle 3 sent to vehicle 2's port: ignored and counted
+    before = swarm.counters(2).get("rx_wrong_target", 0)
+    client.send(mavlink.MAVLink_command_long_message(3, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    await swarm.wait_sim_time(swarm.sim_time + 1, timeout=5)
+    assert swarm.counters(2)["rx_wrong_target"] == before + 1
+    assert not swarm.true_state().armed[1]
+    # setpoints outside GUIDED/OFFBOARD: ignored and counted
+    client.send(setpoint(1.0, 0.0))
+    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
+    assert swarm.counters(2)["setpoints_ignored_mode"] == 1
+    assert await client.command(400, 1, target=2) == ACCEPTED
+    hb = await client.wait("HEARTBEAT", lambda m: m.base_mode & 128)
+    assert hb.system_status == 4
+
+
+async def test_velocity_setpoints_and_timeout(swarm: Swarm, client: Client, autopilot: str) -> None:
+    await take_off(swarm, client, autopilot, 10.0)
+    await enter_guided(swarm, client, autopilot, 2.0, 1.0)
+    echo_fut = client.expect("POSITION_TARGET_LOCAL_NED")
+    await stream_setpoints(swarm, client, 8.0, vx=2.0, vy=1.0)
+    st = swarm.true_state()
+    np.testing.assert_allclose(st.velocities[1, :2], [2.0, 1.0], atol=0.05)
+    assert st.positions[1, 2] == pytest.approx(-10.0, abs=0.3)  # z position held
+    echo = echo_fut.result()
+    assert echo.type_mask == VEL_ACC_Z and echo.vx == 2.0
+    # NaN and absurd setpoints are refused and counted, never applied
+    rejected = swarm.counters(2).get("setpoints_rejected", 0)
+    client.send(setpoint(math.nan, 1.0))
+    client.send(setpoint(1e6, 1.0))
+    await swarm.wait_sim_time(swarm.sim_time + 0.05, timeout=5)
+    assert swarm.counters(2)["setpoints_rejected"] == rejected + 2
+    # stop streaming: after the timeout the vehicle brakes and holds
+    timeout_s = PERSONALITIES[autopilot].setpoint_timeout_s
+    await stream_setpoints(swarm, client, 0.2, vx=2.0, vy=1.0)
+    t_last = swarm.sim_time  # the last setpoint went out 0.1 s before
+    await swarm.wait_sim_time(t_last + timeout_s * 0.5, timeout=5)
+    assert swarm.counters(2).get("setpoint_timeouts", 0) == 0
+    await swarm.wait_sim_time(t_last + timeout_s + 4.0, timeout=5)
+    assert swarm.counters(2)["setpoint_timeouts"] == 1
+    st = swarm.true_state()
+    assert np.linalg.norm(st.velocities[1, :2]) < 0.3
+    assert st.modes[1] == ("GUIDED" if autopilot == "ardupilot" else "HOLD")
+
+
+async def test_acceleration_setpoint(swarm: Swarm, client: Client, autopilot: str) -> None:
+    await take_off(swarm, client, autopilot, 10.0)
+    await enter_guided(swarm, client, autopilot, 0.0, 0.0)
+    await stream_setpoints(swarm, client, 1.0, vx=0.0, vy=0.0)
+    v0 = swarm.true_state().velocities[1, :2].copy()
+    await stream_setpoints(swarm, client, 3.0, mask=ACC_ONLY, ay=1.0)
+    dv = swarm.true_state().velocities[1, :2] - v0
+    assert dv[1] == pytest.approx(3.0, abs=0.25) and abs(dv[0]) < 0.1
+
+
+async def test_global_setpoint_and_land(swarm: Swarm, client: Client, autopilot: str) -> None:
+    await take_off(swarm, client, autopilot, 10.0)
+    client.send(setpoint(0.0, 0.0))
+    if autopilot == "px4":
+        assert await set_mode(client, autopilot, "OFFBOARD") == ACCEPTED
+    lat, lon, _ = swarm._ctx.geo.point_to_global(30.0, 20.0, 0.0)
+    t_end = swarm.sim_time + 20
+    while swarm.sim_time < t_end:
+        client.send(mavlink.MAVLink_set_position_target_global_int_message(
+            0, 2, 1, 6, 0x0DF8, round(lat * 1e7), round(lon * 1e7), 15.0, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
+    np.testing.assert_allclose(swarm.true_state().positions[1], [30.0, 20.0, -15.0], atol=0.5)
+    assert await client.command(21, target=2) == ACCEPTED
+    await client.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout=10)
+    st = swarm.true_state()
+    assert st.positions[1, 2] == 0.0 and not st.armed[1]
+
+
+async def test_timesync(swarm: Swarm, client: Client) -> None:
+    reply = await client.request(mavlink.MAVLink_timesync_message(0, 123456789), "TIMESYNC",
+                                 lambda m: m.ts1 == 123456789)  # fmt: skip
+    assert reply.tc1 == pytest.approx(swarm.sim_time * 1e9, abs=0.5e9)
+
+
+async def test_link_faults(swarm: Swarm, client: Client) -> None:
+    swarm.faults(2).set(loss=0.5)
+    await swarm.wait_sim_time(swarm.sim_time + 10, timeout=5)
+    c = swarm.counters(2)
+    sent = c["tx_frames"] + c["dropped_by_fault"]
+    assert 0.35 < c["dropped_by_fault"] / sent < 0.65
+    t = swarm.sim_time
+    swarm.faults(2).set(loss=0.0, link_down_at=t + 1, link_up_at=t + 3)
+    await swarm.wait_sim_time(t + 1.05, timeout=5)
+    n_before = len(client.received)
+    await swarm.wait_sim_time(t + 2.9, timeout=5)
+    assert len(client.received) == n_before  # nothing while the link is down
+    await client.wait("HEARTBEAT", timeout=5)
+    assert swarm.sim_time >= t + 3
+    swarm.faults(2).set(die_at=swarm.sim_time + 0.5)
+    await swarm.wait_sim_time(swarm.sim_time + 1.0, timeout=5)
+    assert not swarm.true_state().alive[1]
+    n_dead = len(client.received)
+    with pytest.raises(TimeoutError):
+        await client.command(512, 148, target=2, timeout=0.5)
+    assert len(client.received) == n_dead
+
+
+async def test_battery_drain(swarm: Swarm, client: Client) -> None:
+    swarm.faults(2).set(battery_drain_per_s=0.1)
+    await swarm.wait_sim_time(swarm.sim_time + 5, timeout=5)
+    b = await client.wait("BATTERY_STATUS")
+    assert b.battery_remaining <= 51
