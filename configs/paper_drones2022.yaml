@@ -44,14 +44,14 @@ cruise:
 
 objectives:
   - name: A
-    position_m: [3000, 1700]
+    position_m: [3000, 1800]
     required_uavs: 3
     detection_radius_m: 1500
     zone_radius_m: 400
     task: {kind: orbit, orbit_radius_m: 300, duration_s: 60}
     formation: {shape: line, spacing_m: 80}
   - name: B
-    position_m: [1800, 3000]
+    position_m: [1800, 2950]
     required_uavs: 2
     detection_radius_m: 1500
     zone_radius_m: 400

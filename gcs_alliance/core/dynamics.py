@@ -19,7 +19,8 @@ _TINY = 1e-12
 
 def norms(vectors: FloatArray) -> FloatArray:
     """Row norms of an ``(n, dim)`` array, shape ``(n,)``."""
-    return np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+    out: FloatArray = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+    return out
 
 
 def saturate(vectors: FloatArray, limit: ArrayLike) -> FloatArray:

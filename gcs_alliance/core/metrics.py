@@ -101,7 +101,10 @@ def energy(
     ``xbar_i = x_i - x_L - (p_i - p_L)``, ``vbar_i = v_i - v_L`` (L = ``leader``, an index into
     the members), ``a_ij = f(d_ij / d_expect)`` (SPEC section 8) and
     ``U(d) = a_potential/2 (1/d - 1/d_expect)^2`` for ``d < d_expect``, else 0.
-    The double sums run over ordered pairs, as written: each unordered pair counts twice.
+    Each unordered pair counts once (the ordered double sum halved): that is the form whose
+    time derivative along the control law of SPEC section 8 is ``-k_v sum_i |vbar_i|^2 <= 0``
+    (the Laplacian quadratic form x^T L x / 2 = 1/4 sum_i sum_j a_ij |x_i - x_j|^2); read with
+    each pair twice, the written sum would not be a Lyapunov function of the law (our reading).
     Distances are clipped to >= 1e-6 m so that coincident members give a large, finite E.
     ``positions``, ``velocities``, ``offsets``: ``(m, d)``, SI units; ``d_expect`` metres.
     """
@@ -124,8 +127,7 @@ def energy(
         consensus = float(np.sum(a * np.einsum("ij,ij->i", gap, gap)))
         close = d < d_expect
         potential = float(np.sum(0.5 * a_potential * (1.0 / d[close] - 1.0 / d_expect) ** 2))
-        # Ordered pairs: every unordered pair appears twice in sum_i sum_j.
-        total += 2.0 * (0.5 * lambda_1 * consensus + lambda_2 * potential)
+        total += 0.5 * lambda_1 * consensus + lambda_2 * potential
     return total
 
 

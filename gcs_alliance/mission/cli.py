@@ -33,7 +33,8 @@ def _validate(args: argparse.Namespace) -> int:
     print(
         f"{args.file}: OK - mission '{m.name}', {len(m.fleet)} vehicles, "
         f"{len(m.objectives)} objectives needing {need} UAVs, "
-        f"d_expect {m.parameters.d_expect_m:g} m >= eq. (5) bound {m.parameters.eq5_bound_m():.1f} m"
+        f"d_expect {m.parameters.d_expect_m:g} m >= eq. (5) bound "
+        f"{m.parameters.eq5_bound_m():.1f} m"
     )
     return EXIT_OK
 

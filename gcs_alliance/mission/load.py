@@ -75,8 +75,10 @@ def _field_errors(exc: ValidationError) -> list[FieldError]:
             msg = str(err["msg"]).removeprefix("Value error, ")
         elif kind in _RULES:
             try:
-                ctx = {k: f"{v:g}" if isinstance(v, float) else v
-                       for k, v in err.get("ctx", {}).items()}
+                ctx = {
+                    k: f"{v:g}" if isinstance(v, float) else v
+                    for k, v in err.get("ctx", {}).items()
+                }
                 msg = _RULES[kind].format(**ctx)
             except (KeyError, IndexError):
                 msg = str(err["msg"])
@@ -144,7 +146,10 @@ def _semantic_errors(m: Mission) -> list[FieldError]:
                 "add vehicles, lower required_uavs, or set shortfall: queue",
             )
         )
-    formations = [("cruise.formation", m.cruise.formation), ("regroup.formation", m.regroup.formation)]
+    formations = [
+        ("cruise.formation", m.cruise.formation),
+        ("regroup.formation", m.regroup.formation),
+    ]
     formations += [(f"objectives[{k}].formation", o.formation) for k, o in enumerate(m.objectives)]
     for path, f in formations:
         if f.shape != "offsets" and f.spacing_m <= p.d_safe:
@@ -154,15 +159,15 @@ def _semantic_errors(m: Mission) -> list[FieldError]:
                     f"must be > the safety distance d_safe ({p.d_safe:g} m), got {f.spacing_m:g}",
                 )
             )
-        if f.shape == "offsets" and f.offsets_m is not None and len(f.offsets_m) < n:
-            # Explicit slots must cover every member the formation may hold.
-            if path in ("cruise.formation", "regroup.formation"):
-                errors.append(
-                    FieldError(
-                        f"{path}.offsets_m",
-                        f"must have a slot per vehicle ({n}), got {len(f.offsets_m)}",
-                    )
+        # Explicit slots of the whole-fleet formations must cover every vehicle.
+        whole_fleet = path in ("cruise.formation", "regroup.formation")
+        if whole_fleet and f.offsets_m is not None and len(f.offsets_m) < n:
+            errors.append(
+                FieldError(
+                    f"{path}.offsets_m",
+                    f"must have a slot per vehicle ({n}), got {len(f.offsets_m)}",
                 )
+            )
     for i, a in enumerate(m.fleet):
         for j in range(i + 1, n):
             b = m.fleet[j]
@@ -212,5 +217,7 @@ def load_mission(path: str | Path) -> Mission:
         if mark is not None:
             where = f"line {mark.line + 1}, column {mark.column + 1}: "
         problem = getattr(exc, "problem", None) or str(exc)
-        raise MissionFileError(source, [FieldError("", f"{where}not valid YAML: {problem}")]) from None
+        raise MissionFileError(
+            source, [FieldError("", f"{where}not valid YAML: {problem}")]
+        ) from None
     return parse_mission(data, source)

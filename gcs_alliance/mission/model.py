@@ -10,7 +10,7 @@ The format is documented field by field in ``docs/mission-format.md``.
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -23,7 +23,7 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-class VehicleKind(str, Enum):
+class VehicleKind(StrEnum):
     """Airframe: a fixed-wing keeps its speed in [v_min, v_max]; a multirotor may stop."""
 
     FIXED_WING = "fixed_wing"
@@ -47,7 +47,9 @@ class Vehicle(_Model):
     url: str | None = Field(default=None, min_length=1)
 
 
-FormationShape = Literal["v", "line", "column", "echelon", "zigzag", "wedge", "circle", "grid", "offsets"]
+FormationShape = Literal[
+    "v", "line", "column", "echelon", "zigzag", "wedge", "circle", "grid", "offsets"
+]
 
 
 class Formation(_Model):

@@ -80,9 +80,9 @@ def test_energy_hand_computed_pair() -> None:
     e = energy(x, v, p, 0, a_potential=5.0, **GAINS)
     a = 0.5 * (1.0 + np.cos(np.pi * (100.0 / 290.0 - 0.2) / 0.8))
     u = 2.5 * (1.0 / 100.0 - 1.0 / 290.0) ** 2
-    # xbar = (0, 10): consensus 0.5/2 * 2 * a * 100; vbar = (0, 2): 1/2 * 4;
-    # pinning 0.1/2 * 100; repulsion 5 * 2 * U.
-    assert e == pytest.approx(50.0 * a + 2.0 + 5.0 + 10.0 * u, rel=1e-12)
+    # xbar = (0, 10): consensus 0.5/2 * a * 100 (the pair once); vbar = (0, 2): 1/2 * 4;
+    # pinning 0.1/2 * 100; repulsion 5 * U (the pair once).
+    assert e == pytest.approx(25.0 * a + 2.0 + 5.0 + 5.0 * u, rel=1e-12)
     assert a == pytest.approx(float(adjacency_weight(100.0, 290.0, 0.2)))
 
 

@@ -1,0 +1,235 @@
+"""The improved artificial-potential-field consensus law (SPEC section 8, paper eq. 14-20),
+with the pinning term, the separation guard and the leader's navigation that SPEC section 8
+adds to it.
+
+Everything is vectorised over neighbour pairs found by a KD-tree (never an N x N matrix), so a
+control step at N = 1000 costs about a millisecond (see ``docs/benchmarks.md``).
+
+Array conventions: ``positions``, ``velocities``: (n, 2) NED horizontal, metres and m/s;
+accelerations returned as (n, 2) m/s^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gcs_alliance.core.dynamics import FloatArray, clamp_speed, norms, saturate
+from gcs_alliance.core.graph import adjacency_weight, neighbour_pairs
+
+IntArray = NDArray[np.intp]
+_TINY = 1e-9
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Parameters of the control law; defaults are the reference mission's (SPEC section 10).
+
+    ``nav_gain`` (s^-1) is the leader's velocity-tracking gain (navigation, SPEC section 8).
+    ``b_repulsion`` is the force gain of eq. (17) (the paper's b); the potential gain a only
+    enters the energy metric (SPEC section 8). ``velocity_consensus``: ``"leader"`` is eq. (20)
+    (``-k_v (v_i - v_L)``), ``"neighbours"`` eq. (19) (``-k_v sum_j a_ij (v_i - v_j)``).
+    """
+
+    d_expect: float = 290.0
+    d_commu: float = 348.0
+    h: float = 0.2
+    lambda_1: float = 0.5
+    lambda_2: float = 5.0
+    b_repulsion: float = 4.0
+    k_v: float = 1.0
+    k_0: float = 0.1
+    u_max: float = 1.5
+    v_max: float = 60 / 3.6
+    d_wing: float = 6.0
+    d_safe: float = 18.0
+    nav_gain: float = 0.5
+    velocity_consensus: Literal["leader", "neighbours"] = "leader"
+    separation_guard: bool = True
+    saturate_output: bool = True
+
+    @property
+    def guard_horizon_s(self) -> float:
+        """Look-ahead of the separation guard: the time to change velocity by v_max at u_max."""
+        return self.v_max / self.u_max
+
+    @property
+    def guard_radius(self) -> float:
+        """Pairs farther apart than this cannot come within d_safe inside the horizon."""
+        return self.d_safe + 2.0 * self.v_max * self.guard_horizon_s
+
+
+@dataclass(frozen=True)
+class Guidance:
+    """What the mission phase machine tells the control law, per vehicle (shapes (n,) / (n, 2)).
+
+    ``alliance``: alliance index of each vehicle, -1 for a vehicle that is not controlled (lost).
+    ``leader``: index (into the same arrays) of each vehicle's information leader; a leader
+    points at itself. ``offsets``: the formation slot p_i in the mission frame (only differences
+    within an alliance matter). ``nav_velocity``: the velocity each leader should fly (SPEC
+    section 8, navigation); ignored for followers. ``altitude_m``: the altitude to hold.
+    """
+
+    alliance: IntArray
+    leader: IntArray
+    offsets: FloatArray
+    nav_velocity: FloatArray
+    altitude_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def is_leader(self) -> NDArray[np.bool_]:
+        out: NDArray[np.bool_] = (self.leader == np.arange(self.leader.size)) & (self.alliance >= 0)
+        return out
+
+
+def _pair_sum(n: int, i: IntArray, j: IntArray, terms: FloatArray) -> FloatArray:
+    """sum over pairs of ``terms`` (P, 2) into row i and minus it into row j: (n, 2)."""
+    out = np.zeros((n, 2))
+    if i.size:
+        for d in range(2):
+            out[:, d] += np.bincount(i, weights=terms[:, d], minlength=n)
+            out[:, d] -= np.bincount(j, weights=terms[:, d], minlength=n)
+    return out
+
+
+def formation_terms(
+    positions: FloatArray,
+    velocities: FloatArray,
+    guidance: Guidance,
+    gains: ControlGains,
+    pairs: IntArray,
+) -> FloatArray:
+    """The consensus law of eq. (20) for followers, navigation for leaders (no guard, no
+    saturation). ``pairs``: (P, 2) neighbour pairs within d_commu, any alliance."""
+    n = positions.shape[0]
+    alliance, leader, offsets = guidance.alliance, guidance.leader, guidance.offsets
+    same = alliance[pairs[:, 0]] == alliance[pairs[:, 1]]
+    same &= alliance[pairs[:, 0]] >= 0
+    i, j = pairs[same, 0], pairs[same, 1]
+    dx = positions[i] - positions[j]  # x_i - x_j
+    dist = norms(dx)
+    a_ij = adjacency_weight(dist, gains.d_expect, gains.h)
+    # Position coordination: -lambda_1 sum_j a_ij [(x_i - x_j) - (p_i - p_j)], eq. (20).
+    coord = a_ij[:, None] * (dx - (offsets[i] - offsets[j]))
+    u = -gains.lambda_1 * _pair_sum(n, i, j, coord)
+    # Anti-collision, eq. (16)-(17): b (1/d - 1/d_expect) / d^2 along chi_ij, pushing i from j.
+    close = (dist < gains.d_expect) & (dist > _TINY)
+    if np.any(close):
+        dc = np.maximum(dist[close], gains.d_wing * 0.5)
+        mag = gains.b_repulsion * (1.0 / dc - 1.0 / gains.d_expect) / dc**2
+        push = (mag / dist[close])[:, None] * dx[close]  # along (x_i - x_j): away from j
+        u += gains.lambda_2 * _pair_sum(n, i[close], j[close], push)
+    controlled = alliance >= 0
+    lead_idx = np.where(leader >= 0, leader, np.arange(n))
+    # Velocity coordination.
+    if gains.velocity_consensus == "leader":
+        u -= gains.k_v * (velocities - velocities[lead_idx])
+    else:
+        u -= gains.k_v * _pair_sum(n, i, j, a_ij[:, None] * (velocities[i] - velocities[j]))
+    # Pinning to the leader (ours, SPEC section 8): -k_0 (x_i - x_L - (p_i - p_L)).
+    u -= gains.k_0 * (positions - positions[lead_idx] - (offsets - offsets[lead_idx]))
+    # Leaders navigate (SPEC section 8): a saturated velocity-tracking term; no consensus.
+    is_leader = guidance.is_leader
+    if np.any(is_leader):
+        nav = np.nan_to_num(guidance.nav_velocity[is_leader] - velocities[is_leader])
+        u[is_leader] = saturate(gains.nav_gain * nav, gains.u_max)
+    u[~controlled] = 0.0
+    return u
+
+
+def separation_guard(
+    positions: FloatArray,
+    velocities: FloatArray,
+    gains: ControlGains,
+    pairs: IntArray,
+    active: NDArray[np.bool_],
+) -> FloatArray:
+    """Avoidance accelerations (n, 2) for every pair, any alliance (SPEC section 8, ours).
+
+    For each pair within the guard radius the closest approach is predicted from the relative
+    position and velocity over the horizon T = v_max / u_max. When it falls below d_safe each
+    vehicle is pushed away from the other's predicted position with u_max * threat * urgency,
+    threat = 2 (d_safe - d_ca) / (d_safe - d_wing) capped at 1, urgency = 1 - (t_ca / T)^2.
+    A head-on pair closing at 2 v_max is seen at the guard radius d_safe + 2 v_max T, i.e. T
+    seconds before contact, while clearing d_safe sideways at u_max takes sqrt(2 d_safe / u_max)
+    (4.9 s with the reference numbers), so closing speeds up to 2 v_max are handled; a vehicle
+    that does not obey (no control, lost link) is only avoided by the others.
+    """
+    n = positions.shape[0]
+    if pairs.shape[0] == 0:
+        return np.zeros((n, 2))
+    ok = active[pairs[:, 0]] & active[pairs[:, 1]]
+    i, j = pairs[ok, 0], pairs[ok, 1]
+    r = positions[j] - positions[i]
+    w = velocities[j] - velocities[i]
+    ww = np.einsum("ij,ij->i", w, w)
+    horizon = gains.guard_horizon_s
+    t_ca = np.where(ww > _TINY, -np.einsum("ij,ij->i", r, w) / np.maximum(ww, _TINY), 0.0)
+    t_ca = np.clip(t_ca, 0.0, horizon)
+    c = r + w * t_ca[:, None]
+    d_ca = norms(c)
+    threat = np.clip(2.0 * (gains.d_safe - d_ca) / (gains.d_safe - gains.d_wing), 0.0, 1.0)
+    urgency = 1.0 - (t_ca / horizon) ** 2
+    mag = gains.u_max * threat * urgency
+    hit = mag > 0.0
+    if not np.any(hit):
+        return np.zeros((n, 2))
+    i, j, c, w, d_ca, mag = i[hit], j[hit], c[hit], w[hit], d_ca[hit], mag[hit]
+    direction = np.empty_like(c)
+    sep = d_ca > 1e-3
+    direction[sep] = c[sep] / d_ca[sep, None]
+    # Dead-on collision course: dodge sideways, perpendicular to the relative velocity.
+    perp = np.stack([-w[~sep, 1], w[~sep, 0]], axis=1)
+    pn = norms(perp)
+    perp[pn < _TINY] = (1.0, 0.0)
+    direction[~sep] = perp / np.maximum(norms(perp), _TINY)[:, None]
+    push = direction * mag[:, None]  # i must move along -direction, j along +direction
+    return -_pair_sum(n, i, j, push)
+
+
+def accelerations(
+    positions: FloatArray,
+    velocities: FloatArray,
+    guidance: Guidance,
+    gains: ControlGains,
+) -> FloatArray:
+    """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
+
+    Formation and navigation terms, then the separation guard with priority within the u_max
+    budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for
+    coincident or lone vehicles. Vehicles with ``alliance == -1`` get 0.
+    """
+    n = positions.shape[0]
+    if n == 0:
+        return np.zeros((0, 2))
+    radius = max(gains.d_commu, gains.guard_radius if gains.separation_guard else 0.0)
+    pairs = neighbour_pairs(positions, radius)
+    if pairs.shape[0]:
+        d = norms(positions[pairs[:, 0]] - positions[pairs[:, 1]])
+        commu = pairs[d <= gains.d_commu]
+    else:
+        commu = pairs
+    u = formation_terms(positions, velocities, guidance, gains, commu)
+    if not gains.saturate_output:
+        return u
+    if gains.separation_guard:
+        g = saturate(
+            separation_guard(positions, velocities, gains, pairs, guidance.alliance >= 0),
+            gains.u_max,
+        )
+        budget = np.maximum(gains.u_max - norms(g), 0.0)
+        u = g + saturate(u, budget)
+    else:
+        u = saturate(u, gains.u_max)
+    u[guidance.alliance < 0] = 0.0
+    return u
+
+
+def setpoints(
+    velocities: FloatArray, accel: FloatArray, dt: float, v_min: ArrayLike, v_max: float
+) -> FloatArray:
+    """Velocity setpoints v_i + u_i dt clamped to [v_min, v_max] (SPEC section 8), (n, 2)."""
+    return clamp_speed(velocities + accel * dt, v_min, v_max, heading_hint=velocities)

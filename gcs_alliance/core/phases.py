@@ -1,0 +1,823 @@
+"""The mission's phases as an explicit, pure state machine (issue 2; SPEC sections 5, 7, 11).
+
+    cruise -> (objective detected) -> partition (ACPPA) and election (ICCM)
+           -> alliances fly to their objectives -> task at the zone (orbit or hold)
+           -> regroup (fly to the regroup point, wait there) -> final formation -> done
+
+plus, at any time: leader lost -> re-election; member lost -> repair (recruit a PAM) or report
+the shortfall; timeout -> failed.
+
+:func:`start` and :func:`step` take a :class:`FleetSnapshot` (the fleet's state at one instant
+of vehicle time, SPEC section 2) and return the new :class:`MissionState` and a
+:class:`Decision` (the guidance for the control law and the events). Nothing here knows whether
+the snapshot came from the in-process simulator or from MAVLink telemetry: the ground station
+drives this very code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs_alliance.core.acppa import acppa_partition
+from gcs_alliance.core.control import Guidance
+from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.formations import assign_slots, formation_offsets
+from gcs_alliance.core.iccm import elect_leader
+from gcs_alliance.core.metrics import mean_pair_formation_error
+from gcs_alliance.core.navigation import (
+    Goal,
+    GoTo,
+    Heading,
+    Hold,
+    Orbit,
+    nav_velocity,
+    orbit_direction,
+)
+
+
+class Phase(StrEnum):
+    """The mission as a whole."""
+
+    CRUISE = "cruise"
+    TASKING = "tasking"
+    REGROUP = "regroup"
+    FINAL = "final"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class Stage(StrEnum):
+    """One alliance's stage."""
+
+    FORMATION = "formation"  # the cruise group: flies the initial formation's heading
+    TRANSIT = "transit"  # to its objective
+    TASK = "task"  # orbit or hold at the objective for the task duration
+    RETURN = "return"  # to the regroup point
+    WAIT = "wait"  # orbit the regroup point until every alliance is there
+    FINAL = "final"  # the regrouped fleet in its final formation
+
+
+class ObjectiveStatus(StrEnum):
+    PENDING = "pending"  # not yet detected
+    ACTIVE = "active"  # detected, waiting for enough PAMs
+    ASSIGNED = "assigned"  # an alliance serves it
+    DONE = "done"  # its task is complete
+
+
+@dataclass(frozen=True)
+class FormationSpec:
+    """Shape of a formation; angles in radians (see ``core.formations``)."""
+
+    shape: str
+    spacing: float
+    heading: float = 0.0
+    arm_angle: float = 3 * math.pi / 4
+    offsets: tuple[tuple[float, float], ...] | None = None
+
+    def slots(self, n: int, heading: float | None = None) -> FloatArray:
+        """(n, 2) slots in the mission frame about the formation's reference."""
+        return formation_offsets(
+            self.shape,
+            n,
+            self.spacing,
+            self.heading if heading is None else heading,
+            arm_angle=self.arm_angle,
+            offsets=self.offsets,
+        )
+
+
+@dataclass(frozen=True)
+class ObjectiveSpec:
+    name: str
+    position: tuple[float, float]
+    required: int
+    zone_radius: float
+    task_duration: float
+    detection_radius: float | None = None
+    activation_time: float | None = None
+    task_kind: str = "orbit"
+    orbit_radius: float = 300.0
+    formation: FormationSpec = FormationSpec("line", 100.0)
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """Everything the phase machine needs, in SI units and radians."""
+
+    sysids: tuple[int, ...]
+    objectives: tuple[ObjectiveSpec, ...]
+    cruise_heading: float
+    cruise_formation: FormationSpec
+    regroup_point: tuple[float, float]
+    regroup_radius: float
+    final_formation: FormationSpec
+    cruise_speed: float
+    v_max: float
+    d_commu: float
+    fixed_wing: tuple[bool, ...] = ()
+    settle_time: float = 60.0
+    formation_tolerance: float = 2.0
+    max_final_time: float = 600.0
+    max_time: float = 3600.0
+    sigma_1: float = 1.0
+    sigma_2: float = 1.0
+    alpha: float = 6.0
+    beta: float = 5.0
+    ants: int = 32
+    max_rounds: int = 50
+    iterations: int = 4
+    seed: int = 0
+    altitude: float = 100.0
+    altitude_step: float = 0.0
+
+
+@dataclass(frozen=True)
+class FleetSnapshot:
+    """The fleet at one instant of vehicle time.
+
+    ``sysids`` (n,), ``positions`` and ``velocities`` (n, 2) in the mission frame, ``alive``
+    (n,) False for a vehicle the ground station has declared lost.
+    """
+
+    time: float
+    sysids: NDArray[np.int64]
+    positions: FloatArray
+    velocities: FloatArray
+    alive: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Alliance:
+    """An alliance: its members (sysids), leader, formation slots, stage."""
+
+    id: int
+    objective: int | None
+    members: tuple[int, ...]
+    leader: int
+    offsets: tuple[tuple[float, float], ...]
+    stage: Stage
+    since: float
+    layer: int = 0
+    orbit_direction: int = 1
+    arrivals: tuple[tuple[int, float], ...] = ()
+
+    def offset_of(self, sysid: int) -> tuple[float, float]:
+        return self.offsets[self.members.index(sysid)]
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened, for the log, the display and the summary."""
+
+    time: float
+    kind: str
+    message: str
+    data: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class MissionState:
+    phase: Phase
+    started_at: float
+    alliances: tuple[Alliance, ...]
+    objectives: tuple[ObjectiveStatus, ...]
+    next_id: int = 0
+    partitions: int = 0
+    lost: frozenset[int] = frozenset()
+    waiting_reported: frozenset[int] = frozenset()
+    merged_at: float | None = None
+    settled_since: float | None = None
+    finished_at: float | None = None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The phase machine's output for one snapshot."""
+
+    phase: Phase
+    guidance: Guidance
+    events: tuple[Event, ...]
+    alliance_count: int
+    alliance_ids: tuple[int, ...] = ()
+    """Stable id of each alliance, indexed like ``guidance.alliance``."""
+
+    @property
+    def finished(self) -> bool:
+        return self.phase in (Phase.DONE, Phase.FAILED)
+
+
+class _Index:
+    """sysid -> row of the snapshot."""
+
+    def __init__(self, snap: FleetSnapshot) -> None:
+        self.snap = snap
+        self.row = {int(s): i for i, s in enumerate(snap.sysids)}
+
+    def pos(self, sysids: tuple[int, ...] | list[int]) -> FloatArray:
+        return self.snap.positions[[self.row[s] for s in sysids]]
+
+    def vel(self, sysids: tuple[int, ...] | list[int]) -> FloatArray:
+        return self.snap.velocities[[self.row[s] for s in sysids]]
+
+
+def _dist(a: FloatArray | tuple[float, float], b: FloatArray | tuple[float, float]) -> float:
+    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
+
+
+def _elect(plan: MissionPlan, idx: _Index, members: tuple[int, ...]) -> int:
+    """ICCM (SPEC section 7) over the members' current positions; returns the leader's sysid."""
+    k = elect_leader(idx.pos(members), np.array(members), plan.d_commu, plan.sigma_1, plan.sigma_2)
+    return members[k]
+
+
+def _form(
+    plan: MissionPlan,
+    idx: _Index,
+    members: tuple[int, ...],
+    formation: FormationSpec,
+    heading: float | None,
+) -> tuple[tuple[tuple[float, float], ...], int]:
+    """Lay ``formation`` about the members' centroid, give each the nearest slot by minimum
+    total distance (so that they do not cross), and elect the leader."""
+    pos = idx.pos(members)
+    slots = formation.slots(len(members), heading)
+    slots = slots - slots.mean(axis=0) + pos.mean(axis=0)
+    assigned = assign_slots(pos, slots)
+    offsets = tuple((float(slots[a, 0]), float(slots[a, 1])) for a in assigned)
+    return offsets, _elect(plan, idx, members)
+
+
+def _event(t: float, kind: str, message: str, **data: Any) -> Event:
+    return Event(t, kind, message, data)
+
+
+def start(plan: MissionPlan, snap: FleetSnapshot) -> tuple[MissionState, Decision]:
+    """The mission at its first snapshot: every live vehicle in one cruise formation."""
+    idx = _Index(snap)
+    members = tuple(int(s) for s, ok in zip(snap.sysids, snap.alive, strict=True) if ok)
+    offsets, leader = _form(plan, idx, members, plan.cruise_formation, None)
+    cruise = Alliance(0, None, members, leader, offsets, Stage.FORMATION, snap.time)
+    state = MissionState(
+        phase=Phase.CRUISE,
+        started_at=snap.time,
+        alliances=(cruise,),
+        objectives=tuple(ObjectiveStatus.PENDING for _ in plan.objectives),
+        next_id=1,
+    )
+    events = [
+        _event(
+            snap.time,
+            "mission_started",
+            f"mission started: {len(members)} UAVs in formation, leader {leader}",
+            members=list(members),
+            leader=leader,
+        )
+    ]
+    return _finish_step(plan, state, idx, events, activate=True)
+
+
+def step(
+    plan: MissionPlan, state: MissionState, snap: FleetSnapshot
+) -> tuple[MissionState, Decision]:
+    """Advance the mission to the snapshot's time."""
+    idx = _Index(snap)
+    events: list[Event] = []
+    if state.phase in (Phase.DONE, Phase.FAILED):
+        return state, _decide(plan, state, idx, ())
+    state = _handle_losses(plan, state, idx, events)
+    return _finish_step(plan, state, idx, events, activate=True)
+
+
+def _finish_step(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event], activate: bool
+) -> tuple[MissionState, Decision]:
+    t = idx.snap.time
+    if activate:
+        state = _activate_objectives(plan, state, idx, events)
+    state = _partition(plan, state, idx, events)
+    state = _advance_stages(plan, state, idx, events)
+    state = _merge_or_finish(plan, state, idx, events)
+    if state.phase not in (Phase.DONE, Phase.FAILED) and t - state.started_at > plan.max_time:
+        state = replace(state, phase=Phase.FAILED, finished_at=t)
+        events.append(
+            _event(
+                t,
+                "mission_failed",
+                f"mission timed out after {plan.max_time:g} s",
+                reason="timeout",
+            )
+        )
+    state = replace(state, phase=_phase_of(state))
+    return state, _decide(plan, state, idx, tuple(events))
+
+
+def _phase_of(state: MissionState) -> Phase:
+    if state.phase in (Phase.DONE, Phase.FAILED):
+        return state.phase
+    stages = {a.stage for a in state.alliances}
+    if Stage.FINAL in stages:
+        return Phase.FINAL
+    if stages & {Stage.TRANSIT, Stage.TASK}:
+        return Phase.TASKING
+    if stages & {Stage.RETURN, Stage.WAIT} and Stage.FORMATION not in stages:
+        return Phase.REGROUP
+    if any(a.objective is not None for a in state.alliances):
+        return Phase.REGROUP
+    return Phase.CRUISE
+
+
+# --- losses -------------------------------------------------------------------------------
+
+
+def _handle_losses(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    t = idx.snap.time
+    alive = {int(s) for s, ok in zip(idx.snap.sysids, idx.snap.alive, strict=True) if ok}
+    known = set(idx.row)
+    newly_lost = {
+        m for a in state.alliances for m in a.members if m not in alive or m not in known
+    } - state.lost
+    if not newly_lost:
+        return state
+    lost = state.lost | newly_lost
+    for s in sorted(newly_lost):
+        events.append(_event(t, "vehicle_lost", f"vehicle {s} lost", sysid=s))
+    alliances: list[Alliance] = []
+    for a in state.alliances:
+        gone = [m for m in a.members if m in newly_lost]
+        if not gone:
+            alliances.append(a)
+            continue
+        keep = [i for i, m in enumerate(a.members) if m not in newly_lost]
+        if not keep:
+            events.append(
+                _event(
+                    t,
+                    "alliance_lost",
+                    f"alliance {a.id} lost all its members",
+                    alliance=a.id,
+                    objective=_obj_name(plan, a.objective),
+                )
+            )
+            continue
+        members = tuple(a.members[i] for i in keep)
+        offsets = tuple(a.offsets[i] for i in keep)
+        b = replace(a, members=members, offsets=offsets)
+        if a.leader in newly_lost:
+            leader = _elect(plan, idx, members)
+            b = replace(b, leader=leader)
+            events.append(
+                _event(
+                    t,
+                    "leader_elected",
+                    f"alliance {a.id}: leader {a.leader} lost, new leader {leader}",
+                    alliance=a.id,
+                    leader=leader,
+                    previous=a.leader,
+                    objective=_obj_name(plan, a.objective),
+                    reason="leader_lost",
+                )
+            )
+        alliances.append(b)
+    state = replace(state, alliances=tuple(alliances), lost=lost)
+    return _repair(plan, state, idx, events)
+
+
+def _repair(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    """Alliances short of their objective's requirement recruit the nearest PAMs of the cruise
+    group, or report the shortfall (SPEC section 5: never silently)."""
+    t = idx.snap.time
+    alliances = list(state.alliances)
+    for n, a in enumerate(alliances):
+        if a.objective is None or a.stage not in (Stage.TRANSIT, Stage.TASK):
+            continue
+        need = plan.objectives[a.objective].required - len(a.members)
+        if need <= 0:
+            continue
+        pool = [
+            (m, c) for c, g in enumerate(alliances) if g.stage is Stage.FORMATION for m in g.members
+        ]
+        target = plan.objectives[a.objective].position
+        pool.sort(key=lambda mc: (_dist(idx.pos([mc[0]])[0], target), mc[0]))
+        recruits = pool[:need]
+        if recruits:
+            for m, c in recruits:
+                g = alliances[c]
+                i = g.members.index(m)
+                alliances[c] = replace(
+                    g,
+                    members=g.members[:i] + g.members[i + 1 :],
+                    offsets=g.offsets[:i] + g.offsets[i + 1 :],
+                )
+            members = a.members + tuple(m for m, _ in recruits)
+            spec = plan.objectives[a.objective].formation
+            offsets, leader = _form(plan, idx, members, spec, _heading_to(idx, members, target))
+            alliances[n] = replace(a, members=members, offsets=offsets, leader=leader)
+            events.append(
+                _event(
+                    t,
+                    "alliance_repaired",
+                    f"alliance {a.id} ({_obj_name(plan, a.objective)}) recruited "
+                    f"{', '.join(str(m) for m, _ in recruits)}; leader {leader}",
+                    alliance=a.id,
+                    objective=_obj_name(plan, a.objective),
+                    recruited=[m for m, _ in recruits],
+                    members=list(members),
+                    leader=leader,
+                )
+            )
+        if need - len(recruits) > 0:
+            events.append(
+                _event(
+                    t,
+                    "alliance_short",
+                    f"alliance {a.id} ({_obj_name(plan, a.objective)}) is "
+                    f"{need - len(recruits)} UAV(s) short of "
+                    f"{plan.objectives[a.objective].required}"
+                    " and no PAM is left; it carries on",
+                    alliance=a.id,
+                    objective=_obj_name(plan, a.objective),
+                    missing=need - len(recruits),
+                )
+            )
+    # A cruise group whose leader was recruited needs a new one.
+    for n, g in enumerate(alliances):
+        if g.members and g.leader not in g.members:
+            leader = _elect(plan, idx, g.members)
+            alliances[n] = replace(g, leader=leader)
+            events.append(
+                _event(
+                    t,
+                    "leader_elected",
+                    f"alliance {g.id}: new leader {leader}",
+                    alliance=g.id,
+                    leader=leader,
+                    previous=g.leader,
+                    objective=None,
+                    reason="membership",
+                )
+            )
+    return replace(state, alliances=tuple(a for a in alliances if a.members))
+
+
+def _obj_name(plan: MissionPlan, k: int | None) -> str | None:
+    return None if k is None else plan.objectives[k].name
+
+
+def _heading_to(idx: _Index, members: tuple[int, ...], target: tuple[float, float]) -> float:
+    c = idx.pos(members).mean(axis=0)
+    return float(math.atan2(target[1] - c[1], target[0] - c[0]))
+
+
+# --- objectives and partition --------------------------------------------------------------
+
+
+def _activate_objectives(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    t = idx.snap.time
+    status = list(state.objectives)
+    alive = idx.snap.alive
+    for k, obj in enumerate(plan.objectives):
+        if status[k] is not ObjectiveStatus.PENDING:
+            continue
+        recruiter: int | None = None
+        if obj.detection_radius is not None and np.any(alive):
+            d = np.hypot(*(idx.snap.positions[alive] - np.asarray(obj.position)).T)
+            i = int(np.argmin(d))
+            if d[i] <= obj.detection_radius:
+                recruiter = int(idx.snap.sysids[alive][i])
+        timed = obj.activation_time is not None and t - state.started_at >= obj.activation_time
+        if recruiter is None and not timed:
+            continue
+        status[k] = ObjectiveStatus.ACTIVE
+        how = f"detected by vehicle {recruiter}" if recruiter is not None else "activated by time"
+        events.append(
+            _event(
+                t,
+                "objective_detected",
+                f"objective {obj.name} {how}",
+                objective=obj.name,
+                recruiter=recruiter,
+                required=obj.required,
+            )
+        )
+    return replace(state, objectives=tuple(status))
+
+
+def _pams(state: MissionState, needed: int) -> list[tuple[int, int]]:
+    """(sysid, alliance position) of the PAMs: the cruise group's members, and, only when they
+    are too few for ``needed``, members of alliances whose task is done (they may serve a
+    waiting objective before they regroup)."""
+    tiers = ((Stage.FORMATION,), (Stage.RETURN, Stage.WAIT))
+    pams: list[tuple[int, int]] = []
+    for stages in tiers:
+        pams += [
+            (m, n) for n, a in enumerate(state.alliances) if a.stage in stages for m in a.members
+        ]
+        if len(pams) >= needed:
+            break
+    return pams
+
+
+def _partition(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    """ACPPA (SPEC section 6) over the PAMs and the active objectives, ICCM in each new
+    alliance (SPEC section 7). Objectives that cannot be staffed wait, reported once."""
+    t = idx.snap.time
+    active = [k for k, s in enumerate(state.objectives) if s is ObjectiveStatus.ACTIVE]
+    if not active:
+        return state
+    pams = _pams(state, sum(plan.objectives[k].required for k in active))
+    # Serve the active objectives in order while the PAMs suffice; the rest wait.
+    chosen: list[int] = []
+    budget = len(pams)
+    for k in active:
+        if plan.objectives[k].required <= budget:
+            chosen.append(k)
+            budget -= plan.objectives[k].required
+    waiting = frozenset(active) - frozenset(chosen)
+    for k in sorted(waiting - state.waiting_reported):
+        obj = plan.objectives[k]
+        events.append(
+            _event(
+                t,
+                "objective_waiting",
+                f"objective {obj.name} needs {obj.required} UAVs, {budget} free: waiting",
+                objective=obj.name,
+                required=obj.required,
+                available=budget,
+            )
+        )
+    state = replace(state, waiting_reported=state.waiting_reported | waiting)
+    if not chosen:
+        return state
+    pam_ids = [m for m, _ in pams]
+    rng = np.random.default_rng([plan.seed, state.partitions])
+    part = acppa_partition(
+        idx.pos(pam_ids),
+        np.array([plan.objectives[k].position for k in chosen], dtype=float),
+        np.array([plan.objectives[k].required for k in chosen]),
+        d_commu=plan.d_commu,
+        v_max=plan.v_max,
+        rng=rng,
+        alpha=plan.alpha,
+        beta=plan.beta,
+        ants=plan.ants,
+        max_rounds=plan.max_rounds,
+        iterations=plan.iterations,
+    )
+    taken = {pam_ids[i]: chosen[int(a)] for i, a in enumerate(part.assignment) if a >= 0}
+    # Remove the recruits from their source alliances; re-elect where a leader left.
+    alliances: list[Alliance] = []
+    for a in state.alliances:
+        keep = [i for i, m in enumerate(a.members) if m not in taken]
+        if len(keep) == len(a.members):
+            alliances.append(a)
+            continue
+        if not keep:
+            continue
+        members = tuple(a.members[i] for i in keep)
+        b = replace(a, members=members, offsets=tuple(a.offsets[i] for i in keep))
+        if a.leader not in members:
+            leader = _elect(plan, idx, members)
+            b = replace(b, leader=leader)
+            events.append(
+                _event(
+                    t,
+                    "leader_elected",
+                    f"alliance {a.id}: new leader {leader}",
+                    alliance=a.id,
+                    leader=leader,
+                    previous=a.leader,
+                    objective=_obj_name(plan, a.objective),
+                    reason="membership",
+                )
+            )
+        alliances.append(b)
+    status = list(state.objectives)
+    next_id = state.next_id
+    layer = max((a.layer for a in alliances), default=0)
+    for k in chosen:
+        obj = plan.objectives[k]
+        members = tuple(sorted(m for m, kk in taken.items() if kk == k))
+        heading = _heading_to(idx, members, obj.position)
+        offsets, leader = _form(plan, idx, members, obj.formation, heading)
+        layer += 1
+        alliances.append(
+            Alliance(next_id, k, members, leader, offsets, Stage.TRANSIT, t, layer=layer)
+        )
+        eta = max(_dist(p, obj.position) for p in idx.pos(members)) / plan.v_max
+        events.append(
+            _event(
+                t,
+                "alliance_formed",
+                f"alliance {next_id} for {obj.name}: members {list(members)}, leader {leader}",
+                alliance=next_id,
+                objective=obj.name,
+                members=list(members),
+                leader=leader,
+                eta_s=eta,
+                makespan_s=part.makespan_s,
+            )
+        )
+        next_id += 1
+        status[k] = ObjectiveStatus.ASSIGNED
+    return replace(
+        state,
+        alliances=tuple(alliances),
+        objectives=tuple(status),
+        next_id=next_id,
+        partitions=state.partitions + 1,
+        waiting_reported=state.waiting_reported - frozenset(chosen),
+    )
+
+
+# --- stages -----------------------------------------------------------------------------
+
+
+def _advance_stages(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    t = idx.snap.time
+    status = list(state.objectives)
+    open_objectives = any(s in (ObjectiveStatus.PENDING, ObjectiveStatus.ACTIVE) for s in status)
+    alliances = []
+    for a in state.alliances:
+        lead_pos = idx.pos([a.leader])[0]
+        k = a.objective
+        if k is not None and a.stage in (Stage.TRANSIT, Stage.TASK):
+            obj = plan.objectives[k]
+            arrived = dict(a.arrivals)
+            for m, p in zip(a.members, idx.pos(a.members), strict=True):
+                if m not in arrived and _dist(p, obj.position) <= obj.zone_radius:
+                    arrived[m] = t
+            a = replace(a, arrivals=tuple(sorted(arrived.items())))
+            if a.stage is Stage.TRANSIT and _dist(lead_pos, obj.position) <= obj.zone_radius:
+                center = np.asarray(obj.position)
+                direction = orbit_direction(lead_pos, idx.vel([a.leader])[0], center)
+                a = replace(a, stage=Stage.TASK, since=t, orbit_direction=direction)
+                events.append(
+                    _event(
+                        t,
+                        "task_started",
+                        f"alliance {a.id} at {obj.name}: task started",
+                        alliance=a.id,
+                        objective=obj.name,
+                    )
+                )
+            elif a.stage is Stage.TASK and t - a.since >= obj.task_duration:
+                times = [tt for _, tt in a.arrivals]
+                spread = (max(times) - min(times)) if times else math.nan
+                a = replace(a, stage=Stage.RETURN, since=t)
+                status[k] = ObjectiveStatus.DONE
+                events.append(
+                    _event(
+                        t,
+                        "task_done",
+                        f"alliance {a.id} done at {obj.name}; regrouping",
+                        alliance=a.id,
+                        objective=obj.name,
+                        members=list(a.members),
+                        leader=a.leader,
+                        arrival_spread_s=spread,
+                        arrivals={str(m): tt for m, tt in a.arrivals},
+                    )
+                )
+        elif a.stage is Stage.FORMATION and not open_objectives and a.members:
+            a = replace(a, stage=Stage.RETURN, since=t)
+            events.append(
+                _event(
+                    t,
+                    "regroup",
+                    f"alliance {a.id}: no objective left for it; regrouping",
+                    alliance=a.id,
+                )
+            )
+        if a.stage is Stage.RETURN and _dist(lead_pos, plan.regroup_point) <= plan.regroup_radius:
+            a = replace(a, stage=Stage.WAIT, since=t, orbit_direction=1)
+            events.append(
+                _event(t, "at_regroup", f"alliance {a.id} at the regroup point", alliance=a.id)
+            )
+        alliances.append(a)
+    return replace(state, alliances=tuple(alliances), objectives=tuple(status))
+
+
+def _merge_or_finish(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+) -> MissionState:
+    t = idx.snap.time
+    if state.phase in (Phase.DONE, Phase.FAILED):
+        return state
+    stages = {a.stage for a in state.alliances}
+    all_done = all(s is ObjectiveStatus.DONE for s in state.objectives)
+    if all_done and stages == {Stage.WAIT}:
+        members = tuple(sorted(m for a in state.alliances for m in a.members))
+        f = plan.final_formation
+        offsets, leader = _form(plan, idx, members, f, None)
+        final = Alliance(state.next_id, None, members, leader, offsets, Stage.FINAL, t)
+        events.append(
+            _event(
+                t,
+                "regrouped",
+                f"{len(state.alliances)} alliance(s) regrouped into one: "
+                f"{len(members)} UAVs in {f.shape}, leader {leader}",
+                alliance=final.id,
+                members=list(members),
+                leader=leader,
+                shape=f.shape,
+            )
+        )
+        return replace(
+            state, alliances=(final,), next_id=state.next_id + 1, merged_at=t, phase=Phase.FINAL
+        )
+    if stages != {Stage.FINAL} or state.merged_at is None:
+        return state
+    final = state.alliances[0]
+    error = mean_pair_formation_error(idx.pos(final.members), np.array(final.offsets))
+    settled = state.settled_since
+    if error <= plan.formation_tolerance:
+        settled = t if settled is None else settled
+        if t - settled >= plan.settle_time:
+            events.append(
+                _event(
+                    t,
+                    "mission_done",
+                    f"final formation held within {plan.formation_tolerance:g} m for "
+                    f"{plan.settle_time:g} s: mission complete",
+                    formation_error_m=error,
+                )
+            )
+            return replace(state, phase=Phase.DONE, settled_since=settled, finished_at=t)
+    else:
+        settled = None
+    if t - state.merged_at > plan.max_final_time:
+        events.append(
+            _event(
+                t,
+                "mission_failed",
+                f"final formation did not settle within {plan.max_final_time:g} s "
+                f"(error {error:.1f} m)",
+                reason="not_settled",
+                formation_error_m=error,
+            )
+        )
+        return replace(state, phase=Phase.FAILED, finished_at=t)
+    return replace(state, settled_since=settled)
+
+
+# --- guidance ---------------------------------------------------------------------------
+
+
+def _goal(plan: MissionPlan, a: Alliance, fixed_wing: bool) -> Goal:
+    if a.stage is Stage.FORMATION:
+        return Heading(plan.cruise_heading)
+    if a.stage is Stage.FINAL:
+        return Heading(plan.final_formation.heading)
+    if a.stage is Stage.RETURN:
+        return GoTo(plan.regroup_point)
+    if a.stage is Stage.WAIT:
+        return Orbit(plan.regroup_point, 0.5 * plan.regroup_radius, 1)
+    assert a.objective is not None
+    obj = plan.objectives[a.objective]
+    if a.stage is Stage.TRANSIT:
+        return GoTo(obj.position)
+    if obj.task_kind == "hold" and not fixed_wing:
+        return Hold(obj.position)
+    return Orbit(obj.position, obj.orbit_radius, a.orbit_direction)
+
+
+def _decide(
+    plan: MissionPlan, state: MissionState, idx: _Index, events: tuple[Event, ...]
+) -> Decision:
+    snap = idx.snap
+    n = snap.sysids.size
+    alliance = np.full(n, -1, dtype=np.intp)
+    leader = np.full(n, -1, dtype=np.intp)
+    offsets = np.zeros((n, 2))
+    nav = np.full((n, 2), np.nan)
+    altitude = np.full(n, plan.altitude)
+    fixed = dict(zip(plan.sysids, plan.fixed_wing or (True,) * len(plan.sysids), strict=True))
+    for k, a in enumerate(state.alliances):
+        rows = [idx.row[m] for m in a.members]
+        lead_row = idx.row[a.leader]
+        alliance[rows] = k
+        leader[rows] = lead_row
+        offsets[rows] = np.asarray(a.offsets)
+        altitude[rows] = plan.altitude + a.layer * plan.altitude_step
+        goal = _goal(plan, a, fixed.get(a.leader, True))
+        nav[lead_row] = nav_velocity(goal, snap.positions[lead_row], plan.cruise_speed)
+    guidance = Guidance(alliance, leader, offsets, nav, altitude)
+    count = sum(1 for a in state.alliances if a.members)
+    ids = tuple(a.id for a in state.alliances)
+    return Decision(state.phase, guidance, events, count, ids)

@@ -1,0 +1,91 @@
+"""One control period of the mission, the same for the in-process simulator and for the
+ground station over MAVLink (issue 4: "the very same core code").
+
+:func:`control_tick` takes the fleet snapshot, runs the phase machine (SPEC section 5) and the
+control law (SPEC section 8) and returns the new state, the decision, the accelerations and the
+velocity setpoints. :func:`tick_metrics` gives the per-step figures that runs record (SPEC
+section 9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gcs_alliance.core.control import ControlGains, accelerations, setpoints
+from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.metrics import (
+    communications_count,
+    mean_pair_formation_error,
+    min_separation,
+)
+from gcs_alliance.core.phases import (
+    Decision,
+    FleetSnapshot,
+    MissionPlan,
+    MissionState,
+    start,
+    step,
+)
+
+
+@dataclass(frozen=True)
+class Tick:
+    """The outcome of one control period."""
+
+    state: MissionState
+    decision: Decision
+    accelerations: FloatArray  # (n, 2) m/s^2, after saturation and the separation guard
+    velocity_setpoints: FloatArray  # (n, 2) m/s, v + u dt clamped to [v_min, v_max]
+
+
+def control_tick(
+    plan: MissionPlan,
+    gains: ControlGains,
+    state: MissionState | None,
+    snap: FleetSnapshot,
+    dt: float,
+    v_min: ArrayLike,
+) -> Tick:
+    """Advance the mission to ``snap.time`` and compute every vehicle's setpoint.
+
+    ``state`` None starts the mission. ``dt`` is the control period (s); ``v_min`` the speed
+    floor, scalar or (n,). Vehicles that are lost (``snap.alive`` False) get zero acceleration
+    and their current velocity.
+    """
+    if state is None:
+        state, decision = start(plan, snap)
+    else:
+        state, decision = step(plan, state, snap)
+    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains)
+    v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
+    uncontrolled = decision.guidance.alliance < 0
+    v_sp[uncontrolled] = snap.velocities[uncontrolled]
+    return Tick(state, decision, u, v_sp)
+
+
+@dataclass(frozen=True)
+class TickMetrics:
+    communications: int
+    formation_error_m: float  # worst alliance's mean pair formation error
+    min_separation_m: float  # over live vehicles
+
+
+def tick_metrics(snap: FleetSnapshot, decision: Decision, gains: ControlGains) -> TickMetrics:
+    g = decision.guidance
+    alive = snap.alive & (g.alliance >= 0)
+    comms = communications_count(
+        snap.positions,
+        np.where(alive, g.alliance, -1),
+        np.where(alive, g.leader, -1),
+        gains.d_commu,
+    )
+    worst = 0.0
+    for k in range(len(decision.alliance_ids)):
+        rows = np.flatnonzero((g.alliance == k) & alive)
+        if rows.size >= 2:
+            worst = max(worst, mean_pair_formation_error(snap.positions[rows], g.offsets[rows]))
+    sep = min_separation(snap.positions[snap.alive]) if np.count_nonzero(snap.alive) > 1 else np.inf
+    return TickMetrics(int(comms), float(worst), float(sep))

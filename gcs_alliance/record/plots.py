@@ -1,0 +1,133 @@
+"""The figures of a run (the paper's Figs. 5-9 and two of ours), drawn from a run directory.
+
+- ``trajectories.png``: paths coloured by alliance, leaders marked, objective zones and the
+  regroup point drawn (Fig. 5)
+- ``alliance_count.png`` (Fig. 6), ``communications.png`` (Fig. 7), ``speeds.png`` (Fig. 8),
+  ``yaw.png`` (Fig. 9)
+- ``formation_error.png`` and ``min_separation.png`` over time
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from gcs_alliance.record.run import RunData
+
+FIGURES = (
+    "trajectories.png",
+    "alliance_count.png",
+    "communications.png",
+    "speeds.png",
+    "yaw.png",
+    "formation_error.png",
+    "min_separation.png",
+)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _time_plot(run: RunData, ylabel: str, title: str) -> tuple[Figure, Axes]:
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    return fig, ax
+
+
+def plot_trajectories(run: RunData, path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+    east, north = run.vcol("east_m"), run.vcol("north_m")
+    alliance, leader = run.vcol("alliance"), run.vcol("leader")
+    ids = sorted({int(a) for a in np.unique(alliance) if a >= 0})
+    cmap = plt.get_cmap("tab10")
+    colour = {a: cmap(i % 10) for i, a in enumerate(ids)}
+    for v, sysid in enumerate(run.meta["sysids"]):
+        pts = np.stack([east[:, v], north[:, v]], axis=1)
+        segs = np.stack([pts[:-1], pts[1:]], axis=1)
+        cols = [colour.get(int(a), (0.6, 0.6, 0.6, 1.0)) for a in alliance[1:, v]]
+        ax.add_collection(LineCollection(list(segs), colors=cols, linewidths=1.2))
+        ax.plot(pts[0, 0], pts[0, 1], "o", color="k", ms=4)
+        ax.annotate(str(sysid), pts[0], textcoords="offset points", xytext=(-10, -10), fontsize=8)
+        lead = leader[:, v] > 0.5
+        step = max(1, len(pts) // 60)
+        idx = np.flatnonzero(lead)[::step]
+        ax.plot(pts[idx, 0], pts[idx, 1], "*", color="k", ms=6, ls="none")
+    for o in run.meta["objectives"]:
+        n, e = o["position_m"]
+        ax.add_patch(Circle((e, n), o["zone_radius_m"], fill=False, ls="--", color="tab:red"))
+        ax.annotate(f"{o['name']} ({o['required_uavs']})", (e, n), color="tab:red", ha="center")
+    rn, re_ = run.meta["regroup"]["position_m"]
+    ax.add_patch(
+        Circle((re_, rn), run.meta["regroup"]["radius_m"], fill=False, ls=":", color="tab:green")
+    )
+    ax.annotate("regroup", (re_, rn), color="tab:green", ha="center")
+    for a in ids:
+        ax.plot([], [], color=colour[a], label=f"alliance {a}")
+    ax.plot([], [], "*", color="k", ls="none", label="leader")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title(f"Trajectories - {run.meta['mission']} (Fig. 5)")
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
+    """Draw every figure into ``directory`` (default: the run's own); returns the paths."""
+    out = Path(directory or run.directory)
+    t = run.time - (run.time[0] if run.time.size else 0.0)
+    sysids = run.meta["sysids"]
+    paths = [plot_trajectories(run, out / "trajectories.png")]
+
+    fig, ax = _time_plot(run, "alliances", "Number of alliances (Fig. 6)")
+    ax.step(t, run.column("alliance_count"), where="post")
+    ax.set_yticks(range(int(np.nanmax(run.column("alliance_count"), initial=1)) + 2))
+    paths.append(_save(fig, out / "alliance_count.png"))
+
+    fig, ax = _time_plot(run, "messages received per step", "Communications (Fig. 7)")
+    ax.plot(t, run.column("communications"))
+    paths.append(_save(fig, out / "communications.png"))
+
+    fig, ax = _time_plot(run, "speed (m/s)", "Speeds (Fig. 8)")
+    speed = np.hypot(run.vcol("vn_mps"), run.vcol("ve_mps"))
+    for v, s in enumerate(sysids):
+        ax.plot(t, speed[:, v], label=f"UAV {s}", lw=1)
+    ax.axhline(run.meta["cruise_speed_mps"], color="k", ls=":", lw=0.8)
+    ax.legend(fontsize=7, ncol=5)
+    paths.append(_save(fig, out / "speeds.png"))
+
+    fig, ax = _time_plot(run, "yaw (deg)", "Yaw angles (Fig. 9)")
+    yaw = np.degrees(np.arctan2(run.vcol("ve_mps"), run.vcol("vn_mps")))
+    for v, s in enumerate(sysids):
+        ax.plot(t, yaw[:, v], label=f"UAV {s}", lw=1)
+    ax.legend(fontsize=7, ncol=5)
+    paths.append(_save(fig, out / "yaw.png"))
+
+    fig, ax = _time_plot(run, "mean pair error (m)", "Formation error (worst alliance)")
+    ax.semilogy(t, np.maximum(run.column("formation_error_m"), 1e-3))
+    paths.append(_save(fig, out / "formation_error.png"))
+
+    fig, ax = _time_plot(run, "distance (m)", "Minimum separation between any two UAVs")
+    ax.plot(t, run.column("min_separation_m"))
+    ax.axhline(run.meta["d_wing_m"], color="tab:red", ls="--", lw=0.8, label="D_wing")
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "min_separation.png"))
+    return paths
