@@ -5,7 +5,8 @@ A formation is the set of desired relative positions ``p_i`` of an alliance's me
 (``forward``, ``right``; forward points along ``heading``) and rotates them into the mission
 frame (``north``, ``east``); ``heading`` is in radians, 0 = north, pi/2 = east. Every result is
 an ``(n, 2)`` array of ``[north, east]`` metres relative to the formation's reference point,
-and every shape keeps all pairwise slot distances >= ``spacing`` (up to rounding).
+and every shape keeps all pairwise slot distances >= ``spacing`` (up to rounding). With
+``n == 1`` every generated shape is the single slot (0, 0).
 
 Shapes (``spacing`` = s, ``arm_angle`` = a, measured from the heading towards the right):
 
@@ -189,8 +190,8 @@ def formation_offsets(
         raise ValueError(f"spacing must be > 0 m, got {spacing}")
     if not 0.0 < arm_angle < np.pi:
         raise ValueError(f"arm_angle must be in (0, pi) rad, got {arm_angle}")
-    if n == 0:
-        return np.zeros((0, 2))
+    if n <= 1:
+        return np.zeros((n, 2))  # a lone member sits on the reference point, whatever the shape
     return _rotate_to_mission(layout(n, float(spacing), float(arm_angle)), heading)
 
 

@@ -98,11 +98,10 @@ def test_bad_arguments_are_refused() -> None:
 
 
 @pytest.mark.parametrize("shape", GENERATED)
-def test_single_member_sits_on_the_reference_point_or_one_slot(shape: str) -> None:
+def test_single_member_sits_on_the_reference_point(shape: str) -> None:
     slots = formation_offsets(shape, 1, 100.0, 1.0)
     assert slots.shape == (1, 2)
-    if shape not in ("line", "grid", "zigzag"):
-        assert_allclose(slots, [[0.0, 0.0]], atol=1e-9)
+    assert_allclose(slots, [[0.0, 0.0]], atol=1e-9)
     assert formation_offsets(shape, 0, 100.0, 1.0).shape == (0, 2)
 
 
