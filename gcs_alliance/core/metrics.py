@@ -136,6 +136,8 @@ def communications_count(
     alliance_id: ArrayLike,
     leader_index: ArrayLike,
     d_commu: float,
+    *,
+    count_unallied: bool = False,
 ) -> int:
     """The number of broadcasts received in one time step (SPEC section 4, paper Fig. 7).
 
@@ -146,8 +148,9 @@ def communications_count(
     Links exist between vehicles of the same alliance within ``d_commu``. A follower that the
     leader reaches along these links (the BFS tree from the leader) counts one: it receives the
     guided message from its parent. Any other vehicle of an alliance (no leader, or cut off
-    from it) counts one per neighbour it hears in its alliance. Ours: vehicles with no alliance
-    (-1) are treated as one leaderless group, each counting one per unallied neighbour.
+    from it) counts one per neighbour it hears in its alliance. Vehicles with no alliance (-1:
+    no alliance, or lost) count nothing; with ``count_unallied=True`` (ours) they are treated
+    as one leaderless group instead, each counting one per unallied neighbour.
     """
     x = _as_rows(positions, "positions")
     group = np.asarray(alliance_id).astype(np.intp).reshape(-1)
@@ -158,7 +161,10 @@ def communications_count(
     if n == 0:
         return 0
     pairs = neighbour_pairs(x, d_commu)
-    pairs = pairs[group[pairs[:, 0]] == group[pairs[:, 1]]]
+    same = group[pairs[:, 0]] == group[pairs[:, 1]]
+    if not count_unallied:
+        same &= group[pairs[:, 0]] >= 0
+    pairs = pairs[same]
     graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, component = connected_components(graph, directed=False)
     everyone = np.arange(n)

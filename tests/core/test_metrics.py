@@ -125,8 +125,10 @@ def test_communications_across_alliances_and_cut_off_members() -> None:
     )
     alliance = [0, 0, 1, 1, 1, -1, -1]
     leader = [0, 0, 2, 2, 2, -1, -1]
-    # 1 follows 0 (1); 3 and 4 hear each other (2); 5 and 6 hear each other (2).
-    assert communications_count(x, alliance, leader, D_COMMU) == 5
+    # 1 follows 0 (1); 3 and 4 hear each other (2); 5 and 6 have no alliance (0).
+    assert communications_count(x, alliance, leader, D_COMMU) == 3
+    # Counting the unallied as one leaderless group: 5 and 6 hear each other (2).
+    assert communications_count(x, alliance, leader, D_COMMU, count_unallied=True) == 5
     assert communications_count(np.zeros((0, 2)), [], [], D_COMMU) == 0
     with pytest.raises(ValueError, match="one entry per vehicle"):
         communications_count(x, alliance[:3], leader, D_COMMU)
