@@ -1,0 +1,119 @@
+"""MAVSDK 4.x (the real client, its C library in-process) against vehicle 2 of a 3-vehicle mock.
+
+MAVSDK's own timers are wall-clock (3 s heartbeat timeout, 20 Hz offboard stream, 0.5 s
+retries), so these tests run the mock at speedup 5: the PX4 offboard timeout of 0.5 sim s is
+then 0.1 wall s, still twice MAVSDK's 50 ms setpoint period.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import AsyncIterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl_mock import Swarm, SwarmConfig
+
+mavsdk = pytest.importorskip("mavsdk.asyncio")
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync  # noqa: E402
+from mavsdk.asyncio.plugins.offboard import (  # noqa: E402
+    AccelerationNed,
+    OffboardAsync,
+    VelocityNedYaw,
+)
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
+
+pytestmark = [pytest.mark.network, pytest.mark.mavsdk, pytest.mark.slow]
+SPEEDUP = 5.0
+
+
+async def first(gen: AsyncIterator[Any], pred: Any = lambda x: True, timeout: float = 20.0) -> Any:
+    async with asyncio.timeout(timeout):
+        async for x in gen:
+            if pred(x):
+                return x
+    raise AssertionError("stream ended")
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+async def test_mavsdk_flight(autopilot: str) -> None:
+    cfg = SwarmConfig(count=3, speedup=SPEEDUP, autopilot=autopilot)  # type: ignore[arg-type]
+    async with Swarm(cfg) as swarm:
+        conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(conf) as m:
+            async with asyncio.timeout(20):
+                await m.add_any_connection(swarm.urls(2)["mavsdk"])
+                system = await m.first_autopilot(timeout_s=15.0)
+            assert system is not None and await system.get_system_id() == 2
+            tel, act = TelemetryAsync(system), ActionAsync(system)
+            off, mr = OffboardAsync(system), MissionRawAsync(system)
+
+            pos = await first(tel.subscribe_position())
+            assert pos.latitude_deg == pytest.approx(swarm.cfg.origin[0], abs=1e-6)
+            east = (pos.longitude_deg - swarm.cfg.origin[1]) * math.pi / 180 * 6_371_000 * math.cos(
+                math.radians(swarm.cfg.origin[0])
+            )
+            assert east == pytest.approx(20.0, abs=0.1)  # vehicle 2 starts 20 m east
+            vel = await first(tel.subscribe_velocity_ned())
+            assert (vel.north_m_s, vel.east_m_s) == (0.0, 0.0)
+            att = await first(tel.subscribe_attitude_euler())
+            assert abs(att.roll_deg) < 1e-6
+            bat = await first(tel.subscribe_battery())
+            assert bat.remaining_percent == pytest.approx(100.0, abs=1.0)
+            mode = await first(tel.subscribe_flight_mode())
+            assert mode.name == ("STABILIZED" if autopilot == "ardupilot" else "HOLD")
+            assert await first(tel.subscribe_armed()) is False
+
+            await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
+            async with asyncio.timeout(30):
+                await act.set_takeoff_altitude(10.0)
+                await act.arm()
+            assert await first(tel.subscribe_armed(), lambda a: a) is True
+            async with asyncio.timeout(10):
+                await act.takeoff()
+            await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 9.4, 30)
+
+            async with asyncio.timeout(10):
+                await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
+                await off.start()
+            # MAVSDK names ArduCopter's GUIDED "OFFBOARD" too
+            await first(tel.subscribe_flight_mode(), lambda md: md.name == "OFFBOARD", 10)
+            assert swarm.true_state().modes[1] == ("OFFBOARD" if autopilot == "px4" else "GUIDED")
+            t0 = swarm.sim_time
+            await swarm.wait_sim_time(t0 + 8.0, timeout=30)
+            st = swarm.true_state()
+            np.testing.assert_allclose(st.velocities[1, :2], [2.0, 1.0], atol=0.1)
+            p0 = st.positions[1].copy()
+            await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
+            step = swarm.true_state().positions[1, :2] - p0[:2]
+            np.testing.assert_allclose(step, [4.0, 2.0], atol=0.3)  # direction and speed
+
+            async with asyncio.timeout(10):
+                await off.set_acceleration_ned(AccelerationNed(0.0, 1.0, 0.0))
+            v0 = swarm.true_state().velocities[1].copy()
+            await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
+            dv = swarm.true_state().velocities[1] - v0
+            assert dv[1] == pytest.approx(2.0, abs=0.4) and abs(dv[0]) < 0.2
+            async with asyncio.timeout(10):
+                await off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+                await off.stop()
+
+            items = [
+                MissionItem(i, 6, 16, int(i == 0), 1, 0.0, 2.0, 0.0, 0.0,
+                            473977420 + 1000 * i, 85455940 + 700 * i, 20.0 + i, 0)  # fmt: skip
+                for i in range(6)
+            ]
+            async with asyncio.timeout(30):
+                await mr.upload_mission(items)
+                back = await mr.download_mission()
+            assert [vars(a) for a in back] == [vars(b) for b in items]
+
+            async with asyncio.timeout(10):
+                await act.land()
+            assert await first(tel.subscribe_armed(), lambda a: not a, 60) is False
+            assert swarm.true_state().positions[1, 2] == 0.0
