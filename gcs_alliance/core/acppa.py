@@ -256,6 +256,8 @@ class _Colony:
             weights = _normalised_weights(tau * trail[uav], self.log_eta_beta[uav], self.alpha)
             can = weights.sum(axis=1) > 0.0
             ant, uav, weights = ant[can], uav[can], weights[can]
+            if ant.size == 0:
+                break  # nobody can join anything: only the fill can help
             draws = rng.random(ant.size)
             choice[ant, uav] = _roulette(weights, draws)
             self.release(choice)
