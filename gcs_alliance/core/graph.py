@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+_DENSE_MAX = 40  # up to this many vehicles, test every pair instead of building a KD-tree
 _ECCENTRICITY_CHUNK = 512  # BFS sources per batch: bounds memory at 512 * n floats
 
 
@@ -34,6 +35,12 @@ def neighbour_pairs(positions: ArrayLike, radius: float) -> IntArray:
         raise ValueError(f"positions must have shape (n, d), got {x.shape}")
     if x.shape[0] < 2 or radius < 0.0:
         return np.zeros((0, 2), dtype=np.intp)
+    if x.shape[0] <= _DENSE_MAX:
+        # Small fleets: every pair at once is cheaper than building a tree (already sorted).
+        i, j = np.triu_indices(x.shape[0], k=1)
+        d = x[i] - x[j]
+        near = np.einsum("ij,ij->i", d, d) <= radius * radius
+        return np.stack([i[near], j[near]], axis=1).astype(np.intp)
     pairs: IntArray = np.asarray(
         cKDTree(x).query_pairs(float(radius), output_type="ndarray"), dtype=np.intp
     )
