@@ -50,18 +50,46 @@ def result_name(result: int) -> str:
     return entry.name if entry is not None else f"MAV_RESULT_{result}"
 
 
-class FrameParser:
-    """One pymavlink parser for one byte stream; :meth:`parse` is its ``parse_buffer``.
+_MAVError: type[Exception] = mavlink.MAVError
 
-    ``parse(data)`` returns ``None`` or a list of messages, ``BAD_DATA`` ones included.
+
+class FrameParser:
+    """One pymavlink parser for one byte stream.
+
+    :meth:`parse` returns ``None`` or a list of messages, ``BAD_DATA`` ones included. Fast
+    path: a datagram that is exactly one whole MAVLink 2 (or 1) frame, with nothing pending in
+    the parser, goes straight to pymavlink's ``decode`` (the same header, CRC and payload
+    checks), skipping ``parse_buffer``'s byte-buffer bookkeeping; anything else (several
+    frames, a partial frame, garbage) takes ``parse_buffer``. ``fast=False`` turns the fast
+    path off (the benchmark compares both).
     """
 
-    __slots__ = ("_mav", "parse")
+    __slots__ = ("_decode", "_mav", "_parse_buffer", "parse")
 
-    def __init__(self) -> None:
+    def __init__(self, fast: bool = True) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
-        self.parse = self._mav.parse_buffer
+        self._decode = self._mav.decode
+        self._parse_buffer = self._mav.parse_buffer
+        self.parse = self._parse_fast if fast else self._parse_buffer
+
+    def _parse_fast(self, data: bytes) -> list[MAVLinkMessage] | None:
+        n = len(data)
+        if n > 11:
+            magic = data[0]
+            mav = self._mav
+            if (
+                magic == 0xFD
+                and data[2] < 2  # incompat flags: none, or signed
+                and n == data[1] + (25 if data[2] else 12)
+                and len(mav.buf) == mav.buf_index
+            ) or (magic == 0xFE and n == data[1] + 8 and len(mav.buf) == mav.buf_index):
+                try:
+                    return [self._decode(bytearray(data))]
+                except _MAVError as exc:
+                    return [BadData(data, str(exc))]
+        result: list[MAVLinkMessage] | None = self._parse_buffer(data)
+        return result
 
 
 def is_malformed(message: MAVLinkMessage) -> bool:
@@ -101,7 +129,7 @@ class Encoder:
         return frame
 
 
-@dataclass
+@dataclass(slots=True)
 class LinkCounters:
     """Everything one link received, sent, dropped and found malformed (mutable, hot path).
 
@@ -109,11 +137,11 @@ class LinkCounters:
     superseded stream samples (setpoints, heartbeats) replaced before they were sent;
     ``tx_errors`` frames the transport could not send (peer gone, socket error);
     ``rx_unrouted`` frames from systems not discovered by a heartbeat; ``handler_errors``
-    subscriber callbacks that raised.
+    subscriber callbacks that raised. ``rx_frames`` (well-formed frames received) is the sum
+    of ``rx_by_type``, so the hot path counts each frame once.
     """
 
     rx_bytes: int = 0
-    rx_frames: int = 0
     rx_malformed: int = 0
     rx_unrouted: int = 0
     rx_by_type: dict[str, int] = field(default_factory=dict)
@@ -123,6 +151,10 @@ class LinkCounters:
     tx_errors: int = 0
     tx_by_type: dict[str, int] = field(default_factory=dict)
     handler_errors: int = 0
+
+    @property
+    def rx_frames(self) -> int:
+        return sum(self.rx_by_type.values())
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -146,7 +178,6 @@ def merge_counters(parts: Iterable[LinkCounters]) -> dict[str, Any]:
     for c in parts:
         for name in (
             "rx_bytes",
-            "rx_frames",
             "rx_malformed",
             "rx_unrouted",
             "tx_bytes",

@@ -38,6 +38,7 @@ from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, Veh
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
+    MESSAGE_CLASSES,
     Encoder,
     FrameParser,
     LinkCounters,
@@ -70,6 +71,7 @@ DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
 MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
 Predicate = Callable[[MAVLinkMessage], bool]
 TransportFactory = Callable[[LinkUrl, Sink], Transport]
+Handler = Callable[["Link", Vehicle | None, MAVLinkMessage, Peer], None]
 Clock = Callable[[], float]
 
 
@@ -81,6 +83,7 @@ class NetworkConfig:
     is requested with SET_MESSAGE_INTERVAL from each vehicle when it is discovered (if
     ``request_telemetry``). ``origin``/``position_source`` set the mission frame of the fleet
     (see :mod:`gcs_alliance.fleet.state`). ``send_queue_size`` bounds each link's command queue.
+    ``fast_parse`` enables the one-frame-datagram fast path of :class:`FrameParser`.
     """
 
     gcs_sysid: int = 255
@@ -101,6 +104,7 @@ class NetworkConfig:
     earth_radius_m: float = 6_371_000.0
     send_queue_size: int = 1024
     health_interval_s: float = 0.2
+    fast_parse: bool = True
 
     def __post_init__(self) -> None:
         if not (1 <= self.gcs_sysid <= 255 and 0 <= self.gcs_compid <= 255):
@@ -280,15 +284,20 @@ class Network:
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._health = HealthTracker()
-        self._unknown_types: set[str] = set()
         self.command_stats: dict[str, int] = {
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
             "telemetry_requests_failed": 0,
         }  # fmt: skip
-        self._handlers: dict[str, Callable[[Link, Vehicle | None, MAVLinkMessage, Peer], None]] = {
+        self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
             "COMMAND_ACK": self._on_command_ack,
         }
+        # STYLE 10: every type of the dialect maps to None (record only) or its dispatcher; a
+        # type missing from the table is not in the dialect and is logged once.
+        self._dispatch: dict[str, Handler | None] = dict.fromkeys(MESSAGE_CLASSES)
+        self._dispatch[BAD_DATA_TYPE] = None
+        for t in self._handlers:
+            self._rebuild_dispatch(t)
 
     # --- life cycle -------------------------------------------------------------------------
 
@@ -374,7 +383,7 @@ class Network:
     def _ingest(self, link: Link, data: bytes, peer: Peer) -> None:
         parser = link.parsers.get(peer)
         if parser is None:
-            parser = link.parsers[peer] = FrameParser()
+            parser = link.parsers[peer] = FrameParser(self.config.fast_parse)
         c = link.counters
         c.rx_bytes += len(data)
         batch = parser.parse(data)
@@ -383,15 +392,13 @@ class Network:
         now = self._clock()
         by_type = c.rx_by_type
         vehicles = link.vehicles
-        handlers = self._handlers
-        listeners = self._listeners
+        dispatch = self._dispatch
         tlog = self._tlog
         for m in batch:
             t = m._type
             if t == BAD_DATA_TYPE:
                 c.rx_malformed += 1
                 continue
-            c.rx_frames += 1
             by_type[t] = by_type.get(t, 0) + 1
             if tlog is not None:
                 tlog.write(m._msgbuf)
@@ -405,24 +412,39 @@ class Network:
             elif hdr.srcComponent == v.compid:
                 v.last[t] = m
                 v.rx[t] = now
-            h = handlers.get(t)
-            if h is not None:
+            d = dispatch.get(t, self._not_in_dialect)
+            if d is not None:
+                d(link, v, m, peer)
+
+    def _rebuild_dispatch(self, msg_type: str) -> None:
+        """The dispatch table's entry for a type: None (record only, the common case) or one
+        function calling the type's handler and then its subscribers, each guarded."""
+        handler = self._handlers.get(msg_type)
+        listeners = self._listeners.get(msg_type, ())
+        if handler is None and not listeners:
+            self._dispatch[msg_type] = None
+            return
+
+        def dispatch(link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
+            if handler is not None:
                 try:
-                    h(link, v, m, peer)
+                    handler(link, v, m, peer)
                 except Exception:
-                    c.handler_errors += 1
-                    log.exception("handler for %s failed", t)
-            elif t.startswith("UNKNOWN_") and t not in self._unknown_types:
-                self._unknown_types.add(t)
-                log.info("link %d: message %s is not in the dialect (ignored)", link.id, t)
-            ls = listeners.get(t)
-            if ls:
-                for cb in ls:
-                    try:
-                        cb(m, link)
-                    except Exception:
-                        c.handler_errors += 1
-                        log.exception("subscriber of %s failed", t)
+                    link.counters.handler_errors += 1
+                    log.exception("handler for %s failed", msg_type)
+            for cb in listeners:
+                try:
+                    cb(m, link)
+                except Exception:
+                    link.counters.handler_errors += 1
+                    log.exception("subscriber of %s failed", msg_type)
+
+        self._dispatch[msg_type] = dispatch
+
+    def _not_in_dialect(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
+        t = m._type
+        log.info("link %d: message %s is not in the dialect (ignored)", link.id, t)
+        self._rebuild_dispatch(t)  # logged once: from now on record only (or its subscribers)
 
     def _discover(self, link: Link, hb: MAVLinkMessage, peer: Peer, now: float) -> Vehicle | None:
         if hb.type == MAV_TYPE_GCS or hb.autopilot == MAV_AUTOPILOT_INVALID:
@@ -467,6 +489,7 @@ class Network:
         """Call ``callback(msg, link)`` for every inbound ``msg_type`` (any sysid/compid);
         returns a function that unsubscribes. A callback that raises is logged and counted."""
         self._listeners[msg_type] = (*self._listeners.get(msg_type, ()), callback)
+        self._rebuild_dispatch(msg_type)
         return lambda: self.off_message(msg_type, callback)
 
     def off_message(self, msg_type: str, callback: MessageCallback) -> None:
@@ -475,6 +498,7 @@ class Network:
             self._listeners[msg_type] = rest
         else:
             self._listeners.pop(msg_type, None)
+        self._rebuild_dispatch(msg_type)
 
     def on_vehicle(self, callback: Callable[[Vehicle], None]) -> None:
         """Call ``callback(vehicle)`` when a vehicle is discovered."""

@@ -69,9 +69,43 @@ def test_names() -> None:
 
 def test_merge_counters() -> None:
     a, b = (
-        LinkCounters(rx_frames=2, rx_by_type={"X": 2}),
-        LinkCounters(rx_frames=3, tx_dropped=1, rx_by_type={"X": 1, "Y": 2}),
+        LinkCounters(rx_by_type={"X": 2}),
+        LinkCounters(tx_dropped=1, rx_by_type={"X": 1, "Y": 2}),
     )
     total = merge_counters([a, b])
     assert total["rx_frames"] == 5 and total["tx_dropped"] == 1
     assert total["rx_by_type"] == {"X": 3, "Y": 2}
+
+
+def test_fast_path_agrees_with_parse_buffer_frame_by_frame() -> None:
+    enc = Encoder(3, 1)
+    frames = [
+        enc.encode(m.heartbeat(type=2, autopilot=3)),
+        enc.encode(m.set_position_target_local_ned(1, time_boot_ms=5, velocity=(1.0, 2.0, 3.0))),
+        enc.encode(m.param_set(1, "X", 2.5)),
+    ]
+    bad = bytearray(frames[0])
+    bad[-1] ^= 1
+    v1 = mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 0, 3).pack(
+        mavlink.MAVLink(
+            None,
+            1,
+            1,
+        ),
+        force_mavlink1=True,
+    )
+    cases = [*frames, bytes(bad), v1, b"".join(frames), frames[0][:7], b"\xfd\x00", b"x" * 20]
+    fast, slow = FrameParser(), FrameParser(fast=False)
+    for data in cases:
+        a, b = fast.parse(data) or [], slow.parse(data) or []
+        assert [x.get_type() for x in a] == [x.get_type() for x in b]
+        assert [x.get_msgbuf() for x in a if not is_malformed(x)] == [
+            x.get_msgbuf() for x in b if not is_malformed(x)
+        ]
+    # a frame left half-parsed makes the next whole frame take the buffered path, correctly
+    p = FrameParser()
+    assert not p.parse(frames[0][:7])
+    out = p.parse(frames[0][7:]) or []
+    assert [x.get_type() for x in out] == ["HEARTBEAT"]
+    out = p.parse(frames[1]) or []
+    assert [x.get_type() for x in out] == ["SET_POSITION_TARGET_LOCAL_NED"]

@@ -1,0 +1,160 @@
+"""Ground-station telemetry ingest rate (issue 4 acceptance: >= 0.7 x a bare pymavlink loop).
+
+The same datagrams (one MAVLink frame each, as a mock or an autopilot sends them) go through
+
+1. the **bare loop**: ``MAVLink.parse_buffer`` of one pymavlink parser, results discarded;
+2. **ours**: the link layer's receive path, from the transport's sink: per-peer parser (with
+   its one-frame-datagram fast path into pymavlink's ``decode``), malformed check, counters
+   per type, routing by sysid to the vehicle, the record of the last message of its type with
+   the receive time (the fleet state), the dispatch table;
+3. ours with the fast path off (every datagram through ``parse_buffer``, like the bare loop);
+4. ours with the ``.tlog`` writer on (every frame also written to a file).
+
+Rates are frames per second of one core; each variant runs ``--repeats`` times, interleaved,
+and the best run counts (the least disturbed). Also: ``Fleet.snapshot`` time for all vehicles.
+
+``python -m benchmarks.bench_ingest [--vehicles 100] [--frames 200000] [--repeats 5]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link.transports import SINGLE_PEER, Peer, Sink, Transport
+from gcs_alliance.link.urls import LinkUrl
+
+# telemetry mix per vehicle per "tick": the control loop's streams (MAVLINK.md, Telemetry)
+_MIX = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION_NED",
+        "ATTITUDE", "HEARTBEAT", "SYS_STATUS")  # fmt: skip
+
+
+def telemetry(vehicles: int, frames: int) -> list[bytes]:
+    """``frames`` datagrams of one frame each from ``vehicles`` sysids, round-robin."""
+    mavs = [mavlink.MAVLink(None, srcSystem=s, srcComponent=1) for s in range(1, vehicles + 1)]
+    out: list[bytes] = []
+    t = 0
+    while len(out) < frames:
+        t += 100
+        for kind in _MIX:
+            for s, mav in enumerate(mavs, start=1):
+                if kind == "LOCAL_POSITION_NED":
+                    m = mavlink.MAVLink_local_position_ned_message(t, s, -s, -100.0, 12.5, 0.1, 0.0)
+                elif kind == "GLOBAL_POSITION_INT":
+                    m = mavlink.MAVLink_global_position_int_message(
+                        t, 473977420 + s, 85455940 - s, 588000, 100000, 1250, 10, 0, 9000
+                    )
+                elif kind == "ATTITUDE":
+                    m = mavlink.MAVLink_attitude_message(t, 0.01, 0.02, 1.5, 0.0, 0.0, 0.0)
+                elif kind == "HEARTBEAT":
+                    m = mavlink.MAVLink_heartbeat_message(2, 3, 129, 4, 4, 3)
+                else:
+                    m = mavlink.MAVLink_sys_status_message(
+                        0, 0, 0, 0, 12600, 0, 80, 0, 0, 0, 0, 0, 0
+                    )
+                out.append(m.pack(mav))
+                mav.seq = (mav.seq + 1) % 256
+    return out[:frames]
+
+
+def bare_loop(datagrams: list[bytes]) -> float:
+    parse = mavlink.MAVLink(None).parse_buffer
+    t0 = time.perf_counter()
+    for d in datagrams:
+        parse(d)
+    return time.perf_counter() - t0
+
+
+class _NullTransport(Transport):
+    async def open(self) -> None:
+        pass
+
+    def send(self, data: bytes, peer: Peer | None = None) -> bool:
+        return True
+
+    def close(self) -> None:
+        pass
+
+
+async def _ours(
+    datagrams: list[bytes], vehicles: int, tlog: Path | None, fast: bool = True
+) -> tuple[float, Network]:
+    sinks: list[Sink] = []
+
+    def factory(url: LinkUrl, sink: Sink) -> Transport:
+        sinks.append(sink)
+        return _NullTransport(url, sink)
+
+    cfg = NetworkConfig(request_telemetry=False, tlog_path=tlog, fast_parse=fast)
+    async with Network(cfg, transport_factory=factory) as net:
+        await net.add_link("udpin:127.0.0.1:0")
+        sink = sinks[0]
+        for d in datagrams[: vehicles * len(_MIX)]:  # warm up: every vehicle discovered
+            sink(d, SINGLE_PEER)
+        assert len(net.fleet) == vehicles, len(net.fleet)
+        t0 = time.perf_counter()
+        for d in datagrams:
+            sink(d, SINGLE_PEER)
+        elapsed = time.perf_counter() - t0
+    return elapsed, net
+
+
+def snapshot_time(net: Network, vehicles: int) -> float:
+    refs = list(range(1, vehicles + 1))
+    now = net.now()
+    best = float("inf")
+    for _ in range(20):
+        t0 = time.perf_counter()
+        net.fleet.snapshot(refs, now)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", type=int, default=100)
+    ap.add_argument("--frames", type=int, default=200_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args([] if argv is None else argv)
+    datagrams = telemetry(args.vehicles, args.frames)
+    n = len(datagrams)
+    best = dict.fromkeys(("bare", "ours", "ours-nofast", "ours+tlog"), float("inf"))
+    net: Network | None = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.repeats):
+            best["bare"] = min(best["bare"], bare_loop(datagrams))
+            elapsed, net = asyncio.run(_ours(datagrams, args.vehicles, None))
+            best["ours"] = min(best["ours"], elapsed)
+            elapsed, _ = asyncio.run(_ours(datagrams, args.vehicles, None, fast=False))
+            best["ours-nofast"] = min(best["ours-nofast"], elapsed)
+            elapsed, _ = asyncio.run(_ours(datagrams, args.vehicles, Path(tmp) / f"{r}.tlog"))
+            best["ours+tlog"] = min(best["ours+tlog"], elapsed)
+    assert net is not None
+    rates = {k: n / v for k, v in best.items()}
+    counters = net.counters["total"]
+    assert counters["rx_malformed"] == 0
+    snap = snapshot_time(net, args.vehicles)
+    print(f"{n} datagrams (one frame each) from {args.vehicles} vehicles; best of {args.repeats}")
+    print("| receive path | frames/s | ratio to bare pymavlink loop |")
+    print("|---|---:|---:|")
+    for k, label in (
+        ("bare", "bare `parse_buffer` loop"),
+        ("ours", "ours: datagram -> parse (fast path) -> fleet state"),
+        ("ours-nofast", "ours, fast path off (every datagram through `parse_buffer`)"),
+        ("ours+tlog", "ours + tlog writer (every frame to a file)"),
+    ):
+        print(f"| {label} | {rates[k]:,.0f} | {rates[k] / rates['bare']:.2f} |")
+    print(f"Fleet.snapshot of {args.vehicles} vehicles: {snap * 1e3:.3f} ms")
+    return {"rates": rates, "snapshot_s": snap}
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

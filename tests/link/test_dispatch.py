@@ -1,0 +1,53 @@
+"""The inbound dispatch table (STYLE 10), over an in-memory transport."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link.urls import LinkUrl
+from tests.link.memory import MemoryTransport, ScriptedVehicle
+
+
+async def test_unknown_types_logged_once_gcs_heartbeats_ignored_components_separate(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    made: list[MemoryTransport] = []
+
+    def factory(url: LinkUrl, sink: Any) -> MemoryTransport:
+        made.append(MemoryTransport(url, sink))
+        return made[-1]
+
+    caplog.set_level(logging.INFO, logger="gcs_alliance.link.network")
+    async with (
+        asyncio.timeout(5),
+        Network(NetworkConfig(request_telemetry=False), transport_factory=factory) as net,
+    ):
+        await net.add_link("udpout:127.0.0.1:9")
+        veh = ScriptedVehicle(made[0], sysid=2)
+        veh.heartbeat()
+        raw = bytearray(veh.frame(mavlink.MAVLink_heartbeat_message(2, 3, 1, 0, 4, 3)))
+        raw[7:10] = (60000).to_bytes(3, "little")
+        for _ in range(3):
+            made[0].inject(bytes(raw))
+        # another GCS and a camera component of vehicle 2: no new vehicles
+        gcs = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
+        made[0].inject(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs))
+        cam = mavlink.MAVLink(None, srcSystem=2, srcComponent=100)
+        made[0].inject(mavlink.MAVLink_heartbeat_message(30, 8, 0, 0, 4, 3).pack(cam))
+        made[0].inject(mavlink.MAVLink_attitude_message(0, 0, 0, 1.0, 0, 0, 0).pack(cam))
+        c = net.links[0].counters
+        assert c.rx_by_type["UNKNOWN_60000"] == 3
+        # the other GCS, and the 3 unknown frames (pymavlink gives them no header: sysid 0)
+        assert c.rx_unrouted == 4
+        assert len(net.fleet) == 1
+        v = net.fleet.get(2)
+        assert v.message("ATTITUDE") is None  # the camera's frames are not the autopilot's
+        assert v.heartbeat.type == 2
+    logged = [r for r in caplog.records if "not in the dialect" in r.getMessage()]
+    assert len(logged) == 1
