@@ -63,7 +63,9 @@ class Client(asyncio.DatagramProtocol):
         async with asyncio.timeout(timeout):
             return await fut
 
-    async def command(self, command: int, *params: float, target: int = 0, timeout: float = 5.0) -> int:
+    async def command(
+        self, command: int, *params: float, target: int = 0, timeout: float = 5.0
+    ) -> int:
         p = [*params, *([0.0] * (7 - len(params)))]
         msg = mavlink.MAVLink_command_long_message(target, 1, command, 0, *p)
         ack = await self.request(msg, "COMMAND_ACK", lambda m: m.command == command, timeout)

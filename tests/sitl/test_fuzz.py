@@ -39,7 +39,9 @@ BATCH = 100
 def unknown_frame(rng: random.Random, seq: int) -> bytes:
     payload = bytes(rng.randrange(1, 256) for _ in range(rng.randrange(1, 20)))
     msgid = 60_000 + rng.randrange(1000)
-    header = struct.pack("<BBBBBBBHB", 253, len(payload), 0, 0, seq, 255, 190, msgid & 0xFFFF, msgid >> 16)
+    header = struct.pack(
+        "<BBBBBBBHB", 253, len(payload), 0, 0, seq, 255, 190, msgid & 0xFFFF, msgid >> 16
+    )
     body = header + payload
     return body + struct.pack("<H", crc16(body[1:]))
 

@@ -55,8 +55,12 @@ async def test_mavsdk_flight(autopilot: str) -> None:
 
             pos = await first(tel.subscribe_position())
             assert pos.latitude_deg == pytest.approx(swarm.cfg.origin[0], abs=1e-6)
-            east = (pos.longitude_deg - swarm.cfg.origin[1]) * math.pi / 180 * 6_371_000 * math.cos(
-                math.radians(swarm.cfg.origin[0])
+            east = (
+                (pos.longitude_deg - swarm.cfg.origin[1])
+                * math.pi
+                / 180
+                * 6_371_000
+                * math.cos(math.radians(swarm.cfg.origin[0]))
             )
             assert east == pytest.approx(20.0, abs=0.1)  # vehicle 2 starts 20 m east
             vel = await first(tel.subscribe_velocity_ned())
@@ -104,8 +108,21 @@ async def test_mavsdk_flight(autopilot: str) -> None:
                 await off.stop()
 
             items = [
-                MissionItem(i, 6, 16, int(i == 0), 1, 0.0, 2.0, 0.0, 0.0,
-                            473977420 + 1000 * i, 85455940 + 700 * i, 20.0 + i, 0)  # fmt: skip
+                MissionItem(
+                    i,
+                    6,
+                    16,
+                    int(i == 0),
+                    1,
+                    0.0,
+                    2.0,
+                    0.0,
+                    0.0,
+                    473977420 + 1000 * i,
+                    85455940 + 700 * i,
+                    20.0 + i,
+                    0,
+                )  # fmt: skip
                 for i in range(6)
             ]
             async with asyncio.timeout(30):

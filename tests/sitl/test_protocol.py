@@ -49,7 +49,10 @@ async def take_off(swarm: Swarm, c: Client, autopilot: str, alt: float = 10.0) -
     else:
         assert await c.command(400, 1, target=2) == ACCEPTED
         amsl = swarm.cfg.origin[2] + alt
-        assert await c.command(22, math.nan, 0, 0, math.nan, math.nan, math.nan, amsl, target=2) == ACCEPTED
+        assert (
+            await c.command(22, math.nan, 0, 0, math.nan, math.nan, math.nan, amsl, target=2)
+            == ACCEPTED
+        )
     await c.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == 2, timeout=10)
     assert swarm.true_state().positions[1, 2] == pytest.approx(-alt, abs=0.6)
 
@@ -85,7 +88,9 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
     lpn = [m for m in client.received if m.get_type() == "LOCAL_POSITION_NED"]
     assert (lpn[-1].x, lpn[-1].y, lpn[-1].z) == (0.0, 20.0, 0.0)  # vehicle 2 starts at (0, 20)
     gpi = [m for m in client.received if m.get_type() == "GLOBAL_POSITION_INT"][-1]
-    assert gpi.lat == round(swarm.cfg.origin[0] * 1e7) and gpi.alt == round(swarm.cfg.origin[2] * 1000)
+    assert gpi.lat == round(swarm.cfg.origin[0] * 1e7) and gpi.alt == round(
+        swarm.cfg.origin[2] * 1000
+    )
     ss = [m for m in client.received if m.get_type() == "SYS_STATUS"][-1]
     assert ss.onboard_control_sensors_health & 0x10000020 == 0x10000020  # pre-arm + GPS healthy
     # time_boot_ms follows the sim clock (speedup 20)
@@ -94,7 +99,9 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
     assert 3.0 <= rate <= 5.0  # default 4 Hz of sim time
 
 
-async def test_message_interval_and_data_stream(swarm: Swarm, client: Client, autopilot: str) -> None:
+async def test_message_interval_and_data_stream(
+    swarm: Swarm, client: Client, autopilot: str
+) -> None:
     assert await client.command(511, 32, 20_000, target=2) == ACCEPTED  # LPN at 50 Hz
     assert await client.command(511, 30, -1, target=2) == ACCEPTED  # ATTITUDE off
     mi = client.expect("MESSAGE_INTERVAL")
@@ -105,7 +112,10 @@ async def test_message_interval_and_data_stream(swarm: Swarm, client: Client, au
     client.received.clear()
     t0 = swarm.sim_time
     await swarm.wait_sim_time(t0 + 2.0, timeout=5)
-    counts = {n: sum(1 for m in client.received if m.get_type() == n) for n in ("LOCAL_POSITION_NED", "ATTITUDE")}
+    counts = {
+        n: sum(1 for m in client.received if m.get_type() == n)
+        for n in ("LOCAL_POSITION_NED", "ATTITUDE")
+    }
     assert 90 <= counts["LOCAL_POSITION_NED"] <= 110
     assert counts["ATTITUDE"] == 0
     if autopilot == "ardupilot":  # REQUEST_DATA_STREAM: EXTRA1 (ATTITUDE) at 10 Hz
@@ -165,7 +175,10 @@ async def test_refusals(swarm: Swarm, client: Client, autopilot: str) -> None:
     await swarm.wait_sim_time(1.5, timeout=5)
     assert await client.command(22, 0, 0, 0, 0, 0, 0, 10, target=2) == refusal  # disarmed
     assert await client.command(31999, target=2) == UNSUPPORTED
-    assert await set_mode(client, autopilot, "AUTO" if autopilot == "ardupilot" else "MISSION") == refusal
+    assert (
+        await set_mode(client, autopilot, "AUTO" if autopilot == "ardupilot" else "MISSION")
+        == refusal
+    )
     if autopilot == "px4":  # OFFBOARD without a setpoint stream
         assert await set_mode(client, autopilot, "OFFBOARD") == TEMP_REJECTED
     # a command for vehicle 3 sent to vehicle 2's port: ignored and counted

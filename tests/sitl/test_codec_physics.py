@@ -1,0 +1,119 @@
+"""Pure parts: the fast packer is byte-identical to pymavlink, the parser accounts for every
+byte, the physics tracks setpoints within its limits (SPEC section 3)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_mock import physics
+from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, Encoder, FrameParser
+
+floats = st.one_of(st.just(0.0), st.floats(-1e6, 1e6, allow_nan=False, width=32))
+
+
+@settings(max_examples=300, deadline=None)
+@given(seq=st.integers(0, 255), sysid=st.integers(1, 255), tb=st.integers(0, 2**32 - 1),
+       vals=st.lists(floats, min_size=6, max_size=6))  # fmt: skip
+def test_fast_pack_is_byte_identical(seq: int, sysid: int, tb: int, vals: list[float]) -> None:
+    for packer, cls in ((LOCAL_POSITION_NED, mavlink.MAVLink_local_position_ned_message),
+                        (ATTITUDE, mavlink.MAVLink_attitude_message)):  # fmt: skip
+        enc = Encoder(sysid)
+        enc.mav.seq = seq
+        assert packer.pack(seq, sysid, 1, (tb, *vals)) == enc.pack(cls(tb, *vals))
+
+
+def test_parser_accounts_for_every_byte() -> None:
+    c: Counter[str] = Counter()
+    p = FrameParser(c)
+    good = Encoder(9).pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    bad = bytearray(good)
+    bad[12] ^= 0xFF
+    assert len(p.feed_datagram(good + b"\x01\x02garbage" + bytes(bad) + good[:7])) == 1
+    assert c["rx_frames"] == 1 and c["rx_bad_crc"] == 1 and c["rx_truncated"] == 1
+    assert c["rx_garbage_bytes"] == 9
+    assert (
+        c["rx_bytes"]
+        == c["rx_good_bytes"] + c["rx_bad_bytes"] + c["rx_garbage_bytes"] + c["rx_truncated_bytes"]
+    )
+
+
+def make_state(n: int, fixed_wing: bool) -> physics.FleetState:
+    s = physics.FleetState(n)
+    s.fixed_wing[:] = fixed_wing
+    s.v_min[:] = 40 / 3.6 if fixed_wing else 0.0
+    s.v_max[:] = 60 / 3.6
+    s.u_max[:] = 1.5
+    s.cruise[:] = 12.5
+    s.loiter_radius[:] = 200.0
+    return s
+
+
+def test_velocity_tracking_within_limits() -> None:
+    s = make_state(4, fixed_wing=False)
+    s.ctrl[:] = physics.Ctrl.VELOCITY
+    s.pos[:, 2] = s.hold_z[:] = -100.0
+    s.target_vel[:, :2] = [[5, 0], [0, -3], [30, 30], [1, 1]]
+    speeds = []
+    for _ in range(2000):
+        physics.step(s, 0.02)
+        speeds.append(np.linalg.norm(s.vel[:, :2], axis=1))
+        assert np.all(np.linalg.norm(s.acc[:, :2], axis=1) <= 1.5 + 1e-9)
+    np.testing.assert_allclose(s.vel[:2, :2], [[5, 0], [0, -3]], atol=1e-3)
+    assert np.linalg.norm(s.vel[2, :2]) == pytest.approx(60 / 3.6)  # saturated at v_max
+    assert np.max(speeds) <= 60 / 3.6 + 1e-9
+    np.testing.assert_allclose(s.pos[:, 2], -100.0, atol=1e-6)  # altitude held
+
+
+def test_fixed_wing_keeps_v_min_and_loiters() -> None:
+    s = make_state(1, fixed_wing=True)
+    s.ctrl[:] = physics.Ctrl.TAKEOFF
+    s.hold_z[:] = -50.0
+    for _ in range(3000):
+        ev = physics.step(s, 0.02)
+        if ev.takeoff_done.size:
+            break
+    assert s.flying_fw[0] and s.pos[0, 2] == pytest.approx(-50.0, abs=0.6)
+    s.ctrl[:] = physics.Ctrl.HOLD
+    s.hold_xy[:] = s.pos[:, :2] + [0.0, 200.0]
+    speeds = []
+    for _ in range(5000):
+        physics.step(s, 0.02)
+        speeds.append(float(np.linalg.norm(s.vel[0, :2])))
+    assert min(speeds) >= 40 / 3.6 - 1e-9
+    assert np.linalg.norm(s.pos[0, :2] - s.hold_xy[0]) == pytest.approx(200.0, rel=0.1)
+
+
+def test_cli_help_and_bad_args() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "sitl_mock", "--help"], capture_output=True, text=True, timeout=30
+    )
+    assert out.returncode == 0 and "--speedup" in out.stdout
+    bad = subprocess.run([sys.executable, "-m", "sitl_mock", "--count", "0", "--base-port", "0"],
+                         capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stderr.count("\n") == 1
+
+
+@pytest.mark.network
+def test_cli_prints_urls_and_stops_on_sigint() -> None:
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_mock", "--count", "2", "--base-port", "0",
+                             "--speedup", "10"], stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline() for _ in range(3)]
+        assert "sysid   2" in lines[2] and "udpout://127.0.0.1:" in lines[2]
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0 and "stopped" in rest
