@@ -114,7 +114,20 @@ class Vehicle:
     ``rx[type]`` its receive time (monotonic s). The properties decode them on demand.
     """
 
-    __slots__ = ("_config", "compid", "discovered_at", "key", "last", "link", "peer", "rx", "sysid")
+    __slots__ = (
+        "_config",
+        "compid",
+        "discovered_at",
+        "key",
+        "last",
+        "link",
+        "peer",
+        "rx",
+        "rx_count",
+        "rx_lost",
+        "seq",
+        "sysid",
+    )
 
     def __init__(
         self, key: VehicleKey, compid: int, peer: Hashable, config: FleetConfig, now: float
@@ -128,11 +141,32 @@ class Vehicle:
         self.last: dict[str, Message] = {}
         self.rx: dict[str, float] = {}
         self._config = config
+        # link quality from the autopilot's sequence numbers (the link layer updates these)
+        self.rx_count = 0
+        self.rx_lost = 0
+        self.seq = -1
 
     def record(self, msg_type: str, msg: Message, now: float) -> None:
         """Keep ``msg`` as the last of its type (the link layer inlines this on its hot path)."""
         self.last[msg_type] = msg
         self.rx[msg_type] = now
+
+    def count_seq(self, seq: int) -> None:
+        """Account one frame with sequence number ``seq`` (the link layer inlines this): a
+        forward gap below 128 counts as lost frames; a repeat or a jump back (duplicate,
+        reordering, reboot) does not."""
+        if self.seq >= 0:
+            gap = (seq - self.seq - 1) & 0xFF
+            if gap < 128:
+                self.rx_lost += gap
+        self.seq = seq
+        self.rx_count += 1
+
+    @property
+    def loss(self) -> float:
+        """Fraction of the autopilot's frames lost on the way (from sequence gaps)."""
+        total = self.rx_count + self.rx_lost
+        return self.rx_lost / total if total else 0.0
 
     def message(self, msg_type: str) -> Message | None:
         return self.last.get(msg_type)

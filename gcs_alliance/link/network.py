@@ -412,6 +412,12 @@ class Network:
             elif hdr.srcComponent == v.compid:
                 v.last[t] = m
                 v.rx[t] = now
+                seq = hdr.seq  # link quality: Vehicle.count_seq, inlined
+                gap = (seq - v.seq - 1) & 0xFF
+                if gap < 128 and v.seq >= 0:
+                    v.rx_lost += gap
+                v.seq = seq
+                v.rx_count += 1
             d = dispatch.get(t, self._not_in_dialect)
             if d is not None:
                 d(link, v, m, peer)
@@ -453,6 +459,7 @@ class Network:
         v = self.fleet.add(link.id, hdr.srcSystem, hdr.srcComponent, peer, now)
         link.vehicles[v.sysid] = v
         v.record("HEARTBEAT", hb, now)
+        v.count_seq(hdr.seq)
         log.info("link %d: vehicle %d discovered (%s)", link.id, v.sysid, v.autopilot_name)
         for ref, fut in list(self._discovery_waiters):
             if not fut.done() and self.fleet.matches(ref, link.id, v.sysid):

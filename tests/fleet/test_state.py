@@ -163,3 +163,13 @@ def test_flat_geodesy_option() -> None:
         FleetConfig().to_mission_frame(0.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="geodesy must be"):
         FleetConfig(geodesy="round")  # type: ignore[arg-type]
+
+
+def test_link_quality_from_sequence_numbers() -> None:
+    v = Fleet().add(0, 1, 1, None, 0.0)
+    for seq in [250, 251, 253, 254, 254, 0, 3, 2, 10]:  # 252 lost; 254 repeated; 1, 2 lost...
+        v.count_seq(seq)
+    # gaps: 252 (1), 255 (1), 1-2 (2), then 2 is a jump back (not lost), 3..9 (7)
+    assert v.rx_count == 9 and v.rx_lost == 1 + 1 + 2 + 7
+    assert v.loss == pytest.approx(11 / 20)
+    assert Fleet().add(0, 2, 1, None, 0.0).loss == 0.0

@@ -1,0 +1,192 @@
+"""``gcs-alliance status URL ...``: a live table of the vehicles at some connection URLs.
+
+Columns: link and sysid, autopilot, mode, armed, position (north, east, altitude in the mission
+frame: GLOBAL_POSITION_INT about ``--origin`` if given, else LOCAL_POSITION_NED), ground
+speed, battery, and link quality (health, frames per second, loss from sequence gaps, age of
+the last heartbeat). ``--once`` prints one table after ``--wait`` seconds and exits;
+``--duration S`` refreshes live for S seconds; otherwise until Ctrl-C.
+
+Exit status: 0 when at least one vehicle was seen, 1 when none was, 2 for a bad URL or
+argument (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import sys
+from typing import TextIO
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
+from gcs_alliance.fleet.state import GeoOrigin, Vehicle
+from gcs_alliance.link import Network, NetworkConfig, parse_url
+
+STATUS_TELEMETRY_HZ = (
+    ("LOCAL_POSITION_NED", 4.0),
+    ("GLOBAL_POSITION_INT", 4.0),
+    ("SYS_STATUS", 1.0),
+    ("BATTERY_STATUS", 1.0),
+)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Show a live table of the vehicles reachable at the given connection URLs: sysid, "
+        "autopilot, mode, armed, position, speed, battery and link quality."
+    )
+    parser.epilog = "exit status: 0 a vehicle was seen, 1 none was, 2 bad URL or argument"
+    parser.add_argument(
+        "urls", nargs="+", metavar="URL", help="connection URL (see gcs-alliance --help)"
+    )
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--once", action="store_true", help="print one table after --wait s and exit")
+    mode.add_argument(
+        "--duration", type=float, metavar="S", help="refresh live for S seconds, then exit"
+    )
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="seconds to listen before --once prints (default 3)",
+    )
+    parser.add_argument(
+        "--refresh", type=float, default=2.0, metavar="HZ", help="table refresh rate (default 2 Hz)"
+    )
+    parser.add_argument(
+        "--origin",
+        metavar="LAT,LON[,ALT]",
+        help="mission origin: positions from GLOBAL_POSITION_INT about it",
+    )
+    parser.add_argument(
+        "--gcs-sysid", type=int, default=255, help="our MAVLink system id (default 255)"
+    )
+    parser.add_argument(
+        "--gcs-compid", type=int, default=190, help="our MAVLink component id (default 190)"
+    )
+    parser.add_argument(
+        "--no-request", action="store_true", help="do not ask the vehicles for telemetry rates"
+    )
+
+
+def parse_origin(text: str | None) -> GeoOrigin | None:
+    if text is None:
+        return None
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) not in (2, 3) or not all(math.isfinite(p) for p in parts):
+        raise UsageError(
+            f"--origin {text!r}: expected LAT,LON or LAT,LON,ALT in degrees and metres"
+        )
+    if not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
+        raise UsageError(f"--origin {text!r}: latitude or longitude out of range")
+    return GeoOrigin(*parts)
+
+
+def _check(args: argparse.Namespace) -> None:
+    for name in ("wait", "refresh", "duration"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UsageError(f"--{name} must be a positive number of seconds/hertz, got {value}")
+    if not (1 <= args.gcs_sysid <= 255 and 0 <= args.gcs_compid <= 255):
+        raise UsageError("--gcs-sysid must be 1..255 and --gcs-compid 0..255")
+
+
+def _fmt(value: float | None, spec: str, unit: str = "") -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:{spec}}{unit}"
+
+
+def vehicle_row(net: Network, v: Vehicle, now: float) -> list[str]:
+    """The table row of one vehicle (strings)."""
+    state = v.state_ned()
+    if state is None:
+        position, speed = "-", "-"
+    else:
+        n, e, d, vn, ve, _vd = state
+        position = f"{n:8.1f} {e:8.1f} {round(-d, 1) + 0.0:6.1f}"  # + 0.0: no "-0.0"
+        speed = f"{math.hypot(vn, ve):5.1f} m/s"
+    volts, remaining = v.battery
+    battery = " ".join(
+        x for x in (_fmt(volts, ".1f", " V"), _fmt(remaining, ".0f", "%")) if x != "-"
+    )
+    age = now - v.rx.get("HEARTBEAT", -math.inf)
+    elapsed = max(now - v.discovered_at, 1e-9)
+    quality = (
+        f"{v.health(now).value} · {v.rx_count / elapsed:4.0f}/s · loss {100 * v.loss:4.1f}% "
+        f"· hb {_fmt(age, '.1f', ' s')}"
+    )
+    return [
+        f"{v.link}:{v.sysid}",
+        v.autopilot_name,
+        v.mode,
+        "ARMED" if v.armed else "disarmed",
+        position,
+        speed,
+        battery or "-",
+        quality,
+    ]
+
+
+def status_table(net: Network) -> Table:
+    frame = "N E alt (m, about origin)" if net.config.origin is not None else "N E alt (m, local)"
+    table = Table(title=f"{len(net.fleet)} vehicle(s) on {len(net.links)} link(s)", expand=False)
+    for col in (
+        "link:sysid",
+        "autopilot",
+        "mode",
+        "armed",
+        frame,
+        "speed",
+        "battery",
+        "link quality",
+    ):
+        table.add_column(col)
+    now = net.now()
+    for v in sorted(net.fleet, key=lambda v: v.key):
+        table.add_row(*vehicle_row(net, v, now))
+    return table
+
+
+async def run_status(args: argparse.Namespace, out: TextIO) -> int:
+    """The command's body (async, so tests run it in their own event loop)."""
+    _check(args)
+    urls = [parse_url(u) for u in args.urls]  # every URL checked before any is opened
+    cfg = NetworkConfig(
+        gcs_sysid=args.gcs_sysid,
+        gcs_compid=args.gcs_compid,
+        origin=parse_origin(args.origin),
+        telemetry_hz=STATUS_TELEMETRY_HZ,
+        request_telemetry=not args.no_request,
+    )
+    console = Console(file=out, width=140 if not out.isatty() else None)
+    async with Network(cfg) as net:
+        for url in urls:
+            await net.add_link(url)
+        if args.once:
+            await asyncio.sleep(args.wait)
+            console.print(status_table(net))
+        else:
+            period = 1.0 / args.refresh
+            loop = asyncio.get_running_loop()
+            end = math.inf if args.duration is None else loop.time() + args.duration
+            with Live(status_table(net), console=console, auto_refresh=False) as live:
+                while loop.time() < end:
+                    await asyncio.sleep(min(period, max(end - loop.time(), 0.0)))
+                    live.update(status_table(net), refresh=True)
+        seen = len(net.fleet)
+    if not seen:
+        where = ", ".join(args.urls)
+        print(f"gcs-alliance: no vehicle seen on {where}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def main(args: argparse.Namespace) -> int:
+    return asyncio.run(run_status(args, sys.stdout))
