@@ -17,8 +17,6 @@ radius at 47 deg is 6388.8 km, not 6371 km).
 
 from __future__ import annotations
 
-from typing import TypeVar
-
 import numpy as np
 import numpy.typing as npt
 
@@ -26,7 +24,7 @@ _A = 6378137.0
 _F = 1.0 / 298.257223563
 _E2 = _F * (2.0 - _F)
 
-FloatOrArray = TypeVar("FloatOrArray", float, npt.NDArray[np.float64])
+NedArrays = tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
 
 
 def _ecef(
@@ -47,7 +45,7 @@ def geodetic_to_ned(
     origin_lat_deg: float,
     origin_lon_deg: float,
     origin_alt_m: float,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+) -> NedArrays:
     """(north, east, down) in metres of points (degrees, degrees, metres) about the origin.
 
     Inputs broadcast as numpy arrays; outputs have their shape (0-d for scalars).
@@ -71,7 +69,7 @@ def flat_earth_to_ned(
     origin_lon_deg: float,
     origin_alt_m: float,
     radius_m: float,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+) -> NedArrays:
     """(north, east, down) by the equirectangular approximation on a sphere of ``radius_m``."""
     k = np.radians(1.0) * radius_m
     north = (np.asarray(lat_deg, dtype=np.float64) - origin_lat_deg) * k

@@ -9,6 +9,8 @@ upper-case; PX4's AUTO sub modes get their usual short names (``HOLD`` = AUTO.LO
 
 from __future__ import annotations
 
+from typing import Literal
+
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_FIXED_WING = 1
@@ -37,6 +39,30 @@ PX4_MODES: dict[tuple[int, int], str] = {
     (4, 9): "PRECLAND",
 }  # fmt: skip
 _PX4_BY_NAME = {name: key for key, name in PX4_MODES.items()}
+
+
+ModeRole = Literal["guided", "hold", "brake", "land", "rtl", "mission"]
+
+#: The mode that plays each role, per autopilot (the orchestrator's vocabulary): ``guided``
+#: accepts setpoints; ``hold`` stays put; ``brake`` stops as fast as it can, then holds.
+ROLE_MODES: dict[int, dict[ModeRole, str]] = {
+    MAV_AUTOPILOT_ARDUPILOTMEGA: {
+        "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE", "land": "LAND", "rtl": "RTL",
+        "mission": "AUTO",
+    },
+    MAV_AUTOPILOT_PX4: {
+        "guided": "OFFBOARD", "hold": "HOLD", "brake": "HOLD", "land": "LAND", "rtl": "RTL",
+        "mission": "MISSION",
+    },
+}  # fmt: skip
+
+
+def role_mode(autopilot: int, role: ModeRole) -> str:
+    """The mode name for a role (``role_mode(PX4, "guided") == "OFFBOARD"``)."""
+    try:
+        return ROLE_MODES[autopilot][role]
+    except KeyError:
+        raise ValueError(f"no {role!r} mode known for autopilot {autopilot}") from None
 
 
 def _ardupilot_table(mav_type: int) -> dict[int, str]:

@@ -280,7 +280,7 @@ class Network:
         self._listeners: dict[str, tuple[MessageCallback, ...]] = {}
         self._acks: dict[tuple[int, int, int, int], asyncio.Queue[int]] = {}
         self._command_locks: dict[tuple[int, int, int, int], asyncio.Lock] = {}
-        self._discovery_waiters: list[tuple[VehicleRef, asyncio.Future[Vehicle]]] = []
+        self._discovery_waiters: dict[VehicleRef, list[asyncio.Future[Vehicle]]] = {}
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._health = HealthTracker()
@@ -461,9 +461,10 @@ class Network:
         v.record("HEARTBEAT", hb, now)
         v.count_seq(hdr.seq)
         log.info("link %d: vehicle %d discovered (%s)", link.id, v.sysid, v.autopilot_name)
-        for ref, fut in list(self._discovery_waiters):
-            if not fut.done() and self.fleet.matches(ref, link.id, v.sysid):
-                fut.set_result(v)
+        for ref in (v.sysid, v.key):
+            for fut in self._discovery_waiters.get(ref, ()):
+                if not fut.done():
+                    fut.set_result(v)
         for cb in self._discovery_callbacks:
             try:
                 cb(v)
@@ -583,7 +584,8 @@ class Network:
             if v is not None:
                 fut.set_result(v)
             waiters.append((ref, fut))
-        self._discovery_waiters.extend(waiters)
+        for ref, fut in waiters:
+            self._discovery_waiters.setdefault(ref, []).append(fut)
         try:
             async with asyncio.timeout(timeout):
                 return list(await asyncio.gather(*(f for _, f in waiters)))
@@ -595,8 +597,12 @@ class Network:
                 f"(no heartbeat on {where})"
             ) from None
         finally:
-            for w in waiters:
-                self._discovery_waiters.remove(w)
+            for ref, fut in waiters:
+                futs = self._discovery_waiters.get(ref, [])
+                if fut in futs:
+                    futs.remove(fut)
+                if not futs:
+                    self._discovery_waiters.pop(ref, None)
 
     def health(self, ref: VehicleRef) -> str:
         return self.fleet.get(ref).health(self._clock()).value

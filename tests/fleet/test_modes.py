@@ -80,3 +80,15 @@ def test_unknown_names_and_autopilots() -> None:
         "PX4",
         "autopilot 0",
     )
+
+
+def test_role_modes_exist_in_the_tables() -> None:
+    from gcs_alliance.fleet.modes import ROLE_MODES, role_mode
+
+    assert role_mode(APM, "guided") == "GUIDED" and role_mode(PX4, "guided") == "OFFBOARD"
+    assert role_mode(APM, "brake") == "BRAKE" and role_mode(PX4, "hold") == "HOLD"
+    for autopilot, roles in ROLE_MODES.items():
+        for name in roles.values():
+            mode_request(autopilot, QUAD, name)  # each is a real, settable mode
+    with pytest.raises(ValueError, match="no 'guided' mode known for autopilot 0"):
+        role_mode(0, "guided")
