@@ -118,6 +118,7 @@ def formation_terms(
     # Anti-collision, eq. (16)-(17): b (1/d - 1/d_expect) / d^2 along chi_ij, pushing i from j.
     close = (dist < gains.d_expect) & (dist > _TINY)
     if np.any(close):
+        # Floored at D_wing / 2: coincident vehicles get a large, finite push.
         dc = np.maximum(dist[close], gains.d_wing * 0.5)
         mag = gains.b_repulsion * (1.0 / dc - 1.0 / gains.d_expect) / dc**2
         push = (mag / dist[close])[:, None] * dx[close]  # along (x_i - x_j): away from j
@@ -190,23 +191,30 @@ def separation_guard(
     return -_pair_sum(n, i, j, push)
 
 
+def pair_radius(gains: ControlGains) -> float:
+    """The neighbour radius one control step needs: d_commu, or the guard radius if larger."""
+    return max(gains.d_commu, gains.guard_radius if gains.separation_guard else 0.0)
+
+
 def accelerations(
     positions: FloatArray,
     velocities: FloatArray,
     guidance: Guidance,
     gains: ControlGains,
+    pairs: IntArray | None = None,
 ) -> FloatArray:
     """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
 
     Formation and navigation terms, then the separation guard with priority within the u_max
     budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for
-    coincident or lone vehicles. Vehicles with ``alliance == -1`` get 0.
+    coincident or lone vehicles. Vehicles with ``alliance == -1`` get 0. ``pairs``: the
+    neighbour pairs within :func:`pair_radius`, when the caller already has them.
     """
     n = positions.shape[0]
     if n == 0:
         return np.zeros((0, 2))
-    radius = max(gains.d_commu, gains.guard_radius if gains.separation_guard else 0.0)
-    pairs = neighbour_pairs(positions, radius)
+    if pairs is None:
+        pairs = neighbour_pairs(positions, pair_radius(gains))
     if pairs.shape[0]:
         d = norms(positions[pairs[:, 0]] - positions[pairs[:, 1]])
         commu = pairs[d <= gains.d_commu]

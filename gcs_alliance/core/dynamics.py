@@ -29,11 +29,9 @@ def saturate(vectors: FloatArray, limit: ArrayLike) -> FloatArray:
     Eq. (2)-(3): a vector longer than the limit keeps its direction and gets the limit's length.
     """
     n = norms(vectors)
-    lim = np.broadcast_to(np.asarray(limit, dtype=np.float64), n.shape)
-    scale = np.ones_like(n)
-    over = n > lim
-    scale[over] = lim[over] / n[over]
-    return vectors * scale[:, None]
+    scale = np.minimum(1.0, np.asarray(limit, dtype=np.float64) / np.maximum(n, _TINY))
+    out: FloatArray = vectors * scale[:, None]
+    return out
 
 
 def clamp_speed(
@@ -47,31 +45,23 @@ def clamp_speed(
     A vehicle that must fly (``v_min > 0``) but has a zero velocity takes the direction of
     ``heading_hint`` (n, dim) when given, else north.
     """
-    v = saturate(velocities, v_max)
-    lo = np.broadcast_to(np.asarray(v_min, dtype=np.float64), (v.shape[0],))
-    if not np.any(lo > 0.0):
-        return v
-    speed = norms(v)
-    slow = speed < lo
-    if not np.any(slow):
-        return v
-    v = v.copy()
-    direction = np.zeros((int(slow.sum()), v.shape[1]))
-    moving = speed[slow] > _TINY
-    direction[moving] = v[slow][moving] / speed[slow][moving, None]
-    if np.any(~moving):
-        if heading_hint is not None:
-            hint = heading_hint[slow][~moving]
-            hn = norms(hint)
-            fallback = np.zeros_like(hint)
-            fallback[:, 0] = 1.0
-            ok = hn > _TINY
-            fallback[ok] = hint[ok] / hn[ok, None]
-            direction[~moving] = fallback
-        else:
-            direction[~moving, 0] = 1.0
-    v[slow] = direction * lo[slow, None]
-    return v
+    speed = norms(velocities)
+    lo = np.asarray(v_min, dtype=np.float64)
+    target = np.clip(speed, lo, np.asarray(v_max, dtype=np.float64))
+    stopped = speed <= _TINY
+    if not np.any(stopped & (target > 0.0)):
+        out: FloatArray = velocities * (target / np.maximum(speed, _TINY))[:, None]
+        return out
+    direction = velocities / np.maximum(speed, _TINY)[:, None]
+    fallback = np.zeros_like(velocities)
+    fallback[:, 0] = 1.0
+    if heading_hint is not None:
+        hn = norms(heading_hint)
+        ok = hn > _TINY
+        fallback[ok] = heading_hint[ok] / hn[ok, None]
+    direction[stopped] = fallback[stopped]
+    out = direction * target[:, None]
+    return out
 
 
 def step_point_mass(

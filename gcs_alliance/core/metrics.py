@@ -138,6 +138,7 @@ def communications_count(
     d_commu: float,
     *,
     count_unallied: bool = False,
+    pairs: ArrayLike | None = None,
 ) -> int:
     """The number of broadcasts received in one time step (SPEC section 4, paper Fig. 7).
 
@@ -151,6 +152,8 @@ def communications_count(
     from it) counts one per neighbour it hears in its alliance. Vehicles with no alliance (-1:
     no alliance, or lost) count nothing; with ``count_unallied=True`` (ours) they are treated
     as one leaderless group instead, each counting one per unallied neighbour.
+    ``pairs``: neighbour pairs within some radius >= ``d_commu`` when the caller already has
+    them (the control tick does), so that they are not searched again.
     """
     x = _as_rows(positions, "positions")
     group = np.asarray(alliance_id).astype(np.intp).reshape(-1)
@@ -160,13 +163,17 @@ def communications_count(
         raise ValueError("alliance_id and leader_index need one entry per vehicle")
     if n == 0:
         return 0
-    pairs = neighbour_pairs(x, d_commu)
+    if pairs is None:
+        pairs = neighbour_pairs(x, d_commu)
+    else:
+        pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        gap = x[pairs[:, 0]] - x[pairs[:, 1]]
+        pairs = pairs[np.einsum("ij,ij->i", gap, gap) <= d_commu * d_commu]
     same = group[pairs[:, 0]] == group[pairs[:, 1]]
     if not count_unallied:
         same &= group[pairs[:, 0]] >= 0
     pairs = pairs[same]
-    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
+    component = _components(n, pairs)
     everyone = np.arange(n)
     is_leader = (lead == everyone) & (group >= 0)
     led_components = np.zeros(n, dtype=bool)
@@ -175,3 +182,31 @@ def communications_count(
     followers = int(np.count_nonzero(guided & ~is_leader))
     hearing = int(degrees(n, pairs)[~guided].sum())
     return followers + hearing
+
+
+_PROPAGATION_MAX_LINKS = 5000
+
+
+def _components(n: int, links: NDArray[np.intp]) -> NDArray[np.intp]:
+    """Connected-component label of each node, ``(n,)`` (the smallest index in it).
+
+    Min-label propagation with pointer jumping (each pass O(P), passes <= the diameter): for the
+    small graphs of a control step far cheaper than building a sparse matrix; scipy's
+    ``connected_components`` above ``_PROPAGATION_MAX_LINKS`` links."""
+    label = np.arange(n, dtype=np.intp)
+    if links.shape[0] == 0:
+        return label
+    if links.shape[0] > _PROPAGATION_MAX_LINKS:
+        graph = coo_matrix((np.ones(links.shape[0]), (links[:, 0], links[:, 1])), shape=(n, n))
+        _, comp = connected_components(graph, directed=False)
+        return np.asarray(comp, dtype=np.intp)
+    i, j = links[:, 0], links[:, 1]
+    while True:
+        low = np.minimum(label[i], label[j])
+        new = label.copy()
+        np.minimum.at(new, i, low)
+        np.minimum.at(new, j, low)
+        new = new[new]
+        if np.array_equal(new, label):
+            return label
+        label = new

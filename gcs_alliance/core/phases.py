@@ -129,9 +129,9 @@ class MissionPlan:
     sigma_2: float = 1.0
     alpha: float = 6.0
     beta: float = 5.0
-    ants: int = 32
+    ants: int | None = None  # None: ACPPA's default effort for the fleet size
     max_rounds: int = 50
-    iterations: int = 4
+    iterations: int | None = None
     seed: int = 0
     altitude: float = 100.0
     altitude_step: float = 0.0

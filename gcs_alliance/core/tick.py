@@ -12,10 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from gcs_alliance.core.control import ControlGains, accelerations, setpoints
-from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.control import ControlGains, accelerations, pair_radius, setpoints
+from gcs_alliance.core.dynamics import FloatArray, norms
+from gcs_alliance.core.graph import neighbour_pairs
 from gcs_alliance.core.metrics import (
     communications_count,
     mean_pair_formation_error,
@@ -30,6 +31,8 @@ from gcs_alliance.core.phases import (
     step,
 )
 
+IntArray = NDArray[np.intp]
+
 
 @dataclass(frozen=True)
 class Tick:
@@ -39,6 +42,7 @@ class Tick:
     decision: Decision
     accelerations: FloatArray  # (n, 2) m/s^2, after saturation and the separation guard
     velocity_setpoints: FloatArray  # (n, 2) m/s, v + u dt clamped to [v_min, v_max]
+    pairs: IntArray  # (P, 2) neighbour pairs within pair_radius(gains), for the metrics
 
 
 def control_tick(
@@ -59,11 +63,12 @@ def control_tick(
         state, decision = start(plan, snap)
     else:
         state, decision = step(plan, state, snap)
-    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains)
+    pairs = neighbour_pairs(snap.positions, pair_radius(gains))
+    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs)
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
     v_sp[uncontrolled] = snap.velocities[uncontrolled]
-    return Tick(state, decision, u, v_sp)
+    return Tick(state, decision, u, v_sp, pairs)
 
 
 @dataclass(frozen=True)
@@ -73,7 +78,14 @@ class TickMetrics:
     min_separation_m: float  # over live vehicles
 
 
-def tick_metrics(snap: FleetSnapshot, decision: Decision, gains: ControlGains) -> TickMetrics:
+def tick_metrics(
+    snap: FleetSnapshot,
+    decision: Decision,
+    gains: ControlGains,
+    pairs: IntArray | None = None,
+) -> TickMetrics:
+    """Per-step figures (SPEC sections 4 and 9). ``pairs``: the tick's neighbour pairs (within
+    at least d_commu), so that the neighbours are not searched again."""
     g = decision.guidance
     alive = snap.alive & (g.alliance >= 0)
     comms = communications_count(
@@ -81,11 +93,24 @@ def tick_metrics(snap: FleetSnapshot, decision: Decision, gains: ControlGains) -
         np.where(alive, g.alliance, -1),
         np.where(alive, g.leader, -1),
         gains.d_commu,
+        pairs=pairs,
     )
     worst = 0.0
     for k in range(len(decision.alliance_ids)):
         rows = np.flatnonzero((g.alliance == k) & alive)
         if rows.size >= 2:
             worst = max(worst, mean_pair_formation_error(snap.positions[rows], g.offsets[rows]))
-    sep = min_separation(snap.positions[snap.alive]) if np.count_nonzero(snap.alive) > 1 else np.inf
-    return TickMetrics(int(comms), float(worst), float(sep))
+    return TickMetrics(int(comms), float(worst), _min_separation(snap, pairs))
+
+
+def _min_separation(snap: FleetSnapshot, pairs: IntArray | None) -> float:
+    """Smallest distance between two live vehicles; from the pairs when one is among them."""
+    live = snap.alive
+    if np.count_nonzero(live) < 2:
+        return float("inf")
+    if pairs is not None and pairs.shape[0]:
+        both = live[pairs[:, 0]] & live[pairs[:, 1]]
+        if np.any(both):
+            p = pairs[both]
+            return float(norms(snap.positions[p[:, 0]] - snap.positions[p[:, 1]]).min())
+    return float(min_separation(snap.positions[live]))

@@ -173,9 +173,9 @@ class Parameters(_Model):
 class Acppa(_Model):
     """ACPPA's search budget (SPEC section 6)."""
 
-    ants: int = Field(default=32, ge=1, le=10_000)
+    ants: int | None = Field(default=None, ge=1, le=10_000, description="None: by fleet size")
     max_rounds: int = Field(default=50, ge=1, le=10_000)
-    iterations: int = Field(default=4, ge=1, le=1_000)
+    iterations: int | None = Field(default=None, ge=1, le=1_000, description="None: by size")
 
 
 class Control(_Model):

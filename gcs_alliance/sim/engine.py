@@ -68,7 +68,8 @@ def simulate(
             tick = control_tick(plan, gains, state, snap, dt, v_min)
             state = tick.state
             writer.write_events(tick.decision.events)
-            writer.write_step(snap, tick.decision, tick_metrics(snap, tick.decision, gains))
+            metrics = tick_metrics(snap, tick.decision, gains, tick.pairs)
+            writer.write_step(snap, tick.decision, metrics)
             if on_step is not None:
                 on_step(t, tick.decision)
             if tick.decision.finished:

@@ -105,8 +105,11 @@ def test_energy_does_not_increase_without_saturation_and_navigation(n: int, seed
     gains = ControlGains(
         separation_guard=False, saturate_output=False, b_repulsion=4.0, d_expect=290.0, h=0.9
     )
-    offsets = rng.uniform(-40, 40, (n, 2))
-    pos = offsets + rng.uniform(-15, 15, (n, 2))
+    # Slots on a 30 m grid, start within 8 m of them: no pair closer than the 3 m below which
+    # the law caps the repulsion (where the force no longer derives from U).
+    grid = np.array([(30.0 * (k % 3), 30.0 * (k // 3)) for k in range(n)])
+    offsets = grid + rng.uniform(-2, 2, (n, 2))
+    pos = offsets + rng.uniform(-6, 6, (n, 2))
     vel = np.array([10.0, 0.0]) + rng.uniform(-2, 2, (n, 2))
     vel[0] = (10.0, 0.0)
     dt = 0.01

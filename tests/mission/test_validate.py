@@ -77,7 +77,10 @@ def test_missing_file_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> No
 def test_console_script_exits_2_without_traceback() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "gcs_alliance", "mission", "validate", str(BROKEN[0])],
-        capture_output=True, text=True, timeout=60, check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
