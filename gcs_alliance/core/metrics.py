@@ -164,23 +164,23 @@ def communications_count(
     if n == 0:
         return 0
     if pairs is None:
-        pairs = neighbour_pairs(x, d_commu)
+        links = neighbour_pairs(x, d_commu)
     else:
-        pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
-        gap = x[pairs[:, 0]] - x[pairs[:, 1]]
-        pairs = pairs[np.einsum("ij,ij->i", gap, gap) <= d_commu * d_commu]
-    same = group[pairs[:, 0]] == group[pairs[:, 1]]
+        links = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        gap = x[links[:, 0]] - x[links[:, 1]]
+        links = links[np.einsum("ij,ij->i", gap, gap) <= d_commu * d_commu]
+    same = group[links[:, 0]] == group[links[:, 1]]
     if not count_unallied:
-        same &= group[pairs[:, 0]] >= 0
-    pairs = pairs[same]
-    component = _components(n, pairs)
+        same &= group[links[:, 0]] >= 0
+    links = links[same]
+    component = _components(n, links)
     everyone = np.arange(n)
     is_leader = (lead == everyone) & (group >= 0)
     led_components = np.zeros(n, dtype=bool)
     led_components[component[is_leader]] = True
     guided = led_components[component] & (group >= 0)
     followers = int(np.count_nonzero(guided & ~is_leader))
-    hearing = int(degrees(n, pairs)[~guided].sum())
+    hearing = int(degrees(n, links)[~guided].sum())
     return followers + hearing
 
 
