@@ -31,10 +31,12 @@ from gcs_alliance.errors import CommandError, FleetError
 from gcs_alliance.fleet.modes import (
     MAV_AUTOPILOT_PX4,
     MAV_MODE_FLAG_SAFETY_ARMED,
+    ModeRole,
     mode_name,
     mode_request,
+    role_mode,
 )
-from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleRef
+from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
@@ -49,7 +51,7 @@ from gcs_alliance.link.codec import (
     result_name,
 )
 from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
-from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker
+from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.tlog import TlogWriter
 from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
@@ -604,13 +606,11 @@ class Network:
                 if not futs:
                     self._discovery_waiters.pop(ref, None)
 
-    def health(self, ref: VehicleRef) -> str:
-        return self.fleet.get(ref).health(self._clock()).value
+    def health(self, ref: VehicleRef) -> LinkHealth:
+        """The vehicle's link health now (a query on its receive times)."""
+        return self.fleet.get(ref).health(self._clock())
 
     # --- outbound ---------------------------------------------------------------------------
-
-    def _link_of(self, v: Vehicle) -> Link:
-        return self._links[v.link]
 
     async def send(self, ref: VehicleRef, message: OutMessage) -> None:
         """Send a message to a discovered vehicle (waits for room in its link's queue)."""
@@ -860,6 +860,28 @@ class Network:
         return await self._command(
             v, msgs.takeoff(v.sysid, alt), 22, v.compid, (MAV_RESULT_ACCEPTED,), None
         )
+
+    async def set_role_mode(
+        self, refs: Iterable[VehicleRef] | None = None, role: ModeRole = "brake"
+    ) -> dict[VehicleKey, str]:
+        """Put vehicles (default: every one not LOST) in the mode playing ``role`` for their
+        autopilot (``brake``: ArduCopter BRAKE, PX4 HOLD), concurrently. Never raises: returns
+        vehicle -> "OK" or the error text (for the Ctrl-C / fatal-error path)."""
+        now = self._clock()
+        if refs is None:
+            targets = [v for v in self.fleet if v.health(now) is not LinkHealth.LOST]
+        else:
+            targets = [self.fleet.get(r) for r in refs]
+
+        async def one(v: Vehicle) -> str:
+            try:
+                await self.set_mode(v.key, role_mode(v.autopilot, role))
+            except (CommandError, ValueError) as exc:
+                return str(exc)
+            return "OK"
+
+        results = await asyncio.gather(*(one(v) for v in targets))
+        return {v.key: r for v, r in zip(targets, results, strict=True)}
 
     async def land(self, ref: VehicleRef) -> int:
         v = self.fleet.get(ref)

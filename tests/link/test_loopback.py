@@ -102,6 +102,9 @@ async def test_arm_mode_takeoff_and_refusal_over_udp() -> None:
         await net.set_mode(4, "GUIDED")
         v = net.fleet.get(4)
         assert (v.armed, v.mode) == (True, "GUIDED")
+        assert await net.set_role_mode() == {VehicleKey(0, 4): "OK"}
+        assert v.mode == "BRAKE"
+        await net.set_mode(4, "GUIDED")
         assert await net.takeoff(4, 25.0) == 0
         takeoff = fake.of_type("COMMAND_LONG")[-1]
         assert (takeoff.command, takeoff.param7) == (22, 25.0)
@@ -131,6 +134,10 @@ async def test_px4_personality_mode_numbers() -> None:
         await seen.wait(2.0)
         await net.takeoff(5, 30.0)
         assert fake.of_type("COMMAND_LONG")[-1].param7 == 518.0  # PX4: AMSL
+        fake.results[176] = [mavlink.MAV_RESULT_DENIED]
+        assert await net.set_role_mode([5], "guided") == {
+            VehicleKey(0, 5): "vehicle 5: MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED"
+        }
     fake.close()
 
 
