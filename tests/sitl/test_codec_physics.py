@@ -20,11 +20,17 @@ floats = st.one_of(st.just(0.0), st.floats(-1e6, 1e6, allow_nan=False, width=32)
 
 
 @settings(max_examples=300, deadline=None)
-@given(seq=st.integers(0, 255), sysid=st.integers(1, 255), tb=st.integers(0, 2**32 - 1),
-       vals=st.lists(floats, min_size=6, max_size=6))  # fmt: skip
+@given(
+    seq=st.integers(0, 255),
+    sysid=st.integers(1, 255),
+    tb=st.integers(0, 2**32 - 1),
+    vals=st.lists(floats, min_size=6, max_size=6),
+)
 def test_fast_pack_is_byte_identical(seq: int, sysid: int, tb: int, vals: list[float]) -> None:
-    for packer, cls in ((LOCAL_POSITION_NED, mavlink.MAVLink_local_position_ned_message),
-                        (ATTITUDE, mavlink.MAVLink_attitude_message)):  # fmt: skip
+    for packer, cls in (
+        (LOCAL_POSITION_NED, mavlink.MAVLink_local_position_ned_message),
+        (ATTITUDE, mavlink.MAVLink_attitude_message),
+    ):
         enc = Encoder(sysid)
         enc.mav.seq = seq
         assert packer.pack(seq, sysid, 1, (tb, *vals)) == enc.pack(cls(tb, *vals))
@@ -96,8 +102,12 @@ def test_cli_help_and_bad_args() -> None:
         [sys.executable, "-m", "sitl_mock", "--help"], capture_output=True, text=True, timeout=30
     )
     assert out.returncode == 0 and "--speedup" in out.stdout
-    bad = subprocess.run([sys.executable, "-m", "sitl_mock", "--count", "0", "--base-port", "0"],
-                         capture_output=True, text=True, timeout=30)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "-m", "sitl_mock", "--count", "0", "--base-port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stderr.count("\n") == 1
 
 
@@ -105,8 +115,11 @@ def test_cli_help_and_bad_args() -> None:
 def test_cli_prints_urls_and_stops_on_sigint() -> None:
     import signal
 
-    proc = subprocess.Popen([sys.executable, "-m", "sitl_mock", "--count", "2", "--base-port", "0",
-                             "--speedup", "10"], stdout=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl_mock", "--count", "2", "--base-port", "0", "--speedup", "10"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout is not None
         lines = [proc.stdout.readline() for _ in range(3)]

@@ -60,8 +60,13 @@ async def test_fuzz_100k(tmp_path: object) -> None:
                 gcs.seq = k
                 pool.append(bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(gcs)))
                 pool.append(bytes(setpoint(1.0, 0.0).pack(gcs)))
-                pool.append(bytes(mavlink.MAVLink_command_long_message(
-                    7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs)))  # fmt: skip
+                pool.append(
+                    bytes(
+                        mavlink.MAVLink_command_long_message(
+                            7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0
+                        ).pack(gcs)
+                    )
+                )
             base = swarm.counters(2)
             expect = {"valid": 0, "bad_crc": 0, "truncated": 0, "unknown": 0}
             sent_bytes = 0
@@ -109,9 +114,11 @@ async def test_fuzz_100k(tmp_path: object) -> None:
             assert d["rx_datagrams"] == sent
             assert d["rx_bytes"] == sent_bytes
             assert d["rx_bytes"] == (
-                d.get("rx_good_bytes", 0) + d.get("rx_bad_bytes", 0)
-                + d.get("rx_garbage_bytes", 0) + d.get("rx_truncated_bytes", 0)
-            )  # fmt: skip
+                d.get("rx_good_bytes", 0)
+                + d.get("rx_bad_bytes", 0)
+                + d.get("rx_garbage_bytes", 0)
+                + d.get("rx_truncated_bytes", 0)
+            )
             assert d.get("rx_parser_errors", 0) == 0 and d.get("handler_errors", 0) == 0
             # categories with a known fate: at least that many (random/mutated add some more)
             assert d["rx_frames"] >= expect["valid"] + expect["unknown"]

@@ -41,13 +41,18 @@ async def test_mavproxy_sees_vehicle_params_and_switches_mode(tmp_path: Path) ->
     async with Swarm(SwarmConfig(count=3, speedup=2.0, autopilot="ardupilot")) as swarm:
         port = swarm.ports[2]
         proc = await asyncio.create_subprocess_exec(
-            sys.executable, mavproxy_exe(), f"--master=udpout:127.0.0.1:{port}",
-            "--target-system=2", f"--state-basedir={tmp_path}",
+            sys.executable,
+            mavproxy_exe(),
+            f"--master=udpout:127.0.0.1:{port}",
+            "--target-system=2",
+            f"--state-basedir={tmp_path}",
             f"--logfile={tmp_path / 'mav.tlog'}",
-            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.STDOUT, cwd=tmp_path,
+            stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.STDOUT,
+            cwd=tmp_path,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )  # fmt: skip
+        )
         assert proc.stdin is not None and proc.stdout is not None
         log: list[str] = []
         try:

@@ -122,7 +122,7 @@ async def test_mavsdk_flight(autopilot: str) -> None:
                     85455940 + 700 * i,
                     20.0 + i,
                     0,
-                )  # fmt: skip
+                )
                 for i in range(6)
             ]
             async with asyncio.timeout(30):

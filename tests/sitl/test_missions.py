@@ -55,14 +55,32 @@ async def download(c: Client, mtype: int = 0) -> list[mavlink.MAVLink_message]:
     )
     got = []
     for k in range(count.count):
-        got.append(await c.request(mavlink.MAVLink_mission_request_int_message(2, 1, k, mtype),
-                                   "MISSION_ITEM_INT", lambda m, k=k: m.seq == k))  # fmt: skip
+        got.append(
+            await c.request(
+                mavlink.MAVLink_mission_request_int_message(2, 1, k, mtype),
+                "MISSION_ITEM_INT",
+                lambda m, k=k: m.seq == k,
+            )
+        )
     c.send(mavlink.MAVLink_mission_ack_message(2, 1, 0, mtype))
     return got
 
 
-FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3",
-          "param4", "x", "y", "z", "mission_type")  # fmt: skip
+FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "current",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
 
 
 async def test_upload_download_clear_set_current(swarm: Swarm, client: Client) -> None:
@@ -76,8 +94,11 @@ async def test_upload_download_clear_set_current(swarm: Swarm, client: Client) -
     assert await upload(client, fence, mtype=1) == 0
     assert len(await download(client, mtype=1)) == 3
     assert len(await download(client, mtype=0)) == 4  # types kept apart
-    cur = await client.request(mavlink.MAVLink_mission_set_current_message(2, 1, 2), "MISSION_CURRENT",
-                               lambda m: m.seq == 2)  # fmt: skip
+    cur = await client.request(
+        mavlink.MAVLink_mission_set_current_message(2, 1, 2),
+        "MISSION_CURRENT",
+        lambda m: m.seq == 2,
+    )
     assert cur.total == 4
     ack = await client.request(mavlink.MAVLink_mission_clear_all_message(2, 1, 0), "MISSION_ACK")
     assert ack.type == 0
@@ -93,7 +114,7 @@ async def test_upload_download_clear_set_current(swarm: Swarm, client: Client) -
         ("duplicate_ack", "dup"),
         ("wrong_seq", "seq"),
         ("out_of_range_seq", "range"),
-    ],  # fmt: skip
+    ],
 )
 async def test_mission_faults(swarm: Swarm, client: Client, fault: str, check: str) -> None:
     swarm.faults(2).set(mission_fault=fault, mission_fault_seq=1, mission_fault_count=1)

@@ -33,8 +33,15 @@ async def set_mode(c: Client, autopilot: str, name: str) -> int:
     return await c.command(176, 1, cm, target=2)
 
 
-def setpoint(vx: float = 0.0, vy: float = 0.0, z: float = -10.0, mask: int = VEL_ACC_Z,
-             ax: float = 0.0, ay: float = 0.0, target: int = 2) -> mavlink.MAVLink_message:  # fmt: skip
+def setpoint(
+    vx: float = 0.0,
+    vy: float = 0.0,
+    z: float = -10.0,
+    mask: int = VEL_ACC_Z,
+    ax: float = 0.0,
+    ay: float = 0.0,
+    target: int = 2,
+) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_set_position_target_local_ned_message(
         0, target, 1, 1, mask, 0, 0, z, vx, vy, 0, ax, ay, 0, 0, 0
     )
@@ -82,8 +89,16 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
     t0 = swarm.sim_time
     await swarm.wait_sim_time(t0 + 5, timeout=5)
     names = {m.get_type() for m in client.received}
-    for name in ("SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "GLOBAL_POSITION_INT",
-                 "LOCAL_POSITION_NED", "ATTITUDE", "EXTENDED_SYS_STATE", "HOME_POSITION"):  # fmt: skip
+    for name in (
+        "SYS_STATUS",
+        "BATTERY_STATUS",
+        "GPS_RAW_INT",
+        "GLOBAL_POSITION_INT",
+        "LOCAL_POSITION_NED",
+        "ATTITUDE",
+        "EXTENDED_SYS_STATE",
+        "HOME_POSITION",
+    ):
         assert name in names, name
     lpn = [m for m in client.received if m.get_type() == "LOCAL_POSITION_NED"]
     assert (lpn[-1].x, lpn[-1].y, lpn[-1].z) == (0.0, 20.0, 0.0)  # vehicle 2 starts at (0, 20)
@@ -150,21 +165,24 @@ async def test_params(swarm: Swarm, client: Client, autopilot: str) -> None:
     name = "WPNAV_SPEED" if autopilot == "ardupilot" else "MPC_XY_CRUISE"
     value = 800.0 if autopilot == "ardupilot" else 8.0
     echo = await client.request(
-        mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 9), "PARAM_VALUE",
+        mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 9),
+        "PARAM_VALUE",
         lambda m: m.param_id == name,
-    )  # fmt: skip
+    )
     assert echo.param_value == pytest.approx(value) and echo.param_count == count
     read = await client.request(
-        mavlink.MAVLink_param_request_read_message(2, 1, name.encode(), -1), "PARAM_VALUE",
+        mavlink.MAVLink_param_request_read_message(2, 1, name.encode(), -1),
+        "PARAM_VALUE",
         lambda m: m.param_id == name,
-    )  # fmt: skip
+    )
     assert read.param_value == pytest.approx(value)
     assert swarm.state.cruise[1] == pytest.approx(8.0)
     sysid_name = "SYSID_THISMAV" if autopilot == "ardupilot" else "MAV_SYS_ID"
     ro = await client.request(
-        mavlink.MAVLink_param_request_read_message(2, 1, sysid_name.encode(), -1), "PARAM_VALUE",
+        mavlink.MAVLink_param_request_read_message(2, 1, sysid_name.encode(), -1),
+        "PARAM_VALUE",
         lambda m: m.param_id == sysid_name,
-    )  # fmt: skip
+    )
     assert ro.param_type == 6  # INT32
 
 
@@ -243,8 +261,11 @@ async def test_global_setpoint_and_land(swarm: Swarm, client: Client, autopilot:
     lat, lon, _ = swarm._ctx.geo.point_to_global(30.0, 20.0, 0.0)
     t_end = swarm.sim_time + 20
     while swarm.sim_time < t_end:
-        client.send(mavlink.MAVLink_set_position_target_global_int_message(
-            0, 2, 1, 6, 0x0DF8, round(lat * 1e7), round(lon * 1e7), 15.0, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        client.send(
+            mavlink.MAVLink_set_position_target_global_int_message(
+                0, 2, 1, 6, 0x0DF8, round(lat * 1e7), round(lon * 1e7), 15.0, 0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
         await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
     np.testing.assert_allclose(swarm.true_state().positions[1], [30.0, 20.0, -15.0], atol=0.5)
     assert await client.command(21, target=2) == ACCEPTED
@@ -254,8 +275,9 @@ async def test_global_setpoint_and_land(swarm: Swarm, client: Client, autopilot:
 
 
 async def test_timesync(swarm: Swarm, client: Client) -> None:
-    reply = await client.request(mavlink.MAVLink_timesync_message(0, 123456789), "TIMESYNC",
-                                 lambda m: m.ts1 == 123456789)  # fmt: skip
+    reply = await client.request(
+        mavlink.MAVLink_timesync_message(0, 123456789), "TIMESYNC", lambda m: m.ts1 == 123456789
+    )
     assert reply.tc1 == pytest.approx(swarm.sim_time * 1e9, abs=0.5e9)
 
 
