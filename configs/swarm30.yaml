@@ -47,13 +47,13 @@ cruise:
   formation: {shape: grid, spacing_m: 100}
 
 objectives:
-  - {name: north_west, position_m: [3500, -2200], required_uavs: 8, detection_radius_m: 2000, zone_radius_m: 700,
+  - {name: north_west, position_m: [3500, -2200], required_uavs: 8, detection_radius_m: 2500, zone_radius_m: 700,
      task: {kind: orbit, orbit_radius_m: 450, duration_s: 60}, formation: {shape: grid, spacing_m: 90}}
-  - {name: north_east, position_m: [3800, 2400], required_uavs: 7, detection_radius_m: 2000, zone_radius_m: 700,
+  - {name: north_east, position_m: [3800, 1900], required_uavs: 7, detection_radius_m: 2500, zone_radius_m: 700,
      task: {kind: orbit, orbit_radius_m: 450, duration_s: 60}, formation: {shape: grid, spacing_m: 90}}
-  - {name: far_west, position_m: [6500, -1500], required_uavs: 6, detection_radius_m: 2000, zone_radius_m: 600,
+  - {name: far_west, position_m: [6500, -1500], required_uavs: 6, detection_radius_m: 2500, zone_radius_m: 600,
      task: {kind: orbit, orbit_radius_m: 400, duration_s: 60}, formation: {shape: line, spacing_m: 80}}
-  - {name: far_east, position_m: [6800, 1800], required_uavs: 5, detection_radius_m: 2000, zone_radius_m: 600,
+  - {name: far_east, position_m: [6800, 1800], required_uavs: 5, detection_radius_m: 2500, zone_radius_m: 600,
      task: {kind: orbit, orbit_radius_m: 400, duration_s: 60}, formation: {shape: line, spacing_m: 80}}
 
 regroup:

@@ -403,9 +403,7 @@ def _repair(
         need = plan.objectives[a.objective].required - len(a.members)
         if need <= 0:
             continue
-        pool = [
-            (m, c) for c, g in enumerate(alliances) if g.stage is Stage.FORMATION for m in g.members
-        ]
+        pool = _pams(tuple(alliances), need)
         target = plan.objectives[a.objective].position
         pool.sort(key=lambda mc: (_dist(idx.pos([mc[0]])[0], target), mc[0]))
         recruits = pool[:need]
@@ -514,16 +512,22 @@ def _activate_objectives(
     return replace(state, objectives=tuple(status))
 
 
-def _pams(state: MissionState, needed: int) -> list[tuple[int, int]]:
-    """(sysid, alliance position) of the PAMs: the cruise group's members, and, only when they
-    are too few for ``needed``, members of alliances whose task is done (they may serve a
-    waiting objective before they regroup)."""
-    tiers = ((Stage.FORMATION,), (Stage.RETURN, Stage.WAIT))
+def _pams(alliances: tuple[Alliance, ...], needed: int) -> list[tuple[int, int]]:
+    """(sysid, alliance position) of the PAMs (SPEC section 1): first the members of groups
+    without an objective (the cruise group, flying on or already regrouping), then, only when
+    they are too few for ``needed``, members of alliances whose task is done (they may serve a
+    waiting objective, or fill a short alliance, before they regroup)."""
+    free = [
+        n for n, a in enumerate(alliances) if a.objective is None and a.stage is not Stage.FINAL
+    ]
+    done = [
+        n
+        for n, a in enumerate(alliances)
+        if a.objective is not None and a.stage in (Stage.RETURN, Stage.WAIT)
+    ]
     pams: list[tuple[int, int]] = []
-    for stages in tiers:
-        pams += [
-            (m, n) for n, a in enumerate(state.alliances) if a.stage in stages for m in a.members
-        ]
+    for tier in (free, done):
+        pams += [(m, n) for n in tier for m in alliances[n].members]
         if len(pams) >= needed:
             break
     return pams
@@ -538,7 +542,7 @@ def _partition(
     active = [k for k, s in enumerate(state.objectives) if s is ObjectiveStatus.ACTIVE]
     if not active:
         return state
-    pams = _pams(state, sum(plan.objectives[k].required for k in active))
+    pams = _pams(state.alliances, sum(plan.objectives[k].required for k in active))
     # Serve the active objectives in order while the PAMs suffice; the rest wait.
     chosen: list[int] = []
     budget = len(pams)

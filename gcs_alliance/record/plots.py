@@ -63,7 +63,10 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
         cols = [colour.get(int(a), (0.6, 0.6, 0.6, 1.0)) for a in alliance[1:, v]]
         ax.add_collection(LineCollection(list(segs), colors=cols, linewidths=1.2))
         ax.plot(pts[0, 0], pts[0, 1], "o", color="k", ms=4)
-        ax.annotate(str(sysid), pts[0], textcoords="offset points", xytext=(-10, -10), fontsize=8)
+        if len(run.meta["sysids"]) <= 10:
+            ax.annotate(
+                str(sysid), pts[0], textcoords="offset points", xytext=(-10, -10), fontsize=8
+            )
         lead = leader[:, v] > 0.5
         step = max(1, len(pts) // 60)
         idx = np.flatnonzero(lead)[::step]
