@@ -10,8 +10,15 @@ The same datagrams (one MAVLink frame each, as a mock or an autopilot sends them
 3. ours with the fast path off (every datagram through ``parse_buffer``, like the bare loop);
 4. ours with the ``.tlog`` writer on (every frame also written to a file).
 
-Rates are frames per second of one core; each variant runs ``--repeats`` times, interleaved,
-and the best run counts (the least disturbed). Also: ``Fleet.snapshot`` time for all vehicles.
+Rates are frames per second of one core; each variant runs ``--repeats`` times, interleaved;
+the table gives the best run of each (the least disturbed) and the median over the repeats of
+the ratio to the bare loop of the same repeat (robust to other jobs sharing the cores).
+Also: ``Fleet.snapshot`` time for all vehicles.
+
+Over a real socket (``--socket-s``, 0 to skip): a sender process blasts the same datagrams at
+127.0.0.1 for that long, first at a bare asyncio datagram endpoint that calls ``parse_buffer`` on
+each datagram, then at a Network's ``udpin`` link; the receiver's rate (frames taken in per second)
+is its ceiling, since the sender outruns both (the kernel drops the excess).
 
 ``python -m benchmarks.bench_ingest [--vehicles 100] [--frames 200000] [--repeats 5]``
 """
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import statistics
 import sys
 import tempfile
 import time
@@ -107,6 +115,60 @@ async def _ours(
     return elapsed, net
 
 
+def _blast(port: int, datagrams: list[bytes], seconds: float) -> None:
+    """Sender process: send the datagrams round-robin at 127.0.0.1:port for ``seconds``."""
+    import socket
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    addr = ("127.0.0.1", port)
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        for i in range(0, len(datagrams), 1000):
+            for d in datagrams[i : i + 1000]:
+                sock.sendto(d, addr)
+            if time.perf_counter() >= end:
+                break
+    sock.close()
+
+
+async def _socket_rate(datagrams: list[bytes], seconds: float, ours: bool) -> float:
+    import multiprocessing
+
+    loop = asyncio.get_running_loop()
+    count = [0]
+    if ours:
+        net = Network(NetworkConfig(request_telemetry=False))
+        await net.__aenter__()
+        link = await net.add_link("udpin:127.0.0.1:0")
+        assert link.local_address is not None
+        port = link.local_address[1]
+    else:
+        parse = mavlink.MAVLink(None).parse_buffer
+
+        class Bare(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: Any) -> None:
+                count[0] += len(parse(data) or ())
+
+        transport, _ = await loop.create_datagram_endpoint(Bare, local_addr=("127.0.0.1", 0))
+        port = transport.get_extra_info("sockname")[1]
+    sender = multiprocessing.get_context("spawn").Process(
+        target=_blast, args=(port, datagrams, seconds + 1.0)
+    )
+    sender.start()
+    await asyncio.sleep(0.5)  # the sender is up and the receiver saturated
+    start = net.counters["total"]["rx_frames"] if ours else count[0]
+    t0 = time.perf_counter()
+    await asyncio.sleep(seconds)
+    elapsed = time.perf_counter() - t0
+    got = (net.counters["total"]["rx_frames"] if ours else count[0]) - start
+    sender.join()
+    if ours:
+        await net.__aexit__(None, None, None)
+    else:
+        transport.close()
+    return got / elapsed
+
+
 def snapshot_time(net: Network, vehicles: int) -> float:
     refs = list(range(1, vehicles + 1))
     now = net.now()
@@ -123,27 +185,33 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--vehicles", type=int, default=100)
     ap.add_argument("--frames", type=int, default=200_000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--socket-s", type=float, default=3.0)
     args = ap.parse_args([] if argv is None else argv)
     datagrams = telemetry(args.vehicles, args.frames)
     n = len(datagrams)
-    best = dict.fromkeys(("bare", "ours", "ours-nofast", "ours+tlog"), float("inf"))
+    names = ("bare", "ours", "ours-nofast", "ours+tlog")
+    times: dict[str, list[float]] = {k: [] for k in names}
     net: Network | None = None
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
-            best["bare"] = min(best["bare"], bare_loop(datagrams))
+            times["bare"].append(bare_loop(datagrams))
             elapsed, net = asyncio.run(_ours(datagrams, args.vehicles, None))
-            best["ours"] = min(best["ours"], elapsed)
+            times["ours"].append(elapsed)
             elapsed, _ = asyncio.run(_ours(datagrams, args.vehicles, None, fast=False))
-            best["ours-nofast"] = min(best["ours-nofast"], elapsed)
+            times["ours-nofast"].append(elapsed)
             elapsed, _ = asyncio.run(_ours(datagrams, args.vehicles, Path(tmp) / f"{r}.tlog"))
-            best["ours+tlog"] = min(best["ours+tlog"], elapsed)
+            times["ours+tlog"].append(elapsed)
     assert net is not None
-    rates = {k: n / v for k, v in best.items()}
+    rates = {k: n / min(v) for k, v in times.items()}
+    ratio = {
+        k: statistics.median(b / t for b, t in zip(times["bare"], v, strict=True))
+        for k, v in times.items()
+    }
     counters = net.counters["total"]
     assert counters["rx_malformed"] == 0
     snap = snapshot_time(net, args.vehicles)
     print(f"{n} datagrams (one frame each) from {args.vehicles} vehicles; best of {args.repeats}")
-    print("| receive path | frames/s | ratio to bare pymavlink loop |")
+    print("| receive path | frames/s (best) | ratio to bare loop: best / median |")
     print("|---|---:|---:|")
     for k, label in (
         ("bare", "bare `parse_buffer` loop"),
@@ -151,9 +219,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ("ours-nofast", "ours, fast path off (every datagram through `parse_buffer`)"),
         ("ours+tlog", "ours + tlog writer (every frame to a file)"),
     ):
-        print(f"| {label} | {rates[k]:,.0f} | {rates[k] / rates['bare']:.2f} |")
+        print(f"| {label} | {rates[k]:,.0f} | {rates[k] / rates['bare']:.2f} / {ratio[k]:.2f} |")
     print(f"Fleet.snapshot of {args.vehicles} vehicles: {snap * 1e3:.3f} ms")
-    return {"rates": rates, "snapshot_s": snap}
+    if args.socket_s > 0:
+        bare = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=False))
+        ours = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=True))
+        rates["socket-bare"], rates["socket-ours"] = bare, ours
+        print(f"over UDP 127.0.0.1 ({args.socket_s:g} s, sender in another process):")
+        print("| receiver | frames/s | ratio |")
+        print("|---|---:|---:|")
+        print(f"| asyncio endpoint + `parse_buffer` | {bare:,.0f} | 1.00 |")
+        print(f"| Network udpin link -> fleet state | {ours:,.0f} | {ours / bare:.2f} |")
+    return {"rates": rates, "median_ratio": ratio, "snapshot_s": snap}
 
 
 if __name__ == "__main__":
