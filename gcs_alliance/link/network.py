@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import struct
 import time
 from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
 from dataclasses import dataclass
@@ -174,11 +175,24 @@ class Link:
         self._wake.set()
 
     def write_now(self, message: OutMessage, peer: Peer | None = None) -> bool:
-        """Encode and send at once (the writer's step; also for tests and benchmarks)."""
-        frame = self._encoder.encode(message)
+        """Encode and send at once (the writer's step; also for tests and benchmarks).
+
+        A message to every peer of a link that has none yet (a listening link nobody has
+        talked to) is skipped: nothing is encoded, counted or logged. A message that cannot be
+        encoded (a field out of range) is logged and counted in ``tx_errors``; the link lives.
+        """
         c = self.counters
-        assert self.transport is not None
-        if not self.transport.send(frame, peer):
+        transport = self.transport
+        assert transport is not None
+        if peer is None and not transport.peers:
+            return False
+        try:
+            frame = self._encoder.encode(message)
+        except (struct.error, ValueError, TypeError, OverflowError) as exc:
+            c.tx_errors += 1
+            log.error("link %d: cannot encode %s: %s", self.id, message.name, exc)
+            return False
+        if not transport.send(frame, peer):
             c.tx_errors += 1
             return False
         c.tx_frames += 1

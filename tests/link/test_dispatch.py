@@ -51,3 +51,33 @@ async def test_unknown_types_logged_once_gcs_heartbeats_ignored_components_separ
         assert v.heartbeat.type == 2
     logged = [r for r in caplog.records if "not in the dialect" in r.getMessage()]
     assert len(logged) == 1
+
+
+async def test_unencodable_messages_are_counted_and_the_link_lives() -> None:
+    from gcs_alliance.link import messages as msgs
+
+    made: list[MemoryTransport] = []
+
+    def factory(url: LinkUrl, sink: Any) -> MemoryTransport:
+        made.append(MemoryTransport(url, sink))
+        return made[-1]
+
+    cfg = NetworkConfig(request_telemetry=False)
+    async with asyncio.timeout(5), Network(cfg, transport_factory=factory) as net:
+        link = await net.add_link("udpout:127.0.0.1:9")
+        sent = asyncio.Event()
+        made[0].on_send = lambda m: sent.set() if m.get_type() == "COMMAND_LONG" else None
+        await link.send(msgs.command_long(300, 400))  # sysid 300 does not fit a uint8
+        await link.send(msgs.command_long(3, 400))  # the writer lives on and sends this one
+        await sent.wait()
+        assert link.counters.tx_errors == 1
+        assert link.counters.tx_by_type["COMMAND_LONG"] == 1
+
+
+async def test_a_listening_link_without_peers_sends_nothing() -> None:
+    from gcs_alliance.link import messages as msgs
+
+    async with asyncio.timeout(5), Network(NetworkConfig(request_telemetry=False)) as net:
+        link = await net.add_link("udpin:127.0.0.1:0")
+        assert link.write_now(msgs.heartbeat()) is False
+        assert link.counters.tx_frames == 0 and link.counters.tx_errors == 0
