@@ -85,7 +85,8 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
     if args.kind != "multirotor":
         base = SwarmConfig(count=args.count, **common)
         common["vehicles"] = [
-            VehicleInit(v.sysid, v.start_ned, args.kind) for v in base.vehicle_inits()
+            VehicleInit(v.sysid, v.start_ned, args.kind, v.heading_deg)
+            for v in base.vehicle_inits()
         ]
     return SwarmConfig(count=args.count, **common)
 

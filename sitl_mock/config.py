@@ -31,11 +31,13 @@ MAX_VEHICLES = 5000
 
 @dataclass(frozen=True)
 class VehicleInit:
-    """One vehicle at start: its MAVLink system id, where it stands (NED m), its airframe."""
+    """One vehicle at start: its MAVLink system id, where it stands (NED m), its airframe, and
+    its heading (deg, 0 = north; a fixed-wing takes off along it)."""
 
     sysid: int
     start_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
     kind: Kind = "multirotor"
+    heading_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
@@ -132,7 +134,8 @@ class SwarmConfig:
 
     @classmethod
     def from_mission(cls, mission: Mission, **overrides: object) -> SwarmConfig:
-        """Vehicles (sysid, start, kind), origin and speed limits from a validated mission."""
+        """Vehicles (sysid, start, kind, cruise heading), origin and speed limits from a
+        validated mission (``gcs_alliance.mission.load_mission``); ``overrides`` win."""
         o = mission.origin
         p = mission.parameters
         vehicles = [
@@ -140,6 +143,7 @@ class SwarmConfig:
                 sysid=v.sysid,
                 start_ned=(float(v.start_m[0]), float(v.start_m[1]), 0.0),
                 kind="fixed_wing" if v.kind.value == "fixed_wing" else "multirotor",
+                heading_deg=float(mission.cruise.heading_deg),
             )
             for v in mission.fleet
         ]

@@ -124,6 +124,7 @@ class Vehicle:
         s.pos[i, 2] = 0.0
         s.hold_xy[i] = init.start_ned[:2]
         s.fixed_wing[i] = init.kind == "fixed_wing"
+        s.yaw[i] = math.radians(init.heading_deg)
         cfg = ctx.cfg
         s.v_min[i] = cfg.v_min if init.kind == "fixed_wing" else 0.0
         s.v_max[i] = cfg.v_max
@@ -166,7 +167,7 @@ class Vehicle:
             "takeoff_alt": 10.0 if self.p.name == "ardupilot" else 2.5,
             "setpoint_timeout": self.p.setpoint_timeout_s,
             "cruise_speed": float(s.cruise[i]),
-            "climb_rate": 2.5,
+            "climb_rate": 5.0 if self.init.kind == "fixed_wing" else 2.5,
             "descent_rate": 1.5,
             "wp_radius": 30.0 if self.init.kind == "fixed_wing" else 2.0,
             "rtl_alt": 15.0,

@@ -1,0 +1,233 @@
+"""Options and less common paths: mission-file swarms (fixed-wing), shared port, TCP, several
+clients, GCS failsafe, fence, COMMAND_INT, SET_MODE, latency/duplication faults, > 255 vehicles."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.mission import load_mission
+from sitl_mock import Swarm, SwarmConfig
+
+from .conftest import Client, connect
+from .test_missions import item, upload
+from .test_protocol import ACCEPTED, VEL_ACC_Z, set_mode, setpoint, stream_setpoints, take_off
+
+pytestmark = pytest.mark.network
+PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
+
+
+async def test_mission_file_fixed_wing_flight() -> None:
+    cfg = SwarmConfig.from_mission(load_mission(PAPER), speedup=50.0)
+    async with Swarm(cfg) as swarm:
+        c = await connect(swarm, 4)
+        try:
+            c.addr = ("127.0.0.1", swarm.ports[4])
+            lpn = await c.wait("LOCAL_POSITION_NED")
+            assert (lpn.x, lpn.y) == (100.0, 0.0)  # mission frame: start (100, 0)
+            await swarm.wait_sim_time(1.5, timeout=5)
+            assert await c.command(176, 1, 4, target=4) == ACCEPTED
+            assert await c.command(400, 1, target=4) == ACCEPTED
+            assert await c.command(22, 0, 0, 0, 0, 0, 0, 100, target=4) == ACCEPTED
+            await c.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == 2, timeout=10)
+            st = swarm.true_state()
+            i = st.index(4)
+            assert st.positions[i, 2] == pytest.approx(-100, abs=0.6)
+            heading = math.degrees(math.atan2(st.velocities[i, 1], st.velocities[i, 0]))
+            assert heading == pytest.approx(45.0, abs=1.0)  # took off along the cruise heading
+            # a zero-velocity setpoint cannot stop a fixed-wing: it keeps v_min
+            t_end = swarm.sim_time + 20
+            while swarm.sim_time < t_end:
+                c.send(setpoint(0.0, 0.0, z=-100.0, target=4))
+                await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
+                speed = float(np.linalg.norm(swarm.true_state().velocities[i, :2]))
+                assert speed >= cfg.v_min - 1e-9
+            v = 12.5 / math.sqrt(2)
+            t_end = swarm.sim_time + 20
+            while swarm.sim_time < t_end:
+                c.send(setpoint(v, v, z=-100.0, target=4))
+                await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
+            np.testing.assert_allclose(swarm.true_state().velocities[i, :2], [v, v], atol=0.05)
+        finally:
+            c.close()
+
+
+async def test_shared_port_routes_by_sysid() -> None:
+    async with Swarm(SwarmConfig(count=3, speedup=20.0, shared_port=True)) as swarm:
+        assert len(set(swarm.ports.values())) == 1
+        c = await connect(swarm, 1)
+        try:
+            await swarm.wait_sim_time(swarm.sim_time + 2, timeout=5)
+            sysids = {m.get_srcSystem() for m in c.received if m.get_type() == "HEARTBEAT"}
+            assert sysids == {1, 2, 3}
+            ack = c.expect("COMMAND_ACK")
+            c.send(mavlink.MAVLink_command_long_message(3, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
+            async with asyncio.timeout(5):
+                assert (await ack).get_srcSystem() == 3
+            c.send(mavlink.MAVLink_command_long_message(9, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
+            await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
+            assert swarm.shared_counters["rx_wrong_target"] == 1
+            acks = [m.get_srcSystem() for m in c.received if m.get_type() == "COMMAND_ACK"]
+            assert acks == [3]
+        finally:
+            c.close()
+
+
+async def test_tcp_link() -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0, tcp=True)) as swarm:
+        assert swarm.urls(2)["mavsdk_tcp"].startswith("tcpout://127.0.0.1:")
+        async with asyncio.timeout(10):
+            reader, writer = await asyncio.open_connection("127.0.0.1", swarm.tcp_ports[2])
+            mav = mavlink.MAVLink(None, 255, 190)
+            parser = mavlink.MAVLink(None)
+            writer.write(
+                mavlink.MAVLink_command_long_message(2, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0).pack(mav)
+            )
+            await writer.drain()
+            seen: set[str] = set()
+            while "COMMAND_ACK" not in seen or "HEARTBEAT" not in seen:
+                for m in parser.parse_buffer(await reader.read(4096)) or []:
+                    seen.add(m.get_type())
+                    assert m.get_srcSystem() == 2
+            writer.close()
+            await writer.wait_closed()
+        assert "AUTOPILOT_VERSION" in seen
+
+
+async def test_two_clients_watch_one_vehicle() -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0)) as swarm:
+        a, b = await connect(swarm, 2), await connect(swarm, 2)
+        try:
+            await asyncio.gather(a.wait("HEARTBEAT"), b.wait("HEARTBEAT"))
+            ack_b = b.expect("COMMAND_ACK")
+            assert await a.command(512, 148, target=2) == ACCEPTED
+            async with asyncio.timeout(5):
+                assert (await ack_b).target_system == 255  # both see the answer
+        finally:
+            a.close()
+            b.close()
+
+
+@pytest.mark.parametrize(("action", "mode"), [(1, "RTL"), (2, "AUTO"), (5, "LAND")])
+async def test_gcs_failsafe(action: int, mode: str) -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0)) as swarm:
+        c = await connect(swarm, 2)
+        try:
+            geo = swarm._ctx.geo
+            lat, lon, _ = geo.point_to_global(60.0, 20.0, 0.0)
+            items = [item(0, 0, 0, 0.0), item(1, round(lat * 1e7), round(lon * 1e7), 10.0)]
+            assert await upload(c, items) == 0
+            await take_off(swarm, c, "ardupilot", 10.0)
+            await stream_setpoints(swarm, c, 2.0, vx=1.0, vy=0.0)
+            for name, value in (("FS_GCS_ENABLE", float(action)), ("FS_GCS_TIMEOUT", 5.0)):
+                await c.request(
+                    mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 6),
+                    "PARAM_VALUE",
+                    lambda m, n=name: m.param_id == n,
+                )
+            t_lost = swarm.sim_time
+            await swarm.wait_sim_time(t_lost + 4.0, timeout=5)
+            assert swarm.true_state().modes[1] == "GUIDED"  # before the timeout
+            await swarm.wait_sim_time(t_lost + 6.0, timeout=5)
+            assert swarm.true_state().modes[1] == mode
+            assert swarm.counters(2)["gcs_failsafes"] == 1
+            if mode == "AUTO":
+                await c.wait("MISSION_ITEM_REACHED", lambda m: m.seq == 1, timeout=10)
+        finally:
+            c.close()
+
+
+async def test_fence_breach_triggers_rtl() -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0)) as swarm:
+        c = await connect(swarm, 2)
+        try:
+            geo = swarm._ctx.geo
+            corners = [(-50, -50), (-50, 100), (50, 100), (50, -50)]
+            fence = []
+            for k, (n, e) in enumerate(corners):
+                lat, lon, _ = geo.point_to_global(n, e, 0.0)
+                fence.append(
+                    mavlink.MAVLink_mission_item_int_message(
+                        2, 1, k, 5, 5001, 0, 1, 4, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0, 1
+                    )
+                )
+            assert await upload(c, fence, mtype=1) == 0
+            await c.request(
+                mavlink.MAVLink_param_set_message(2, 1, b"FENCE_ENABLE", 1.0, 6),
+                "PARAM_VALUE",
+                lambda m: m.param_id == "FENCE_ENABLE",
+            )
+            await take_off(swarm, c, "ardupilot", 10.0)
+            await stream_setpoints(swarm, c, 20.0, vx=5.0, vy=0.0)
+            assert swarm.counters(2)["fence_breaches"] == 1
+            assert swarm.true_state().modes[1] == "RTL"
+        finally:
+            c.close()
+
+
+async def test_command_int_set_mode_message_and_reposition() -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0)) as swarm:
+        c = await connect(swarm, 2)
+        try:
+            await swarm.wait_sim_time(1.5, timeout=5)
+            ack = c.expect("COMMAND_ACK", lambda m: m.command == 11)
+            c.send(mavlink.MAVLink_set_mode_message(2, 1, 4))  # legacy SET_MODE -> GUIDED
+            async with asyncio.timeout(5):
+                assert (await ack).result == ACCEPTED
+            assert swarm.vehicle(2).mode.name == "GUIDED"
+            await take_off(swarm, c, "ardupilot", 10.0)
+            lat, lon, _ = swarm._ctx.geo.point_to_global(40.0, 20.0, 0.0)
+            ack = c.expect("COMMAND_ACK", lambda m: m.command == 192)
+            c.send(
+                mavlink.MAVLink_command_int_message(
+                    2, 1, 6, 192, 0, 0, -1, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 12.0
+                )
+            )
+            async with asyncio.timeout(5):
+                assert (await ack).result == ACCEPTED
+            await swarm.wait_sim_time(swarm.sim_time + 30, timeout=5)
+            np.testing.assert_allclose(swarm.true_state().positions[1], [40, 20, -12], atol=0.5)
+        finally:
+            c.close()
+
+
+async def test_latency_and_duplication() -> None:
+    async with Swarm(SwarmConfig(count=2, speedup=20.0)) as swarm:
+        c = await connect(swarm, 2)
+        try:
+            swarm.faults(2).set(latency_s=1.0)
+            t0 = swarm.sim_time
+            assert await c.command(512, 148, target=2) == ACCEPTED
+            assert swarm.sim_time - t0 >= 2.0  # 1 s in, 1 s out (sim time)
+            swarm.faults(2).set(latency_s=0.0, duplicate=1.0)
+            await swarm.wait_sim_time(swarm.sim_time + 1.5, timeout=5)  # delayed frames land
+            c.received.clear()
+            await swarm.wait_sim_time(swarm.sim_time + 3, timeout=5)
+            seqs = [m.get_seq() for m in c.received if m.get_type() == "HEARTBEAT"]
+            later = seqs[1:]  # the clear() may have fallen between the two copies of the first
+            assert len(set(later)) >= 2 and all(later.count(q) == 2 for q in set(later) - {seqs[0]})
+            swarm.faults(2).clear()
+            assert swarm.faults(2).config.perfect_link
+        finally:
+            c.close()
+
+
+async def test_more_than_255_vehicles_are_keyed_by_number() -> None:
+    async with Swarm(SwarmConfig(count=300, speedup=20.0)) as swarm:
+        assert swarm.keys == tuple(range(1, 301))
+        assert swarm.vehicle(300).sysid == 45 and len(set(swarm.ports.values())) == 300
+        c: Client = await connect(swarm, 300)
+        try:
+            hb = await c.wait("HEARTBEAT")
+            assert hb.get_srcSystem() == 45
+        finally:
+            c.close()
+
+
+def test_vel_acc_mask_constant() -> None:
+    assert VEL_ACC_Z == 0x0C03 and set_mode is not None
