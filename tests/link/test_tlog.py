@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 
 from gcs_alliance.link import messages as m
@@ -47,3 +48,28 @@ def test_flush_interval_makes_records_visible_while_open(tmp_path: Path) -> None
     tlog.close()
     tlog.write(frame, 3)  # after close: ignored, not an error
     assert len(read_records(path)) == 2
+
+
+def test_mavlogdump_reads_it(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    script = Path(sys.executable).parent / "mavlogdump.py"
+    if not script.exists():
+        pytest.skip("mavlogdump.py is not installed next to this Python")
+    path = tmp_path / "f.tlog"
+    enc = Encoder(1, 1)
+    with TlogWriter(path) as tlog:
+        for i in range(5):
+            sp = m.set_position_target_local_ned(1, time_boot_ms=i, velocity=(float(i), 0.0, 0.0))
+            tlog.write(enc.encode(sp), 1_700_000_000_000_000 + i * 1000)
+        tlog.write(enc.encode(m.heartbeat()), 1_700_000_000_010_000)
+    out = subprocess.run(
+        [sys.executable, str(script), "--types", "SET_POSITION_TARGET_LOCAL_NED", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
+    lines = [ln for ln in out.splitlines() if "SET_POSITION_TARGET_LOCAL_NED" in ln]
+    assert len(lines) == 5 and "vx : 4.0" in lines[4]
