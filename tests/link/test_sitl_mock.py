@@ -185,3 +185,32 @@ async def test_a_dead_vehicle_goes_stale_then_lost() -> None:
             assert events[-1] == "lost"
         finally:
             await net.__aexit__(None, None, None)
+
+
+async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None:
+    """10 % loss each way (mock fault): every command gets through by retrying, and the
+    sequence-gap estimate of the downlink loss is near 10 %."""
+    cfg = SwarmConfig(count=1, speedup=20.0, seed=3)
+    net_cfg = NetworkConfig(request_telemetry=False, command_timeout_s=0.1, command_attempts=6)
+    async with asyncio.timeout(30), Swarm(cfg) as swarm:
+        net = await connected(swarm, net_cfg)
+        try:
+            swarm.faults(1).set(loss=0.1)
+            v = net.fleet.get(1)
+            base_count, base_lost = v.rx_count, v.rx_lost
+            for hz in (1.0, 2.0, 4.0, 5.0, 100.0) * 4:
+                assert await net.set_message_interval(1, "ATTITUDE", hz) == 0
+            enough = asyncio.Event()
+
+            def count(m: object, link: object) -> None:
+                if v.rx_count - base_count >= 2000:
+                    enough.set()
+
+            net.on_message("ATTITUDE", count)
+            await enough.wait()
+            lost, got = v.rx_lost - base_lost, v.rx_count - base_count
+            assert 0.06 < lost / (lost + got) < 0.14
+            assert net.command_stats["accepted"] == 20
+            assert net.command_stats["transmissions"] > 20  # some were retried
+        finally:
+            await net.__aexit__(None, None, None)
