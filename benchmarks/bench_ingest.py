@@ -169,6 +169,45 @@ async def _socket_rate(datagrams: list[bytes], seconds: float, ours: bool) -> fl
     return got / elapsed
 
 
+def bare_pack(vehicles: int, rounds: int) -> float:
+    """Baseline of the send path: pymavlink builds and packs the same setpoints."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    t0 = time.perf_counter()
+    for r in range(rounds):
+        for s in range(1, vehicles + 1):
+            m = mavlink.MAVLink_set_position_target_local_ned_message(
+                r, s, 1, 1, 0x0C07, 0, 0, 0, 12.5, 0.1, 0.0, 0.5, 0.0, 0.0, 0, 0
+            )
+            m.pack(mav)
+            mav.seq = (mav.seq + 1) & 0xFF
+    return time.perf_counter() - t0
+
+
+async def _ours_send(vehicles: int, rounds: int) -> float:
+    """Ours: ``send_setpoint`` (pure builder + superseded-stream offer) for every vehicle, then
+    the writer encodes and hands each to the (null) transport, ``rounds`` times."""
+    sinks: list[Sink] = []
+
+    def factory(url: LinkUrl, sink: Sink) -> Transport:
+        sinks.append(sink)
+        return _NullTransport(url, sink)
+
+    async with Network(NetworkConfig(request_telemetry=False), transport_factory=factory) as net:
+        link = await net.add_link("udpout:127.0.0.1:9")
+        for d in telemetry(vehicles, vehicles * len(_MIX)):
+            sinks[0](d, SINGLE_PEER)
+        keys = [v.key for v in net.fleet]
+        await asyncio.sleep(0)
+        t0 = time.perf_counter()
+        for _ in range(rounds):
+            for k in keys:
+                net.send_setpoint(k, velocity=(12.5, 0.1, 0.0), acceleration=(0.5, 0.0, 0.0))
+            await asyncio.sleep(0)  # the writer drains the round
+        elapsed = time.perf_counter() - t0
+        assert link.counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] == rounds * vehicles
+    return elapsed
+
+
 def snapshot_time(net: Network, vehicles: int) -> float:
     refs = list(range(1, vehicles + 1))
     now = net.now()
@@ -221,6 +260,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ):
         print(f"| {label} | {rates[k]:,.0f} | {rates[k] / rates['bare']:.2f} / {ratio[k]:.2f} |")
     print(f"Fleet.snapshot of {args.vehicles} vehicles: {snap * 1e3:.3f} ms")
+    rounds = 200
+    sends = rounds * args.vehicles
+    pack_t = min(bare_pack(args.vehicles, rounds) for _ in range(3))
+    send_t = min(asyncio.run(_ours_send(args.vehicles, rounds)) for _ in range(3))
+    rates["send-bare"], rates["send-ours"] = sends / pack_t, sends / send_t
+    print(f"send path, {sends} setpoints (best of 3):")
+    print(f"| pymavlink build + pack | {sends / pack_t:,.0f}/s | 1.00 |")
+    print(f"| ours: send_setpoint -> writer -> transport | {sends / send_t:,.0f}/s | "
+          f"{pack_t / send_t:.2f} |")  # fmt: skip
     if args.socket_s > 0:
         bare = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=False))
         ours = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=True))

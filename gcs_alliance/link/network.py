@@ -151,6 +151,8 @@ class Link:
         self.transport: Transport | None = None
         self._encoder = encoder
         self._frame_log = frame_log
+        #: called as ``cb(message, link)`` after each frame is handed to the transport
+        self.sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
         self._queue: asyncio.Queue[tuple[OutMessage, Peer | None]] = asyncio.Queue(queue_size)
         self._streams: dict[Hashable, tuple[OutMessage, Peer | None]] = {}
         self._wake = asyncio.Event()
@@ -200,6 +202,8 @@ class Link:
         c.tx_by_type[message.name] = c.tx_by_type.get(message.name, 0) + 1
         if self._frame_log is not None:
             self._frame_log(frame)
+        for cb in self.sent_callbacks:
+            cb(message, self)
         return True
 
     async def _writer(self) -> None:
@@ -299,6 +303,7 @@ class Network:
         self._discovery_waiters: dict[VehicleRef, list[asyncio.Future[Vehicle]]] = {}
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
+        self._sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
         self._health = HealthTracker()
         self.command_stats: dict[str, int] = {
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
@@ -386,6 +391,7 @@ class Network:
             self.config.send_queue_size,
             None if tlog is None else tlog.write,
         )
+        link.sent_callbacks.extend(self._sent_callbacks)
         transport = self._transport_factory(parsed, partial(self._ingest, link))
         await transport.open()
         link.transport = transport
@@ -527,6 +533,13 @@ class Network:
     def on_vehicle(self, callback: Callable[[Vehicle], None]) -> None:
         """Call ``callback(vehicle)`` when a vehicle is discovered."""
         self._discovery_callbacks.append(callback)
+
+    def on_sent(self, callback: Callable[[OutMessage, Link], None]) -> None:
+        """Call ``callback(message, link)`` right after each frame is handed to a transport,
+        on every link, present and future (e.g. to time telemetry-to-setpoint latency)."""
+        self._sent_callbacks.append(callback)
+        for link in self._links:
+            link.sent_callbacks.append(callback)
 
     def on_health_change(self, callback: Callable[[HealthChange], None]) -> None:
         """Call ``callback(change)`` on every health transition (checked every

@@ -165,6 +165,8 @@ async def test_setpoints_are_a_superseded_stream() -> None:
     async with asyncio.timeout(10), Network(QUIET) as net:
         await connect(net, fake, 1)
         link = net.links[0]
+        sent: list[str] = []
+        net.on_sent(lambda m, lk: sent.append(m.name))
         for i in range(5):  # no await in between: the writer only sees the last one
             net.send_setpoint(1, velocity=(float(i), 0.0, 0.0), acceleration=(0.0, 0.0, 0.0))
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
@@ -174,6 +176,7 @@ async def test_setpoints_are_a_superseded_stream() -> None:
         net.send_setpoint(1, velocity=(9.0, 0.0, 0.0))
         sps = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", 2)
         assert sps[-1].vx == 9.0 and link.counters.tx_dropped == 4
+        assert sent.count("SET_POSITION_TARGET_LOCAL_NED") == 2
     fake.close()
 
 
