@@ -8,8 +8,10 @@ MISSION_ITEM(_INT); MISSION_CLEAR_ALL; MISSION_SET_CURRENT. Mission types 0 (mis
 ``MISSION_ITEM_INT`` form), so an upload downloads back identical.
 
 The upload is the only transaction with state. Its timer is wall-clock (link timing, like the
-clients' own retries): a request not answered within :data:`RESEND_S` is sent again, up to
-:data:`MAX_RESENDS` times, then the upload is abandoned and the old mission kept.
+clients' own retries): a request not answered within :data:`RESEND_S` (0.5 s; MAVSDK leaves
+re-requesting to the vehicle and gives up after ~2.5 s) is sent again, up to
+:data:`MAX_RESENDS` times, then the upload is abandoned and the old mission kept. A repeat of
+the last item after the upload completed (our ACK was lost) gets the ACK again.
 
 Faults (issue 5) make the server misbehave on purpose; see :class:`MissionFault`.
 """
@@ -24,8 +26,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-RESEND_S = 1.0
-MAX_RESENDS = 5
+RESEND_S = 0.5
+MAX_RESENDS = 10
 CAPACITY = 724  # items per mission type, as a small ArduPilot board
 
 # MAV_MISSION_RESULT
@@ -142,6 +144,7 @@ class MissionServer:
         self.current = 0
         self._first_current = first_current
         self._upload: _Upload | None = None
+        self._last_upload: tuple[int, int, tuple[int, int]] | None = None  # (type, count, peer)
         self._fault = fault
         self._on_changed = on_changed
         self._fired: dict[MissionFaultKind, int] = {}
@@ -242,6 +245,7 @@ class MissionServer:
 
     def _on_count(self, count: int, mtype: int, peer: tuple[int, int], now: float) -> list[Any]:
         self._upload = None
+        self._last_upload = None
         if count == 0:
             self._replace(mtype, [])
             return [self._ack(peer, mtype, ACCEPTED)]
@@ -252,6 +256,9 @@ class MissionServer:
 
     def _on_item(self, msg: Any, mtype: int, peer: tuple[int, int], now: float) -> list[Any]:
         up = self._upload
+        if up is None and self._last_upload == (mtype, msg.seq + 1, peer):
+            # the last item again: our ACK was lost, so say it again
+            return [self._ack(peer, mtype, ACCEPTED)]
         if up is None or up.mission_type != mtype:
             self.counters["mission_items_unexpected"] = (
                 self.counters.get("mission_items_unexpected", 0) + 1
@@ -281,6 +288,7 @@ class MissionServer:
             return [self._request(up, len(up.items))]
         self._upload = None
         self._replace(mtype, up.items)
+        self._last_upload = (mtype, up.count, peer)
         acks = [self._ack(peer, mtype, ACCEPTED)]
         if self._active(MissionFaultKind.DUPLICATE_ACK):
             acks.append(self._ack(peer, mtype, ACCEPTED))

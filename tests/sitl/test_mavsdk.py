@@ -134,3 +134,40 @@ async def test_mavsdk_flight(autopilot: str) -> None:
                 await act.land()
             assert await first(tel.subscribe_armed(), lambda a: not a, 60) is False
             assert swarm.true_state().positions[1, 2] == 0.0
+
+
+async def test_mavsdk_mission_round_trip_under_loss() -> None:
+    """MAVSDK's own reference: 5 % of mission messages lost, a 20-item mission back identical.
+    The vehicle re-requests lost items (0.5 s); MAVSDK retries the download."""
+    async with Swarm(SwarmConfig(count=3, speedup=SPEEDUP, seed=7)) as swarm:
+        conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(conf) as m:
+            async with asyncio.timeout(20):
+                await m.add_any_connection(swarm.urls(2)["mavsdk"])
+                system = await m.first_autopilot(timeout_s=15.0)
+            assert system is not None
+            mr = MissionRawAsync(system)
+            swarm.faults(2).set(loss=0.05)
+            items = [
+                MissionItem(
+                    i,
+                    6,
+                    16,
+                    int(i == 0),
+                    1,
+                    0.0,
+                    2.0,
+                    0.0,
+                    0.0,
+                    473977420 + 500 * i,
+                    85455940,
+                    15.0,
+                    0,
+                )
+                for i in range(20)
+            ]
+            async with asyncio.timeout(60):
+                await mr.upload_mission(items)
+                back = await mr.download_mission()
+            assert [vars(a) for a in back] == [vars(b) for b in items]
+            assert swarm.counters(2)["dropped_by_fault"] > 0
