@@ -48,6 +48,7 @@ class Ctrl(IntEnum):
     VELOCITY = 3  # track target_vel (xy), feed-forward target_acc if use_acc_ff
     ACCEL = 4  # apply target_acc (xy) as is
     GOTO = 5  # fly to target_pos at cruise speed, then hold/loiter there
+    TRACK = 7  # follow a moving target: target_vel + K_POS (target_pos - pos), ff target_acc
     LAND = 6  # descend at descent_rate; disarms on touchdown
 
 
@@ -195,6 +196,12 @@ def desired_horizontal(s: FleetState) -> tuple[FloatArray, FloatArray, FloatArra
                 pxy[mf], s.target_pos[mf, :2], s.loiter_radius[mf], s.v_min[mf]
             )
             vd[mf] = np.where(far[:, None], v_far, v_near)
+
+    m = ctrl == Ctrl.TRACK
+    if m.any():
+        vd[m] = s.target_vel[m, :2] + K_POS * (s.target_pos[m, :2] - pxy[m])
+        ff = m & s.use_acc_ff
+        aff[ff] = s.target_acc[ff, :2]
 
     # Takeoff and landing: a multirotor holds its spot, a fixed-wing flies its heading.
     m = (ctrl == Ctrl.TAKEOFF) | (ctrl == Ctrl.LAND)

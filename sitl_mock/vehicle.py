@@ -677,9 +677,14 @@ class Vehicle:
         s.use_acc_ff[i] = use_acc_xy
         s.target_acc[i] = np.where(np.isfinite(acc), acc, 0.0)
         s.target_vel[i] = np.where(np.isfinite(vel), vel, 0.0)
+        if use_pos_xy and not use_vel_xy:
+            s.target_vel[i, :2] = 0.0
+        if not use_acc_xy:
+            s.target_acc[i, :2] = 0.0
         if use_pos_xy:
             s.target_pos[i] = target
-            s.ctrl[i] = Ctrl.GOTO if self.airborne else s.ctrl[i]
+            track = Ctrl.TRACK if use_vel_xy else Ctrl.GOTO  # a moving target, or a place
+            s.ctrl[i] = track if self.airborne else s.ctrl[i]
         elif use_vel_xy:
             if not use_acc_xy:
                 s.target_acc[i, :2] = 0.0

@@ -108,3 +108,27 @@ async def test_optional_streams(swarm: Swarm, client: Client) -> None:
     assert st.time_boot_ms / 1000 == pytest.approx(swarm.sim_time, abs=0.5)
     gps = await client.wait("GPS_RAW_INT")
     assert gps.fix_type == 3 and gps.satellites_visible >= 6
+
+
+async def test_position_velocity_acceleration_setpoint_tracks_a_moving_target(
+    swarm: Swarm, client: Client, autopilot: str
+) -> None:
+    """Mask 0x0C00: position, velocity and acceleration all used (the formation controller's
+    form): the vehicle follows a target moving at 3 m/s north, 10 m east of where it was."""
+    await take_off(swarm, client, autopilot, 10.0)
+    await enter_guided(swarm, client, autopilot, 0.0, 0.0)
+    p0 = swarm.true_state().positions[1].copy()
+    t0 = swarm.sim_time
+    while swarm.sim_time < t0 + 25.0:
+        dt = swarm.sim_time - t0
+        n, e = p0[0] + 3.0 * dt, p0[1] + 10.0
+        client.send(
+            mavlink.MAVLink_set_position_target_local_ned_message(
+                0, 2, 1, 1, 0x0C00, n, e, -10.0, 3.0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
+        await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)
+    dt = swarm.sim_time - t0
+    st = swarm.true_state()
+    np.testing.assert_allclose(st.positions[1, :2], [p0[0] + 3.0 * dt, p0[1] + 10.0], atol=0.6)
+    np.testing.assert_allclose(st.velocities[1, :2], [3.0, 0.0], atol=0.05)
