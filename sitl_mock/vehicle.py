@@ -67,7 +67,7 @@ GLOBAL_SETPOINT_FRAMES = frozenset({5, 6, 11})  # GLOBAL_INT, GLOBAL_RELATIVE_AL
 #: Setpoints beyond these are absurd and refused (m, m/s, m/s^2).
 ABSURD_POS_M, ABSURD_VEL_MPS, ABSURD_ACC_MPS2 = 1e6, 500.0, 100.0
 #: Battery: a full one lasts this long armed (sim s); empty forces LAND.
-BATTERY_ENDURANCE_S = 1800.0
+BATTERY_ENDURANCE_S = 3600.0
 CELLS = 4
 
 
