@@ -11,8 +11,9 @@ dicts; decoding of state is done on demand by :mod:`gcs_alliance.fleet.state`.
 
 Outbound: each :class:`Link` has a bounded queue for messages that must all go out (commands,
 protocol messages: ``await send()`` waits for room) and a table of superseded streams
-(setpoints, heartbeats: a newer sample replaces an unsent older one, and the drop is counted),
-drained by the link's writer task.
+(setpoints, heartbeats: a newer sample replaces an unsent older one, and the drop is counted).
+One writer task for the whole network drains the links that have output, so a control tick
+that streams a setpoint to each of 1000 links costs one task wake-up, not 1000.
 """
 
 from __future__ import annotations
@@ -142,6 +143,7 @@ class Link:
         encoder: Encoder,
         queue_size: int,
         frame_log: Callable[[bytes], None] | None,
+        on_pending: Callable[[Link], None],
     ) -> None:
         self.id = link_id
         self.url = url
@@ -155,7 +157,7 @@ class Link:
         self.sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
         self._queue: asyncio.Queue[tuple[OutMessage, Peer | None]] = asyncio.Queue(queue_size)
         self._streams: dict[Hashable, tuple[OutMessage, Peer | None]] = {}
-        self._wake = asyncio.Event()
+        self._on_pending = on_pending  # tells the network's writer this link has output
 
     def __repr__(self) -> str:
         return f"Link({self.id}, {str(self.url)!r})"
@@ -167,14 +169,14 @@ class Link:
     async def send(self, message: OutMessage, peer: Peer | None = None) -> None:
         """Queue a message that must go out; waits while the queue is full."""
         await self._queue.put((message, peer))
-        self._wake.set()
+        self._on_pending(self)
 
     def offer(self, stream: Hashable, message: OutMessage, peer: Peer | None = None) -> None:
         """Queue the newest sample of a superseded stream: an unsent older one is dropped."""
         if stream in self._streams:
             self.counters.tx_dropped += 1
         self._streams[stream] = (message, peer)
-        self._wake.set()
+        self._on_pending(self)
 
     def write_now(self, message: OutMessage, peer: Peer | None = None) -> bool:
         """Encode and send at once (the writer's step; also for tests and benchmarks).
@@ -203,25 +205,24 @@ class Link:
         if self._frame_log is not None:
             self._frame_log(frame)
         for cb in self.sent_callbacks:
-            cb(message, self)
+            try:
+                cb(message, self)
+            except Exception:
+                c.handler_errors += 1
+                log.exception("on_sent callback failed")
         return True
 
-    async def _writer(self) -> None:
+    def flush(self) -> None:
+        """Write everything queued: the command queue first, then the streams' newest samples."""
         queue, streams = self._queue, self._streams
-        while True:
-            await self._wake.wait()
-            self._wake.clear()
-            while not queue.empty():
-                self.write_now(*queue.get_nowait())
-            while streams:
-                key = next(iter(streams))
-                self.write_now(*streams.pop(key))
+        while not queue.empty():
+            self.write_now(*queue.get_nowait())
+        while streams:
+            self.write_now(*streams.pop(next(iter(streams))))
 
     async def run(self) -> None:
         assert self.transport is not None
-        async with asyncio.TaskGroup() as tg:
-            tg.create_task(self.transport.run())
-            tg.create_task(self._writer())
+        await self.transport.run()
 
 
 class Expectation:
@@ -304,6 +305,8 @@ class Network:
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
+        self._pending: dict[Link, None] = {}
+        self._wake_writer = asyncio.Event()
         self._health = HealthTracker()
         self.command_stats: dict[str, int] = {
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
@@ -329,6 +332,7 @@ class Network:
             self._tlog = TlogWriter(self.config.tlog_path)
         self._spawn(self._heartbeats())
         self._spawn(self._watch_health())
+        self._spawn(self._writer())
         self.started.set()
         return self
 
@@ -367,6 +371,20 @@ class Network:
         task.add_done_callback(self._tasks.discard)
         return task
 
+    def _mark_pending(self, link: Link) -> None:
+        self._pending[link] = None
+        self._wake_writer.set()
+
+    async def _writer(self) -> None:
+        """One writer for every link: a tick's setpoints to 1000 links cost one wake-up."""
+        while True:
+            await self._wake_writer.wait()
+            self._wake_writer.clear()
+            while self._pending:
+                pending, self._pending = self._pending, {}
+                for link in pending:
+                    link.flush()
+
     @property
     def links(self) -> list[Link]:
         return list(self._links)
@@ -390,6 +408,7 @@ class Network:
             Encoder(self.config.gcs_sysid, self.config.gcs_compid),
             self.config.send_queue_size,
             None if tlog is None else tlog.write,
+            self._mark_pending,
         )
         link.sent_callbacks.extend(self._sent_callbacks)
         transport = self._transport_factory(parsed, partial(self._ingest, link))
