@@ -45,6 +45,18 @@ from sitl_mock.vehicle import BATTERY_ENDURANCE_S, SimContext, Vehicle
 SLOW_TICK_HZ = 5.0
 #: A loop that falls this far behind its wall schedule stops trying to catch up.
 MAX_CATCH_UP_S = 0.5
+#: Counters every vehicle reports (0 until they happen); see docs/sitl-mock.md.
+COUNTER_NAMES = (
+    "rx_datagrams", "rx_bytes", "rx_frames", "rx_good_bytes", "rx_bad_crc", "rx_bad_frames",
+    "rx_bad_bytes", "rx_garbage_bytes", "rx_truncated", "rx_truncated_bytes", "rx_unknown",
+    "rx_parser_errors", "rx_wrong_target", "rx_ignored", "rx_dropped_by_fault", "rx_while_dead",
+    "tx_frames", "tx_datagrams", "dropped_by_fault", "duplicated_by_fault", "commands",
+    "commands_refused", "commands_unsupported", "setpoints_accepted", "setpoints_rejected",
+    "setpoints_ignored_mode", "setpoint_timeouts", "params_set", "params_unknown",
+    "handler_errors", "mission_faults_fired", "mission_uploads_abandoned",
+    "mission_items_unexpected", "mission_items_reached", "gcs_failsafes", "fence_breaches",
+    "crashes", "died",
+)  # fmt: skip
 _MSGID_LPN = 32
 _MSGID_ATT = 30
 
@@ -258,8 +270,10 @@ class Swarm:
         return urls
 
     def counters(self, key: int) -> dict[str, int]:
+        """Every counter of :data:`COUNTER_NAMES` (0 if it never happened), and any other."""
         v = self.vehicle(key)
-        out: dict[str, int] = dict(v.counters)
+        out: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        out.update(v.counters)
         out.update(v.mission.counters)
         return out
 
