@@ -916,11 +916,14 @@ class Vehicle:
             self.hold_here()
 
     def on_touchdown(self) -> None:
+        in_mission = self.mission_running
         self.statustext("Landed, disarming", 6)
         self.disarm()
-        if self.mission_running:
-            self.advance_mission()
-            self.mission_running = False
+        if in_mission:  # a NAV_LAND item is done when the vehicle is down
+            seq = self.mission.current
+            self.send(mavlink.MAVLink_mission_item_reached_message(seq))
+            self.counters["mission_items_reached"] += 1
+            self.send(self.mission.current_message(False))
 
     def slow_tick(self, now: float, wall: float) -> None:
         """Checks at a few Hz of sim time: loiter timers, failsafes, mission upload resend."""

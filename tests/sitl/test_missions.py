@@ -188,3 +188,23 @@ async def test_fly_mission_in_auto(swarm: Swarm, client: Client, autopilot: str)
     assert seqs == list(range(first, last + 1))
     pos = swarm.true_state().positions[1]
     assert abs(pos[0] - 40) < 3 and abs(pos[1] - 60) < 3 and abs(pos[2] + 10) < 1
+
+
+async def test_mission_ending_with_land_disarms(
+    swarm: Swarm, client: Client, autopilot: str
+) -> None:
+    pts = [(0, 20), (20, 20)] if autopilot == "ardupilot" else [(20, 20)]
+    items = route(swarm, pts, alt=8.0)
+    items.append(item(len(items), 0, 0, 0.0, command=21))  # NAV_LAND here
+    assert await upload(client, items) == 0
+    await take_off(swarm, client, autopilot, 8.0)
+    last = len(items) - 1
+    reached = client.expect("MISSION_ITEM_REACHED", lambda m: m.seq == last)
+    assert await set_mode(client, autopilot, "AUTO" if autopilot == "ardupilot" else "MISSION") == 0
+    import asyncio
+
+    async with asyncio.timeout(15):
+        await reached
+    st = swarm.true_state()
+    assert not st.armed[1] and st.positions[1, 2] == 0.0
+    assert abs(st.positions[1, 0] - 20) < 2.5
