@@ -337,6 +337,9 @@ class Network:
         return self
 
     async def __aexit__(self, *exc_info: Any) -> None:
+        for link in self._links:  # what is queued still goes out, while transports are open
+            with contextlib.suppress(Exception):
+                link.flush()
         for task in list(self._tasks):
             task.cancel()
         exc = exc_info[1]
@@ -383,7 +386,11 @@ class Network:
             while self._pending:
                 pending, self._pending = self._pending, {}
                 for link in pending:
-                    link.flush()
+                    try:
+                        link.flush()
+                    except Exception:  # a transport bug must not stop every other link
+                        link.counters.tx_errors += 1
+                        log.exception("link %d: writing failed", link.id)
 
     @property
     def links(self) -> list[Link]:

@@ -348,6 +348,17 @@ async def test_run_inside_a_task_group_and_the_tlog_of_every_frame(tmp_path: Pat
     fake.close()
 
 
+async def test_output_queued_at_exit_still_goes_out() -> None:
+    fake = await FakeVehicle.start(1)
+    async with asyncio.timeout(10):
+        async with Network(QUIET) as net:
+            await connect(net, fake, 1)
+            net.send_setpoint(1, velocity=(7.0, 0.0, 0.0))  # no await: left queued at exit
+        (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
+    assert sp.vx == 7.0
+    fake.close()
+
+
 async def test_body_errors_propagate_unwrapped() -> None:
     with pytest.raises(CommandError):
         async with Network(QUIET):
