@@ -47,7 +47,7 @@ def test_up_is_minus_down_and_arrays_broadcast() -> None:
     assert n.shape == (2,)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-300, 300))
 def test_round_trip(north: float, east: float, down: float) -> None:
     lat, lon, alt = ned_to_geodetic(north, east, down, LAT0, LON0, ALT0)

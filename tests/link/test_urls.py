@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gcs_alliance.errors import EXIT_BAD_INPUT, LinkError
 from gcs_alliance.link.urls import LinkUrl, parse_url
@@ -114,3 +116,34 @@ def test_bad_urls_name_the_url_the_problem_and_the_forms(url: str, what: str) ->
     assert "accepted forms: udpin:HOST:PORT" in text and "serial:///dev/DEVICE[:BAUD]" in text
     assert "\n" not in text
     assert info.value.exit_code == EXIT_BAD_INPUT
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(
+    kind=st.sampled_from(["udpin", "udpout", "udpbcast", "tcp", "tcpin"]),
+    host=st.one_of(
+        st.ip_addresses(v=4).map(str),
+        st.from_regex(r"[a-z][a-z0-9-]{0,10}(\.[a-z][a-z0-9-]{0,8}){0,2}", fullmatch=True),
+    ),
+    port=st.integers(1, 65535),
+)
+def test_canonical_form_round_trips(kind: str, host: str, port: int) -> None:
+    u = parse_url(f"{kind}:{host}:{port}")
+    again = parse_url(str(u))
+    assert (again.kind, again.host, again.port, again.broadcast) == (
+        u.kind,
+        u.host,
+        u.port,
+        u.broadcast,
+    )
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.text(max_size=40))
+def test_any_text_parses_or_raises_link_error(text: str) -> None:
+    try:
+        u = parse_url(text)
+    except LinkError as exc:
+        assert str(exc).startswith("bad connection URL")
+    else:
+        assert u.kind in ("udpin", "udpout", "tcpout", "tcpin", "serial")
