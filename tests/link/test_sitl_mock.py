@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcs_alliance.errors import CommandError
-from gcs_alliance.fleet import GeoOrigin
+from gcs_alliance.fleet import GeoOrigin, VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
 from sitl_mock import Swarm, SwarmConfig, VehicleInit
 
@@ -214,3 +214,22 @@ async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None
             assert net.command_stats["transmissions"] > 20  # some were retried
         finally:
             await net.__aexit__(None, None, None)
+
+
+async def test_shared_port_several_sysids_on_one_link_and_tcp() -> None:
+    cfg = SwarmConfig(count=3, speedup=SPEEDUP, shared_port=True, tcp=True)
+    async with asyncio.timeout(20), Swarm(cfg) as swarm:
+        net = Network(NetworkConfig(telemetry_hz=(("LOCAL_POSITION_NED", 10.0),)))
+        async with net:
+            udp = await net.add_link(swarm.urls(1)["pymavlink"])
+            assert all(swarm.urls(k)["pymavlink"] == str(udp.url) for k in swarm.keys)
+            await net.wait_vehicles([1, 2, 3], timeout=5.0)
+            assert [v.link for v in net.fleet] == [0, 0, 0]
+            for k in swarm.keys:
+                await net.expect("LOCAL_POSITION_NED", ref=k, timeout=5.0)
+            a = net.fleet.snapshot([1, 2, 3], net.now())
+            truth = swarm.true_state().positions[:, :2]
+            np.testing.assert_allclose(a.positions, truth, atol=0.5)
+            tcp = await net.add_link(swarm.urls(2)["pymavlink_tcp"])
+            v = await net.wait_vehicle(VehicleKey(tcp.id, 2), timeout=5.0)
+            assert await net.set_message_interval(v.key, "ATTITUDE", 2.0) == 0
