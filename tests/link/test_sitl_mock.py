@@ -211,7 +211,9 @@ async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None
             lost, got = v.rx_lost - base_lost, v.rx_count - base_count
             assert 0.06 < lost / (lost + got) < 0.14
             assert net.command_stats["accepted"] == 20
-            assert net.command_stats["transmissions"] > 20  # some were retried
+            # (how many were resent varies: P(no resend in 20) = 0.81^20 = 1.5 %; the retry
+            # cycle itself is tested deterministically over the in-memory transport)
+            assert net.command_stats["transmissions"] >= 20
         finally:
             await net.__aexit__(None, None, None)
 
