@@ -153,7 +153,8 @@ def separation_guard(
     For each pair within the guard radius the closest approach is predicted from the relative
     position and velocity over the horizon T = v_max / u_max. When it falls below d_safe each
     vehicle is pushed away from the other's predicted position with u_max * threat * urgency,
-    threat = 2 (d_safe - d_ca) / (d_safe - d_wing) capped at 1, urgency = 1 - (t_ca / T)^2.
+    threat = 2 (d_safe - d_ca) / (d_safe - d_wing) capped at 1, urgency = 1 - (t_in / T)^2 with
+    t_in the time the pair enters d_safe (0 when already inside).
     A head-on pair closing at 2 v_max is seen at the guard radius d_safe + 2 v_max T, i.e. T
     seconds before contact, while clearing d_safe sideways at u_max takes sqrt(2 d_safe / u_max)
     (4.9 s with the reference numbers), so closing speeds up to 2 v_max are handled; a vehicle
@@ -173,7 +174,14 @@ def separation_guard(
     c = r + w * t_ca[:, None]
     d_ca = norms(c)
     threat = np.clip(2.0 * (gains.d_safe - d_ca) / (gains.d_safe - gains.d_wing), 0.0, 1.0)
-    urgency = 1.0 - (t_ca / horizon) ** 2
+    # Urgency from the time the pair enters d_safe, not from the closest approach: a slow
+    # approach whose closest point lies beyond the horizon is still a threat once it is near.
+    rr = np.einsum("ij,ij->i", r, r)
+    rw = np.einsum("ij,ij->i", r, w)
+    disc = np.maximum(rw * rw - ww * (rr - gains.d_safe**2), 0.0)
+    t_enter = np.where(rr <= gains.d_safe**2, 0.0, (-rw - np.sqrt(disc)) / np.maximum(ww, _TINY))
+    t_enter = np.clip(np.minimum(t_enter, t_ca), 0.0, horizon)
+    urgency = 1.0 - (t_enter / horizon) ** 2
     mag = gains.u_max * threat * urgency
     hit = mag > 0.0
     if not np.any(hit):
@@ -191,6 +199,37 @@ def separation_guard(
     return -_pair_sum(n, i, j, push)
 
 
+def _feasible(
+    accel: FloatArray, velocities: FloatArray, v_min: ArrayLike, v_max: float
+) -> FloatArray:
+    """Turn, rather than brake or speed up, a vehicle already at its speed floor or ceiling.
+
+    The along-track part of ``accel`` that the speed clamp would discard (slowing below v_min,
+    speeding above v_max) is moved into the cross-track direction, keeping the magnitude.
+    """
+    speed = norms(velocities)
+    unit = velocities / np.maximum(speed, _TINY)[:, None]
+    along = np.einsum("ij,ij->i", accel, unit)
+    at_floor = (speed <= np.asarray(v_min, dtype=np.float64) * 1.01) & (along < 0.0)
+    at_ceiling = (speed >= v_max * 0.99) & (along > 0.0)
+    blocked = (at_floor | at_ceiling) & (speed > _TINY)
+    if not np.any(blocked):
+        return accel
+    out = accel.copy()
+    cross = accel[blocked] - along[blocked, None] * unit[blocked]
+    cn = norms(cross)
+    mag = norms(accel[blocked])
+    # Head-on along the track: no side is preferred; turn right (a fixed convention).
+    right = np.stack([-unit[blocked, 1], unit[blocked, 0]], axis=1)
+    side = np.where(
+        cn[:, None] > 1e-6 * np.maximum(mag, _TINY)[:, None],
+        cross / np.maximum(cn, _TINY)[:, None],
+        right,
+    )
+    out[blocked] = side * mag[:, None]
+    return out
+
+
 def pair_radius(gains: ControlGains) -> float:
     """The neighbour radius one control step needs: d_commu, or the guard radius if larger."""
     return max(gains.d_commu, gains.guard_radius if gains.separation_guard else 0.0)
@@ -202,13 +241,16 @@ def accelerations(
     guidance: Guidance,
     gains: ControlGains,
     pairs: IntArray | None = None,
+    v_min: ArrayLike = 0.0,
 ) -> FloatArray:
     """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
 
     Formation and navigation terms, then the separation guard with priority within the u_max
     budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for
     coincident or lone vehicles. Vehicles with ``alliance == -1`` get 0. ``pairs``: the
-    neighbour pairs within :func:`pair_radius`, when the caller already has them.
+    neighbour pairs within :func:`pair_radius`, when the caller already has them. ``v_min``
+    (scalar or (n,)): the speed floor, so that the guard turns a vehicle flying at a speed
+    limit instead of asking it for a speed it cannot fly.
     """
     n = positions.shape[0]
     if n == 0:
@@ -224,10 +266,8 @@ def accelerations(
     if not gains.saturate_output:
         return u
     if gains.separation_guard:
-        g = saturate(
-            separation_guard(positions, velocities, gains, pairs, guidance.alliance >= 0),
-            gains.u_max,
-        )
+        g = separation_guard(positions, velocities, gains, pairs, guidance.alliance >= 0)
+        g = saturate(_feasible(g, velocities, v_min, gains.v_max), gains.u_max)
         budget = np.maximum(gains.u_max - norms(g), 0.0)
         u = g + saturate(u, budget)
     else:

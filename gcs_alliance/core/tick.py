@@ -64,7 +64,7 @@ def control_tick(
     else:
         state, decision = step(plan, state, snap)
     pairs = neighbour_pairs(snap.positions, pair_radius(gains))
-    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs)
+    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min)
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
     v_sp[uncontrolled] = snap.velocities[uncontrolled]
