@@ -1,0 +1,145 @@
+"""``gcs-alliance run --mission FILE [URL ...] [--out DIR]``."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from pathlib import Path
+
+from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
+from gcs_alliance.link.urls import parse_url
+from gcs_alliance.mission.load import load_mission
+from gcs_alliance.mission.model import Mission
+from gcs_alliance.orchestrator.display import FlightDisplay
+from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.record.plots import plot_all
+from gcs_alliance.record.run import read_run
+from gcs_alliance.sim.cli import default_run_dir
+
+
+def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``run`` and ``demo``."""
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="run directory (default: runs/<UTC time>-<mission name>/)",
+    )
+    parser.add_argument("--gcs-sysid", type=int, default=255, help="our MAVLink sysid (255)")
+    parser.add_argument("--gcs-compid", type=int, default=190, help="our MAVLink compid (190)")
+    parser.add_argument(
+        "--lost-after",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="a vehicle is lost after S seconds without heartbeat (wall) or "
+        "without telemetry (vehicle time) (5)",
+    )
+    parser.add_argument(
+        "--stale-after",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="telemetry is stale after S seconds (3)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
+    parser.add_argument("--quiet", action="store_true", help="no live progress")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Fly a mission on a fleet over MAVLink: wait for every vehicle of the mission, put each "
+        "in its guided mode (ArduCopter GUIDED, PX4 OFFBOARD), arm, take off to the alliance "
+        "altitude, then run the alliance algorithms at the mission's control rate in vehicle "
+        "time, streaming velocity and acceleration setpoints. The run directory gets a .tlog "
+        "of every frame, the states and events, summary.json and the figures. Ctrl-C or a "
+        "fatal error commands every vehicle to brake/hold first. There is no speedup flag: the "
+        "loop follows the vehicles' clock. Exit 0 when the mission is done, 1 if it failed or "
+        "a vehicle refused a step, 2 for a bad file or URL."
+    )
+    parser.add_argument("--mission", metavar="FILE", required=True, help="mission YAML file")
+    parser.add_argument(
+        "urls",
+        metavar="URL",
+        nargs="*",
+        help="connection URLs, added to the fleet[].url of the file",
+    )
+    parser.add_argument(
+        "--ignore-file-urls", action="store_true", help="use only the URLs of the command line"
+    )
+    parser.add_argument(
+        "--position-source",
+        choices=("global", "local"),
+        default="global",
+        help="GLOBAL_POSITION_INT converted about the mission origin (default), "
+        "or LOCAL_POSITION_NED as is (when the vehicles' local origin is the "
+        "mission origin, as with sitl_mock)",
+    )
+    parser.add_argument(
+        "--discover-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="how long to wait for every vehicle's heartbeat (30)",
+    )
+    add_flight_arguments(parser)
+
+
+def mission_urls(mission: Mission, cli_urls: list[str], ignore_file: bool) -> tuple[str, ...]:
+    """The links to open: the file's fleet[].url then the command line's, each once, all
+    checked before any is opened (a bad URL is exit 2)."""
+    urls = [] if ignore_file else [v.url for v in mission.fleet if v.url]
+    urls += cli_urls
+    seen: dict[str, None] = {}
+    for u in urls:
+        parse_url(u)
+        seen.setdefault(u, None)
+    return tuple(seen)
+
+
+def report(result: FlightResult, plots: bool) -> int:
+    s = result.summary
+    if plots:
+        plot_all(read_run(result.run_dir))
+    g = s["gcs"]
+    print(f"run directory: {result.run_dir}")
+    print(
+        f"mission {'completed' if result.completed else 'NOT completed'} in "
+        f"{s['mission_time_s']:.1f} s of vehicle time (wall {g['wall_time_s']:.1f} s); "
+        f"alliances {s['alliance_count_sequence']}; min separation "
+        f"{s.get('min_separation_m') or float('nan'):.1f} m; {g['setpoints_sent']} setpoints sent"
+    )
+    if plots:
+        print(f"figures: {result.run_dir}/*.png")
+    if not result.completed and s.get("failure"):
+        print(f"failure: {s['failure']}")
+    return EXIT_OK if result.completed else EXIT_FAILED
+
+
+def main(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    urls = mission_urls(mission, list(args.urls), args.ignore_file_urls)
+    out = args.out or default_run_dir(mission.name)
+    options = FlightOptions(
+        urls=urls,
+        out_dir=out,
+        gcs_sysid=args.gcs_sysid,
+        gcs_compid=args.gcs_compid,
+        position_source=args.position_source,
+        discover_timeout_s=args.discover_timeout,
+        stale_after_s=args.stale_after,
+        lost_after_s=args.lost_after,
+        vehicle_lost_after_s=args.lost_after,
+    )
+    with FlightDisplay(mission.name, mission.max_time_s, quiet=args.quiet) as display:
+        result = asyncio.run(
+            fly_mission(
+                mission,
+                options,
+                say=display.say,
+                on_event=display.on_event,
+                on_tick=display.on_tick,
+            )
+        )
+    return report(result, not args.no_plots)

@@ -1,0 +1,97 @@
+"""``gcs-alliance demo``: the paper's mission flown over UDP on a mock swarm (sitl_mock)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from pathlib import Path
+
+from gcs_alliance.mission.load import load_mission
+from gcs_alliance.mission.model import Mission
+from gcs_alliance.orchestrator.cli import add_flight_arguments, report
+from gcs_alliance.orchestrator.display import FlightDisplay
+from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.sim.cli import default_run_dir
+
+PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Start a mock swarm (sitl_mock) for the paper's mission, faster than real time, and fly "
+        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles; show "
+        "live progress and print where the run directory and the figures are."
+    )
+    parser.add_argument(
+        "--mission",
+        metavar="FILE",
+        type=Path,
+        default=PAPER,
+        help=f"mission YAML file (default: {PAPER.name})",
+    )
+    parser.add_argument(
+        "--speedup", type=float, default=20.0, help="simulation clock / wall clock of the mock (20)"
+    )
+    parser.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="the mock's personality (ardupilot)",
+    )
+    add_flight_arguments(parser)
+
+
+async def fly_on_mock(
+    mission: Mission,
+    out: Path,
+    *,
+    speedup: float,
+    autopilot: str,
+    display: FlightDisplay | None = None,
+    options: FlightOptions | None = None,
+) -> FlightResult:
+    """Start the mock swarm of ``mission`` and fly the mission on it; the swarm stops after."""
+    from sitl_mock import Swarm, SwarmConfig
+
+    cfg = SwarmConfig.from_mission(mission, speedup=speedup, autopilot=autopilot, base_port=0)
+    async with Swarm(cfg) as swarm:
+        urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
+        if display is not None:
+            display.say(
+                f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ..."
+            )
+        opts = options or FlightOptions(urls=(), out_dir=out)
+        opts = FlightOptions(
+            **{**opts.__dict__, "urls": urls, "out_dir": out, "position_source": "local"}
+        )
+        if display is None:
+            return await fly_mission(mission, opts)
+        return await fly_mission(
+            mission, opts, say=display.say, on_event=display.on_event, on_tick=display.on_tick
+        )
+
+
+def main(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    out = args.out or default_run_dir(mission.name)
+    options = FlightOptions(
+        urls=(),
+        out_dir=out,
+        gcs_sysid=args.gcs_sysid,
+        gcs_compid=args.gcs_compid,
+        stale_after_s=args.stale_after,
+        lost_after_s=args.lost_after,
+        vehicle_lost_after_s=args.lost_after,
+    )
+    with FlightDisplay(f"demo {mission.name}", mission.max_time_s, quiet=args.quiet) as display:
+        result = asyncio.run(
+            fly_on_mock(
+                mission,
+                out,
+                speedup=args.speedup,
+                autopilot=args.autopilot,
+                display=display,
+                options=options,
+            )
+        )
+    return report(result, not args.no_plots)

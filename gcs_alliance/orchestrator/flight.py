@@ -1,0 +1,359 @@
+"""Fly a mission over MAVLink: discover the fleet, preflight, run the control loop in vehicle
+time driving the core's phase machine and control law (:func:`control_tick`, the very code
+``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
+
+Time is vehicle time (SPEC section 2): a tick happens when the fleet's telemetry clock
+(``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission start)
+has advanced by one control period, so the loop runs unchanged against a simulator running 5
+or 20 times faster than real time. Each vehicle's last sample is extrapolated to the tick time
+with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s`` of vehicle
+time, or whose link the network declares lost, is lost for the phase machine.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionState
+from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
+from gcs_alliance.errors import FleetError, GcsAllianceError
+from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
+from gcs_alliance.link.network import Network, NetworkConfig
+from gcs_alliance.mission.model import Mission
+from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
+from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, preflight
+from gcs_alliance.record.run import RunWriter, mission_meta, read_run
+from gcs_alliance.record.summary import summarize, write_summary
+
+SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
+ALTITUDE_GAIN_PER_S = 0.5  # climb-rate command per metre of altitude error
+MAX_CLIMB_MPS = 3.0
+
+
+class MissionIncomplete(GcsAllianceError):
+    """The mission ended without completing (failed, timed out, every vehicle lost)."""
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """How to fly: links, identity, health thresholds, where to record."""
+
+    urls: tuple[str, ...]
+    out_dir: Path
+    gcs_sysid: int = 255
+    gcs_compid: int = 190
+    position_source: Literal["local", "global"] = "global"
+    geodesy: Literal["wgs84", "flat"] = "wgs84"
+    discover_timeout_s: float = 30.0
+    climb_timeout_s: float = 120.0
+    stale_after_s: float = 3.0
+    lost_after_s: float = 5.0
+    vehicle_lost_after_s: float = 5.0
+    end_action: Literal["hold", "land", "rtl"] | None = None  # None: the mission's on_done
+
+
+@dataclass
+class FlightStats:
+    """What the ground station measured of its own loop."""
+
+    ticks: int = 0
+    skipped_ticks: int = 0
+    setpoints_offered: int = 0
+    latencies_s: list[float] = field(default_factory=list)
+    wall_start: float = 0.0
+    wall_end: float = 0.0
+    mission_time_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        lat = np.asarray(self.latencies_s)
+        wall = max(self.wall_end - self.wall_start, 1e-9)
+        return {
+            "ticks": self.ticks,
+            "skipped_ticks": self.skipped_ticks,
+            "setpoints_offered": self.setpoints_offered,
+            "control_rate_vehicle_hz": self.ticks / max(self.mission_time_s, 1e-9),
+            "ticks_per_wall_s": self.ticks / wall,
+            "latency_p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
+            "latency_p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,
+            "wall_time_s": wall,
+        }
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    summary: dict[str, Any]
+    run_dir: Path
+    completed: bool
+
+
+OnEvent = Callable[[Event], None]
+OnTick = Callable[[float, Decision], None]
+Say = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
+    o = mission.origin
+    return NetworkConfig(
+        gcs_sysid=options.gcs_sysid,
+        gcs_compid=options.gcs_compid,
+        stale_after_s=options.stale_after_s,
+        lost_after_s=options.lost_after_s,
+        tlog_path=options.out_dir / "flight.tlog",
+        origin=GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m),
+        position_source=options.position_source,
+        geodesy=options.geodesy,
+    )
+
+
+async def fly_mission(
+    mission: Mission,
+    options: FlightOptions,
+    *,
+    say: Say = _quiet,
+    on_event: OnEvent | None = None,
+    on_tick: OnTick | None = None,
+    network: Network | None = None,
+) -> FlightResult:
+    """Fly ``mission`` on the vehicles at ``options.urls``; returns when it is done or failed.
+
+    Raises :class:`FleetError` if a vehicle is missing, :class:`PreflightError` if one refuses
+    a preflight step (nothing flown), and on any exception or cancellation (Ctrl-C) commands
+    every vehicle to hold/brake before it propagates. ``network``: an already running network
+    (tests); by default one is made from ``options``.
+    """
+    options.out_dir.mkdir(parents=True, exist_ok=True)
+    if network is not None:
+        return await _fly(network, mission, options, say, on_event, on_tick)
+    async with Network(network_config(mission, options)) as net:
+        return await _fly(net, mission, options, say, on_event, on_tick)
+
+
+async def _fly(
+    net: Network,
+    mission: Mission,
+    options: FlightOptions,
+    say: Say,
+    on_event: OnEvent | None,
+    on_tick: OnTick | None,
+) -> FlightResult:
+    if not options.urls and not net.links:
+        raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
+    for url in options.urls:
+        await net.add_link(url)
+    say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
+    vehicles = await net.wait_vehicles(mission.sysids, options.discover_timeout_s)
+    keys = [v.key for v in vehicles]
+    for v in vehicles:
+        say(f"vehicle {v.sysid}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    stats = FlightStats(wall_start=time.perf_counter())
+    writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
+    completed = False
+    try:
+        await preflight(
+            net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
+        )
+        loop = ControlLoop(net, mission, keys, writer, stats, options, on_event, on_tick)
+        last = await loop.run()
+        completed = last.decision.phase.value == "done"
+        action = options.end_action or mission.flight.on_done
+        say(
+            f"mission {'complete' if completed else 'ended: ' + last.decision.phase.value}; "
+            f"vehicles: {action if completed else 'hold'}"
+        )
+        await _end(net, keys, action if completed else "hold")
+    except BaseException:
+        # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
+        with _suppress_all():
+            async with asyncio.timeout(10.0):
+                await asyncio.shield(net.set_role_mode(keys, "brake"))
+        raise
+    finally:
+        stats.wall_end = time.perf_counter()
+        writer.close()
+    run = read_run(options.out_dir)
+    summary = summarize(run, wall_time_s=stats.wall_end - stats.wall_start)
+    counters = net.counters
+    summary["gcs"] = {
+        **stats.as_dict(),
+        "setpoints_sent": int(counters["total"]["tx_by_type"].get(SETPOINT, 0)),
+        "rx_frames": int(counters["total"]["rx_frames"]),
+        "rx_malformed": int(counters["total"]["rx_malformed"]),
+        "tx_frames": int(counters["total"]["tx_frames"]),
+        "tx_dropped": int(counters["total"]["tx_dropped"]),
+        "commands": counters["commands"],
+    }
+    write_summary(run, summary)
+    return FlightResult(summary, options.out_dir, completed)
+
+
+class _suppress_all:
+    """Swallow anything while already handling an error (the error in flight wins)."""
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> bool:
+        return True
+
+    async def __aenter__(self) -> None:
+        return None
+
+    async def __aexit__(self, *exc: object) -> bool:
+        return True
+
+
+async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
+    if action == "land":
+        await asyncio.gather(*(net.land(k) for k in keys), return_exceptions=True)
+    else:
+        await net.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
+
+
+class ControlLoop:
+    """The control loop at the mission's rate in vehicle time (issue 4, item 3)."""
+
+    def __init__(
+        self,
+        net: Network,
+        mission: Mission,
+        keys: list[VehicleKey],
+        writer: RunWriter,
+        stats: FlightStats,
+        options: FlightOptions,
+        on_event: OnEvent | None,
+        on_tick: OnTick | None,
+    ) -> None:
+        self.net, self.mission, self.keys = net, mission, keys
+        self.writer, self.stats, self.options = writer, stats, options
+        self.on_event, self.on_tick = on_event, on_tick
+        self.plan = mission_plan(mission)
+        self.gains = control_gains(mission)
+        self.dt = 1.0 / mission.control.rate_hz
+        self.v_min = np.asarray(speed_floor(mission))
+        self.sysids = np.asarray(mission.sysids, dtype=np.int64)
+        self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
+        self._rx_used: dict[int, float] = {}
+        self._telemetry = asyncio.Event()
+
+    def _poke(self, *_: object) -> None:
+        self._telemetry.set()
+
+    def _sent(self, msg: Any, _link: object) -> None:
+        if msg.name == SETPOINT:
+            rx = self._rx_used.pop(int(msg["target_system"]), None)
+            if rx is not None:
+                self.stats.latencies_s.append(self.net.now() - rx)
+
+    async def run(self) -> Tick:
+        kinds = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+        unsubscribe = [self.net.on_message(k, self._poke) for k in kinds]
+        self.net.on_sent(self._sent)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                return await self._loop(tg)
+        finally:
+            for u in unsubscribe:
+                u()
+
+    async def _next_telemetry(self) -> None:
+        self._telemetry.clear()
+        try:
+            async with asyncio.timeout(self.options.lost_after_s):
+                await self._telemetry.wait()
+        except TimeoutError:
+            raise FleetError(
+                f"no telemetry from any vehicle for {self.options.lost_after_s:g} s: fleet lost"
+            ) from None
+
+    async def _loop(self, tg: asyncio.TaskGroup) -> Tick:
+        net, dt = self.net, self.dt
+        arrays = net.fleet.snapshot(self.keys, net.now())
+        base = arrays.vehicle_time.copy()  # each vehicle's own clock at mission time 0
+        state: MissionState | None = None
+        next_t = 0.0
+        offboard_requested = not self.px4
+        while True:
+            arrays = net.fleet.snapshot(self.keys, net.now())
+            mission_t = arrays.vehicle_time - base
+            ok = np.isfinite(mission_t) & arrays.alive
+            if not np.any(ok):
+                raise FleetError("every vehicle is lost")
+            fleet_t = float(np.median(mission_t[ok]))
+            if fleet_t + 1e-9 < next_t:
+                await self._next_telemetry()
+                continue
+            behind = int((fleet_t - next_t) // dt)
+            if behind > 0:  # the loop fell behind the vehicles' clock: skip, and count it
+                self.stats.skipped_ticks += behind
+                next_t += behind * dt
+            t = round(next_t, 9)
+            age = t - mission_t
+            alive = ok & (age <= self.options.vehicle_lost_after_s)
+            lead = np.clip(np.nan_to_num(age), 0.0, dt)[:, None]
+            pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
+            vel = np.nan_to_num(arrays.velocities)
+            snap = FleetSnapshot(t, self.sysids, pos, vel, alive)
+            tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
+            state = tick.state
+            self._send(tick, arrays.altitude, arrays.receive_time, alive)
+            if not offboard_requested and t >= 1.0:
+                # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
+                offboard_requested = True
+                for k in self.px4:
+                    tg.create_task(net.set_mode(k, "OFFBOARD"))
+            metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
+            self.writer.write_events(tick.decision.events)
+            self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
+            self.stats.ticks += 1
+            self.stats.mission_time_s = t
+            if self.on_event is not None:
+                for e in tick.decision.events:
+                    self.on_event(e)
+            if self.on_tick is not None:
+                self.on_tick(t, tick.decision)
+            if tick.decision.finished:
+                return tick
+            next_t += dt
+
+    def _send(
+        self,
+        tick: Tick,
+        altitude: np.ndarray,
+        receive_time: np.ndarray,
+        alive: np.ndarray,
+    ) -> None:
+        """Velocity v + u dt and acceleration u (SPEC section 8) to every live, controlled
+        vehicle, with a climb rate that holds its alliance's altitude (no position fields:
+        ArduCopter would read a partly ignored position as a target at x = y = 0)."""
+        g = tick.decision.guidance
+        send = alive & (g.alliance >= 0)
+        target_alt = g.altitude_m
+        climb = np.clip(
+            ALTITUDE_GAIN_PER_S * (target_alt - np.nan_to_num(altitude, nan=0.0)),
+            -MAX_CLIMB_MPS,
+            MAX_CLIMB_MPS,
+        )
+        v, u = tick.velocity_setpoints, tick.accelerations
+        for i in np.flatnonzero(send):
+            sysid = int(self.sysids[i])
+            key = self.keys[i]
+            if math.isfinite(receive_time[i]):
+                self._rx_used[sysid] = float(receive_time[i])
+            self.net.send_setpoint(
+                key,
+                velocity=(float(v[i, 0]), float(v[i, 1]), float(-climb[i])),
+                acceleration=(float(u[i, 0]), float(u[i, 1]), 0.0),
+            )
+            self.stats.setpoints_offered += 1

@@ -1,0 +1,155 @@
+"""Preflight: every vehicle of the mission into its guided mode, armed and at the alliance
+altitude, step by step for the whole fleet, so that nothing is flown half-prepared.
+
+ArduPilot: GUIDED, arm, NAV_TAKEOFF. PX4: arm, NAV_TAKEOFF (AUTO.TAKEOFF); OFFBOARD is entered
+by the control loop once setpoints stream (PX4 wants them before the switch). A step that one
+vehicle refuses stops the preflight before the next step for every vehicle: if arming fails,
+the vehicles already armed are disarmed and none takes off.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable, Sequence
+
+import numpy as np
+
+from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError
+from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.link.network import Network
+
+MAV_AUTOPILOT_PX4 = 12
+
+Say = Callable[[str], None]
+
+
+class PreflightError(GcsAllianceError):
+    """A vehicle refused a preflight step; nothing was flown."""
+
+
+async def _each(
+    keys: Sequence[VehicleKey], step: Callable[[VehicleKey], Awaitable[object]]
+) -> list[tuple[VehicleKey, BaseException]]:
+    results = await asyncio.gather(*(step(k) for k in keys), return_exceptions=True)
+    failures: list[tuple[VehicleKey, BaseException]] = []
+    for k, r in zip(keys, results, strict=True):
+        if isinstance(r, BaseException):
+            if not isinstance(r, CommandError | FleetError | TimeoutError | ValueError):
+                raise r
+            failures.append((k, r))
+    return failures
+
+
+def _describe(failures: list[tuple[VehicleKey, BaseException]]) -> str:
+    return "; ".join(str(e) or f"vehicle {k.sysid}: {type(e).__name__}" for k, e in failures)
+
+
+async def preflight(
+    net: Network,
+    keys: Sequence[VehicleKey],
+    altitude_m: float,
+    *,
+    say: Say,
+    climb_timeout_s: float = 120.0,
+) -> None:
+    """Guided mode, arm, take off to ``altitude_m`` above the origin; wait until every vehicle
+    is within 10 % of it. Raises :class:`PreflightError` naming the vehicle and the MAV_RESULT.
+    ``climb_timeout_s`` is wall time."""
+    await _wait_ready(net, keys, climb_timeout_s, say)
+    ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
+    if ardupilot:
+        say(f"guided mode: {', '.join(str(k.sysid) for k in ardupilot)} -> GUIDED")
+        failures = await _each(ardupilot, lambda k: net.set_mode(k, "GUIDED"))
+        if failures:
+            raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
+    say(f"arming {len(keys)} vehicle(s)")
+    failures = await _each(keys, net.arm)
+    if failures:
+        refused = {k for k, _ in failures}
+        armed = [k for k in keys if k not in refused]
+        await _each(armed, lambda k: net.arm(k, arm=False))
+        raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
+    say(f"taking off to {altitude_m:g} m")
+    failures = await _each(keys, lambda k: net.takeoff(k, altitude_m))
+    if failures:
+        raise PreflightError(f"{_describe(failures)}; the fleet is holding")
+    await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say)
+
+
+PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
+GPS_3D_FIX = 3
+
+
+def is_ready(net: Network, key: VehicleKey) -> bool:
+    """The vehicle says it can fly: SYS_STATUS pre-arm checks pass (when it reports them) and
+    GPS_RAW_INT shows a 3D fix (when it sends one), as a ground station checks before arming
+    (ArduCopter refuses GUIDED and arming until its EKF has a position)."""
+    v = net.fleet.get(key)
+    status = v.message("SYS_STATUS")
+    if status is None:
+        return False
+    present = status.onboard_control_sensors_present & PREARM_CHECK
+    if present and not status.onboard_control_sensors_health & PREARM_CHECK:
+        return False
+    gps = v.message("GPS_RAW_INT")
+    return gps is None or gps.fix_type >= GPS_3D_FIX
+
+
+async def _wait_ready(net: Network, keys: Sequence[VehicleKey], timeout_s: float, say: Say) -> None:
+    waiting = [k for k in keys if not is_ready(net, k)]
+    if not waiting:
+        return
+    say(f"waiting for position and pre-arm checks: {', '.join(str(k.sysid) for k in waiting)}")
+    event = asyncio.Event()
+
+    def poke(*_: object) -> None:
+        event.set()
+
+    unsubscribe = [net.on_message(t, poke) for t in ("SYS_STATUS", "GPS_RAW_INT")]
+    try:
+        async with asyncio.timeout(timeout_s):
+            while waiting:
+                event.clear()
+                await event.wait()
+                waiting = [k for k in waiting if not is_ready(net, k)]
+    except TimeoutError:
+        raise PreflightError(
+            f"vehicle(s) {', '.join(str(k.sysid) for k in waiting)} not ready to fly "
+            f"(pre-arm checks or GPS fix) within {timeout_s:g} s; no vehicle was armed"
+        ) from None
+    finally:
+        for u in unsubscribe:
+            u()
+
+
+async def _wait_altitude(
+    net: Network, keys: Sequence[VehicleKey], altitude_m: float, timeout_s: float, say: Say
+) -> None:
+    event = asyncio.Event()
+
+    def poke(*_: object) -> None:
+        event.set()
+
+    unsubscribe = [net.on_message(t, poke) for t in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")]
+    try:
+        async with asyncio.timeout(timeout_s):
+            while True:
+                arrays = net.fleet.snapshot(list(keys), net.now())
+                low = [
+                    k.sysid
+                    for k, a in zip(keys, arrays.altitude, strict=True)
+                    if not a >= 0.9 * altitude_m
+                ]
+                if not low:
+                    say(f"all {len(keys)} vehicle(s) at {np.nanmin(arrays.altitude):.0f} m or more")
+                    return
+                event.clear()
+                await event.wait()
+    except TimeoutError:
+        raise PreflightError(
+            f"vehicle(s) {', '.join(map(str, low))} did not reach {0.9 * altitude_m:.0f} m "
+            f"within {timeout_s:g} s"
+        ) from None
+    finally:
+        for u in unsubscribe:
+            u()
