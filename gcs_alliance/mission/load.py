@@ -12,7 +12,9 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from gcs_alliance.core.fence import circle_inside, inside, segment_inside
 from gcs_alliance.errors import FieldError, MissionFileError
+from gcs_alliance.mission.fallback import fallback_routes
 from gcs_alliance.mission.model import Mission, VehicleKind
 
 _RULES = {
@@ -183,6 +185,64 @@ def _semantic_errors(m: Mission) -> list[FieldError]:
     return errors
 
 
+def _fence_errors(m: Mission) -> list[FieldError]:
+    """Issue 5: every place the mission or a fallback route goes must be inside the geofence,
+    and every altitude flown below its ceiling. Checked on an otherwise valid mission."""
+    g = m.geofence
+    if g is None:
+        return []
+    poly = g.polygon_m
+    errors: list[FieldError] = []
+
+    def check(path: str, point: tuple[float, float]) -> None:
+        if not inside([point], poly)[0]:
+            errors.append(
+                FieldError(path, f"[{point[0]:g}, {point[1]:g}] is outside the geofence polygon")
+            )
+
+    for i, v in enumerate(m.fleet):
+        check(f"fleet[{i}].start_m", v.start_m)
+    for k, o in enumerate(m.objectives):
+        check(f"objectives[{k}].position_m", o.position_m)
+        orbit = o.task.kind == "orbit" and inside([o.position_m], poly)[0]
+        if orbit and not circle_inside(o.position_m, o.task.orbit_radius_m, poly):
+            errors.append(
+                FieldError(
+                    f"objectives[{k}].task.orbit_radius_m",
+                    f"the {o.task.orbit_radius_m:g} m orbit about {o.name} leaves the "
+                    "geofence polygon",
+                )
+            )
+    check("regroup.position_m", m.regroup.position_m)
+    for i, r in enumerate(m.rally):
+        check(f"rally[{i}]", r)
+    if errors:
+        return errors
+    routes = fallback_routes(m)
+    for sysid, route in routes.items():
+        for a, b in route.legs():
+            if not segment_inside([a], [b], poly)[0]:
+                errors.append(
+                    FieldError(
+                        "geofence.polygon_m",
+                        f"the fallback route of vehicle {sysid} leaves the geofence on the leg "
+                        f"[{a[0]:.0f}, {a[1]:.0f}] -> [{b[0]:.0f}, {b[1]:.0f}]",
+                    )
+                )
+                break
+    top = max(r.max_altitude for r in routes.values())
+    if top >= g.max_altitude_m:
+        errors.append(
+            FieldError(
+                "geofence.max_altitude_m",
+                f"must be above every altitude flown: flight.altitude_m {m.flight.altitude_m:g} "
+                f"m, the fallback routes up to {top:g} m (alliance layers and 10 m between "
+                f"members), got {g.max_altitude_m:g}",
+            )
+        )
+    return errors
+
+
 def parse_mission(data: Any, source: str = "<mission>") -> Mission:
     """Validate an already-parsed YAML document; raises :class:`MissionFileError`."""
     if not isinstance(data, Mapping):
@@ -194,6 +254,8 @@ def parse_mission(data: Any, source: str = "<mission>") -> Mission:
     except ValidationError as exc:
         raise MissionFileError(source, _field_errors(exc)) from None
     errors = _semantic_errors(mission)
+    if not errors:
+        errors = _fence_errors(mission)
     if errors:
         raise MissionFileError(source, errors)
     return mission

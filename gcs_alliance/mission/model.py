@@ -15,6 +15,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from gcs_alliance.core.fence import self_intersections, signed_area
+
 Position = tuple[float, float]
 PositiveFloat = Annotated[float, Field(gt=0)]
 
@@ -199,6 +201,32 @@ class Cruise(_Model):
     heading_deg: float = 0.0
 
 
+class Geofence(_Model):
+    """An inclusion polygon and a ceiling (issue 5): nothing may be planned outside it; it is
+    uploaded as FENCE items and the ceiling as the autopilot's fence altitude parameter."""
+
+    polygon_m: tuple[Position, ...] = Field(min_length=3, description="[north, east] vertices")
+    max_altitude_m: float = Field(gt=0.0, le=10_000.0, description="above the origin")
+
+    @field_validator("polygon_m")
+    @classmethod
+    def _simple_polygon(cls, polygon: tuple[Position, ...]) -> tuple[Position, ...]:
+        if abs(signed_area(polygon)) < 1.0:
+            raise ValueError("the polygon encloses no area (collinear or repeated vertices)")
+        crossing = self_intersections(polygon)
+        if crossing:
+            i, j = crossing[0]
+            raise ValueError(f"edges {i} and {j} cross; the polygon must be simple")
+        return polygon
+
+
+class Failsafe(_Model):
+    """What each vehicle does on its own when the ground station goes silent (issue 5)."""
+
+    on_gcs_loss: Literal["continue_mission", "rtl", "land", "hold"] = "rtl"
+    timeout_s: float = Field(default=5.0, ge=2.0, le=120.0, description="no GCS for this long")
+
+
 class Mission(_Model):
     """A whole mission file."""
 
@@ -220,6 +248,9 @@ class Mission(_Model):
         "or queue objectives until UAVs free up",
     )
     max_time_s: PositiveFloat = Field(default=3600.0, description="mission timeout, vehicle time")
+    geofence: Geofence | None = None
+    rally: tuple[Position, ...] = Field(default=(), description="rally points [north, east]")
+    failsafe: Failsafe | None = None
 
     @field_validator("fleet")
     @classmethod

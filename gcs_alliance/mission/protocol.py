@@ -1,0 +1,453 @@
+"""The mission-protocol client over a :class:`~gcs_alliance.link.Network` (issue 5): the thin
+async driver of :mod:`gcs_alliance.mission.transaction`, the whole fleet at once, and the
+GCS-loss failsafe set-up.
+
+- :func:`upload`, :func:`download`, :func:`clear`: one vehicle, one mission type; a failure is a
+  :class:`~gcs_alliance.errors.MissionProtocolError` whose reason names the MAV_MISSION_RESULT
+  or what was waited for.
+- :func:`upload_fleet`: every vehicle concurrently (a TaskGroup), each vehicle's mission types
+  in turn; never raises for one vehicle: a :class:`UploadReport` each.
+- :func:`prepare_failsafe`: upload each vehicle's fallback route (and the fence and rally
+  points) and set its GCS-failsafe (and fence) parameters for its autopilot.
+
+Only one transaction may run with a vehicle at a time (the protocol has no transaction id).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import struct
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.errors import FleetError, MissionProtocolError
+from gcs_alliance.fleet.state import VehicleKey, VehicleRef
+from gcs_alliance.link import messages as msgs
+from gcs_alliance.link.network import Link, Network
+from gcs_alliance.mission import transaction as tr
+from gcs_alliance.mission.fallback import Geodesy, fallback_routes, vehicle_items
+from gcs_alliance.mission.model import Mission
+from gcs_alliance.mission.transaction import Item, Op, Policy, Transaction, mission_type_name
+
+MAV_AUTOPILOT_PX4 = 12
+_INBOX_SIZE = 256
+_TYPES = (
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_ACK",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+)
+
+#: on_progress(sysid, mission_type, done, total)
+ProgressCallback = Callable[[int, int, int, int], None]
+
+
+def event_of(msg: Any) -> tr.Event | None:
+    """The transaction event a decoded mission message is (None for other messages)."""
+    kind = msg.get_type()
+    mtype = int(getattr(msg, "mission_type", 0))
+    if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+        return tr.Request(int(msg.seq), mtype)
+    if kind == "MISSION_ACK":
+        return tr.Ack(int(msg.type), mtype)
+    if kind == "MISSION_COUNT":
+        return tr.Count(int(msg.count), mtype)
+    if kind == "MISSION_ITEM_INT":
+        return tr.ItemReceived(
+            Item(
+                int(msg.seq),
+                int(msg.frame),
+                int(msg.command),
+                int(msg.current),
+                int(msg.autocontinue),
+                float(msg.param1),
+                float(msg.param2),
+                float(msg.param3),
+                float(msg.param4),
+                int(msg.x),
+                int(msg.y),
+                float(msg.z),
+                mtype,
+            )
+        )
+    return None
+
+
+async def run_transaction(
+    net: Network,
+    ref: VehicleRef,
+    first: tr.Step,
+    policy: Policy,
+    on_progress: Callable[[Transaction], None] | None = None,
+) -> Transaction:
+    """Drive a transaction from its first step to DONE or FAILED (never raises for the
+    protocol's outcomes). Messages from the vehicle addressed to us are queued from before the
+    first send; the timer restarts only when the machine says so (``epoch``)."""
+    v = net.fleet.get(ref)
+    me = net.config.gcs_sysid, net.config.gcs_compid
+    inbox: asyncio.Queue[tr.Event] = asyncio.Queue(_INBOX_SIZE)
+
+    def on_message(msg: Any, link: Link) -> None:
+        if link.id != v.link or msg.get_srcSystem() != v.sysid:
+            return
+        if getattr(msg, "target_system", 0) not in (0, me[0]):
+            return
+        if getattr(msg, "target_component", 0) not in (0, me[1]):
+            return
+        event = event_of(msg)
+        if event is not None and not inbox.full():
+            inbox.put_nowait(event)
+
+    unsubscribe = [net.on_message(t, on_message) for t in _TYPES]
+    loop = asyncio.get_running_loop()
+    try:
+        tx, out = first
+        for m in out:
+            await net.send(ref, m)
+        deadline = loop.time() + policy.timeout_s
+        while not tx.finished:
+            event: tr.Event
+            try:
+                async with asyncio.timeout_at(deadline):
+                    event = await inbox.get()
+            except TimeoutError:
+                event = tr.Timeout()
+            epoch = tx.epoch
+            tx, out = tr.step(tx, event, policy)
+            for m in out:
+                await net.send(ref, m)
+            if tx.epoch != epoch:
+                deadline = loop.time() + policy.timeout_s
+                if on_progress is not None:
+                    on_progress(tx)
+        return tx
+    finally:
+        for off in unsubscribe:
+            off()
+
+
+def _target(net: Network, ref: VehicleRef) -> tuple[int, int]:
+    v = net.fleet.get(ref)
+    return v.sysid, v.compid
+
+
+def _check(tx: Transaction) -> Transaction:
+    if not tx.ok:
+        raise MissionProtocolError(
+            tx.target[0], f"{tx.op.value} ({mission_type_name(tx.mission_type)})", tx.error
+        )
+    return tx
+
+
+async def upload(
+    net: Network,
+    ref: VehicleRef,
+    items: Sequence[Item],
+    mission_type: int = 0,
+    policy: Policy | None = None,
+    on_progress: Callable[[Transaction], None] | None = None,
+) -> Transaction:
+    """Upload ``items`` (seq 0..n-1, all of ``mission_type``) to one vehicle; the finished
+    transaction (resend counts...), or MissionProtocolError."""
+    first = tr.start(Op.UPLOAD, _target(net, ref), mission_type, tuple(items))
+    return _check(await run_transaction(net, ref, first, policy or Policy(), on_progress))
+
+
+async def download(
+    net: Network, ref: VehicleRef, mission_type: int = 0, policy: Policy | None = None
+) -> tuple[Item, ...]:
+    """The vehicle's items of ``mission_type``; MissionProtocolError on failure."""
+    first = tr.start(Op.DOWNLOAD, _target(net, ref), mission_type)
+    return _check(await run_transaction(net, ref, first, policy or Policy())).items
+
+
+async def clear(
+    net: Network,
+    ref: VehicleRef,
+    mission_types: Iterable[int] = (0, 1, 2),
+    policy: Policy | None = None,
+) -> None:
+    """MISSION_CLEAR_ALL for each mission type in turn; MissionProtocolError on failure."""
+    for mtype in mission_types:
+        first = tr.start(Op.CLEAR, _target(net, ref), mtype)
+        _check(await run_transaction(net, ref, first, policy or Policy()))
+
+
+# --- the fleet ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UploadReport:
+    """One vehicle's upload: ``ok``, or ``error`` (the first failure; later types are not
+    tried); ``items`` uploaded per mission type name; ``resends`` of our messages;
+    ``ignored`` vehicle messages the client ignored; ``duration_s`` wall seconds."""
+
+    key: VehicleKey | None
+    sysid: int
+    ok: bool
+    error: str = ""
+    items: dict[str, int] = field(default_factory=dict)
+    resends: int = 0
+    ignored: int = 0
+    duration_s: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+
+
+async def _upload_vehicle(
+    net: Network,
+    ref: VehicleRef,
+    plan: Mapping[int, Sequence[Item]],
+    policy: Policy,
+    on_progress: ProgressCallback | None,
+) -> UploadReport:
+    t0 = time.monotonic()
+    v = net.fleet.find(ref)
+    sysid = ref.sysid if isinstance(ref, VehicleKey) else int(ref)
+    if v is None:
+        return UploadReport(None, sysid, False, "vehicle not connected (no heartbeat)")
+    done: dict[str, int] = {}
+    resends = ignored = 0
+
+    def progress(tx: Transaction) -> None:
+        if on_progress is not None:
+            on_progress(v.sysid, tx.mission_type, *tx.progress)
+
+    for mtype in sorted(plan):
+        items = tuple(plan[mtype])
+        first = tr.start(Op.UPLOAD, (v.sysid, v.compid), mtype, items)
+        tx = await run_transaction(net, v.key, first, policy, progress)
+        resends += tx.resends
+        ignored += sum(n for _, n in tx.ignored)
+        if not tx.ok:
+            return UploadReport(
+                v.key, v.sysid, False,
+                f"{mission_type_name(mtype)} upload failed: {tx.error}",
+                done, resends, ignored, time.monotonic() - t0,
+            )  # fmt: skip
+        done[mission_type_name(mtype)] = len(items)
+    return UploadReport(v.key, v.sysid, True, "", done, resends, ignored, time.monotonic() - t0)
+
+
+async def upload_fleet(
+    net: Network,
+    plans: Mapping[VehicleRef, Mapping[int, Sequence[Item]]],
+    policy: Policy | None = None,
+    on_progress: ProgressCallback | None = None,
+) -> dict[int, UploadReport]:
+    """Upload to every vehicle at once: ``plans`` maps a vehicle to {mission_type: items}.
+    Returns a report per vehicle, keyed by sysid; a failed vehicle does not stop the others."""
+    policy = policy or Policy()
+    tasks: dict[int, asyncio.Task[UploadReport]] = {}
+    async with asyncio.TaskGroup() as tg:
+        for ref, plan in plans.items():
+            sysid = ref.sysid if isinstance(ref, VehicleKey) else int(ref)
+            tasks[sysid] = tg.create_task(_upload_vehicle(net, ref, plan, policy, on_progress))
+    return {s: t.result() for s, t in tasks.items()}
+
+
+# --- parameters and the GCS-loss failsafe ------------------------------------------------
+
+#: on_gcs_loss -> (ArduPilot FS_GCS_ENABLE, PX4 NAV_DLL_ACT). ArduCopter: 1 RTL, 2 continue
+#: the mission in AUTO, 5 LAND, 7 BRAKE; PX4: 1 Hold, 2 Return, 3 Land, 4 Mission (a sitl_mock
+#: extension; real PX4 has no "continue mission" data-link action).
+FAILSAFE_ACTIONS: dict[str, tuple[int, int]] = {
+    "continue_mission": (2, 4),
+    "rtl": (1, 2),
+    "land": (5, 3),
+    "hold": (7, 1),
+}
+
+
+@dataclass(frozen=True)
+class ParamSetting:
+    name: str
+    value: float
+    integer: bool = False
+
+
+def failsafe_params(mission: Mission, autopilot: int) -> tuple[ParamSetting, ...]:
+    """The parameters to set on a vehicle of ``autopilot`` (MAV_AUTOPILOT) for the mission's
+    failsafe and geofence (none without those sections)."""
+    px4 = autopilot == MAV_AUTOPILOT_PX4
+    out: list[ParamSetting] = []
+    fs = mission.failsafe
+    if fs is not None:
+        ap_action, px4_action = FAILSAFE_ACTIONS[fs.on_gcs_loss]
+        if px4:
+            out += [ParamSetting("NAV_DLL_ACT", px4_action, True),
+                    ParamSetting("COM_DL_LOSS_T", fs.timeout_s)]  # fmt: skip
+        else:
+            out += [ParamSetting("FS_GCS_ENABLE", ap_action, True),
+                    ParamSetting("FS_GCS_TIMEOUT", fs.timeout_s)]  # fmt: skip
+    g = mission.geofence
+    if g is not None:
+        if px4:
+            out += [ParamSetting("GF_ACTION", 3, True),  # 3 = Return
+                    ParamSetting("GF_MAX_VER_DIST", g.max_altitude_m)]  # fmt: skip
+        else:
+            out += [ParamSetting("FENCE_ENABLE", 1, True),
+                    ParamSetting("FENCE_ALT_MAX", g.max_altitude_m)]  # fmt: skip
+    return tuple(out)
+
+
+def _param_wire(value: float, integer: bool, bytewise: bool) -> float:
+    """PARAM_SET's float: PX4 copies an integer's bytes into it, ArduPilot casts (MAVSDK)."""
+    if integer and bytewise:
+        return float(struct.unpack("<f", struct.pack("<i", round(value)))[0])
+    return float(value)
+
+
+def _param_value(wire: float, integer: bool, bytewise: bool) -> float:
+    if integer and bytewise:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)
+
+
+def _param_id(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).rstrip("\x00")
+
+
+async def set_param(
+    net: Network, ref: VehicleRef, setting: ParamSetting, policy: Policy | None = None
+) -> float:
+    """PARAM_SET and wait for the PARAM_VALUE echo (resent per ``policy``); returns the value
+    now in force, or MissionProtocolError if none came or the vehicle kept another value."""
+    policy = policy or Policy()
+    v = net.fleet.get(ref)
+    bytewise = v.autopilot == MAV_AUTOPILOT_PX4
+    ptype = mavlink.MAV_PARAM_TYPE_INT32 if setting.integer else mavlink.MAV_PARAM_TYPE_REAL32
+    wire = _param_wire(setting.value, setting.integer, bytewise)
+    message = msgs.param_set(v.sysid, setting.name, wire, ptype, v.compid)
+    try:
+        echo = await net.request(
+            v.key,
+            message,
+            "PARAM_VALUE",
+            lambda m: _param_id(m.param_id) == setting.name,
+            timeout=policy.timeout_s,
+            attempts=policy.retries + 1,
+        )
+    except TimeoutError:
+        raise MissionProtocolError(
+            v.sysid,
+            "failsafe set-up",
+            f"no PARAM_VALUE echo for {setting.name} after {policy.retries + 1} x "
+            f"{policy.timeout_s:g} s",
+        ) from None
+    got = _param_value(float(echo.param_value), setting.integer, bytewise)
+    if not math.isclose(got, setting.value, rel_tol=1e-6, abs_tol=1e-4):
+        raise MissionProtocolError(
+            v.sysid,
+            "failsafe set-up",
+            f"{setting.name} is {got:g} after PARAM_SET {setting.value:g} (refused or clamped)",
+        )
+    return got
+
+
+async def _params_vehicle(
+    net: Network, report: UploadReport, settings: Sequence[ParamSetting], policy: Policy
+) -> UploadReport:
+    if not report.ok or report.key is None:
+        return report
+    values: dict[str, float] = {}
+    try:
+        for s in settings:
+            values[s.name] = await set_param(net, report.key, s, policy)
+    except MissionProtocolError as exc:
+        return UploadReport(
+            report.key, report.sysid, False, exc.reason, report.items, report.resends,
+            report.ignored, report.duration_s, values,
+        )  # fmt: skip
+    return UploadReport(
+        report.key, report.sysid, True, "", report.items, report.resends, report.ignored,
+        report.duration_s, values,
+    )  # fmt: skip
+
+
+def fallback_plans(
+    net: Network,
+    sysids: Iterable[int],
+    mission: Mission,
+    *,
+    geodesy: Geodesy = "wgs84",
+    earth_radius_m: float = 6_371_000.0,
+) -> dict[VehicleRef, dict[int, tuple[Item, ...]]]:
+    """{sysid: {mission_type: items}}: each vehicle's fallback route (with ArduPilot's home
+    item 0 if it is an ArduPilot), the fence and the rally points."""
+    routes = fallback_routes(mission)
+    plans: dict[VehicleRef, dict[int, tuple[Item, ...]]] = {}
+    for s in sysids:
+        if s not in routes:
+            raise FleetError(f"vehicle {s} is not in the mission's fleet")
+        v = net.fleet.find(s)
+        home_item = v is not None and v.autopilot != MAV_AUTOPILOT_PX4
+        plans[s] = vehicle_items(
+            mission, routes[s], home_item=home_item, geodesy=geodesy, earth_radius_m=earth_radius_m
+        )
+    return plans
+
+
+async def prepare_failsafe(
+    net: Network,
+    sysids: Iterable[int],
+    mission: Mission,
+    *,
+    policy: Policy | None = None,
+    geodesy: Geodesy = "wgs84",
+    earth_radius_m: float = 6_371_000.0,
+    on_progress: ProgressCallback | None = None,
+    strict: bool = True,
+) -> dict[int, UploadReport]:
+    """Upload every vehicle's fallback route (and fence, rally points), then set its failsafe
+    and fence parameters (:func:`failsafe_params`; PARAM_SET, waiting for each echo).
+
+    Returns a report per sysid (``params``: the values now in force). ``strict``: raise a
+    FleetError naming every vehicle that is not ready (the orchestrator then must not take
+    off). The vehicles must have been discovered (``net.wait_vehicles``) first.
+    """
+    policy = policy or Policy()
+    sysids = list(sysids)
+    plans = fallback_plans(net, sysids, mission, geodesy=geodesy, earth_radius_m=earth_radius_m)
+    reports = await upload_fleet(net, plans, policy, on_progress)
+    async with asyncio.TaskGroup() as tg:
+        tasks = {
+            s: tg.create_task(
+                _params_vehicle(
+                    net,
+                    r,
+                    failsafe_params(mission, net.fleet.get(r.key).autopilot) if r.key else (),
+                    policy,
+                )
+            )
+            for s, r in reports.items()
+        }
+    reports = {s: t.result() for s, t in tasks.items()}
+    failed = [r for r in reports.values() if not r.ok]
+    if strict and failed:
+        detail = "; ".join(f"vehicle {r.sysid}: {r.error}" for r in failed)
+        raise FleetError(f"fallback not ready on {len(failed)} vehicle(s): {detail}")
+    return reports
+
+
+def same_items(a: Sequence[Item], b: Sequence[Item]) -> bool:
+    """Field-for-field equality, NaN equal to NaN (MAVLink's "default" param value)."""
+
+    def f32(f: float) -> float | str:
+        return "nan" if math.isnan(f) else float(struct.unpack("<f", struct.pack("<f", f))[0])
+
+    def key(it: Item) -> tuple[Any, ...]:
+        return tuple(
+            f32(f) if isinstance(f, float) else f
+            for f in (it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
+                      it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
+        )  # fmt: skip
+
+    return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))
