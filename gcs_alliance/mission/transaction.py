@@ -17,6 +17,7 @@ States and transitions (events ``Request``, ``Ack``, ``Count``, ``ItemReceived``
              WAIT_REQUEST --Ack(ACCEPTED), all asked-->   DONE
              WAIT_REQUEST --Ack(ACCEPTED), n of m asked-> FAILED "acknowledged after n of m items"
              WAIT_REQUEST --Ack(other)-->                 FAILED "MAV_MISSION_..."
+             WAIT_REQUEST --Request, send budget spent-->  FAILED "keeps asking out of order"
     download WAIT_COUNT   --Count(0)-->                   DONE (send ACK)
              WAIT_COUNT   --Count(n)-->                   WAIT_ITEM (request 0)
              WAIT_ITEM    --ItemReceived(expected)-->     WAIT_ITEM (request next) | DONE (send ACK)
@@ -170,7 +171,8 @@ class Transaction:
     ``items``: what is uploaded, or what has been downloaded so far. ``count``: the mission's
     length (download: once known). ``asked``: upload, the highest seq the vehicle asked for
     (-1 none). ``retries``: consecutive timeouts; ``resends`` in all; ``ignored``: messages
-    ignored, by reason; ``error``: why it FAILED.
+    ignored, by reason; ``error``: why it FAILED; ``item_sends``: item messages sent on
+    request, ``out_of_order``: requests that were neither a repeat nor the next item.
     """
 
     op: Op
@@ -187,6 +189,8 @@ class Transaction:
     ignored: tuple[tuple[str, int], ...] = field(default=())
     error: str = ""
     result: int | None = None
+    item_sends: int = 0
+    out_of_order: int = 0
 
     @property
     def finished(self) -> bool:
@@ -257,7 +261,7 @@ def step(tx: Transaction, event: Event, policy: Policy) -> Step:
     if isinstance(event, ItemReceived) and event.item.mission_type != tx.mission_type:
         return _ignore(tx, f"mission_type {mission_type_name(event.item.mission_type)}")
     if tx.op is Op.UPLOAD:
-        return _upload(tx, event)
+        return _upload(tx, event, policy)
     if tx.op is Op.DOWNLOAD:
         return _download(tx, event)
     if isinstance(event, Ack):
@@ -269,8 +273,21 @@ def step(tx: Transaction, event: Event, policy: Policy) -> Step:
     return _ignore(tx, type(event).__name__)
 
 
-def _upload(tx: Transaction, event: Event) -> Step:
+def send_budget(count: int, policy: Policy) -> int:
+    """Item messages an upload may send before it is a live-lock (a vehicle that keeps asking
+    for the wrong items): every item and the final ACK, each with its full retry budget."""
+    return (count + 1) * (policy.retries + 1)
+
+
+def _upload(tx: Transaction, event: Event, policy: Policy) -> Step:
     sysid, compid = tx.target
+    if isinstance(event, Request) and tx.item_sends >= send_budget(tx.count, policy):
+        return _fail(
+            tx,
+            f"vehicle keeps asking for items out of order ({tx.item_sends} item messages sent "
+            f"for a {tx.count}-item {mission_type_name(tx.mission_type)}, last asked "
+            f"{event.seq} after {tx.asked}); upload abandoned",
+        )
     if isinstance(event, Request):
         if not 0 <= event.seq < tx.count:
             cancel = msgs.mission_ack(
@@ -283,7 +300,14 @@ def _upload(tx: Transaction, event: Event) -> Step:
                 cancel,
             )
         item = tx.items[event.seq].message(sysid, compid)
-        return _send(tx, item, asked=max(tx.asked, event.seq))
+        out_of_order = tx.out_of_order + (event.seq not in (tx.asked, tx.asked + 1))
+        return _send(
+            tx,
+            item,
+            asked=max(tx.asked, event.seq),
+            item_sends=tx.item_sends + 1,
+            out_of_order=out_of_order,
+        )
     if isinstance(event, Ack):
         if event.result != MAV_MISSION_ACCEPTED:
             at = f"item {tx.asked}" if tx.asked >= 0 else "the count"
