@@ -211,12 +211,12 @@ class Geofence(_Model):
     @field_validator("polygon_m")
     @classmethod
     def _simple_polygon(cls, polygon: tuple[Position, ...]) -> tuple[Position, ...]:
-        if abs(signed_area(polygon)) < 1.0:
-            raise ValueError("the polygon encloses no area (collinear or repeated vertices)")
         crossing = self_intersections(polygon)
         if crossing:
             i, j = crossing[0]
             raise ValueError(f"edges {i} and {j} cross; the polygon must be simple")
+        if abs(signed_area(polygon)) < 1.0:
+            raise ValueError("the polygon encloses no area (collinear or repeated vertices)")
         return polygon
 
 
