@@ -43,7 +43,8 @@ def test_route_structure() -> None:
         assert loiter.hold_s == obj.task.duration_s and loiter.radius_m == obj.task.orbit_radius_m
         regroup = np.array([r.waypoints[3].north, r.waypoints[3].east])
         assert np.linalg.norm(regroup - m.regroup.position_m) < 100
-        assert (r.waypoints[4].north, r.waypoints[4].east) == (r.waypoints[3].north, r.waypoints[3].east)
+        last, before = r.waypoints[4], r.waypoints[3]
+        assert (last.north, last.east) == (before.north, before.east)
     sizes = sorted(len(set(r.alliance)) for r in routes.values())
     assert sorted({len(r.alliance) for r in routes.values()}) == [2, 3] and len(sizes) == 5
     # distinct regroup slots, vertical separation inside each alliance
@@ -58,10 +59,8 @@ def test_alliances_match_the_phase_machine_first_partition() -> None:
     """With every objective active at once, the core's own partition on the start positions
     gives the same alliances."""
     m = small_mission()
-    m = m.model_copy(
-        update={"objectives": tuple(o.model_copy(update={"activation_time_s": 0.0})
-                                    for o in m.objectives)}  # fmt: skip
-    )
+    now = tuple(o.model_copy(update={"activation_time_s": 0.0}) for o in m.objectives)
+    m = m.model_copy(update={"objectives": now})
     n = len(m.fleet)
     snap = FleetSnapshot(
         time=0.0,
@@ -110,7 +109,8 @@ def test_ardupilot_home_item_and_fence_and_rally() -> None:
     fence = plan[FENCE]
     assert m.geofence is not None
     assert len(fence) == len(m.geofence.polygon_m)
-    assert all(it.command == 5001 and it.param1 == len(fence) and it.mission_type == 1 for it in fence)
+    assert all(it.command == 5001 and it.param1 == len(fence) for it in fence)
+    assert all(it.mission_type == 1 for it in fence)
     rally = plan[RALLY]
     assert [it.command for it in rally] == [5100, 5100] and rally[0].mission_type == 2
     bare = m.model_copy(update={"geofence": None, "rally": ()})
