@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from gcs_alliance.errors import EXIT_BAD_INPUT, EXIT_OK, MissionFileError
+from gcs_alliance.mission import commands
 from gcs_alliance.mission.load import load_mission
 
 
@@ -19,6 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     v.add_argument("file", metavar="FILE", help="mission YAML file")
     v.set_defaults(_action=_validate)
+    commands.configure(sub)  # upload, download, clear (issue 5)
 
 
 def _validate(args: argparse.Namespace) -> int:
