@@ -178,15 +178,11 @@ EVENTS = st.one_of(
 @given(st.integers(0, 5), st.lists(EVENTS, max_size=40))
 def test_upload_done_only_when_complete(n: int, events: list[tr.Event]) -> None:
     tx, _ = tr.start(Op.UPLOAD, TARGET, 0, items(n))
-    asked: set[int] = set()
     for e in events:
-        was_finished = tx.finished
         tx, out = tr.step(tx, e, POLICY)
-        if isinstance(e, Request) and e.mission_type == 0 and not was_finished:
-            asked.add(e.seq)
         for m in out:
             if m.name == "MISSION_ITEM_INT":
-                assert 0 <= m["seq"] < n  # never an item that does not exist
+                assert 0 <= int(m["seq"]) < n  # never an item that does not exist
     if tx.ok:
         assert n == 0 or tx.asked == n - 1
         assert tx.result == 0
