@@ -54,13 +54,6 @@ def _unit(v: FloatArray) -> FloatArray:
     return v / n if n > _TINY else np.array([1.0, 0.0])
 
 
-def orbit_direction(position: FloatArray, velocity: FloatArray, center: FloatArray) -> int:
-    """The orbit direction that continues the current turn: sign of (x - c) x v (+1 if 0)."""
-    r = position - center
-    cross = r[0] * velocity[1] - r[1] * velocity[0]
-    return 1 if cross >= 0.0 else -1
-
-
 def nav_velocity(goal: Goal, position: FloatArray, speed: float) -> FloatArray:
     """The velocity (2,) a leader at ``position`` (2,) should fly to pursue ``goal``.
 

@@ -37,7 +37,6 @@ from gcs_alliance.core.navigation import (
     Hold,
     Orbit,
     nav_velocity,
-    orbit_direction,
 )
 
 
@@ -103,6 +102,7 @@ class ObjectiveSpec:
     activation_time: float | None = None
     task_kind: str = "orbit"
     orbit_radius: float = 300.0
+    orbit_direction: int = 1  # +1 clockwise seen from above, -1 anticlockwise
     formation: FormationSpec = FormationSpec("line", 100.0)
 
 
@@ -668,9 +668,9 @@ def _advance_stages(
                     arrived[m] = t
             a = replace(a, arrivals=tuple(sorted(arrived.items())))
             if a.stage is Stage.TRANSIT and _dist(lead_pos, obj.position) <= obj.zone_radius:
-                center = np.asarray(obj.position)
-                direction = orbit_direction(lead_pos, idx.vel([a.leader])[0], center)
-                a = replace(a, stage=Stage.TASK, since=t, orbit_direction=direction)
+                # The direction is the objective's, not the sign of the leader's turn: a leader
+                # flying straight at the centre would make it a coin toss.
+                a = replace(a, stage=Stage.TASK, since=t, orbit_direction=obj.orbit_direction)
                 events.append(
                     _event(
                         t,

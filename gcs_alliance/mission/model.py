@@ -85,6 +85,7 @@ class Task(_Model):
     kind: Literal["orbit", "hold"] = "orbit"
     duration_s: PositiveFloat
     orbit_radius_m: PositiveFloat = 300.0
+    orbit_direction: Literal["clockwise", "anticlockwise"] = "clockwise"
 
 
 class Objective(_Model):

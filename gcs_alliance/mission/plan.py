@@ -33,6 +33,7 @@ def mission_plan(m: Mission) -> MissionPlan:
             activation_time=o.activation_time_s,
             task_kind=o.task.kind,
             orbit_radius=o.task.orbit_radius_m,
+            orbit_direction=1 if o.task.orbit_direction == "clockwise" else -1,
             formation=formation_spec(o.formation),
         )
         for o in m.objectives

@@ -4,15 +4,15 @@ altitude, step by step for the whole fleet, so that nothing is flown half-prepar
 ArduPilot: GUIDED, arm, NAV_TAKEOFF. PX4: arm, NAV_TAKEOFF (AUTO.TAKEOFF); OFFBOARD is entered
 by the control loop once setpoints stream (PX4 wants them before the switch). A step that one
 vehicle refuses stops the preflight before the next step for every vehicle: if arming fails,
-the vehicles already armed are disarmed and none takes off.
+the vehicles already armed are disarmed and none takes off. A command whose ack is lost
+counts as done when the telemetry shows its effect (the mode in the heartbeat, the armed bit,
+the climb), since its retry is refused by a vehicle already doing it.
 """
 
 from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable, Sequence
-
-import numpy as np
 
 from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError
 from gcs_alliance.fleet.state import VehicleKey
@@ -27,9 +27,18 @@ class PreflightError(GcsAllianceError):
     """A vehicle refused a preflight step; nothing was flown."""
 
 
+VERIFY_WAIT_S = 2.0  # wall time to see a step's effect in telemetry after a lost ack
+
+
 async def _each(
-    keys: Sequence[VehicleKey], step: Callable[[VehicleKey], Awaitable[object]]
+    net: Network,
+    keys: Sequence[VehicleKey],
+    step: Callable[[VehicleKey], Awaitable[object]],
+    done: Callable[[VehicleKey], bool] | None = None,
 ) -> list[tuple[VehicleKey, BaseException]]:
+    """Run ``step`` on every vehicle at once; the failures, except those whose effect
+    ``done(key)`` shows in the telemetry anyway (the command went through, its ack was lost,
+    and the retry was refused because the vehicle was already doing it)."""
     results = await asyncio.gather(*(step(k) for k in keys), return_exceptions=True)
     failures: list[tuple[VehicleKey, BaseException]] = []
     for k, r in zip(keys, results, strict=True):
@@ -37,7 +46,11 @@ async def _each(
             if not isinstance(r, CommandError | FleetError | TimeoutError | ValueError):
                 raise r
             failures.append((k, r))
-    return failures
+    if done is None or not failures:
+        return failures
+    errors = dict(failures)
+    still = await wait_until(net, list(errors), done, VERIFY_WAIT_S)
+    return [(k, errors[k]) for k in still]
 
 
 def _describe(failures: list[tuple[VehicleKey, BaseException]]) -> str:
@@ -59,21 +72,33 @@ async def preflight(
     ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
     if ardupilot:
         say(f"guided mode: {', '.join(str(k.sysid) for k in ardupilot)} -> GUIDED")
-        failures = await _each(ardupilot, lambda k: net.set_mode(k, "GUIDED"))
+        failures = await _each(
+            net,
+            ardupilot,
+            lambda k: net.set_mode(k, "GUIDED"),
+            lambda k: net.fleet.get(k).mode == "GUIDED",
+        )
         if failures:
             raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
     say(f"arming {len(keys)} vehicle(s)")
-    failures = await _each(keys, net.arm)
+    failures = await _each(net, keys, net.arm, lambda k: bool(net.fleet.get(k).armed))
     if failures:
         refused = {k for k, _ in failures}
         armed = [k for k in keys if k not in refused]
-        await _each(armed, lambda k: net.arm(k, arm=False))
+        await _each(net, armed, lambda k: net.arm(k, arm=False))
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
-    failures = await _each(keys, lambda k: net.takeoff(k, altitude_m))
+    failures = await _each(
+        net, keys, lambda k: net.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+    )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
     await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say)
+
+
+def _climbing(net: Network, key: VehicleKey) -> bool:
+    a = net.fleet.snapshot([key], net.now())
+    return bool(a.altitude[0] > 1.0 or a.climb_rate[0] > 0.5)
 
 
 PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
@@ -95,61 +120,62 @@ def is_ready(net: Network, key: VehicleKey) -> bool:
     return gps is None or gps.fix_type >= GPS_3D_FIX
 
 
-async def _wait_ready(net: Network, keys: Sequence[VehicleKey], timeout_s: float, say: Say) -> None:
-    waiting = [k for k in keys if not is_ready(net, k)]
+TELEMETRY = ("HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+
+
+async def wait_until(
+    net: Network, keys: Sequence[VehicleKey], ok: Callable[[VehicleKey], bool], timeout_s: float
+) -> list[VehicleKey]:
+    """Wait, woken by each telemetry message, until ``ok(key)`` holds for every vehicle or
+    ``timeout_s`` (wall) has passed; returns the vehicles for which it still does not."""
+    waiting = [k for k in keys if not ok(k)]
     if not waiting:
-        return
-    say(f"waiting for position and pre-arm checks: {', '.join(str(k.sysid) for k in waiting)}")
+        return []
     event = asyncio.Event()
 
     def poke(*_: object) -> None:
         event.set()
 
-    unsubscribe = [net.on_message(t, poke) for t in ("SYS_STATUS", "GPS_RAW_INT")]
+    unsubscribe = [net.on_message(t, poke) for t in TELEMETRY]
     try:
         async with asyncio.timeout(timeout_s):
             while waiting:
                 event.clear()
                 await event.wait()
-                waiting = [k for k in waiting if not is_ready(net, k)]
+                waiting = [k for k in waiting if not ok(k)]
     except TimeoutError:
-        raise PreflightError(
-            f"vehicle(s) {', '.join(str(k.sysid) for k in waiting)} not ready to fly "
-            f"(pre-arm checks or GPS fix) within {timeout_s:g} s; no vehicle was armed"
-        ) from None
+        pass
     finally:
         for u in unsubscribe:
             u()
+    return waiting
+
+
+def _sysids(keys: Sequence[VehicleKey]) -> str:
+    return ", ".join(str(k.sysid) for k in keys)
+
+
+async def _wait_ready(net: Network, keys: Sequence[VehicleKey], timeout_s: float, say: Say) -> None:
+    if not all(is_ready(net, k) for k in keys):
+        say(f"waiting for position and pre-arm checks: {_sysids(keys)}")
+    waiting = await wait_until(net, keys, lambda k: is_ready(net, k), timeout_s)
+    if waiting:
+        raise PreflightError(
+            f"vehicle(s) {_sysids(waiting)} not ready to fly (pre-arm checks or GPS fix) "
+            f"within {timeout_s:g} s; no vehicle was armed"
+        )
 
 
 async def _wait_altitude(
     net: Network, keys: Sequence[VehicleKey], altitude_m: float, timeout_s: float, say: Say
 ) -> None:
-    event = asyncio.Event()
+    def high(k: VehicleKey) -> bool:
+        return bool(net.fleet.snapshot([k], net.now()).altitude[0] >= 0.9 * altitude_m)
 
-    def poke(*_: object) -> None:
-        event.set()
-
-    unsubscribe = [net.on_message(t, poke) for t in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")]
-    try:
-        async with asyncio.timeout(timeout_s):
-            while True:
-                arrays = net.fleet.snapshot(list(keys), net.now())
-                low = [
-                    k.sysid
-                    for k, a in zip(keys, arrays.altitude, strict=True)
-                    if not a >= 0.9 * altitude_m
-                ]
-                if not low:
-                    say(f"all {len(keys)} vehicle(s) at {np.nanmin(arrays.altitude):.0f} m or more")
-                    return
-                event.clear()
-                await event.wait()
-    except TimeoutError:
+    low = await wait_until(net, keys, high, timeout_s)
+    if low:
         raise PreflightError(
-            f"vehicle(s) {', '.join(map(str, low))} did not reach {0.9 * altitude_m:.0f} m "
+            f"vehicle(s) {_sysids(low)} did not reach {0.9 * altitude_m:.0f} m "
             f"within {timeout_s:g} s"
-        ) from None
-    finally:
-        for u in unsubscribe:
-            u()
+        )
+    say(f"all {len(keys)} vehicle(s) at {0.9 * altitude_m:.0f} m or more")

@@ -42,11 +42,14 @@ def simulate(
     *,
     on_step: StepCallback | None = None,
     dead: dict[int, float] | None = None,
+    initial: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Fly ``mission`` until it is done, failed or timed out; write the run into ``out_dir``.
 
     ``dead`` maps sysids to the mission time at which that vehicle dies (fault injection:
     it stops being controlled and flies straight on, and the phase machine sees it lost).
+    ``initial``: start positions and velocities, (n, 2) each, instead of the mission's (to
+    replay a flight from the state the ground station started the mission in).
     Returns the summary (also written to ``summary.json``).
     """
     wall0 = time.perf_counter()
@@ -54,7 +57,7 @@ def simulate(
     dt = 1.0 / mission.control.rate_hz
     v_min = np.array(speed_floor(mission))
     sysids = np.array(mission.sysids, dtype=np.int64)
-    pos, vel = initial_state(mission)
+    pos, vel = initial_state(mission) if initial is None else (initial[0].copy(), initial[1].copy())
     alive = np.ones(len(sysids), dtype=bool)
     dead = dead or {}
     state = None

@@ -1,0 +1,74 @@
+"""Issue 4 acceptance under faults injected by the mock: a leader killed mid-task, 10 % loss
+with 50 ms latency, and a vehicle that refuses to arm."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs_alliance.core.phases import Event
+from gcs_alliance.orchestrator.preflight import PreflightError
+from gcs_alliance.record.run import read_run
+from tests.e2e.conftest import fly_on_swarm, paper
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+
+def test_leader_killed_during_task_is_replaced_and_mission_completes(tmp_path: Path) -> None:
+    killed: dict[str, float] = {}
+
+    def kill_leader_of_a(swarm: Any, e: Event) -> None:
+        if e.kind == "task_started" and e.data["objective"] == "A" and not killed:
+            swarm.faults(4).set(die_at=swarm.sim_time + 5.0)  # 5 s into the task
+            killed["mission_time"] = e.time + 5.0
+
+    result, _ = asyncio.run(fly_on_swarm(paper(), tmp_path, on_event=kill_leader_of_a))
+    assert killed, "alliance A (led by 4) never started its task"
+    run = read_run(tmp_path)
+    lost = next(e for e in run.events if e["kind"] == "vehicle_lost")
+    assert lost["sysid"] == 4
+    # Detected once its telemetry is 5 s of vehicle time old (the default lost threshold).
+    assert killed["mission_time"] < lost["time_s"] <= killed["mission_time"] + 5.0 + 1.0
+    elected = next(e for e in run.events if e["kind"] == "leader_elected" and e["previous"] == 4)
+    assert elected["reason"] == "leader_lost"
+    assert elected["time_s"] - lost["time_s"] <= 0.1 + 1e-9  # within one control period
+    # The alliance keeps its formation: its two members (the ends of the 80 m line whose middle
+    # was 4) are still two slots, 160 m, apart at the end of the task, within 10 m.
+    done = next(e for e in run.events if e["kind"] == "task_done" and e["objective"] == "A")
+    k = int(np.searchsorted(run.time, done["time_s"]))
+    rows = [run.meta["sysids"].index(s) for s in done["members"]]
+    assert 4 not in done["members"] and len(rows) == 2
+    p = np.stack([run.vcol("north_m")[k, rows], run.vcol("east_m")[k, rows]], axis=1)
+    assert abs(float(np.linalg.norm(p[0] - p[1])) - 160.0) < 10.0
+    s = result.summary
+    assert result.completed and s["mission_completed"]
+    assert s["min_separation_m"] > 6.0
+    assert "4" not in s["final_speeds_mps"] and len(s["final_speeds_mps"]) == 4
+
+
+def test_loss_and_latency_mission_completes_with_separation(tmp_path: Path) -> None:
+    def degrade(swarm: Any) -> None:
+        swarm.faults(None).set(loss=0.10, latency_s=0.05)
+
+    result, swarm = asyncio.run(fly_on_swarm(paper(), tmp_path, setup=degrade))
+    s = result.summary
+    assert result.completed and s["mission_completed"]
+    assert s["min_separation_m"] > 6.0
+    assert s["alliance_count_sequence"] == [1, 2, 1]
+    dropped = sum(swarm.counters(k)["dropped_by_fault"] for k in range(1, 6))
+    assert dropped > 1000  # the faults really bit
+
+
+def test_vehicle_that_refuses_to_arm_stops_the_preflight(tmp_path: Path) -> None:
+    def empty_battery(swarm: Any) -> None:
+        swarm.faults(3).set(battery_drain_per_s=1.0)  # flat in 1 s: "PreArm: Battery empty"
+
+    with pytest.raises(PreflightError) as info:
+        asyncio.run(fly_on_swarm(paper(), tmp_path, setup=empty_battery))
+    message = str(info.value)
+    assert "vehicle 3" in message and "MAV_CMD_COMPONENT_ARM_DISARM" in message
+    assert "MAV_RESULT_FAILED" in message and "none took off" in message

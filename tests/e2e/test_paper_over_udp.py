@@ -1,0 +1,111 @@
+"""Acceptance of issue 4: the paper's mission flown through MAVLink on a 5-vehicle mock at 20x
+meets the in-process simulation's numbers, for both autopilot personalities, and its
+trajectories agree with `simulate` replayed from the same initial state."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from gcs_alliance.link.tlog import read_records
+from gcs_alliance.record.run import RunData, read_run
+from gcs_alliance.sim.engine import simulate
+from tests.e2e.conftest import fly_on_swarm, paper
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+# Tolerances of the trajectory comparison (docs/ground-station.md, "Agreement with simulate").
+EVENT_TIME_TOLERANCE_S = 2.0
+MEDIAN_DEVIATION_M = 15.0
+MAX_DEVIATION_M = 200.0
+
+
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def flight(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    out = tmp_path_factory.mktemp(request.param) / "run"
+    result, _ = asyncio.run(fly_on_swarm(paper(), out, autopilot=request.param))
+    return result
+
+
+def test_mission_meets_the_papers_numbers(flight: Any) -> None:
+    s = flight.summary
+    assert flight.completed and s["mission_completed"]
+    assert s["alliance_count_sequence"] == [1, 2, 1]
+    by_objective = {a["objective"]: a for a in s["alliances"]}
+    assert len(by_objective["A"]["members"]) == 3 and len(by_objective["B"]["members"]) == 2
+    assert by_objective["A"]["leader"] == 4  # the middle member of the 3-member alliance
+    assert s["min_separation_m"] > 6.0
+    assert sorted(s["final_speeds_mps"]) == ["1", "2", "3", "4", "5"]
+    for v in s["final_speeds_mps"].values():
+        assert abs(v - 12.5) <= 0.3
+    assert s["final_yaw_spread_deg"] < 2.0
+    assert s["final_formation_error_m"] < 2.0
+    # The loop kept the mission's rate in vehicle time.
+    assert s["gcs"]["skipped_ticks"] <= 0.01 * s["gcs"]["ticks"]
+    assert abs(s["gcs"]["control_rate_vehicle_hz"] - 10.0) < 0.2
+
+
+def _kinds(run: RunData, kinds: tuple[str, ...]) -> list[tuple[str, Any, float]]:
+    return [(e["kind"], e.get("objective"), e["time_s"]) for e in run.events if e["kind"] in kinds]
+
+
+def test_trajectories_agree_with_simulate(flight: Any, tmp_path: Path) -> None:
+    gcs = read_run(flight.run_dir)
+    pos0 = np.stack([gcs.vcol("north_m")[0], gcs.vcol("east_m")[0]], axis=1)
+    vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
+    simulate(paper(), tmp_path, initial=(pos0, vel0))
+    sim = read_run(tmp_path)
+    # The same decisions at the same vehicle times.
+    kinds = ("alliance_formed", "task_started", "task_done", "regrouped")
+    a, b = _kinds(gcs, kinds), _kinds(sim, kinds)
+    assert [x[:2] for x in a] == [x[:2] for x in b]
+    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
+        assert abs(ta - tb) <= EVENT_TIME_TOLERANCE_S
+    members = lambda run: [
+        (e["objective"], e["members"], e["leader"])  # noqa: E731
+        for e in run.events
+        if e["kind"] == "alliance_formed"
+    ]
+    assert members(gcs) == members(sim)
+    # Positions at equal mission times, up to the end of the shorter run.
+    n = min(gcs.time.size, sim.time.size)
+    np.testing.assert_allclose(gcs.time[:n], sim.time[:n], atol=1e-6)
+    dev = np.hypot(
+        gcs.vcol("north_m")[:n] - sim.vcol("north_m")[:n],
+        gcs.vcol("east_m")[:n] - sim.vcol("east_m")[:n],
+    )
+    assert float(np.median(dev)) < MEDIAN_DEVIATION_M
+    assert float(dev.max()) < MAX_DEVIATION_M
+
+
+def test_tlog_opens_and_counts_every_setpoint(flight: Any) -> None:
+    tlog = flight.run_dir / "flight.tlog"
+    conn = mavutil.mavlink_connection(str(tlog))
+    setpoints = 0
+    heartbeats_from_vehicles = 0
+    while (m := conn.recv_match(blocking=False)) is not None:
+        if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            setpoints += 1
+        elif m.get_type() == "HEARTBEAT" and m.get_srcSystem() in range(1, 6):
+            heartbeats_from_vehicles += 1
+    conn.close()
+    assert setpoints == flight.summary["gcs"]["setpoints_sent"] > 1000
+    assert heartbeats_from_vehicles > 100
+    # Every record is stamped with wall time within the flight (microseconds since the epoch).
+    stamps = np.array([t for t, _ in read_records(tlog)], dtype=float) * 1e-6
+    assert stamps.max() - stamps.min() < flight.summary["gcs"]["wall_time_s"] + 60.0
+
+
+def test_run_directory_is_complete(flight: Any) -> None:
+    d = flight.run_dir
+    for name in ("meta.json", "states.f64", "events.jsonl", "summary.json", "flight.tlog"):
+        assert (d / name).stat().st_size > 0, name
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["source"] == "gcs"
+    assert summary["gcs"]["latency_p99_ms"] is not None
