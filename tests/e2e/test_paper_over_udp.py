@@ -67,11 +67,14 @@ def test_trajectories_agree_with_simulate(flight: Any, tmp_path: Path) -> None:
     assert [x[:2] for x in a] == [x[:2] for x in b]
     for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
         assert abs(ta - tb) <= EVENT_TIME_TOLERANCE_S
-    members = lambda run: [
-        (e["objective"], e["members"], e["leader"])  # noqa: E731
-        for e in run.events
-        if e["kind"] == "alliance_formed"
-    ]
+
+    def members(run: RunData) -> list[tuple[str, list[int], int]]:
+        return [
+            (e["objective"], e["members"], e["leader"])
+            for e in run.events
+            if e["kind"] == "alliance_formed"
+        ]
+
     assert members(gcs) == members(sim)
     # Positions at equal mission times, up to the end of the shorter run.
     n = min(gcs.time.size, sim.time.size)

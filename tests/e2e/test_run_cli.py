@@ -1,0 +1,110 @@
+"""`gcs-alliance run` from the command line: bad URLs, missing vehicles and a refused step
+are one-line errors with the documented exit codes; a mock in another process is reachable by
+the URLs it prints."""
+
+from __future__ import annotations
+
+import re
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.e2e.conftest import PAPER
+
+pytestmark = [pytest.mark.network]
+
+
+def _gcs(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gcs_alliance", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def test_bad_url_is_exit_2_without_traceback(tmp_path: Path) -> None:
+    p = _gcs("run", "--mission", str(PAPER), "udpout:127.0.0.1:notaport", "--out", str(tmp_path))
+    assert p.returncode == 2
+    assert "udpout:127.0.0.1:notaport" in p.stderr and "not a number" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_missing_vehicles_are_named(tmp_path: Path) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))  # a port where nobody answers
+        port = s.getsockname()[1]
+        p = _gcs(
+            "run",
+            "--mission",
+            str(PAPER),
+            f"udpout:127.0.0.1:{port}",
+            "--discover-timeout",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        )
+    assert p.returncode == 1
+    assert "1, 2, 3, 4, 5" in p.stderr and "not seen" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+@pytest.fixture
+def mock_with_flat_battery() -> Iterator[list[str]]:
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sitl_mock",
+            "--mission",
+            str(PAPER),
+            "--base-port",
+            "0",
+            "--speedup",
+            "20",
+            "--fault",
+            "3:battery_drain_per_s=1",
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        urls: list[str] = []
+        for line in proc.stdout:  # the mock prints its URLs at once, then goes quiet
+            urls += re.findall(r"pymavlink (udpout:\S+)", line)
+            if len(urls) == 5:
+                break
+        assert len(urls) == 5, proc.stderr.read() if proc.stderr else ""
+        yield urls
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=20)  # drains and closes both pipes
+
+
+def test_refused_arming_is_named_and_nothing_flies(
+    mock_with_flat_battery: list[str], tmp_path: Path
+) -> None:
+    p = _gcs(
+        "run",
+        "--mission",
+        str(PAPER),
+        *mock_with_flat_battery,
+        "--position-source",
+        "local",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+    )
+    assert p.returncode == 1
+    assert "vehicle 3: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_FAILED" in p.stderr
+    assert "none took off" in p.stderr
+    assert "Traceback" not in p.stderr
