@@ -16,7 +16,7 @@ import pytest
 from gcs_alliance.link import Network
 from gcs_alliance.mission import Mission
 from gcs_alliance.mission.fallback import fallback_routes
-from gcs_alliance.mission.protocol import prepare_failsafe
+from gcs_alliance.mission.protocol import ParamSetting, prepare_failsafe, set_param
 from sitl_mock import Swarm
 
 from .conftest import connected, mock_swarm, small_mission
@@ -102,6 +102,9 @@ async def test_gcs_loss_switches_to_the_configured_action(autopilot: str, action
                 await fly(net, swarm, sysids, autopilot)
                 async with setpoint_stream(net, sysids):
                     if autopilot == "px4":
+                        # the stream is wall-clock, PX4's offboard timeout sim time: widen it
+                        for s in sysids:
+                            await set_param(net, s, ParamSetting("COM_OF_LOSS_T", 2.0))
                         await swarm.wait_sim_time(swarm.sim_time + 1.5, timeout=10)
                         for s in sysids:
                             await net.set_mode(s, "OFFBOARD")
