@@ -4,7 +4,8 @@
 Each vehicle's route: take-off at its start; its planned alliance's route to the objective
 (a waypoint at its slot of the alliance's formation laid about the objective, heading from
 the alliance's start centroid to it); a loiter for the task duration at the objective
-(NAV_LOITER_TIME, the orbit radius; a ``hold`` task loiters at the slot); its slot of the final
+(NAV_LOITER_TIME, the orbit radius, negative for ``orbit_direction: anticlockwise``; a ``hold``
+task loiters at the slot); its slot of the final
 formation about the regroup point; then NAV_LAND there, NAV_RETURN_TO_LAUNCH, or an unlimited
 loiter there (``flight.on_done``: land / rtl / hold). Vehicles that no objective needs fly
 straight to the regroup point.
@@ -174,9 +175,16 @@ def fallback_routes(m: Mission, member_separation_m: float = 10.0) -> dict[int, 
             wps.append(Waypoint("waypoint", tn, te, alt))
             if obj.task.kind == "orbit":
                 on, oe = obj.position_m
+                # MAV_CMD_NAV_LOITER_TIME param3: radius, > 0 clockwise, < 0 anticlockwise
+                sign = 1.0 if obj.task.orbit_direction == "clockwise" else -1.0
                 wps.append(
                     Waypoint(
-                        "loiter_time", on, oe, alt, obj.task.duration_s, obj.task.orbit_radius_m
+                        "loiter_time",
+                        on,
+                        oe,
+                        alt,
+                        obj.task.duration_s,
+                        sign * obj.task.orbit_radius_m,
                     )
                 )
             else:

@@ -119,3 +119,16 @@ def test_ardupilot_home_item_and_fence_and_rally() -> None:
 
 def test_routes_are_deterministic() -> None:
     assert fallback_routes(small_mission()) == fallback_routes(small_mission())
+
+
+def test_anticlockwise_orbit_is_a_negative_loiter_radius() -> None:
+    m = small_mission()
+    objs = tuple(
+        o.model_copy(
+            update={"task": o.task.model_copy(update={"orbit_direction": "anticlockwise"})}
+        )
+        for o in m.objectives
+    )
+    m = m.model_copy(update={"objectives": objs})
+    loiter = route_items(fallback_routes(m)[1], m.origin)[2]
+    assert loiter.command == 19 and loiter.param3 == -40.0 and loiter.param1 == 8.0
