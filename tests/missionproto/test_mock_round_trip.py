@@ -71,11 +71,15 @@ async def test_fleet_round_trip_field_for_field(autopilot: str) -> None:
             for s in m.sysids
         }
         assert all(d == n for d, n in seen.values()) and sorted(seen) == list(m.sysids)
+
+        async def download_all(s: int) -> dict[int, tuple[Item, ...]]:
+            return {mtype: await download(net, s, mtype) for mtype in plans[s]}
+
+        async with asyncio.timeout(20), asyncio.TaskGroup() as tg:  # 5 vehicles at once
+            tasks = {s: tg.create_task(download_all(s)) for s in m.sysids}
         for s in m.sysids:
             for mtype, items in plans[s].items():
-                async with asyncio.timeout(10):
-                    back = await download(net, s, mtype)
-                assert same_items(back, items), (s, mtype)
+                assert same_items(tasks[s].result()[mtype], items), (s, mtype)
                 assert same_items(stored(swarm, s, mtype), items)
         # ArduPilot keeps item 0 for home; the route starts with the take-off after it
         first = plans[1][0][1 if autopilot == "ardupilot" else 0]
