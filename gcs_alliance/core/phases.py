@@ -355,8 +355,8 @@ def _handle_losses(
         if not gone:
             alliances.append(a)
             continue
-        keep = [i for i, m in enumerate(a.members) if m not in newly_lost]
-        if not keep:
+        b = _without(plan, idx, a, newly_lost, "leader_lost", events)
+        if b is None:
             events.append(
                 _event(
                     t,
@@ -367,27 +367,46 @@ def _handle_losses(
                 )
             )
             continue
-        members = tuple(a.members[i] for i in keep)
-        offsets = tuple(a.offsets[i] for i in keep)
-        b = replace(a, members=members, offsets=offsets)
-        if a.leader in newly_lost:
-            leader = _elect(plan, idx, members)
-            b = replace(b, leader=leader)
-            events.append(
-                _event(
-                    t,
-                    "leader_elected",
-                    f"alliance {a.id}: leader {a.leader} lost, new leader {leader}",
-                    alliance=a.id,
-                    leader=leader,
-                    previous=a.leader,
-                    objective=_obj_name(plan, a.objective),
-                    reason="leader_lost",
-                )
-            )
         alliances.append(b)
     state = replace(state, alliances=tuple(alliances), lost=lost)
     return _repair(plan, state, idx, events)
+
+
+def _without(
+    plan: MissionPlan,
+    idx: _Index,
+    a: Alliance,
+    gone: set[int] | frozenset[int],
+    reason: str,
+    events: list[Event],
+) -> Alliance | None:
+    """``a`` without the members in ``gone`` (None if nobody is left), with a new leader by
+    ICCM (SPEC section 7) if its leader was among them; ``reason``: ``leader_lost`` or
+    ``membership``."""
+    keep = [i for i, m in enumerate(a.members) if m not in gone]
+    if len(keep) == len(a.members):
+        return a
+    if not keep:
+        return None
+    members = tuple(a.members[i] for i in keep)
+    b = replace(a, members=members, offsets=tuple(a.offsets[i] for i in keep))
+    if a.leader in gone:
+        leader = _elect(plan, idx, members)
+        b = replace(b, leader=leader)
+        why = f"leader {a.leader} lost, new leader" if reason == "leader_lost" else "new leader"
+        events.append(
+            _event(
+                idx.snap.time,
+                "leader_elected",
+                f"alliance {a.id}: {why} {leader}",
+                alliance=a.id,
+                leader=leader,
+                previous=a.leader,
+                objective=_obj_name(plan, a.objective),
+                reason=reason,
+            )
+        )
+    return b
 
 
 def _repair(
@@ -409,13 +428,9 @@ def _repair(
         recruits = pool[:need]
         if recruits:
             for m, c in recruits:
-                g = alliances[c]
-                i = g.members.index(m)
-                alliances[c] = replace(
-                    g,
-                    members=g.members[:i] + g.members[i + 1 :],
-                    offsets=g.offsets[:i] + g.offsets[i + 1 :],
-                )
+                # An emptied group stays as an empty placeholder until the end of the loop.
+                rest = _without(plan, idx, alliances[c], {m}, "membership", events)
+                alliances[c] = rest or replace(alliances[c], members=(), offsets=())
             members = a.members + tuple(m for m, _ in recruits)
             spec = plan.objectives[a.objective].formation
             offsets, leader = _form(plan, idx, members, spec, _heading_to(idx, members, target))
@@ -445,23 +460,6 @@ def _repair(
                     alliance=a.id,
                     objective=_obj_name(plan, a.objective),
                     missing=need - len(recruits),
-                )
-            )
-    # A cruise group whose leader was recruited needs a new one.
-    for n, g in enumerate(alliances):
-        if g.members and g.leader not in g.members:
-            leader = _elect(plan, idx, g.members)
-            alliances[n] = replace(g, leader=leader)
-            events.append(
-                _event(
-                    t,
-                    "leader_elected",
-                    f"alliance {g.id}: new leader {leader}",
-                    alliance=g.id,
-                    leader=leader,
-                    previous=g.leader,
-                    objective=None,
-                    reason="membership",
                 )
             )
     return replace(state, alliances=tuple(a for a in alliances if a.members))
@@ -584,31 +582,11 @@ def _partition(
     taken = {pam_ids[i]: chosen[int(a)] for i, a in enumerate(part.assignment) if a >= 0}
     # Remove the recruits from their source alliances; re-elect where a leader left.
     alliances: list[Alliance] = []
+    recruited = set(taken)
     for a in state.alliances:
-        keep = [i for i, m in enumerate(a.members) if m not in taken]
-        if len(keep) == len(a.members):
-            alliances.append(a)
-            continue
-        if not keep:
-            continue
-        members = tuple(a.members[i] for i in keep)
-        b = replace(a, members=members, offsets=tuple(a.offsets[i] for i in keep))
-        if a.leader not in members:
-            leader = _elect(plan, idx, members)
-            b = replace(b, leader=leader)
-            events.append(
-                _event(
-                    t,
-                    "leader_elected",
-                    f"alliance {a.id}: new leader {leader}",
-                    alliance=a.id,
-                    leader=leader,
-                    previous=a.leader,
-                    objective=_obj_name(plan, a.objective),
-                    reason="membership",
-                )
-            )
-        alliances.append(b)
+        b = _without(plan, idx, a, recruited, "membership", events)
+        if b is not None:
+            alliances.append(b)
     status = list(state.objectives)
     next_id = state.next_id
     layer = max((a.layer for a in alliances), default=0)

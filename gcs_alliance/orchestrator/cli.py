@@ -14,18 +14,12 @@ from gcs_alliance.orchestrator.display import FlightDisplay
 from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
 from gcs_alliance.record.plots import plot_all
 from gcs_alliance.record.run import read_run
-from gcs_alliance.sim.cli import default_run_dir
+from gcs_alliance.sim.cli import add_out_argument, default_run_dir
 
 
 def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``demo``."""
-    parser.add_argument(
-        "--out",
-        metavar="DIR",
-        type=Path,
-        default=None,
-        help="run directory (default: runs/<UTC time>-<mission name>/)",
-    )
+    add_out_argument(parser)
     parser.add_argument("--gcs-sysid", type=int, default=255, help="our MAVLink sysid (255)")
     parser.add_argument("--gcs-compid", type=int, default=190, help="our MAVLink compid (190)")
     parser.add_argument(
@@ -117,20 +111,29 @@ def report(result: FlightResult, plots: bool) -> int:
     return EXIT_OK if result.completed else EXIT_FAILED
 
 
+def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> FlightOptions:
+    """The options of ``add_flight_arguments`` (and ``extra``) as :class:`FlightOptions`."""
+    return FlightOptions(
+        out_dir=out,
+        gcs_sysid=args.gcs_sysid,
+        gcs_compid=args.gcs_compid,
+        stale_after_s=args.stale_after,
+        lost_after_s=args.lost_after,
+        vehicle_lost_after_s=args.lost_after,
+        **extra,  # type: ignore[arg-type]
+    )
+
+
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     urls = mission_urls(mission, list(args.urls), args.ignore_file_urls)
     out = args.out or default_run_dir(mission.name)
-    options = FlightOptions(
+    options = flight_options(
+        args,
+        out,
         urls=urls,
-        out_dir=out,
-        gcs_sysid=args.gcs_sysid,
-        gcs_compid=args.gcs_compid,
         position_source=args.position_source,
         discover_timeout_s=args.discover_timeout,
-        stale_after_s=args.stale_after,
-        lost_after_s=args.lost_after,
-        vehicle_lost_after_s=args.lost_after,
     )
     with FlightDisplay(mission.name, mission.max_time_s, quiet=args.quiet) as display:
         result = asyncio.run(

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+from dataclasses import replace
 from pathlib import Path
 
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.cli import add_flight_arguments, report
+from gcs_alliance.orchestrator.cli import add_flight_arguments, flight_options, report
 from gcs_alliance.orchestrator.display import FlightDisplay
 from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
 from gcs_alliance.sim.cli import default_run_dir
@@ -60,9 +61,11 @@ async def fly_on_mock(
             display.say(
                 f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ..."
             )
-        opts = options or FlightOptions(urls=(), out_dir=out)
-        opts = FlightOptions(
-            **{**opts.__dict__, "urls": urls, "out_dir": out, "position_source": "local"}
+        opts = replace(
+            options or FlightOptions(urls=(), out_dir=out),
+            urls=urls,
+            out_dir=out,
+            position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
         )
         if display is None:
             return await fly_mission(mission, opts)
@@ -74,15 +77,7 @@ async def fly_on_mock(
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
-    options = FlightOptions(
-        urls=(),
-        out_dir=out,
-        gcs_sysid=args.gcs_sysid,
-        gcs_compid=args.gcs_compid,
-        stale_after_s=args.stale_after,
-        lost_after_s=args.lost_after,
-        vehicle_lost_after_s=args.lost_after,
-    )
+    options = flight_options(args, out, urls=())
     with FlightDisplay(f"demo {mission.name}", mission.max_time_s, quiet=args.quiet) as display:
         result = asyncio.run(
             fly_on_mock(

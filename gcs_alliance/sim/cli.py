@@ -22,6 +22,16 @@ def default_run_dir(mission_name: str, now: dt.datetime | None = None) -> Path:
     return Path("runs") / f"{now.strftime('%Y%m%dT%H%M%SZ')}-{mission_name}"
 
 
+def add_out_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="run directory (default: runs/<UTC time>-<mission name>/)",
+    )
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Fly a mission in-process on the point-mass model (no MAVLink), showing progress, and "
@@ -31,13 +41,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "2 if the file is invalid."
     )
     parser.add_argument("file", metavar="FILE", help="mission YAML file")
-    parser.add_argument(
-        "--out",
-        metavar="DIR",
-        type=Path,
-        default=None,
-        help="run directory (default: runs/<UTC time>-<mission name>/)",
-    )
+    add_out_argument(parser)
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 
