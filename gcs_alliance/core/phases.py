@@ -135,6 +135,7 @@ class MissionPlan:
     seed: int = 0
     altitude: float = 100.0
     altitude_step: float = 0.0
+    fence: tuple[tuple[float, float], ...] | None = None  # inclusion polygon, [north, east]
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,7 @@ class MissionState:
     merged_at: float | None = None
     settled_since: float | None = None
     finished_at: float | None = None
+    fence_clipped: frozenset[int] = frozenset()  # sysids whose setpoint the fence clips
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,14 @@ section 9).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcs_alliance.core.control import ControlGains, accelerations, pair_radius, setpoints
-from gcs_alliance.core.dynamics import FloatArray, norms
+from gcs_alliance.core.dynamics import FloatArray, norms, saturate
+from gcs_alliance.core.fence import clip_setpoint_to_fence
 from gcs_alliance.core.graph import neighbour_pairs
 from gcs_alliance.core.metrics import (
     communications_count,
@@ -24,6 +25,7 @@ from gcs_alliance.core.metrics import (
 )
 from gcs_alliance.core.phases import (
     Decision,
+    Event,
     FleetSnapshot,
     MissionPlan,
     MissionState,
@@ -43,6 +45,12 @@ class Tick:
     accelerations: FloatArray  # (n, 2) m/s^2, after saturation and the separation guard
     velocity_setpoints: FloatArray  # (n, 2) m/s, v + u dt clamped to [v_min, v_max]
     pairs: IntArray  # (P, 2) neighbour pairs within pair_radius(gains), for the metrics
+    fence_events: tuple[Event, ...] = ()  # a vehicle's setpoint started / stopped being clipped
+
+    @property
+    def events(self) -> tuple[Event, ...]:
+        """The phase machine's events, then the fence's."""
+        return self.decision.events + self.fence_events
 
 
 def control_tick(
@@ -68,7 +76,48 @@ def control_tick(
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
     v_sp[uncontrolled] = snap.velocities[uncontrolled]
-    return Tick(state, decision, u, v_sp, pairs)
+    fence_events: tuple[Event, ...] = ()
+    if plan.fence is not None:
+        state, u, v_sp, fence_events = _clip_to_fence(plan, gains, state, snap, u, v_sp, dt)
+    return Tick(state, decision, u, v_sp, pairs, fence_events)
+
+
+def _clip_to_fence(
+    plan: MissionPlan,
+    gains: ControlGains,
+    state: MissionState,
+    snap: FleetSnapshot,
+    u: FloatArray,
+    v_sp: FloatArray,
+    dt: float,
+) -> tuple[MissionState, FloatArray, FloatArray, tuple[Event, ...]]:
+    """Clip the setpoints that would leave the geofence within one period (issue 5); the
+    acceleration follows the clipped velocity. Events on each vehicle's first and last clip."""
+    assert plan.fence is not None
+    v_new, clipped = clip_setpoint_to_fence(snap.positions, v_sp, plan.fence, dt)
+    clipped &= snap.alive
+    if np.any(clipped):
+        u = u.copy()
+        u[clipped] = saturate((v_new[clipped] - snap.velocities[clipped]) / dt, gains.u_max)
+        v_sp = np.where(clipped[:, None], v_new, v_sp)
+    now = frozenset(int(s) for s in snap.sysids[clipped])
+    events = tuple(
+        Event(
+            snap.time, "fence_clip", f"vehicle {s}: setpoint clipped at the geofence", {"sysid": s}
+        )
+        for s in sorted(now - state.fence_clipped)
+    ) + tuple(
+        Event(
+            snap.time,
+            "fence_clear",
+            f"vehicle {s}: setpoint inside the geofence again",
+            {"sysid": s},
+        )
+        for s in sorted(state.fence_clipped - now)
+    )
+    if now != state.fence_clipped:
+        state = replace(state, fence_clipped=now)
+    return state, u, v_sp, events
 
 
 @dataclass(frozen=True)

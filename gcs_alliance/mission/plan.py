@@ -64,6 +64,7 @@ def mission_plan(m: Mission) -> MissionPlan:
         seed=m.seed,
         altitude=m.flight.altitude_m,
         altitude_step=m.flight.altitude_step_m,
+        fence=None if m.geofence is None else m.geofence.polygon_m,
     )
 
 

@@ -314,12 +314,12 @@ class ControlLoop:
                 for k in self.px4:
                     tg.create_task(net.set_mode(k, "OFFBOARD"))
             metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
-            self.writer.write_events(tick.decision.events)
+            self.writer.write_events(tick.events)
             self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
             self.stats.ticks += 1
             self.stats.mission_time_s = t
             if self.on_event is not None:
-                for e in tick.decision.events:
+                for e in tick.events:
                     self.on_event(e)
             if self.on_tick is not None:
                 self.on_tick(t, tick.decision)

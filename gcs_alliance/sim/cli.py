@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from gcs_alliance.core.phases import Decision
+from gcs_alliance.core.tick import Tick
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.record.plots import plot_all
@@ -62,11 +62,11 @@ def main(args: argparse.Namespace) -> int:
     ) as progress:
         task = progress.add_task(mission.name, total=mission.max_time_s, phase="")
 
-        def on_step(t: float, decision: Decision) -> None:
-            for e in decision.events:
+        def on_step(t: float, tick: Tick) -> None:
+            for e in tick.events:
                 progress.console.print(f"[dim]{e.time:8.1f} s[/dim] {e.message}")
-            if int(t * 10) % 10 == 0 or decision.events:
-                progress.update(task, completed=t, phase=decision.phase.value)
+            if int(t * 10) % 10 == 0 or tick.events:
+                progress.update(task, completed=t, phase=tick.decision.phase.value)
 
         summary = simulate(mission, out, on_step=on_step)
     if not args.no_plots:

@@ -16,14 +16,14 @@ from typing import Any
 import numpy as np
 
 from gcs_alliance.core.dynamics import step_point_mass
-from gcs_alliance.core.phases import Decision, FleetSnapshot
-from gcs_alliance.core.tick import control_tick, tick_metrics
+from gcs_alliance.core.phases import FleetSnapshot
+from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
 
-StepCallback = Callable[[float, Decision], None]
+StepCallback = Callable[[float, Tick], None]
 
 
 def initial_state(mission: Mission) -> tuple[np.ndarray, np.ndarray]:
@@ -70,11 +70,11 @@ def simulate(
             snap = FleetSnapshot(t, sysids, pos, vel, alive.copy())
             tick = control_tick(plan, gains, state, snap, dt, v_min)
             state = tick.state
-            writer.write_events(tick.decision.events)
+            writer.write_events(tick.events)
             metrics = tick_metrics(snap, tick.decision, gains, tick.pairs)
             writer.write_step(snap, tick.decision, metrics)
             if on_step is not None:
-                on_step(t, tick.decision)
+                on_step(t, tick)
             if tick.decision.finished:
                 break
             accel = np.where(alive[:, None], tick.accelerations, 0.0)

@@ -1,0 +1,83 @@
+"""The geofence in the control tick (issue 5, item 3): a setpoint that would leave the fence is
+clipped, the acceleration follows it, and the event is reported once per episode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.fence import inside
+from gcs_alliance.core.phases import FleetSnapshot, FormationSpec, MissionPlan, ObjectiveSpec
+from gcs_alliance.core.tick import control_tick
+
+FENCE = ((-1000.0, -1000.0), (-1000.0, 1000.0), (1000.0, 1000.0), (1000.0, -1000.0))
+
+
+def _plan() -> MissionPlan:
+    return MissionPlan(
+        sysids=(1, 2),
+        objectives=(
+            ObjectiveSpec(
+                "far", (5000.0, 0.0), 1, zone_radius=300, task_duration=10, activation_time=1e6
+            ),
+        ),
+        cruise_heading=0.0,  # north: straight at the fence's north edge
+        cruise_formation=FormationSpec("line", 100.0),
+        regroup_point=(0.0, 0.0),
+        regroup_radius=300.0,
+        final_formation=FormationSpec("line", 100.0),
+        cruise_speed=12.5,
+        v_max=60 / 3.6,
+        d_commu=348.0,
+        fence=FENCE,
+    )
+
+
+def test_setpoint_leaving_the_fence_is_clipped_and_reported_once() -> None:
+    plan, gains, dt = _plan(), ControlGains(), 0.1
+    sysids = np.array([1, 2])
+    pos = np.array([[999.0, -50.0], [999.0, 50.0]])  # 1 m from the north edge, flying north
+    vel = np.array([[12.5, 0.0], [12.5, 0.0]])
+    snap = FleetSnapshot(0.0, sysids, pos, vel, np.ones(2, dtype=bool))
+    first = control_tick(plan, gains, None, snap, dt, 40 / 3.6)
+    ends = pos + first.velocity_setpoints * dt
+    assert np.all(inside(ends, FENCE))
+    assert {e.kind for e in first.events} >= {"fence_clip"}
+    assert sorted(e.data["sysid"] for e in first.events if e.kind == "fence_clip") == [1, 2]
+    assert np.all(np.abs(first.accelerations) <= gains.u_max + 1e-9)
+    # Still at the fence next tick: no new event.
+    snap2 = FleetSnapshot(dt, sysids, pos, vel, np.ones(2, dtype=bool))
+    second = control_tick(plan, gains, first.state, snap2, dt, 40 / 3.6)
+    assert not [e for e in second.events if e.kind.startswith("fence")]
+    # Back in the middle, flying south: the episode ends with one "fence_clear" per vehicle.
+    pos3 = np.array([[0.0, -50.0], [0.0, 50.0]])
+    vel3 = np.array([[-12.5, 0.0], [-12.5, 0.0]])
+    third = control_tick(
+        plan,
+        gains,
+        second.state,
+        FleetSnapshot(2 * dt, sysids, pos3, vel3, np.ones(2, dtype=bool)),
+        dt,
+        40 / 3.6,
+    )
+    assert sorted(e.data["sysid"] for e in third.events if e.kind == "fence_clear") == [1, 2]
+    assert not third.state.fence_clipped
+
+
+def test_no_fence_no_clipping() -> None:
+    plan = _plan()
+    plan = MissionPlan(**{**plan.__dict__, "fence": None})
+    pos = np.array([[999.0, -50.0], [999.0, 50.0]])
+    vel = np.array([[12.5, 0.0], [12.5, 0.0]])
+    tick = control_tick(
+        plan,
+        ControlGains(),
+        None,
+        FleetSnapshot(0.0, np.array([1, 2]), pos, vel, np.ones(2, dtype=bool)),
+        0.1,
+        40 / 3.6,
+    )
+    assert not [e for e in tick.events if e.kind.startswith("fence")]
+    assert math.isclose(float(tick.velocity_setpoints[0, 0]), 12.5, abs_tol=0.2)
