@@ -1,0 +1,400 @@
+"""The ground station against the mock at scale (issue 4 acceptance): N = 10, 100, 250, 1000
+vehicles at 10 Hz; target: N = 1000 holds 10 Hz with p99 < 50 ms.
+
+Mock: ``sitl_mock.Swarm`` in a separate process (``multiprocessing``, spawn), speedup 1 (real
+time, so 10 Hz is 10 Hz of wall time), ArduCopter personality, multirotors, one UDP port per
+vehicle (past 255 the sysids wrap, one MAVLink network per port). The mock's default layout is
+a 20 m grid, far denser than any formation (it would give the control law 8x the neighbour
+pairs of a real mission), so the benchmark starts the vehicles on a square grid of ``--spacing``
+(100 m) through a ``SwarmConfig`` subclass that only overrides ``vehicle_inits``.
+
+Ground station, in this process, from the same pieces as the orchestrator
+(``gcs_alliance.orchestrator.flight.ControlLoop._loop`` / ``_send``, rebuilt here because a
+``Mission`` file stops at 255 sysids): a ``Network`` with one ``udpout`` link per vehicle, the
+default telemetry requests (LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE at 10 Hz;
+SYS_STATUS, BATTERY_STATUS 1 Hz), position source ``local`` (the mock's LPN is the mission
+frame), a ``.tlog`` of every frame, vehicles addressed as ``VehicleKey(link, sysid)``; the
+orchestrator's ``preflight`` (GUIDED, arm, take off to ``--altitude`` for all at once); then
+the control loop in vehicle time: wake on position telemetry, ``net.fleet.snapshot``,
+extrapolate to the tick time, ``control_tick`` with a ``MissionPlan`` built from core types
+(ids 1..N; one cruise alliance in a 100 m grid heading north at 12.5 m/s, one objective that
+never activates), ``send_setpoint`` to every vehicle with the altitude-hold climb rate,
+``tick_metrics`` and a ``RunWriter`` row per tick, as the orchestrator does.
+
+Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks per wall second
+(the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
+clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
+tick used (the snapshot's ``receive_time``) to the moment its setpoint was handed to the
+socket (``net.on_sent``), p50 / p99 over every setpoint, the loop's compute time per tick,
+CPU (% of one core: process CPU time / wall time) and RSS of each process (psutil).
+The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the ingest ratio
+against a bare pymavlink ``parse_buffer`` loop in the same run is ``bench_ingest``'s, run at the
+end (``--no-ingest`` to skip).
+
+``python -m benchmarks.bench_gcs [--counts 10,100,250,1000] [--seconds 20]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import multiprocessing as mp
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import psutil
+
+from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.phases import (
+    FleetSnapshot,
+    FormationSpec,
+    MissionPlan,
+    MissionState,
+    ObjectiveSpec,
+)
+from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
+from gcs_alliance.fleet import VehicleKey
+from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link.messages import OutMessage
+from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Link
+from gcs_alliance.orchestrator.flight import ALTITUDE_GAIN_PER_S, MAX_CLIMB_MPS, SETPOINT
+from gcs_alliance.orchestrator.preflight import preflight
+from gcs_alliance.record.run import RunWriter
+from sitl_mock import Swarm, SwarmConfig, VehicleInit
+
+RATE_HZ = 10.0
+CRUISE_MPS = 12.5
+
+
+@dataclass(frozen=True)
+class SpreadSwarmConfig(SwarmConfig):
+    """The default vehicles (sysids wrapping past 255) on a square grid ``spacing_m`` apart."""
+
+    spacing_m: float = 100.0
+
+    def vehicle_inits(self) -> list[VehicleInit]:
+        base = super().vehicle_inits()
+        cols = math.ceil(math.sqrt(len(base)))
+        s = self.spacing_m
+        return [
+            VehicleInit(v.sysid, (s * (i // cols), s * (i % cols), 0.0), v.kind, v.heading_deg)
+            for i, v in enumerate(base)
+        ]
+
+
+def mock_process(n: int, spacing_m: float, conn: Connection) -> None:
+    """Run the swarm until told to stop; send its ports, then its end figures."""
+
+    async def serve() -> None:
+        cfg = SpreadSwarmConfig(count=n, spacing_m=spacing_m, speedup=1.0, base_port=0)
+        async with Swarm(cfg) as swarm:
+            conn.send([swarm.ports[k] for k in swarm.keys])
+            stop = asyncio.Event()
+            asyncio.get_running_loop().add_reader(conn.fileno(), stop.set)
+            await stop.wait()
+            conn.recv()
+            totals = {"lag_s": swarm.lag_s, "sim_time_s": swarm.sim_time}
+            for name in ("setpoints_accepted", "setpoints_ignored_mode", "setpoint_timeouts"):
+                totals[name] = sum(swarm.counters(k)[name] for k in swarm.keys)
+            conn.send(totals)
+
+    asyncio.run(serve())
+
+
+def mission_plan(n: int, altitude_m: float) -> MissionPlan:
+    """One cruise alliance of n (ids 1..n) in a 100 m grid flying north; nothing activates."""
+    never = ObjectiveSpec("never", (1e6, 1e6), min(3, n), 100.0, 10.0, activation_time=1e9)
+    return MissionPlan(
+        sysids=tuple(range(1, n + 1)),
+        objectives=(never,),
+        cruise_heading=0.0,
+        cruise_formation=FormationSpec("grid", 100.0),
+        regroup_point=(0.0, 0.0),
+        regroup_radius=600.0,
+        final_formation=FormationSpec("grid", 100.0),
+        cruise_speed=CRUISE_MPS,
+        v_max=60 / 3.6,
+        d_commu=348.0,
+        fixed_wing=(False,) * n,
+        max_time=1e9,
+        altitude=altitude_m,
+    )
+
+
+@dataclass
+class LoopStats:
+    ticks: int = 0
+    skipped: int = 0
+    latencies_s: list[float] = field(default_factory=list)
+    ages_s: list[float] = field(default_factory=list)  # frame arrival -> tick start
+    processing_s: list[float] = field(default_factory=list)  # tick start -> sent
+    compute_s: list[float] = field(default_factory=list)
+    fleet_t0: float = math.nan
+    fleet_t1: float = math.nan
+
+
+class BenchLoop:
+    """``ControlLoop._loop`` and ``_send`` with a core ``MissionPlan`` and a wall deadline."""
+
+    def __init__(self, net: Network, keys: list[VehicleKey], plan: MissionPlan, out: Path):
+        self.net, self.keys, self.plan = net, keys, plan
+        self.gains = ControlGains()
+        self.dt = 1.0 / RATE_HZ
+        self.v_min = 0.0
+        self.ids = np.arange(1, len(keys) + 1, dtype=np.int64)
+        self.writer = RunWriter(out, {"sysids": list(range(1, len(keys) + 1))})
+        self.stats = LoopStats()
+        self.measuring = False
+        self.window_s = math.nan
+        self._rx_used: dict[tuple[int, int], tuple[float, float]] = {}
+        self._telemetry = asyncio.Event()
+
+    def _poke(self, *_: object) -> None:
+        self._telemetry.set()
+
+    def _sent(self, msg: OutMessage, link: Link) -> None:
+        if msg.name == SETPOINT:
+            used = self._rx_used.pop((link.id, int(msg["target_system"])), None)
+            if used is not None and self.measuring:
+                now = self.net.now()
+                self.stats.latencies_s.append(now - used[0])
+                self.stats.ages_s.append(used[1] - used[0])
+                self.stats.processing_s.append(now - used[1])
+
+    async def run(self, warmup_s: float, seconds: float) -> LoopStats:
+        unsubscribe = [
+            self.net.on_message(k, self._poke)
+            for k in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+        ]
+        self.net.on_sent(self._sent)
+        try:
+            await self._loop(warmup_s, seconds)
+        finally:
+            for u in unsubscribe:
+                u()
+            self.writer.close()
+        return self.stats
+
+    async def _loop(self, warmup_s: float, seconds: float) -> None:
+        net, dt, st = self.net, self.dt, self.stats
+        arrays = net.fleet.snapshot(self.keys, net.now())
+        base = arrays.vehicle_time.copy()
+        state: MissionState | None = None
+        next_t = 0.0
+        wall0 = start = time.perf_counter()
+        while True:
+            wall = time.perf_counter() - wall0
+            if not self.measuring and wall >= warmup_s:
+                self.measuring = True
+                st.fleet_t0 = next_t
+                start = time.perf_counter()
+            if self.measuring and wall >= warmup_s + seconds:
+                st.fleet_t1 = next_t
+                self.window_s = time.perf_counter() - start
+                return
+            c0 = time.perf_counter()
+            tick_start = net.now()
+            arrays = net.fleet.snapshot(self.keys, tick_start)
+            mission_t = arrays.vehicle_time - base
+            ok = np.isfinite(mission_t) & arrays.alive
+            fleet_t = float(np.median(mission_t[ok]))
+            if fleet_t + 1e-9 < next_t:
+                self._telemetry.clear()
+                async with asyncio.timeout(5.0):
+                    await self._telemetry.wait()
+                continue
+            behind = int((fleet_t - next_t) // dt)
+            if behind > 0:
+                if self.measuring:
+                    st.skipped += behind
+                next_t += behind * dt
+            t = round(next_t, 9)
+            age = t - mission_t
+            alive = ok & (age <= 5.0)
+            lead = np.clip(np.nan_to_num(age), 0.0, dt)[:, None]
+            pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
+            vel = np.nan_to_num(arrays.velocities)
+            snap = FleetSnapshot(t, self.ids, pos, vel, alive)
+            tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
+            state = tick.state
+            self._send(tick, arrays.altitude, arrays.receive_time, alive, tick_start)
+            metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
+            self.writer.write_events(tick.decision.events)
+            self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
+            if self.measuring:
+                st.ticks += 1
+                st.compute_s.append(time.perf_counter() - c0)
+            next_t += dt
+            await asyncio.sleep(0)  # let the writer send this tick's setpoints
+
+    def _send(
+        self,
+        tick: Tick,
+        altitude: np.ndarray,
+        receive_time: np.ndarray,
+        alive: np.ndarray,
+        tick_start: float,
+    ) -> None:
+        g = tick.decision.guidance
+        send = alive & (g.alliance >= 0)
+        climb = np.clip(
+            ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
+            -MAX_CLIMB_MPS,
+            MAX_CLIMB_MPS,
+        )
+        v, u = tick.velocity_setpoints, tick.accelerations
+        for i in np.flatnonzero(send):
+            key = self.keys[i]
+            if math.isfinite(receive_time[i]):
+                self._rx_used[(key.link, key.sysid)] = (float(receive_time[i]), tick_start)
+            self.net.send_setpoint(
+                key,
+                velocity=(float(v[i, 0]), float(v[i, 1]), float(-climb[i])),
+                acceleration=(float(u[i, 0]), float(u[i, 1]), 0.0),
+            )
+
+
+def _cpu(p: psutil.Process) -> float:
+    t = p.cpu_times()
+    return float(t.user + t.system)
+
+
+async def gcs(
+    n: int, ports: list[int], mock: psutil.Process, args: argparse.Namespace, tmp: Path
+) -> dict[str, Any]:
+    me = psutil.Process()
+    rates = dict(DEFAULT_TELEMETRY_HZ)
+    rates["LOCAL_POSITION_NED"] = args.position_hz
+    cfg = NetworkConfig(
+        position_source="local",
+        tlog_path=tmp / "flight.tlog",
+        telemetry_hz=tuple(rates.items()),
+    )
+    async with Network(cfg) as net:
+        t0 = time.perf_counter()
+        for p in ports:
+            await net.add_link(f"udpout:127.0.0.1:{p}")
+        keys = [VehicleKey(i, 1 + i % 255) for i in range(n)]
+        await net.wait_vehicles(keys, timeout=60.0)
+        discovered_s = time.perf_counter() - t0
+        await preflight(net, keys, args.altitude, say=lambda _: None, climb_timeout_s=120.0)
+        preflight_s = time.perf_counter() - t0 - discovered_s
+        loop = BenchLoop(net, keys, mission_plan(n, args.altitude), tmp / "run")
+        task = asyncio.create_task(loop.run(args.warmup, args.seconds))
+        await asyncio.sleep(args.warmup)
+        cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
+        counters0 = dict(net.counters["total"])
+        st = await task
+        wall = time.perf_counter() - wall0
+        cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
+        c = net.counters["total"]
+        modes = [net.fleet.get(k).mode for k in keys]
+        armed = sum(bool(net.fleet.get(k).armed) for k in keys)
+        out: dict[str, Any] = {
+            "n": n,
+            "discovered_s": discovered_s,
+            "preflight_s": preflight_s,
+            "window_s": loop.window_s,
+            "ticks_per_s": st.ticks / loop.window_s,
+            "skipped": st.skipped,
+            "vehicle_per_wall": (st.fleet_t1 - st.fleet_t0) / loop.window_s,
+            "lat_p50_ms": 1e3 * float(np.percentile(st.latencies_s, 50)),
+            "lat_p99_ms": 1e3 * float(np.percentile(st.latencies_s, 99)),
+            "age_p50_ms": 1e3 * float(np.percentile(st.ages_s, 50)),
+            "age_p99_ms": 1e3 * float(np.percentile(st.ages_s, 99)),
+            "proc_p50_ms": 1e3 * float(np.percentile(st.processing_s, 50)),
+            "proc_p99_ms": 1e3 * float(np.percentile(st.processing_s, 99)),
+            "setpoints": len(st.latencies_s),
+            "compute_p50_ms": 1e3 * statistics.median(st.compute_s),
+            "compute_p99_ms": 1e3 * float(np.percentile(st.compute_s, 99)),
+            "cpu_gcs": cpu_me / wall,
+            "cpu_mock": cpu_mock / wall,
+            "rss_gcs_mb": me.memory_info().rss / 2**20,
+            "rss_mock_mb": mock.memory_info().rss / 2**20,
+            "rx_per_s": (c["rx_frames"] - counters0["rx_frames"]) / wall,
+            "tx_dropped": c["tx_dropped"] - counters0["tx_dropped"],
+            "guided": sum(m == "GUIDED" for m in modes),
+            "armed": armed,
+        }
+    return out
+
+
+def run_one(n: int, args: argparse.Namespace) -> dict[str, Any]:
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=mock_process, args=(n, args.spacing, child), daemon=True)
+    proc.start()
+    try:
+        if not parent.poll(60.0):
+            raise RuntimeError(f"mock with {n} vehicles did not start within 60 s")
+        ports = parent.recv()
+        assert proc.pid is not None
+        with tempfile.TemporaryDirectory() as tmp:
+            out = asyncio.run(gcs(n, ports, psutil.Process(proc.pid), args, Path(tmp)))
+        parent.send("stop")
+        if parent.poll(30.0):
+            out["mock"] = parent.recv()
+    finally:
+        proc.join(timeout=10.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+    return out
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--counts", default="10,100,250,1000")
+    ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds per N")
+    ap.add_argument("--warmup", type=float, default=3.0, help="flying before measuring, s")
+    ap.add_argument("--altitude", type=float, default=20.0, help="take-off altitude, m")
+    ap.add_argument("--spacing", type=float, default=100.0, help="start grid spacing, m")
+    ap.add_argument(
+        "--position-hz", type=float, default=10.0, help="LOCAL_POSITION_NED rate requested"
+    )
+    ap.add_argument("--no-ingest", action="store_true", help="skip bench_ingest at the end")
+    args = ap.parse_args([] if argv is None else argv)
+    print(f"load average before: {psutil.getloadavg()[0]:.2f} on {psutil.cpu_count()} cores")
+    print(
+        "| N | ticks/s (target 10) | skipped | vehicle s / wall s | latency p50 / p99 ms "
+        "| of which frame age at tick start p50 / p99 | tick start to sent p50 / p99 "
+        "| loop compute p50 / p99 ms | CPU GCS / mock | RSS GCS / mock MB | rx frames/s "
+        "| preflight s | GUIDED+armed |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for n in [int(c) for c in args.counts.split(",")]:
+        r = run_one(n, args)
+        rows.append(r)
+        print(
+            f"| {n} | {r['ticks_per_s']:.2f} | {r['skipped']} | {r['vehicle_per_wall']:.3f} "
+            f"| {r['lat_p50_ms']:.1f} / {r['lat_p99_ms']:.1f} "
+            f"| {r['age_p50_ms']:.1f} / {r['age_p99_ms']:.1f} "
+            f"| {r['proc_p50_ms']:.1f} / {r['proc_p99_ms']:.1f} "
+            f"| {r['compute_p50_ms']:.1f} / {r['compute_p99_ms']:.1f} "
+            f"| {100 * r['cpu_gcs']:.0f}% / {100 * r['cpu_mock']:.0f}% "
+            f"| {r['rss_gcs_mb']:.0f} / {r['rss_mock_mb']:.0f} | {r['rx_per_s']:,.0f} "
+            f"| {r['preflight_s']:.1f} | {min(r['guided'], r['armed'])}/{n} |",
+            flush=True,
+        )
+        if "mock" in r:
+            print(f"    mock: {r['mock']}", flush=True)
+    if not args.no_ingest:
+        from benchmarks import bench_ingest
+
+        print("\ningest (bench_ingest, same run):", flush=True)
+        res = bench_ingest.main(["--repeats", "3", "--socket-s", "0"])
+        print(f"ingest ratio to bare parse_buffer loop (median): {res['median_ratio']['ours']:.2f}")
+    return rows
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
