@@ -37,6 +37,12 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="telemetry is stale after S seconds (3)",
     )
+    parser.add_argument(
+        "--no-fallback",
+        action="store_true",
+        help="do not upload the fallback routes and failsafe parameters "
+        "before take-off (docs/missions-on-vehicles.md)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
 
@@ -120,6 +126,7 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         stale_after_s=args.stale_after,
         lost_after_s=args.lost_after,
         vehicle_lost_after_s=args.lost_after,
+        upload_fallback=not args.no_fallback,
         **extra,  # type: ignore[arg-type]
     )
 

@@ -66,6 +66,7 @@ async def fly_on_mock(
             urls=urls,
             out_dir=out,
             position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
+            geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
         )
         if display is None:
             return await fly_mission(mission, opts)

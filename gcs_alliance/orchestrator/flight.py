@@ -29,6 +29,7 @@ from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
+from gcs_alliance.mission.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
@@ -58,6 +59,7 @@ class FlightOptions:
     lost_after_s: float = 5.0
     vehicle_lost_after_s: float = 5.0
     end_action: Literal["hold", "land", "rtl"] | None = None  # None: the mission's on_done
+    upload_fallback: bool = True  # fallback routes and failsafe parameters before take-off
 
 
 @dataclass
@@ -157,6 +159,18 @@ async def _fly(
     keys = [v.key for v in vehicles]
     for v in vehicles:
         say(f"vehicle {v.sysid}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    if options.upload_fallback:
+        # Issue 5: every vehicle can finish safely on its own if the ground link dies.
+        say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
+        reports = await prepare_failsafe(
+            net,
+            mission.sysids,
+            mission,
+            geodesy=options.geodesy,
+            earth_radius_m=net.config.earth_radius_m,
+        )
+        items = sum(sum(r.items.values()) for r in reports.values())
+        say(f"fallback routes on {len(reports)} vehicle(s), {items} items in all")
     stats = FlightStats(wall_start=time.perf_counter())
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False
