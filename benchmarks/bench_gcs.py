@@ -31,15 +31,20 @@ The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the
 against a bare pymavlink ``parse_buffer`` loop in the same run is ``bench_ingest``'s, run at the
 end (``--no-ingest`` to skip).
 
-``python -m benchmarks.bench_gcs [--counts 10,100,250,1000] [--seconds 20]``
+``python -m benchmarks.bench_gcs [--counts 10,100,250,1000] [--seconds 20] [--profile N]``
+(``--profile N``: cProfile the ground station's process over the window at that N; the
+profiler's overhead then slows that row, so its figures are not the benchmark's).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import cProfile
+import logging
 import math
 import multiprocessing as mp
+import pstats
 import statistics
 import sys
 import tempfile
@@ -61,10 +66,11 @@ from gcs_alliance.core.phases import (
     ObjectiveSpec,
 )
 from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
+from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet import VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link.messages import OutMessage
-from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Link
+from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Expectation, Link
 from gcs_alliance.orchestrator.flight import ALTITUDE_GAIN_PER_S, MAX_CLIMB_MPS, SETPOINT
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
@@ -72,6 +78,18 @@ from sitl_mock import Swarm, SwarmConfig, VehicleInit
 
 RATE_HZ = 10.0
 CRUISE_MPS = 12.5
+# "lean" telemetry: what the control loop needs and nothing more. The ground station asks for
+# LOCAL_POSITION_NED at 10 Hz and SYS_STATUS at 1 Hz; the vehicles are configured (as an
+# autopilot's stream parameters would be) to send nothing else but HEARTBEAT and GPS_RAW_INT.
+LEAN_GCS_HZ: tuple[tuple[str, float], ...] = (("LOCAL_POSITION_NED", 10.0), ("SYS_STATUS", 1.0))
+LEAN_MOCK_HZ = {
+    name: 0.0
+    for name in (
+        "GLOBAL_POSITION_INT", "ATTITUDE", "BATTERY_STATUS", "VFR_HUD", "MISSION_CURRENT",
+        "POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT", "EXTENDED_SYS_STATE",
+        "HOME_POSITION",
+    )
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -90,11 +108,17 @@ class SpreadSwarmConfig(SwarmConfig):
         ]
 
 
-def mock_process(n: int, spacing_m: float, conn: Connection) -> None:
+def mock_process(n: int, spacing_m: float, lean: bool, conn: Connection) -> None:
     """Run the swarm until told to stop; send its ports, then its end figures."""
 
     async def serve() -> None:
-        cfg = SpreadSwarmConfig(count=n, spacing_m=spacing_m, speedup=1.0, base_port=0)
+        cfg = SpreadSwarmConfig(
+            count=n,
+            spacing_m=spacing_m,
+            speedup=1.0,
+            base_port=0,
+            stream_rates=LEAN_MOCK_HZ if lean else {},
+        )
         async with Swarm(cfg) as swarm:
             conn.send([swarm.ports[k] for k in swarm.keys])
             stop = asyncio.Event()
@@ -262,6 +286,25 @@ class BenchLoop:
             )
 
 
+def _is_closed_expectation(cb: Any) -> bool:
+    owner = getattr(cb, "__self__", None)
+    return isinstance(owner, Expectation) and owner.future.done()
+
+
+def leaked_listeners(net: Network) -> int:
+    """Subscribers left behind by closed ``Expectation``s (``Network.off_message`` compares
+    bound methods with ``is``, so ``Expectation.close`` never removes its ``_check``)."""
+    return sum(_is_closed_expectation(cb) for cbs in net._listeners.values() for cb in cbs)
+
+
+def drop_leaked_listeners(net: Network) -> None:
+    """What the one-line fix in ``off_message`` (``!=`` instead of ``is not``) would leave:
+    the same subscribers without the closed expectations (``--fix-listener-leak``)."""
+    for msg_type, cbs in list(net._listeners.items()):
+        net._listeners[msg_type] = tuple(cb for cb in cbs if not _is_closed_expectation(cb))
+        net._rebuild_dispatch(msg_type)
+
+
 def _cpu(p: psutil.Process) -> float:
     t = p.cpu_times()
     return float(t.user + t.system)
@@ -271,7 +314,7 @@ async def gcs(
     n: int, ports: list[int], mock: psutil.Process, args: argparse.Namespace, tmp: Path
 ) -> dict[str, Any]:
     me = psutil.Process()
-    rates = dict(DEFAULT_TELEMETRY_HZ)
+    rates = dict(LEAN_GCS_HZ if args.telemetry == "lean" else DEFAULT_TELEMETRY_HZ)
     rates["LOCAL_POSITION_NED"] = args.position_hz
     cfg = NetworkConfig(
         position_source="local",
@@ -287,12 +330,22 @@ async def gcs(
         discovered_s = time.perf_counter() - t0
         await preflight(net, keys, args.altitude, say=lambda _: None, climb_timeout_s=120.0)
         preflight_s = time.perf_counter() - t0 - discovered_s
+        leaked = leaked_listeners(net)
+        if args.fix_listener_leak:
+            drop_leaked_listeners(net)
         loop = BenchLoop(net, keys, mission_plan(n, args.altitude), tmp / "run")
         task = asyncio.create_task(loop.run(args.warmup, args.seconds))
         await asyncio.sleep(args.warmup)
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
         counters0 = dict(net.counters["total"])
+        profiler = cProfile.Profile() if n == args.profile else None
+        if profiler is not None:
+            profiler.enable()
         st = await task
+        if profiler is not None:
+            profiler.disable()
+            print(f"\ncProfile of the ground station's process over the window, N = {n}:")
+            pstats.Stats(profiler).sort_stats("tottime").print_stats(args.profile_lines)
         wall = time.perf_counter() - wall0
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
         c = net.counters["total"]
@@ -321,6 +374,7 @@ async def gcs(
             "rss_mock_mb": mock.memory_info().rss / 2**20,
             "rx_per_s": (c["rx_frames"] - counters0["rx_frames"]) / wall,
             "tx_dropped": c["tx_dropped"] - counters0["tx_dropped"],
+            "leaked_listeners": leaked,
             "guided": sum(m == "GUIDED" for m in modes),
             "armed": armed,
         }
@@ -330,7 +384,8 @@ async def gcs(
 def run_one(n: int, args: argparse.Namespace) -> dict[str, Any]:
     ctx = mp.get_context("spawn")
     parent, child = ctx.Pipe()
-    proc = ctx.Process(target=mock_process, args=(n, args.spacing, child), daemon=True)
+    lean = args.telemetry == "lean"
+    proc = ctx.Process(target=mock_process, args=(n, args.spacing, lean, child), daemon=True)
     proc.start()
     try:
         if not parent.poll(60.0):
@@ -360,19 +415,46 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument(
         "--position-hz", type=float, default=10.0, help="LOCAL_POSITION_NED rate requested"
     )
+    ap.add_argument(
+        "--telemetry",
+        choices=("default", "lean"),
+        default="default",
+        help="default: the orchestrator's requests and the mock's streams; lean: see LEAN_*",
+    )
+    ap.add_argument(
+        "--fix-listener-leak",
+        action="store_true",
+        help="after preflight, drop the closed expectations' subscribers (the proposed fix)",
+    )
+    ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile the GCS at N")
+    ap.add_argument("--profile-lines", type=int, default=30)
     ap.add_argument("--no-ingest", action="store_true", help="skip bench_ingest at the end")
     args = ap.parse_args([] if argv is None else argv)
-    print(f"load average before: {psutil.getloadavg()[0]:.2f} on {psutil.cpu_count()} cores")
+    # One warning per vehicle whose message-interval request timed out would flood the table.
+    logging.getLogger("gcs_alliance").setLevel(logging.ERROR)
+    print(
+        f"telemetry: {args.telemetry}; listener-leak fix: {args.fix_listener_leak}; "
+        f"load average before: {psutil.getloadavg()[0]:.2f} "
+        f"on {psutil.cpu_count()} cores"
+    )
     print(
         "| N | ticks/s (target 10) | skipped | vehicle s / wall s | latency p50 / p99 ms "
         "| of which frame age at tick start p50 / p99 | tick start to sent p50 / p99 "
         "| loop compute p50 / p99 ms | CPU GCS / mock | RSS GCS / mock MB | rx frames/s "
-        "| preflight s | GUIDED+armed |"
+        "| preflight s | GUIDED+armed | load avg |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in [int(c) for c in args.counts.split(",")]:
-        r = run_one(n, args)
+        load = psutil.getloadavg()[0]
+        try:
+            r = run_one(n, args)
+        except GcsAllianceError as exc:  # a preflight that did not finish: say so, go on
+            text = str(exc)
+            print(f"| {n} | preflight failed: {text[:300]}{'...' if len(text) > 300 else ''} |")
+            rows.append({"n": n, "error": text})
+            continue
+        r["load"] = load
         rows.append(r)
         print(
             f"| {n} | {r['ticks_per_s']:.2f} | {r['skipped']} | {r['vehicle_per_wall']:.3f} "
@@ -382,9 +464,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             f"| {r['compute_p50_ms']:.1f} / {r['compute_p99_ms']:.1f} "
             f"| {100 * r['cpu_gcs']:.0f}% / {100 * r['cpu_mock']:.0f}% "
             f"| {r['rss_gcs_mb']:.0f} / {r['rss_mock_mb']:.0f} | {r['rx_per_s']:,.0f} "
-            f"| {r['preflight_s']:.1f} | {min(r['guided'], r['armed'])}/{n} |",
+            f"| {r['preflight_s']:.1f} | {min(r['guided'], r['armed'])}/{n} | {load:.1f} |",
             flush=True,
         )
+        print(f"    leaked subscribers after preflight: {r['leaked_listeners']}", flush=True)
         if "mock" in r:
             print(f"    mock: {r['mock']}", flush=True)
     if not args.no_ingest:

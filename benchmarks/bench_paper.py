@@ -114,18 +114,25 @@ def timing_wrappers(totals: dict[str, float]) -> Iterator[None]:
         patches.append((owner, name, original))
         setattr(owner, name, timed)
 
-    wrap(tick_mod, "start", "phase machine (start/step)")
-    wrap(tick_mod, "step", "phase machine (start/step)")
-    wrap(tick_mod, "neighbour_pairs", "neighbour pairs (KD-tree / dense <= 40)")
-    wrap(tick_mod, "accelerations", "control law (accelerations)")
-    wrap(tick_mod, "setpoints", "velocity setpoints")
-    wrap(engine, "tick_metrics", "metrics (tick_metrics)")
-    wrap(engine, "step_point_mass", "point-mass integration")
-    wrap(RunWriter, "write_step", "recording (write_step, write_events)")
-    wrap(RunWriter, "write_events", "recording (write_step, write_events)")
-    wrap(engine, "read_run", "end: read_run, summarize, write_summary")
-    wrap(engine, "summarize", "end: read_run, summarize, write_summary")
-    wrap(engine, "write_summary", "end: read_run, summarize, write_summary")
+    phase = "phase machine (start/step)"
+    record = "recording (write_step, write_events)"
+    end = "end: read_run, summarize, write_summary"
+    parts: tuple[tuple[Any, str, str], ...] = (
+        (tick_mod, "start", phase),
+        (tick_mod, "step", phase),
+        (tick_mod, "neighbour_pairs", "neighbour pairs (KD-tree / dense <= 40)"),
+        (tick_mod, "accelerations", "control law (accelerations)"),
+        (tick_mod, "setpoints", "velocity setpoints"),
+        (engine, "tick_metrics", "metrics (tick_metrics)"),
+        (engine, "step_point_mass", "point-mass integration"),
+        (RunWriter, "write_step", record),
+        (RunWriter, "write_events", record),
+        (engine, "read_run", end),
+        (engine, "summarize", end),
+        (engine, "write_summary", end),
+    )
+    for owner, name, label in parts:
+        wrap(owner, name, label)
     try:
         yield
     finally:
