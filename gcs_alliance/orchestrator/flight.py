@@ -81,7 +81,7 @@ class FlightStats:
             "ticks": self.ticks,
             "skipped_ticks": self.skipped_ticks,
             "setpoints_offered": self.setpoints_offered,
-            "control_rate_vehicle_hz": self.ticks / max(self.mission_time_s, 1e-9),
+            "control_rate_vehicle_hz": max(self.ticks - 1, 0) / max(self.mission_time_s, 1e-9),
             "ticks_per_wall_s": self.ticks / wall,
             "latency_p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
             "latency_p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,

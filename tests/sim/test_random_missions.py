@@ -3,9 +3,7 @@
 
 from __future__ import annotations
 
-import os
 import tempfile
-from multiprocessing import get_context
 from pathlib import Path
 
 import pytest
@@ -25,10 +23,10 @@ def _fly(seed: int) -> tuple[int, float, bool, float]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1500)
 def test_two_hundred_random_missions_keep_separation_above_wingspan() -> None:
-    workers = max(1, min(2, os.cpu_count() or 1))
-    with get_context("spawn").Pool(workers) as pool:
-        results = pool.map(_fly, range(MISSIONS), chunksize=10)
+    # One process: the test runner already spreads the test files over the cores.
+    results = [_fly(seed) for seed in range(MISSIONS)]
     assert len(results) == MISSIONS
     too_close = [(seed, sep) for seed, sep, _, d_wing in results if not sep > d_wing]
     assert too_close == []

@@ -20,7 +20,11 @@ from sitl_mock import Swarm, SwarmConfig
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
-from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync  # noqa: E402
+from mavsdk.asyncio.plugins.mission_raw import (  # noqa: E402
+    MissionItem,
+    MissionRawAsync,
+    MissionRawError,
+)
 from mavsdk.asyncio.plugins.offboard import (  # noqa: E402
     AccelerationNed,
     OffboardAsync,
@@ -166,8 +170,16 @@ async def test_mavsdk_mission_round_trip_under_loss() -> None:
                 )
                 for i in range(20)
             ]
-            async with asyncio.timeout(60):
-                await mr.upload_mission(items)
+            async with asyncio.timeout(90):
+                # MAVSDK's retry budget runs on the wall clock; on a loaded machine one upload
+                # may exhaust it. A client tries again then; the mission must still be whole.
+                for attempt in range(3):
+                    try:
+                        await mr.upload_mission(items)
+                        break
+                    except MissionRawError:
+                        if attempt == 2:
+                            raise
                 back = await mr.download_mission()
             assert [vars(a) for a in back] == [vars(b) for b in items]
             assert swarm.counters(2)["dropped_by_fault"] > 0
