@@ -94,7 +94,10 @@ def _clip_to_fence(
     """Clip the setpoints that would leave the geofence within one period (issue 5); the
     acceleration follows the clipped velocity. Events on each vehicle's first and last clip."""
     assert plan.fence is not None
-    v_new, clipped = clip_setpoint_to_fence(snap.positions, v_sp, plan.fence, dt)
+    # Keep the braking distance v_max^2 / (2 u_max) from the boundary: the clip acts on the
+    # setpoint, and a vehicle needs that much room to turn away from the fence.
+    margin = gains.v_max**2 / (2.0 * gains.u_max)
+    v_new, clipped = clip_setpoint_to_fence(snap.positions, v_sp, plan.fence, dt, margin)
     clipped &= snap.alive
     if np.any(clipped):
         u = u.copy()
