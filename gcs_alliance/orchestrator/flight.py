@@ -13,6 +13,7 @@ time, or whose link the network declares lost, is lost for the phase machine.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -189,7 +190,7 @@ async def _fly(
         await _end(net, keys, action if completed else "hold")
     except BaseException:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
-        with _suppress_all():
+        with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
                 await asyncio.shield(net.set_role_mode(keys, "brake"))
         raise
@@ -210,22 +211,6 @@ async def _fly(
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
-
-
-class _suppress_all:
-    """Swallow anything while already handling an error (the error in flight wins)."""
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> bool:
-        return True
-
-    async def __aenter__(self) -> None:
-        return None
-
-    async def __aexit__(self, *exc: object) -> bool:
-        return True
 
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
