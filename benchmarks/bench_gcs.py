@@ -305,6 +305,35 @@ def drop_leaked_listeners(net: Network) -> None:
         net._rebuild_dispatch(msg_type)
 
 
+def tick_parts(n: int, spacing_m: float, repeat: int = 20) -> dict[str, float]:
+    """Median ms of the loop's core parts on a synthetic snapshot of the same layout (no
+    network): control_tick (phase machine + pairs + control law + setpoints), tick_metrics,
+    RunWriter.write_step."""
+    cols = math.ceil(math.sqrt(n))
+    idx = np.arange(n)
+    pos = (np.stack([idx // cols, idx % cols], axis=1) * spacing_m + 1.0).astype(np.float64)
+    vel = np.tile([CRUISE_MPS, 0.0], (n, 1))
+    plan, gains = mission_plan(n, 20.0), ControlGains()
+    ids, alive = np.arange(1, n + 1, dtype=np.int64), np.ones(n, dtype=bool)
+    first = control_tick(plan, gains, None, FleetSnapshot(0.0, ids, pos, vel, alive), 0.1, 0.0)
+    times: dict[str, list[float]] = {"control_tick": [], "tick_metrics": [], "write_step": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = RunWriter(Path(tmp), {"sysids": list(range(1, n + 1))})
+        for k in range(1, repeat + 1):
+            snap = FleetSnapshot(0.1 * k, ids, pos + vel * 0.1 * k, vel, alive)
+            t0 = time.perf_counter()
+            tick = control_tick(plan, gains, first.state, snap, 0.1, 0.0)
+            t1 = time.perf_counter()
+            m = tick_metrics(snap, tick.decision, gains, tick.pairs)
+            t2 = time.perf_counter()
+            writer.write_step(snap, tick.decision, m)
+            t3 = time.perf_counter()
+            for name, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                times[name].append(dt)
+        writer.close()
+    return {k: 1e3 * statistics.median(v) for k, v in times.items()}
+
+
 def _cpu(p: psutil.Process) -> float:
     t = p.cpu_times()
     return float(t.user + t.system)
@@ -451,7 +480,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             r = run_one(n, args)
         except GcsAllianceError as exc:  # a preflight that did not finish: say so, go on
             text = str(exc)
-            print(f"| {n} | preflight failed: {text[:300]}{'...' if len(text) > 300 else ''} |")
+            short = f"{text[:200]}{'...' if len(text) > 200 else ''}"
+            print(f"| {n} | preflight failed, {text.count('refused:')} vehicles named: {short} |")
             rows.append({"n": n, "error": text})
             continue
         r["load"] = load
@@ -470,6 +500,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         print(f"    leaked subscribers after preflight: {r['leaked_listeners']}", flush=True)
         if "mock" in r:
             print(f"    mock: {r['mock']}", flush=True)
+    print("\nloop parts offline, same layout, median ms (no network):")
+    print("| N | control_tick | tick_metrics | write_step |")
+    print("|---|---|---|---|")
+    for n in [int(c) for c in args.counts.split(",")]:
+        p = tick_parts(n, args.spacing)
+        print(
+            f"| {n} | {p['control_tick']:.2f} | {p['tick_metrics']:.2f} | {p['write_step']:.2f} |"
+        )
     if not args.no_ingest:
         from benchmarks import bench_ingest
 
