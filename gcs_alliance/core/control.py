@@ -87,11 +87,12 @@ class Guidance:
 
 def _pair_sum(n: int, i: IntArray, j: IntArray, terms: FloatArray) -> FloatArray:
     """sum over pairs of ``terms`` (P, 2) into row i and minus it into row j: (n, 2)."""
-    out = np.zeros((n, 2))
-    if i.size:
-        for d in range(2):
-            out[:, d] += np.bincount(i, weights=terms[:, d], minlength=n)
-            out[:, d] -= np.bincount(j, weights=terms[:, d], minlength=n)
+    if not i.size:
+        return np.zeros((n, 2))
+    # One bincount over the 2n (vehicle, axis) cells instead of four over n.
+    cells = np.concatenate([2 * i, 2 * i + 1, 2 * j, 2 * j + 1])
+    weights = np.concatenate([terms[:, 0], terms[:, 1], -terms[:, 0], -terms[:, 1]])
+    out: FloatArray = np.bincount(cells, weights=weights, minlength=2 * n).reshape(n, 2)
     return out
 
 
@@ -112,17 +113,20 @@ def formation_terms(
     dx = positions[i] - positions[j]  # x_i - x_j
     dist = norms(dx)
     a_ij = adjacency_weight(dist, gains.d_expect, gains.h)
-    # Position coordination: -lambda_1 sum_j a_ij [(x_i - x_j) - (p_i - p_j)], eq. (20).
-    coord = a_ij[:, None] * (dx - (offsets[i] - offsets[j]))
-    u = -gains.lambda_1 * _pair_sum(n, i, j, coord)
-    # Anti-collision, eq. (16)-(17): b (1/d - 1/d_expect) / d^2 along chi_ij, pushing i from j.
-    close = (dist < gains.d_expect) & (dist > _TINY)
-    if np.any(close):
-        # Floored at D_wing / 2: coincident vehicles get a large, finite push.
-        dc = np.maximum(dist[close], gains.d_wing * 0.5)
-        mag = gains.b_repulsion * (1.0 / dc - 1.0 / gains.d_expect) / dc**2
-        push = (mag / dist[close])[:, None] * dx[close]  # along (x_i - x_j): away from j
-        u += gains.lambda_2 * _pair_sum(n, i[close], j[close], push)
+    # Position coordination: -lambda_1 sum_j a_ij [(x_i - x_j) - (p_i - p_j)], eq. (20),
+    # and anti-collision, eq. (16)-(17): lambda_2 b (1/d - 1/d_expect) / d^2 along
+    # (x_i - x_j), pushing i away from j, for d < d_expect; summed over pairs in one pass.
+    # The distance is floored at D_wing / 2 so that coincident vehicles get a large, finite
+    # push (along no direction when exactly coincident).
+    dc = np.maximum(dist, gains.d_wing * 0.5)
+    push = np.where(
+        dist < gains.d_expect,
+        gains.lambda_2 * gains.b_repulsion * (1.0 / dc - 1.0 / gains.d_expect) / dc**2,
+        0.0,
+    ) / np.maximum(dist, _TINY)
+    terms = (push - gains.lambda_1 * a_ij)[:, None] * dx
+    terms += (gains.lambda_1 * a_ij)[:, None] * (offsets[i] - offsets[j])
+    u = _pair_sum(n, i, j, terms)
     controlled = alliance >= 0
     lead_idx = np.where(leader >= 0, leader, np.arange(n))
     # Velocity coordination.
@@ -256,7 +260,7 @@ def accelerations(
     if n == 0:
         return np.zeros((0, 2))
     if pairs is None:
-        pairs = neighbour_pairs(positions, pair_radius(gains))
+        pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
     if pairs.shape[0]:
         d = norms(positions[pairs[:, 0]] - positions[pairs[:, 1]])
         commu = pairs[d <= gains.d_commu]

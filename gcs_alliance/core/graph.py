@@ -25,10 +25,12 @@ _DENSE_MAX = 40  # up to this many vehicles, test every pair instead of building
 _ECCENTRICITY_CHUNK = 512  # BFS sources per batch: bounds memory at 512 * n floats
 
 
-def neighbour_pairs(positions: ArrayLike, radius: float) -> IntArray:
+def neighbour_pairs(positions: ArrayLike, radius: float, *, sort: bool = True) -> IntArray:
     """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius``; shape ``(P, 2)``.
 
-    ``positions``: ``(n, d)`` metres; ``radius`` in metres. Rows sorted lexicographically.
+    ``positions``: ``(n, d)`` metres; ``radius`` in metres. Rows sorted lexicographically
+    unless ``sort`` is False (the control step does not need the order, and sorting costs
+    four times the tree search at N = 1000).
     """
     x = np.asarray(positions, dtype=np.float64)
     if x.ndim != 2:
@@ -41,11 +43,12 @@ def neighbour_pairs(positions: ArrayLike, radius: float) -> IntArray:
         d = x[i] - x[j]
         near = np.einsum("ij,ij->i", d, d) <= radius * radius
         return np.stack([i[near], j[near]], axis=1).astype(np.intp)
-    pairs: IntArray = np.asarray(
-        cKDTree(x).query_pairs(float(radius), output_type="ndarray"), dtype=np.intp
-    )
+    found = cKDTree(x).query_pairs(float(radius), output_type="ndarray")
+    pairs: IntArray = found if found.dtype == np.intp else found.astype(np.intp)
     if pairs.shape[0] == 0:
         return pairs.reshape(0, 2)
+    if not sort:
+        return pairs
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     return np.ascontiguousarray(pairs[order])
 

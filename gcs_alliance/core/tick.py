@@ -71,7 +71,7 @@ def control_tick(
         state, decision = start(plan, snap)
     else:
         state, decision = step(plan, state, snap)
-    pairs = neighbour_pairs(snap.positions, pair_radius(gains))
+    pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
     u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min)
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
