@@ -92,8 +92,8 @@ def _pair_sum(n: int, i: IntArray, j: IntArray, terms: FloatArray) -> FloatArray
     # One bincount over the 2n (vehicle, axis) cells instead of four over n.
     cells = np.concatenate([2 * i, 2 * i + 1, 2 * j, 2 * j + 1])
     weights = np.concatenate([terms[:, 0], terms[:, 1], -terms[:, 0], -terms[:, 1]])
-    out: FloatArray = np.bincount(cells, weights=weights, minlength=2 * n).reshape(n, 2)
-    return out
+    sums: FloatArray = np.bincount(cells, weights=weights, minlength=2 * n).astype(np.float64)
+    return sums.reshape(n, 2)
 
 
 def formation_terms(
