@@ -366,6 +366,7 @@ async def gcs(
         task = asyncio.create_task(loop.run(args.warmup, args.seconds))
         await asyncio.sleep(args.warmup)
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
+        machine0 = psutil.cpu_times()
         counters0 = dict(net.counters["total"])
         profiler = cProfile.Profile() if n == args.profile else None
         if profiler is not None:
@@ -377,6 +378,9 @@ async def gcs(
             pstats.Stats(profiler).sort_stats("tottime").print_stats(args.profile_lines)
         wall = time.perf_counter() - wall0
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
+        machine1 = psutil.cpu_times()
+        spent = {k: getattr(machine1, k) - getattr(machine0, k) for k in machine1._fields}
+        busy = sum(spent.values())
         c = net.counters["total"]
         modes = [net.fleet.get(k).mode for k in keys]
         armed = sum(bool(net.fleet.get(k).armed) for k in keys)
@@ -404,6 +408,10 @@ async def gcs(
             "rx_per_s": (c["rx_frames"] - counters0["rx_frames"]) / wall,
             "tx_dropped": c["tx_dropped"] - counters0["tx_dropped"],
             "leaked_listeners": leaked,
+            # the whole machine over the window: share of all cores idle / in softirq (the
+            # kernel's UDP processing, charged to no process)
+            "machine_idle": spent.get("idle", 0.0) / busy,
+            "machine_softirq": spent.get("softirq", 0.0) / busy,
             "guided": sum(m == "GUIDED" for m in modes),
             "armed": armed,
         }
@@ -497,7 +505,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             f"| {r['preflight_s']:.1f} | {min(r['guided'], r['armed'])}/{n} | {load:.1f} |",
             flush=True,
         )
-        print(f"    leaked subscribers after preflight: {r['leaked_listeners']}", flush=True)
+        print(
+            f"    leaked subscribers after preflight: {r['leaked_listeners']}; machine over "
+            f"the window: {r['machine_idle']:.0%} idle, {r['machine_softirq']:.0%} softirq",
+            flush=True,
+        )
         if "mock" in r:
             print(f"    mock: {r['mock']}", flush=True)
     print("\nloop parts offline, same layout, median ms (no network):")
