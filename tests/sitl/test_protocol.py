@@ -123,24 +123,27 @@ async def test_message_interval_and_data_stream(
     assert await client.command(510, 32, target=2) == ACCEPTED
     assert (await asyncio.wait_for(mi, 5)).interval_us == 20_000
     assert await client.command(511, 9999, 1000, target=2) != ACCEPTED  # cannot stream that
+
+    # Count by the messages' own time_boot_ms (sim time) over a 2 s window, after waiting a
+    # little longer so that every message of the window has been delivered even on a loaded
+    # machine: the count is then a property of the stream, not of the scheduler.
+    def in_window(name: str, t0: float) -> int:
+        lo, hi = t0 * 1000.0, (t0 + 2.0) * 1000.0
+        return sum(1 for m in client.received if m.get_type() == name and lo <= m.time_boot_ms < hi)
+
     await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
     client.received.clear()
-    t0 = swarm.sim_time
-    await swarm.wait_sim_time(t0 + 2.0, timeout=5)
-    counts = {
-        n: sum(1 for m in client.received if m.get_type() == n)
-        for n in ("LOCAL_POSITION_NED", "ATTITUDE")
-    }
-    assert 90 <= counts["LOCAL_POSITION_NED"] <= 110
-    assert counts["ATTITUDE"] == 0
+    t0 = swarm.sim_time + 0.5
+    await swarm.wait_sim_time(t0 + 3.0, timeout=10)
+    assert 95 <= in_window("LOCAL_POSITION_NED", t0) <= 105
+    assert in_window("ATTITUDE", t0) == 0
     if autopilot == "ardupilot":  # REQUEST_DATA_STREAM: EXTRA1 (ATTITUDE) at 10 Hz
         client.send(mavlink.MAVLink_request_data_stream_message(2, 1, 10, 10, 1))
         await swarm.wait_sim_time(swarm.sim_time + 0.3, timeout=5)
         client.received.clear()
-        t0 = swarm.sim_time
-        await swarm.wait_sim_time(t0 + 2.0, timeout=5)
-        n_att = sum(1 for m in client.received if m.get_type() == "ATTITUDE")
-        assert 18 <= n_att <= 22
+        t0 = swarm.sim_time + 0.5
+        await swarm.wait_sim_time(t0 + 3.0, timeout=10)
+        assert 19 <= in_window("ATTITUDE", t0) <= 21
 
 
 async def test_request_message(swarm: Swarm, client: Client, autopilot: str) -> None:
