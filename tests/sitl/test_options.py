@@ -209,8 +209,10 @@ async def test_latency_and_duplication() -> None:
             c.received.clear()
             await swarm.wait_sim_time(swarm.sim_time + 3, timeout=5)
             seqs = [m.get_seq() for m in c.received if m.get_type() == "HEARTBEAT"]
-            later = seqs[1:]  # the clear() may have fallen between the two copies of the first
-            assert len(set(later)) >= 2 and all(later.count(q) == 2 for q in set(later) - {seqs[0]})
+            # The clear() may fall between the two copies of the first heartbeat, and the
+            # second copy of the last may still be in flight: judge the ones in between.
+            middle = set(seqs) - {seqs[0], seqs[-1]}
+            assert len(middle) >= 1 and all(seqs.count(q) == 2 for q in middle)
             swarm.faults(2).clear()
             assert swarm.faults(2).config.perfect_link
         finally:
