@@ -85,6 +85,12 @@ class Guidance:
         return out
 
 
+def _rows(a: FloatArray, index: IntArray) -> FloatArray:
+    """``a[index]`` for an (n, 2) array: ``np.take`` is ~9x faster than fancy indexing here."""
+    out: FloatArray = np.take(a, index, axis=0)
+    return out
+
+
 def _pair_sum(n: int, i: IntArray, j: IntArray, terms: FloatArray) -> FloatArray:
     """sum over pairs of ``terms`` (P, 2) into row i and minus it into row j: (n, 2)."""
     if not i.size:
@@ -110,7 +116,7 @@ def formation_terms(
     same = alliance[pairs[:, 0]] == alliance[pairs[:, 1]]
     same &= alliance[pairs[:, 0]] >= 0
     i, j = pairs[same, 0], pairs[same, 1]
-    dx = positions[i] - positions[j]  # x_i - x_j
+    dx = _rows(positions, i) - _rows(positions, j)  # x_i - x_j
     dist = norms(dx)
     a_ij = adjacency_weight(dist, gains.d_expect, gains.h)
     # Position coordination: -lambda_1 sum_j a_ij [(x_i - x_j) - (p_i - p_j)], eq. (20),
@@ -125,17 +131,18 @@ def formation_terms(
         0.0,
     ) / np.maximum(dist, _TINY)
     terms = (push - gains.lambda_1 * a_ij)[:, None] * dx
-    terms += (gains.lambda_1 * a_ij)[:, None] * (offsets[i] - offsets[j])
+    terms += (gains.lambda_1 * a_ij)[:, None] * (_rows(offsets, i) - _rows(offsets, j))
     u = _pair_sum(n, i, j, terms)
     controlled = alliance >= 0
     lead_idx = np.where(leader >= 0, leader, np.arange(n))
     # Velocity coordination.
     if gains.velocity_consensus == "leader":
-        u -= gains.k_v * (velocities - velocities[lead_idx])
+        u -= gains.k_v * (velocities - _rows(velocities, lead_idx))
     else:
-        u -= gains.k_v * _pair_sum(n, i, j, a_ij[:, None] * (velocities[i] - velocities[j]))
+        dv = _rows(velocities, i) - _rows(velocities, j)
+        u -= gains.k_v * _pair_sum(n, i, j, a_ij[:, None] * dv)
     # Pinning to the leader (ours, SPEC section 8): -k_0 (x_i - x_L - (p_i - p_L)).
-    u -= gains.k_0 * (positions - positions[lead_idx] - (offsets - offsets[lead_idx]))
+    u -= gains.k_0 * (positions - _rows(positions, lead_idx) - (offsets - _rows(offsets, lead_idx)))
     # Leaders navigate (SPEC section 8): a saturated velocity-tracking term; no consensus.
     is_leader = guidance.is_leader
     if np.any(is_leader):
@@ -169,8 +176,8 @@ def separation_guard(
         return np.zeros((n, 2))
     ok = active[pairs[:, 0]] & active[pairs[:, 1]]
     i, j = pairs[ok, 0], pairs[ok, 1]
-    r = positions[j] - positions[i]
-    w = velocities[j] - velocities[i]
+    r = _rows(positions, j) - _rows(positions, i)
+    w = _rows(velocities, j) - _rows(velocities, i)
     ww = np.einsum("ij,ij->i", w, w)
     horizon = gains.guard_horizon_s
     t_ca = np.where(ww > _TINY, -np.einsum("ij,ij->i", r, w) / np.maximum(ww, _TINY), 0.0)
@@ -262,7 +269,7 @@ def accelerations(
     if pairs is None:
         pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
     if pairs.shape[0]:
-        d = norms(positions[pairs[:, 0]] - positions[pairs[:, 1]])
+        d = norms(_rows(positions, pairs[:, 0]) - _rows(positions, pairs[:, 1]))
         commu = pairs[d <= gains.d_commu]
     else:
         commu = pairs

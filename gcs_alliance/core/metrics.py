@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
 
 from gcs_alliance.core.dynamics import norms
 from gcs_alliance.core.graph import adjacency_weight, degrees, neighbour_pairs
@@ -37,8 +38,14 @@ def _as_rows(values: ArrayLike, name: str) -> FloatArray:
     return a
 
 
+_PDIST_MAX = 3000  # pdist's condensed matrix: 36 MB at 3000 rows
+
+
 def _ordered_pair_distance_sum(e: FloatArray) -> float:
     """``sum_{i != j} |e_i - e_j|`` for the rows of ``e`` (m, d)."""
+    if e.shape[0] <= _PDIST_MAX:
+        # scipy's C loop over the m (m - 1) / 2 pairs; each counts twice in the ordered sum.
+        return 2.0 * float(pdist(e).sum())
     total = 0.0
     for start in range(0, e.shape[0], _BLOCK):
         block = e[start : start + _BLOCK]

@@ -549,7 +549,9 @@ class Network:
         return lambda: self.off_message(msg_type, callback)
 
     def off_message(self, msg_type: str, callback: MessageCallback) -> None:
-        rest = tuple(cb for cb in self._listeners.get(msg_type, ()) if cb is not callback)
+        # ==, not `is`: a bound method (Expectation._check) is a new object at each access,
+        # and with `is` nothing was ever removed (a listener leaked per expectation).
+        rest = tuple(cb for cb in self._listeners.get(msg_type, ()) if cb != callback)
         if rest:
             self._listeners[msg_type] = rest
         else:
