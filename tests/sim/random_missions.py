@@ -1,4 +1,5 @@
-"""Seeded random missions for the separation property test (and the benchmarks)."""
+"""Seeded random missions for the separation property test (issue 2: 200 missions, split in
+two test files so that the test runner can fly the halves on both cores)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ import math
 from typing import Any
 
 import numpy as np
+
+MISSIONS = 200
+HALF = MISSIONS // 2
 
 SHAPES = ("v", "line", "column", "echelon", "zigzag", "wedge", "circle", "grid")
 
@@ -73,3 +77,24 @@ def random_mission(seed: int) -> dict[str, Any]:
         },
         "max_time_s": 1500,
     }
+
+
+def fly_and_check(seeds: range) -> None:
+    """Fly each seeded mission in process; every one keeps the minimum separation above
+    D_wing, and nearly all complete."""
+    import tempfile
+    from pathlib import Path
+
+    from gcs_alliance.mission import parse_mission
+    from gcs_alliance.sim.engine import simulate
+
+    too_close, completed = [], 0
+    for seed in seeds:
+        mission = parse_mission(random_mission(seed))
+        with tempfile.TemporaryDirectory() as out:
+            s = simulate(mission, Path(out))
+        if not s["min_separation_m"] > mission.parameters.d_wing_m:
+            too_close.append((seed, s["min_separation_m"]))
+        completed += bool(s["mission_completed"])
+    assert too_close == []
+    assert completed >= 0.95 * len(seeds)
