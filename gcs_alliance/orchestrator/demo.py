@@ -31,7 +31,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help=f"mission YAML file (default: {PAPER.name})",
     )
     parser.add_argument(
-        "--speedup", type=float, default=20.0, help="simulation clock / wall clock of the mock (20)"
+        "--speedup", type=float, default=30.0, help="simulation clock / wall clock of the mock (30)"
     )
     parser.add_argument(
         "--autopilot",
