@@ -327,9 +327,7 @@ def _phase_of(state: MissionState) -> Phase:
         return Phase.FINAL
     if stages & {Stage.TRANSIT, Stage.TASK}:
         return Phase.TASKING
-    if stages & {Stage.RETURN, Stage.WAIT} and Stage.FORMATION not in stages:
-        return Phase.REGROUP
-    if any(a.objective is not None for a in state.alliances):
+    if stages & {Stage.RETURN, Stage.WAIT}:
         return Phase.REGROUP
     return Phase.CRUISE
 
