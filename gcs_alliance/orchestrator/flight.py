@@ -262,6 +262,10 @@ class ControlLoop:
         try:
             async with asyncio.TaskGroup() as tg:
                 return await self._loop(tg)
+        except BaseExceptionGroup as group:
+            # The loop's own error (FleetError) or a mode switch's (CommandError) comes out of
+            # the TaskGroup wrapped; report the first one as itself, a one-line message.
+            raise group.exceptions[0] from None
         finally:
             for u in unsubscribe:
                 u()

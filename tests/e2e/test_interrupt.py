@@ -50,3 +50,19 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
     run = read_run(tmp_path)
     assert run.time.size > 50
     assert any(e["kind"] == "mission_started" for e in run.events)
+
+
+def test_fleet_that_goes_silent_is_a_one_line_error(tmp_path: Path) -> None:
+    """Every vehicle dies mid-mission: the loop reports the lost fleet as itself (not wrapped
+    in an exception group), so the CLI prints one line and exits 1."""
+    from gcs_alliance.errors import FleetError
+
+    def kill_all(swarm: object, e: Event) -> None:
+        if e.kind == "mission_started":
+            swarm.faults(None).set(die_at=swarm.sim_time + 5.0)  # type: ignore[attr-defined]
+
+    from tests.e2e.conftest import fly_on_swarm
+
+    with pytest.raises(FleetError) as info:
+        asyncio.run(fly_on_swarm(paper(), tmp_path, on_event=kill_all, lost_after_s=2.0))
+    assert "lost" in str(info.value)
