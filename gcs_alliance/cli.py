@@ -73,11 +73,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GcsAllianceError as exc:
         print(f"gcs-alliance: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BaseExceptionGroup as group:
+        # Errors of concurrent tasks (a TaskGroup): user-facing ones are still one line each.
+        ours, rest = group.split(GcsAllianceError)
+        if ours is None or rest is not None:
+            raise
+        errors = _leaves(ours)
+        for e in errors:
+            print(f"gcs-alliance: error: {e}", file=sys.stderr)
+        return errors[0].exit_code
     except KeyboardInterrupt:
         print("gcs-alliance: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_BAD_INPUT
+
+
+def _leaves(group: BaseExceptionGroup[GcsAllianceError]) -> list[GcsAllianceError]:
+    out: list[GcsAllianceError] = []
+    for e in group.exceptions:
+        out += _leaves(e) if isinstance(e, BaseExceptionGroup) else [e]
+    return out
 
 
 if __name__ == "__main__":
