@@ -106,9 +106,26 @@ def _quiet(_: str) -> None:
     pass
 
 
+def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str, float], ...]:
+    """What the control loop needs from each vehicle: its position message at twice the control
+    rate (at most 50 Hz), so that a tick never uses a sample older than half a period (the
+    latency from a frame's arrival to the setpoint that used it is mostly that age), and the
+    rest slowly."""
+    fast = min(2.0 * mission.control.rate_hz, 50.0)
+    local = options.position_source == "local"
+    return (
+        ("LOCAL_POSITION_NED", fast if local else 1.0),
+        ("GLOBAL_POSITION_INT", 1.0 if local else fast),
+        ("ATTITUDE", 2.0),
+        ("SYS_STATUS", 1.0),
+        ("BATTERY_STATUS", 1.0),
+    )
+
+
 def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
     o = mission.origin
     return NetworkConfig(
+        telemetry_hz=telemetry_rates(mission, options),
         gcs_sysid=options.gcs_sysid,
         gcs_compid=options.gcs_compid,
         stale_after_s=options.stale_after_s,
