@@ -86,7 +86,11 @@ class Guidance:
 
 
 def _rows(a: FloatArray, index: IntArray) -> FloatArray:
-    """``a[index]`` for an (n, 2) array: ``np.take`` is ~9x faster than fancy indexing here."""
+    """``a[index]`` for an (n, 2) array: ``np.take`` is ~9x faster than fancy indexing for
+    thousands of pairs, fancy indexing cheaper for a handful (take's call overhead)."""
+    if index.size < 256:
+        small: FloatArray = a[index]
+        return small
     out: FloatArray = np.take(a, index, axis=0)
     return out
 

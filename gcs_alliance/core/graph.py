@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix, csr_matrix
@@ -23,6 +25,15 @@ IntArray = NDArray[np.intp]
 
 _DENSE_MAX = 40  # up to this many vehicles, test every pair instead of building a KD-tree
 _ECCENTRICITY_CHUNK = 512  # BFS sources per batch: bounds memory at 512 * n floats
+
+
+@functools.lru_cache(maxsize=_DENSE_MAX + 1)
+def _upper_pairs(n: int) -> tuple[IntArray, IntArray]:
+    """``np.triu_indices(n, 1)``, cached: the small-fleet path asks for it every control step."""
+    i, j = np.triu_indices(n, k=1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i.astype(np.intp), j.astype(np.intp)
 
 
 def neighbour_pairs(positions: ArrayLike, radius: float, *, sort: bool = True) -> IntArray:
@@ -39,7 +50,7 @@ def neighbour_pairs(positions: ArrayLike, radius: float, *, sort: bool = True) -
         return np.zeros((0, 2), dtype=np.intp)
     if x.shape[0] <= _DENSE_MAX:
         # Small fleets: every pair at once is cheaper than building a tree (already sorted).
-        i, j = np.triu_indices(x.shape[0], k=1)
+        i, j = _upper_pairs(x.shape[0])
         d = x[i] - x[j]
         near = np.einsum("ij,ij->i", d, d) <= radius * radius
         return np.stack([i[near], j[near]], axis=1).astype(np.intp)

@@ -38,12 +38,13 @@ def _as_rows(values: ArrayLike, name: str) -> FloatArray:
     return a
 
 
+_PDIST_MIN = 64  # below, pdist's per-call overhead (~50 us) exceeds the broadcast's work
 _PDIST_MAX = 3000  # pdist's condensed matrix: 36 MB at 3000 rows
 
 
 def _ordered_pair_distance_sum(e: FloatArray) -> float:
     """``sum_{i != j} |e_i - e_j|`` for the rows of ``e`` (m, d)."""
-    if e.shape[0] <= _PDIST_MAX:
+    if _PDIST_MIN <= e.shape[0] <= _PDIST_MAX:
         # scipy's C loop over the m (m - 1) / 2 pairs; each counts twice in the ordered sum.
         return 2.0 * float(pdist(e).sum())
     total = 0.0
