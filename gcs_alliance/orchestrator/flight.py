@@ -260,15 +260,31 @@ class ControlLoop:
         self.v_min = np.asarray(speed_floor(mission))
         self.sysids = np.asarray(mission.sysids, dtype=np.int64)
         self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
-        self._rx_used: dict[int, float] = {}
+        self._rx_used: dict[tuple[int, int], float] = {}  # (link, sysid) -> receive time
+        # The clock gate: the loop sleeps until half the live vehicles have reported a position
+        # at or past the next tick's mission time (the fleet clock is their median), checked
+        # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on
+        # every one of the N x 20 position messages a second.
         self._telemetry = asyncio.Event()
+        self._base: dict[tuple[int, int], float] = {}  # vehicle clock at mission time 0
+        self._wake_at = 0.0
+        self._need = 1
+        self._ready: set[tuple[int, int]] = set()
+        self._heard = False
 
-    def _poke(self, *_: object) -> None:
-        self._telemetry.set()
+    def _poke(self, msg: Any, link: Any) -> None:
+        self._heard = True
+        key = (link.id, msg.get_srcSystem())
+        base = self._base.get(key)
+        if base is None or msg.time_boot_ms * 1e-3 - base < self._wake_at - 1e-9:
+            return
+        self._ready.add(key)
+        if len(self._ready) >= self._need:
+            self._telemetry.set()
 
-    def _sent(self, msg: Any, _link: object) -> None:
+    def _sent(self, msg: Any, link: Any) -> None:
         if msg.name == SETPOINT:
-            rx = self._rx_used.pop(int(msg["target_system"]), None)
+            rx = self._rx_used.pop((link.id, int(msg["target_system"])), None)
             if rx is not None:
                 self.stats.latencies_s.append(self.net.now() - rx)
 
@@ -287,20 +303,28 @@ class ControlLoop:
             for u in unsubscribe:
                 u()
 
-    async def _next_telemetry(self) -> None:
+    async def _wait_for_clock(self, mission_t: float, live: int) -> None:
+        """Sleep until ``ceil(live / 2)`` vehicles report positions at mission time
+        ``mission_t`` or later; after ``lost_after_s`` (wall) return anyway so the caller
+        re-counts the live vehicles, unless nothing at all was heard (the fleet is lost)."""
+        self._wake_at, self._need = mission_t, max(1, math.ceil(live / 2))
+        self._ready.clear()
         self._telemetry.clear()
+        self._heard = False
         try:
             async with asyncio.timeout(self.options.lost_after_s):
                 await self._telemetry.wait()
         except TimeoutError:
-            raise FleetError(
-                f"no telemetry from any vehicle for {self.options.lost_after_s:g} s: fleet lost"
-            ) from None
+            if not self._heard:
+                raise FleetError(
+                    f"no telemetry from any vehicle for {self.options.lost_after_s:g} s: fleet lost"
+                ) from None
 
     async def _loop(self, tg: asyncio.TaskGroup) -> Tick:
         net, dt = self.net, self.dt
         arrays = net.fleet.snapshot(self.keys, net.now())
         base = arrays.vehicle_time.copy()  # each vehicle's own clock at mission time 0
+        self._base = {(k.link, k.sysid): float(b) for k, b in zip(self.keys, base, strict=True)}
         state: MissionState | None = None
         next_t = 0.0
         offboard_requested = not self.px4
@@ -312,7 +336,7 @@ class ControlLoop:
                 raise FleetError("every vehicle is lost")
             fleet_t = float(np.median(mission_t[ok]))
             if fleet_t + 1e-9 < next_t:
-                await self._next_telemetry()
+                await self._wait_for_clock(next_t, int(np.count_nonzero(ok)))
                 continue
             behind = int((fleet_t - next_t) // dt)
             if behind > 0:  # the loop fell behind the vehicles' clock: skip, and count it
@@ -367,10 +391,9 @@ class ControlLoop:
         )
         v, u = tick.velocity_setpoints, tick.accelerations
         for i in np.flatnonzero(send):
-            sysid = int(self.sysids[i])
             key = self.keys[i]
             if math.isfinite(receive_time[i]):
-                self._rx_used[sysid] = float(receive_time[i])
+                self._rx_used[(key.link, key.sysid)] = float(receive_time[i])
             self.net.send_setpoint(
                 key,
                 velocity=(float(v[i, 0]), float(v[i, 1]), float(-climb[i])),
