@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,8 +12,15 @@ from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.cli import add_flight_arguments, flight_options, report
 from gcs_alliance.orchestrator.display import FlightDisplay
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.orchestrator.flight import (
+    FlightOptions,
+    FlightResult,
+    OnEvent,
+    OnTick,
+    fly_mission,
+)
 from gcs_alliance.sim.cli import default_run_dir
+from sitl_mock import Swarm, SwarmConfig
 
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
 
@@ -48,19 +56,23 @@ async def fly_on_mock(
     *,
     speedup: float,
     autopilot: str,
-    display: FlightDisplay | None = None,
     options: FlightOptions | None = None,
-) -> FlightResult:
-    """Start the mock swarm of ``mission`` and fly the mission on it; the swarm stops after."""
-    from sitl_mock import Swarm, SwarmConfig
+    setup: Callable[[Swarm], None] | None = None,
+    say: Callable[[str], None] | None = None,
+    on_event: OnEvent | None = None,
+    on_tick: OnTick | None = None,
+) -> tuple[FlightResult, Swarm]:
+    """Start the mock swarm of ``mission``, fly the mission on it over UDP, stop the swarm.
 
+    ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
+    with the result so that its counters can be read after."""
     cfg = SwarmConfig.from_mission(mission, speedup=speedup, autopilot=autopilot, base_port=0)
     async with Swarm(cfg) as swarm:
+        if setup is not None:
+            setup(swarm)
         urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
-        if display is not None:
-            display.say(
-                f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ..."
-            )
+        if say is not None:
+            say(f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ...")
         opts = replace(
             options or FlightOptions(urls=(), out_dir=out),
             urls=urls,
@@ -68,11 +80,10 @@ async def fly_on_mock(
             position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
             geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
         )
-        if display is None:
-            return await fly_mission(mission, opts)
-        return await fly_mission(
-            mission, opts, say=display.say, on_event=display.on_event, on_tick=display.on_tick
+        result = await fly_mission(
+            mission, opts, say=say or (lambda _: None), on_event=on_event, on_tick=on_tick
         )
+    return result, swarm
 
 
 def main(args: argparse.Namespace) -> int:
@@ -80,14 +91,16 @@ def main(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir(mission.name)
     options = flight_options(args, out, urls=())
     with FlightDisplay(f"demo {mission.name}", mission.max_time_s, quiet=args.quiet) as display:
-        result = asyncio.run(
+        result, _ = asyncio.run(
             fly_on_mock(
                 mission,
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
-                display=display,
                 options=options,
+                say=display.say,
+                on_event=display.on_event,
+                on_tick=display.on_tick,
             )
         )
     return report(result, not args.no_plots)
