@@ -1,11 +1,14 @@
 """Fleet state: one :class:`Vehicle` per (link, sysid), the last message of each type with its
 receive time, and the fleet as arrays for the core (issue 4 item 2; STYLE 5).
 
-The hot path (:meth:`Vehicle.record`, called by the link layer for every frame) only stores the
+The hot path (:meth:`Vehicle.record`, called by the link layer for every frame) stores the
 message object and its monotonic receive time in two dicts whose keys already exist after the
-first frame of each type; everything else (position in the mission frame, mode, armed, battery,
-health) is decoded on demand from those messages. So staleness is a query on timestamps, and a
-telemetry burst costs two dict stores per frame.
+first frame of each type; everything else (mode, battery, health) is decoded on demand from
+those messages. So staleness is a query on timestamps, and a telemetry burst costs two dict
+stores per frame. The few messages the control loop reads every tick (the position message,
+HEARTBEAT, ATTITUDE) are also written, on arrival, into the fleet's preallocated columns
+(:class:`FleetTable`, one row per vehicle), so that :meth:`Fleet.snapshot` of 1000 vehicles is a
+handful of array gathers instead of a Python loop over the vehicles.
 
 Frames and units: positions are NED metres in the *mission frame*; velocities NED m/s;
 altitude is metres up above the mission origin; times are seconds. Vehicle time is the
@@ -29,7 +32,7 @@ The default (``None``) is ``"global"`` when an origin is given, ``"local"`` othe
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
@@ -122,15 +125,24 @@ class Vehicle:
         "last",
         "link",
         "peer",
+        "row",
         "rx",
         "rx_count",
         "rx_lost",
         "seq",
         "sysid",
+        "table",
     )
 
     def __init__(
-        self, key: VehicleKey, compid: int, peer: Hashable, config: FleetConfig, now: float
+        self,
+        key: VehicleKey,
+        compid: int,
+        peer: Hashable,
+        config: FleetConfig,
+        now: float,
+        table: FleetTable | None = None,
+        row: int = 0,
     ) -> None:
         self.key = key
         self.link = key.link
@@ -145,11 +157,19 @@ class Vehicle:
         self.rx_count = 0
         self.rx_lost = 0
         self.seq = -1
+        #: the fleet's columns and this vehicle's row in them (row 0 of a private table if the
+        #: vehicle was made outside a fleet)
+        self.table = FleetTable(config.position_message) if table is None else table
+        self.row = row
 
     def record(self, msg_type: str, msg: Message, now: float) -> None:
-        """Keep ``msg`` as the last of its type (the link layer inlines this on its hot path)."""
+        """Keep ``msg`` as the last of its type, and in the fleet's columns if it is one of
+        theirs (the link layer inlines this on its hot path)."""
         self.last[msg_type] = msg
         self.rx[msg_type] = now
+        update = self.table.updaters.get(msg_type)
+        if update is not None:
+            update(self.row, msg, now)
 
     def count_seq(self, seq: int) -> None:
         """Account one frame with sequence number ``seq`` (the link layer inlines this): a
@@ -268,6 +288,82 @@ class Vehicle:
         return f"Vehicle(link={self.link}, sysid={self.sysid}, compid={self.compid})"
 
 
+class FleetTable:
+    """The fleet's per-tick state as preallocated columns, one row per vehicle, written as the
+    messages arrive (row 0 is nobody's: always NaN / False, the row of an unknown vehicle).
+
+    ``pos`` (rows, 6): the position message's raw fields, LOCAL_POSITION_NED ``x, y, z, vx,
+    vy, vz`` (m, m/s) or GLOBAL_POSITION_INT ``lat, lon, alt, vx, vy, vz`` (degE7, mm, cm/s);
+    ``vehicle_time`` its ``time_boot_ms`` / 1000; ``pos_rx`` / ``hb_rx`` the receive times of
+    the last position message / HEARTBEAT (NaN: never); ``armed`` from the last HEARTBEAT;
+    ``yaw`` from the last ATTITUDE (rad). ``updaters`` maps a message type to the function that
+    writes it, ``update(row, msg, now)``: the link layer calls it for those types only.
+    """
+
+    __slots__ = ("armed", "capacity", "hb_rx", "pos", "pos_rx", "rows", "updaters",
+                 "vehicle_time", "yaw")  # fmt: skip
+
+    def __init__(self, position_message: str, capacity: int = 64) -> None:
+        self.rows = 1  # row 0: nobody
+        self.capacity = 0
+        nan = math.nan
+        self.pos: FloatArray = np.full((0, 6), nan)
+        self.vehicle_time: FloatArray = np.full(0, nan)
+        self.pos_rx: FloatArray = np.full(0, nan)
+        self.hb_rx: FloatArray = np.full(0, nan)
+        self.yaw: FloatArray = np.full(0, nan)
+        self.armed: BoolArray = np.zeros(0, dtype=bool)
+        self._grow(max(capacity, 2))
+        glob = position_message == "GLOBAL_POSITION_INT"
+        on_position = self._on_global if glob else self._on_local
+        self.updaters: dict[str, Callable[[int, Message, float], None]] = {
+            position_message: on_position,
+            "HEARTBEAT": self._on_heartbeat,
+            "ATTITUDE": self._on_attitude,
+        }
+
+    def _grow(self, capacity: int) -> None:
+        old, nan = self.capacity, math.nan
+
+        def extend(a: Any, fill: Any) -> Any:
+            out = np.full((capacity, *a.shape[1:]), fill, dtype=a.dtype)
+            out[:old] = a
+            return out
+
+        self.pos = extend(self.pos, nan)
+        self.vehicle_time = extend(self.vehicle_time, nan)
+        self.pos_rx = extend(self.pos_rx, nan)
+        self.hb_rx = extend(self.hb_rx, nan)
+        self.yaw = extend(self.yaw, nan)
+        self.armed = extend(self.armed, False)
+        self.capacity = capacity
+
+    def new_row(self) -> int:
+        """A row for a new vehicle (the columns double when full)."""
+        if self.rows == self.capacity:
+            self._grow(2 * self.capacity)
+        row = self.rows
+        self.rows += 1
+        return row
+
+    def _on_local(self, row: int, m: Message, now: float) -> None:
+        self.pos[row] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        self.vehicle_time[row] = m.time_boot_ms / 1000.0
+        self.pos_rx[row] = now
+
+    def _on_global(self, row: int, m: Message, now: float) -> None:
+        self.pos[row] = (m.lat, m.lon, m.alt, m.vx, m.vy, m.vz)
+        self.vehicle_time[row] = m.time_boot_ms / 1000.0
+        self.pos_rx[row] = now
+
+    def _on_heartbeat(self, row: int, m: Message, now: float) -> None:
+        self.hb_rx[row] = now
+        self.armed[row] = bool(m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def _on_attitude(self, row: int, m: Message, now: float) -> None:
+        self.yaw[row] = m.yaw
+
+
 @dataclass(frozen=True)
 class FleetArrays:
     """The fleet as the core wants it, rows in the order of the keys asked for.
@@ -300,6 +396,10 @@ class Fleet:
         self.config = config or FleetConfig()
         self._vehicles: dict[VehicleKey, Vehicle] = {}
         self._by_sysid: dict[int, list[Vehicle]] = {}
+        self.table = FleetTable(self.config.position_message)
+        # snapshot's last refs -> (keys, rows): a control loop asks for the same refs each tick
+        self._rows_cache: tuple[tuple[VehicleRef, ...], tuple[VehicleKey | None, ...], Any] | None
+        self._rows_cache = None
 
     # --- membership -------------------------------------------------------------------------
 
@@ -307,8 +407,9 @@ class Fleet:
         key = VehicleKey(link, sysid)
         v = self._vehicles.get(key)
         if v is None:
-            v = Vehicle(key, compid, peer, self.config, now)
+            v = Vehicle(key, compid, peer, self.config, now, self.table, self.table.new_row())
             self._vehicles[key] = v
+            self._rows_cache = None  # a bare sysid may now resolve (or be ambiguous)
             self._by_sysid.setdefault(sysid, []).append(v)
         return v
 
@@ -355,45 +456,19 @@ class Fleet:
     # --- the core's view --------------------------------------------------------------------
 
     def snapshot(self, refs: Sequence[VehicleRef], now: float) -> FleetArrays:
-        """The vehicles ``refs`` as arrays (see :class:`FleetArrays`) at receive time ``now``."""
-        n = len(refs)
+        """The vehicles ``refs`` as arrays (see :class:`FleetArrays`) at receive time ``now``:
+        gathers of the fleet's columns (:class:`FleetTable`), the same values as decoding each
+        vehicle's last messages, and the health of :func:`classify` row by row."""
+        keys, rows = self._rows(refs)
         cfg = self.config
-        pos_type = cfg.position_message
         policy = cfg.health
-        nan = math.nan
-        raw = np.full((n, 6), nan)
-        yaw = np.full(n, nan)
-        vt = np.full(n, nan)
-        rt = np.full(n, nan)
-        fresh = np.zeros(n, dtype=bool)
-        alive = np.zeros(n, dtype=bool)
-        armed = np.zeros(n, dtype=bool)
-        keys: list[VehicleKey | None] = []
-        glob = cfg.source == "global"
-        for i, ref in enumerate(refs):
-            v = self.find(ref)
-            keys.append(None if v is None else v.key)
-            if v is None:
-                continue
-            last = v.last
-            h = classify(now, v.rx.get("HEARTBEAT"), v.rx.get(pos_type), policy)
-            fresh[i] = h is LinkHealth.OK
-            alive[i] = h is not LinkHealth.LOST
-            hb = last.get("HEARTBEAT")
-            armed[i] = hb is not None and bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
-            att = last.get("ATTITUDE")
-            if att is not None:
-                yaw[i] = att.yaw
-            m = last.get(pos_type)
-            if m is None:
-                continue
-            vt[i] = m.time_boot_ms / 1000.0
-            rt[i] = v.rx[pos_type]
-            if glob:
-                raw[i] = (m.lat, m.lon, m.alt, m.vx, m.vy, m.vz)
-            else:
-                raw[i] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
-        if glob:
+        t = self.table
+        raw = t.pos[rows]
+        rt = t.pos_rx[rows]
+        with np.errstate(invalid="ignore"):  # NaN (never received) compares False
+            alive = (now - t.hb_rx[rows]) <= policy.lost_after_s
+            fresh = alive & ((now - rt) <= policy.stale_after_s)
+        if cfg.source == "global":
             north, east, down = cfg.to_mission_frame(
                 raw[:, 0] * 1e-7, raw[:, 1] * 1e-7, raw[:, 2] * 1e-3
             )
@@ -402,18 +477,33 @@ class Fleet:
             north, east, down = raw[:, 0], raw[:, 1], raw[:, 2]
             vel = raw[:, 3:6]
         return FleetArrays(
-            keys=tuple(keys),
+            keys=keys,
             positions=np.stack([north, east], axis=1),
             velocities=np.ascontiguousarray(vel[:, :2]),
             altitude=-np.asarray(down, dtype=np.float64),
             climb_rate=-vel[:, 2],
-            yaw=yaw,
-            vehicle_time=vt,
+            yaw=t.yaw[rows],
+            vehicle_time=t.vehicle_time[rows],
             receive_time=rt,
             fresh=fresh,
             alive=alive,
-            armed=armed,
+            armed=t.armed[rows],
         )
+
+    def _rows(
+        self, refs: Sequence[VehicleRef]
+    ) -> tuple[tuple[VehicleKey | None, ...], npt.NDArray[np.intp]]:
+        """The keys and table rows of ``refs`` (row 0 for an unknown one), cached for the last
+        ``refs`` until a vehicle is added. FleetError for a bare sysid on several links."""
+        refs_t = tuple(refs)
+        cached = self._rows_cache
+        if cached is not None and cached[0] == refs_t:
+            return cached[1], cached[2]
+        found = [self.find(r) for r in refs_t]
+        keys = tuple(None if v is None else v.key for v in found)
+        rows = np.array([0 if v is None else v.row for v in found], dtype=np.intp)
+        self._rows_cache = (refs_t, keys, rows)
+        return keys, rows
 
     def healths(self, now: float) -> Iterable[tuple[VehicleKey, LinkHealth]]:
         return [(v.key, v.health(now)) for v in self._vehicles.values()]

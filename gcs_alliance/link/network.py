@@ -442,6 +442,7 @@ class Network:
         vehicles = link.vehicles
         dispatch = self._dispatch
         tlog = self._tlog
+        columns = self.fleet.table.updaters  # the types the fleet keeps in its arrays
         for m in batch:
             t = m._type
             if t == BAD_DATA_TYPE:
@@ -458,8 +459,11 @@ class Network:
                 if v is None:
                     c.rx_unrouted += 1
             elif hdr.srcComponent == v.compid:
-                v.last[t] = m
+                v.last[t] = m  # Vehicle.record, inlined
                 v.rx[t] = now
+                update = columns.get(t)
+                if update is not None:
+                    update(v.row, m, now)
                 seq = hdr.seq  # link quality: Vehicle.count_seq, inlined
                 gap = (seq - v.seq - 1) & 0xFF
                 if gap < 128 and v.seq >= 0:

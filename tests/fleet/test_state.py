@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -173,3 +174,87 @@ def test_link_quality_from_sequence_numbers() -> None:
     assert v.rx_count == 9 and v.rx_lost == 1 + 1 + 2 + 7
     assert v.loss == pytest.approx(11 / 20)
     assert Fleet().add(0, 2, 1, None, 0.0).loss == 0.0
+
+
+def _decoded(f: Fleet, refs: list[object], now: float) -> dict[str, Any]:
+    """The snapshot as the per-vehicle decoding gives it (the reference for the columns)."""
+    cols: dict[str, list[object]] = {k: [] for k in ("state", "yaw", "vt", "rt", "h", "armed")}
+    for ref in refs:
+        v = f.find(ref)  # type: ignore[arg-type]
+        pos = None if v is None else v.state_ned()
+        cols["state"].append([math.nan] * 6 if pos is None else list(pos))
+        cols["yaw"].append(math.nan if v is None or v.yaw is None else v.yaw)
+        vt = None if v is None else v.vehicle_time()
+        cols["vt"].append(math.nan if vt is None else vt)
+        rt = None if v is None else v.rx.get(f.config.position_message)
+        cols["rt"].append(math.nan if rt is None else rt)
+        cols["h"].append(LinkHealth.LOST if v is None else v.health(now))
+        cols["armed"].append(v is not None and "HEARTBEAT" in v.last and v.armed)
+    return {k: c if k == "h" else np.asarray(c) for k, c in cols.items()}
+
+
+@pytest.mark.parametrize("source", ["local", "global"])
+def test_snapshot_columns_equal_decoding_each_vehicle(source: str) -> None:
+    """300 vehicles (past the columns' first capacity, so they grow), on 3 links, with random
+    messages, some never sending a position, heartbeat, attitude: the array snapshot has the
+    values of decoding each vehicle's last messages, bit for bit, and the health of classify."""
+    rng = np.random.default_rng(7)
+    origin = ORIGIN if source == "global" else None
+    f = Fleet(FleetConfig(origin=origin, position_source=source))  # type: ignore[arg-type]
+    keys = [VehicleKey(int(rng.integers(3)), s) for s in range(1, 301)]
+    for k in keys:
+        v = f.add(k.link, k.sysid, 1, None, 0.0)
+        for _ in range(3):
+            t = float(rng.uniform(0.0, 10.0))
+            kind = rng.integers(4)
+            if kind == 0 and rng.random() < 0.9:
+                v.record("HEARTBEAT", hb(base_mode=int(rng.choice([1, 129]))), t)
+            elif kind == 1 and rng.random() < 0.8:
+                x, y, z, vx, vy, vz = rng.normal(0, 100, 6)
+                v.record("LOCAL_POSITION_NED", lpn(int(t * 1000), x, y, z, vx, vy, vz), t)
+            elif kind == 2:
+                lat, lon = (
+                    ORIGIN.lat_deg + rng.normal(0, 0.01),
+                    ORIGIN.lon_deg + rng.normal(0, 0.01),
+                )
+                gpi = mavlink.MAVLink_global_position_int_message(
+                    int(t * 1000), round(lat * 1e7), round(lon * 1e7),
+                    int(rng.integers(400_000, 600_000)), 0,
+                    *(int(c) for c in rng.integers(-2000, 2000, 3)), 0,
+                )  # fmt: skip
+                v.record("GLOBAL_POSITION_INT", gpi, t)
+            else:
+                yaw = float(rng.uniform(-3, 3))
+                v.record("ATTITUDE", mavlink.MAVLink_attitude_message(0, 0, 0, yaw, 0, 0, 0), t)
+    refs: list[object] = [*rng.permutation(keys)[:250].tolist(), VehicleKey(5, 1)]
+    refs = [VehicleKey(*r) for r in refs]
+    for now in (5.0, 11.0, 14.0):
+        a = f.snapshot(refs, now)  # type: ignore[arg-type]
+        ref = _decoded(f, refs, now)
+        st = ref["state"]
+        np.testing.assert_array_equal(a.positions, st[:, :2])
+        np.testing.assert_array_equal(a.altitude, -st[:, 2])
+        np.testing.assert_array_equal(a.velocities, st[:, 3:5])
+        np.testing.assert_array_equal(a.climb_rate, -st[:, 5])
+        for name, col in (("yaw", "yaw"), ("vehicle_time", "vt"), ("receive_time", "rt")):
+            np.testing.assert_array_equal(getattr(a, name), ref[col])
+        assert a.fresh.tolist() == [h is LinkHealth.OK for h in ref["h"]]
+        assert a.alive.tolist() == [h is not LinkHealth.LOST for h in ref["h"]]
+        assert a.armed.tolist() == ref["armed"].tolist()
+        assert a.keys == tuple(None if f.find(r) is None else r for r in refs)  # type: ignore[arg-type]
+    assert f.table.capacity >= 301 and np.isnan(f.table.pos[0]).all()
+
+
+def test_snapshot_rows_follow_discovery() -> None:
+    """A bare sysid snapshot before and after its vehicle is discovered, and once it is on two
+    links (the cached rows are dropped when a vehicle is added)."""
+    f = Fleet()
+    assert f.snapshot([3], 0.0).keys == (None,)
+    v = f.add(0, 3, 1, None, 0.0)
+    v.record("HEARTBEAT", hb(), 0.0)
+    v.record("LOCAL_POSITION_NED", lpn(0, 1, 2, -3), 0.0)
+    a = f.snapshot([3], 0.0)
+    assert a.keys == (VehicleKey(0, 3),) and a.positions.tolist() == [[1.0, 2.0]]
+    f.add(1, 3, 1, None, 0.0)
+    with pytest.raises(FleetError, match="sysid 3 is on links 0, 1"):
+        f.snapshot([3], 0.0)
