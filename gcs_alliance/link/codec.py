@@ -10,10 +10,12 @@ link, because pymavlink parsers keep partial frames between calls.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.link.messages import OutMessage
@@ -127,6 +129,116 @@ class Encoder:
         frame: bytes = msg.pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
         return frame
+
+    def take_seq(self) -> int:
+        """The sequence number of the next frame, and advance it (a frame packed elsewhere,
+        by :func:`pack_setpoints`, goes out with it)."""
+        mav = self._mav
+        seq = int(mav.seq)
+        mav.seq = (seq + 1) & 0xFF
+        return seq
+
+    @property
+    def batchable(self) -> bool:
+        """Whether :func:`pack_setpoints` packs this encoder's frames (not when signing)."""
+        return not self._mav.signing.sign_outgoing
+
+    @property
+    def identity(self) -> tuple[int, int]:
+        """(sysid, compid) the frames are sent as."""
+        return int(self._mav.srcSystem), int(self._mav.srcComponent)
+
+
+# --- SET_POSITION_TARGET_LOCAL_NED for a whole fleet in one go -----------------------------------
+
+_SPT = mavlink.MAVLink_set_position_target_local_ned_message
+#: the payload in wire order (fields sorted by size, as pymavlink's ``unpacker``: <IfffffffffffHBBB)
+SETPOINT_PAYLOAD = np.dtype(
+    [("time_boot_ms", "<u4")]
+    + [(f, "<f4") for f in _SPT.ordered_fieldnames[1:12]]
+    + [("type_mask", "<u2"), ("target_system", "u1"), ("target_component", "u1"),
+       ("coordinate_frame", "u1")]
+)  # fmt: skip
+SETPOINT_FLOATS: tuple[str, ...] = tuple(_SPT.ordered_fieldnames[1:12])  # x .. yaw_rate
+assert SETPOINT_PAYLOAD.itemsize == _SPT.unpacker.size == 53
+_HEADER = 10  # MAVLink 2: magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
+_CRC_EXTRA = bytes([_SPT.crc_extra])
+_crc16: Callable[[bytes], int] = (
+    mavlink.mcrf4xx if mavlink.mcrf4xx is not None else (lambda b: int(mavlink.x25crc(b).crc))
+)
+
+
+def pack_setpoints(
+    seq: npt.ArrayLike,
+    src: tuple[int, int],
+    target_system: npt.ArrayLike,
+    target_component: npt.ArrayLike,
+    time_boot_ms: int,
+    values: npt.ArrayLike,
+    type_mask: int,
+    frame: int,
+) -> list[bytes | None]:
+    """MAVLink 2 frames of SET_POSITION_TARGET_LOCAL_NED for n vehicles at once, byte for byte
+    what pymavlink's encoder makes of the same fields (tests/link/test_codec.py checks it).
+
+    ``seq`` (n,) each frame's sequence number; ``src`` our (sysid, compid); ``target_system``,
+    ``target_component`` (n,); ``values`` (n, 11) float: x, y, z, vx, vy, vz, afx, afy, afz,
+    yaw, yaw_rate (packed as float32, as pymavlink does). The payloads are built as one numpy
+    record array, the trailing zero bytes stripped per frame (MAVLink 2), the CRC (with the
+    message's CRC extra) computed per frame. A frame pymavlink would refuse to pack (a finite
+    value too large for a float32) is ``None``; fields out of their integer range: ValueError.
+    """
+    vals = np.asarray(values, dtype=np.float64)
+    n = vals.shape[0]
+    if vals.shape != (n, 11):
+        raise ValueError(f"values must be (n, 11), got {vals.shape}")
+    ints = {
+        "seq": np.asarray(seq), "target_system": np.asarray(target_system),
+        "target_component": np.asarray(target_component),
+    }  # fmt: skip
+    for name, col in ints.items():
+        if col.shape != (n,) or (n and (col.min() < 0 or col.max() > 255)):
+            raise ValueError(f"{name} must be (n,) of 0..255")
+    if not (0 <= type_mask <= 0xFFFF and 0 <= frame <= 255):
+        raise ValueError("type_mask must be 0..65535 and frame 0..255")
+    payload = np.zeros(n, dtype=SETPOINT_PAYLOAD)
+    payload["time_boot_ms"] = int(time_boot_ms) & 0xFFFFFFFF
+    with np.errstate(over="ignore"):
+        f32 = vals.astype(np.float32)
+    overflow = np.any(np.isinf(f32) & np.isfinite(vals), axis=1)
+    for j, name in enumerate(SETPOINT_FLOATS):
+        payload[name] = f32[:, j]
+    payload["type_mask"] = type_mask
+    payload["target_system"] = ints["target_system"]
+    payload["target_component"] = ints["target_component"]
+    payload["coordinate_frame"] = frame
+    size = SETPOINT_PAYLOAD.itemsize
+    body = payload.view(np.uint8).reshape(n, size)
+    nonzero = body != 0
+    # payload length after stripping trailing zeros (at least 1 byte, as pymavlink)
+    plen = np.maximum(size - np.argmax(nonzero[:, ::-1], axis=1), 1)
+    plen[~nonzero.any(axis=1)] = 1
+    rows = np.zeros((n, _HEADER + size), dtype=np.uint8)
+    rows[:, 0] = 0xFD
+    rows[:, 1] = plen
+    rows[:, 4] = ints["seq"]
+    rows[:, 5], rows[:, 6] = src
+    rows[:, 7] = _SPT.id & 0xFF
+    rows[:, 8] = (_SPT.id >> 8) & 0xFF
+    rows[:, 9] = _SPT.id >> 16
+    rows[:, _HEADER:] = body
+    raw = rows.tobytes()
+    stride = _HEADER + size
+    out: list[bytes | None] = []
+    crc, extra = _crc16, _CRC_EXTRA
+    for i, (length, bad) in enumerate(zip(plen.tolist(), overflow.tolist(), strict=True)):
+        if bad:
+            out.append(None)
+            continue
+        start = i * stride
+        head = raw[start : start + _HEADER + length]
+        out.append(head + crc(head[1:] + extra).to_bytes(2, "little"))
+    return out
 
 
 @dataclass(slots=True)

@@ -23,11 +23,14 @@ import contextlib
 import logging
 import struct
 import time
-from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
+from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
 
 from gcs_alliance.errors import CommandError, FleetError
 from gcs_alliance.fleet.modes import (
@@ -50,6 +53,7 @@ from gcs_alliance.link.codec import (
     command_name,
     merge_counters,
     message_id,
+    pack_setpoints,
     result_name,
 )
 from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
@@ -63,6 +67,7 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
+SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
 DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
     ("LOCAL_POSITION_NED", 10.0),
@@ -712,6 +717,66 @@ class Network:
             target_component=v.compid,
         )
         self._links[v.link].offer((v.sysid, "SETPOINT"), message, v.peer)
+
+    def send_setpoints(
+        self,
+        refs: Sequence[VehicleRef],
+        values: npt.ArrayLike,
+        *,
+        type_mask: int,
+        frame: int = msgs.MAV_FRAME_LOCAL_NED,
+    ) -> npt.NDArray[np.bool_]:
+        """One SET_POSITION_TARGET_LOCAL_NED to each of ``refs``, sent now (the control loop's
+        batch path: one numpy pack of every payload, :func:`pack_setpoints`, byte for byte
+        what :meth:`send_setpoint` sends; no :class:`OutMessage` or pymavlink object per
+        vehicle). ``values`` (n, 11): x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate, the
+        fields ``type_mask`` does not ignore in the units of
+        :func:`~gcs_alliance.link.messages.set_position_target_local_ned`.
+
+        Each frame takes its link's next sequence number, is counted (``tx_frames``,
+        ``tx_by_type``) and logged to the tlog (one write for the batch), and supersedes a
+        setpoint for the same vehicle still queued by :meth:`send_setpoint` (counted in
+        ``tx_dropped``). The ``on_sent`` callbacks are not called: the caller knows what it
+        sent and when (this returns right after the last frame was handed to its transport).
+        Returns (n,) whether each frame was handed to the transport; a frame that cannot be
+        encoded (a value too large for a float32) or sent is counted in ``tx_errors``.
+        """
+        vehicles = [self.fleet.get(r) for r in refs]
+        links = self._links
+        batchable = [links[v.link]._encoder.batchable for v in vehicles]
+        if not all(batchable):  # a signing encoder: the message by message path
+            raise ValueError("send_setpoints cannot sign; use send_setpoint")
+        seq = np.fromiter(
+            (links[v.link]._encoder.take_seq() for v in vehicles), np.int64, len(vehicles)
+        )
+        targets = np.fromiter((v.sysid for v in vehicles), np.int64, len(vehicles))
+        comps = np.fromiter((v.compid for v in vehicles), np.int64, len(vehicles))
+        cfg = self.config
+        frames = pack_setpoints(
+            seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, self.time_boot_ms(),
+            values, type_mask, frame,
+        )  # fmt: skip
+        sent = np.zeros(len(vehicles), dtype=bool)
+        logged: list[bytes | bytearray] = []
+        for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
+            link = links[v.link]
+            c = link.counters
+            streams = link._streams
+            if streams and streams.pop((v.sysid, "SETPOINT"), None) is not None:
+                c.tx_dropped += 1
+            transport = link.transport
+            if fr is None or transport is None or not transport.send(fr, v.peer):
+                c.tx_errors += 1
+                continue
+            sent[i] = True
+            c.tx_frames += 1
+            c.tx_bytes += len(fr)
+            by_type = c.tx_by_type
+            by_type[SETPOINT] = by_type.get(SETPOINT, 0) + 1
+            logged.append(fr)
+        if self._tlog is not None and logged:
+            self._tlog.write_many(logged)
+        return sent
 
     @property
     def _heartbeat(self) -> OutMessage:
