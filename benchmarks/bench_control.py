@@ -22,8 +22,12 @@ leader, pinning to the leader, leader navigation, uncontrolled vehicles zeroed, 
 to u_max. It has no separation guard. Before timing, the dense terms are checked against
 ``formation_terms`` (and the saturated output against ``accelerations`` with the guard off) with
 ``numpy.allclose`` at N = 10 and 100. Timed variants of ours: the full step (guard on, the
-shipped default), the step with the guard off (the like-for-like comparison with the dense
-baseline), and the parts: ``neighbour_pairs`` alone, ``formation_terms`` alone.
+shipped default: KD-tree pairs plus the compiled pass of ``core/kernels.py``), the step with
+the guard off (the like-for-like comparison with the dense baseline), the same full step in
+numpy array operations over the pairs (``accelerations_reference``, the law as it shipped
+before the kernel, a second baseline), and the parts: ``neighbour_pairs`` alone (unsorted, as
+the step calls it), the numpy ``formation_terms`` alone. Each variant is called once before
+timing, so the kernel's compilation (or cache load) is not in the figures.
 
 ``python -m benchmarks.bench_control [--counts 10,100,1000,5000]``; prints a markdown table.
 """
@@ -47,6 +51,7 @@ from gcs_alliance.core.control import (
     ControlGains,
     Guidance,
     accelerations,
+    accelerations_reference,
     formation_terms,
     pair_radius,
 )
@@ -206,7 +211,10 @@ def measure(n: int, gains: ControlGains, budget_s: float) -> dict[str, Any]:
         "pairs_guard": int(pairs_guard.shape[0]),
         "ours_ms": median_ms(lambda: accelerations(x, v, g, gains, v_min=V_MIN), budget_s),
         "ours_noguard_ms": median_ms(lambda: accelerations(x, v, g, no_guard), budget_s),
-        "pairs_ms": median_ms(lambda: neighbour_pairs(x, pair_radius(gains)), budget_s),
+        "numpy_ms": median_ms(
+            lambda: accelerations_reference(x, v, g, gains, v_min=V_MIN), budget_s
+        ),
+        "pairs_ms": median_ms(lambda: neighbour_pairs(x, pair_radius(gains), sort=False), budget_s),
         "formation_ms": median_ms(lambda: formation_terms(x, v, g, gains, pairs_commu), budget_s),
         "dense_ms": median_ms(lambda: dense_formation(x, v, g, gains), budget_s, 20),
     }
@@ -225,9 +233,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     print(
         "| N | alliances | pairs <= d_commu / <= guard radius | ours, full step (ms) "
         "| ours, guard off (ms) | dense N x N, guard off (ms) | dense / ours full "
-        "| dense / ours guard off | of which: KD-tree pairs / formation terms (ms) |"
+        "| dense / ours guard off | numpy law, full step (ms) | numpy / ours full "
+        "| of which: KD-tree pairs / numpy formation terms (ms) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in [int(c) for c in args.counts.split(",")]:
         r = measure(n, gains, args.budget_s)
@@ -236,6 +245,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             f"| {n} | {r['alliances']} | {r['pairs_commu']} / {r['pairs_guard']} "
             f"| {r['ours_ms']:.3f} | {r['ours_noguard_ms']:.3f} | {r['dense_ms']:.2f} "
             f"| {r['dense_ms'] / r['ours_ms']:.1f} | {r['dense_ms'] / r['ours_noguard_ms']:.1f} "
+            f"| {r['numpy_ms']:.3f} | {r['numpy_ms'] / r['ours_ms']:.2f} "
             f"| {r['pairs_ms']:.3f} / {r['formation_ms']:.3f} |",
             flush=True,
         )

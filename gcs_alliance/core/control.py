@@ -2,8 +2,11 @@
 with the pinning term, the separation guard and the leader's navigation that SPEC section 8
 adds to it.
 
-Everything is vectorised over neighbour pairs found by a KD-tree (never an N x N matrix), so a
-control step at N = 1000 costs about a millisecond (see ``docs/benchmarks.md``).
+Everything works over the neighbour pairs found by a KD-tree (never an N x N matrix).
+:func:`accelerations` runs the law as one compiled pass over the pairs
+(:mod:`gcs_alliance.core.kernels`); :func:`formation_terms`, :func:`separation_guard` and
+:func:`accelerations_reference` state the same law as numpy array operations, which the tests
+hold the kernel to (see ``docs/benchmarks.md`` for the speeds).
 
 Array conventions: ``positions``, ``velocities``: (n, 2) NED horizontal, metres and m/s;
 accelerations returned as (n, 2) m/s^2.
@@ -259,6 +262,64 @@ def accelerations(
     v_min: ArrayLike = 0.0,
 ) -> FloatArray:
     """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
+
+    Formation and navigation terms, then the separation guard with priority within the u_max
+    budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for
+    coincident or lone vehicles. Vehicles with ``alliance == -1`` get 0. ``pairs``: the
+    neighbour pairs within :func:`pair_radius`, when the caller already has them. ``v_min``
+    (scalar or (n,)): the speed floor, so that the guard turns a vehicle flying at a speed
+    limit instead of asking it for a speed it cannot fly.
+
+    Computed in one compiled pass over the pairs (:func:`gcs_alliance.core.kernels
+    .control_step`); :func:`accelerations_reference` is the same law in numpy array
+    operations, the statement the tests hold the kernel to.
+    """
+    n = positions.shape[0]
+    if n == 0:
+        return np.zeros((0, 2))
+    if pairs is None:
+        pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
+    from gcs_alliance.core import kernels  # numba: imported on first use, not by every command
+
+    out: FloatArray = kernels.control_step(
+        np.ascontiguousarray(positions, dtype=np.float64),
+        np.ascontiguousarray(velocities, dtype=np.float64),
+        np.ascontiguousarray(guidance.alliance, dtype=np.intp),
+        np.ascontiguousarray(guidance.leader, dtype=np.intp),
+        np.ascontiguousarray(guidance.offsets, dtype=np.float64),
+        np.ascontiguousarray(guidance.nav_velocity, dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,))),
+        np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2),
+        gains.d_expect,
+        gains.d_commu,
+        gains.h,
+        gains.lambda_1,
+        gains.lambda_2,
+        gains.b_repulsion,
+        gains.k_v,
+        gains.k_0,
+        gains.u_max,
+        gains.v_max,
+        gains.d_wing,
+        gains.d_safe,
+        gains.nav_gain,
+        gains.velocity_consensus == "neighbours",
+        gains.separation_guard,
+        gains.saturate_output,
+    )
+    return out
+
+
+def accelerations_reference(
+    positions: FloatArray,
+    velocities: FloatArray,
+    guidance: Guidance,
+    gains: ControlGains,
+    pairs: IntArray | None = None,
+    v_min: ArrayLike = 0.0,
+) -> FloatArray:
+    """:func:`accelerations` in numpy array operations over the pairs (SPEC section 8): the
+    readable statement of the law, and the oracle the compiled kernel is tested against.
 
     Formation and navigation terms, then the separation guard with priority within the u_max
     budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for

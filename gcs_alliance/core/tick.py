@@ -137,7 +137,39 @@ def tick_metrics(
     pairs: IntArray | None = None,
 ) -> TickMetrics:
     """Per-step figures (SPEC sections 4 and 9). ``pairs``: the tick's neighbour pairs (within
-    at least d_commu), so that the neighbours are not searched again."""
+    at least d_commu), so that the neighbours are not searched again.
+
+    One compiled pass (:func:`gcs_alliance.core.kernels.step_metrics`);
+    :func:`tick_metrics_reference` computes the same from :mod:`gcs_alliance.core.metrics`."""
+    from gcs_alliance.core import kernels  # numba: imported on first use
+
+    g = decision.guidance
+    alive = snap.alive & (g.alliance >= 0)
+    if pairs is None:
+        pairs = neighbour_pairs(snap.positions, gains.d_commu, sort=False)
+    comms, worst, sep = kernels.step_metrics(
+        np.ascontiguousarray(snap.positions, dtype=np.float64),
+        np.ascontiguousarray(np.where(alive, g.alliance, -1), dtype=np.intp),
+        np.ascontiguousarray(np.where(alive, g.leader, -1), dtype=np.intp),
+        np.ascontiguousarray(g.offsets, dtype=np.float64),
+        np.ascontiguousarray(snap.alive, dtype=np.bool_),
+        np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2),
+        gains.d_commu,
+        len(decision.alliance_ids),
+    )
+    if not np.isfinite(sep):  # no two live vehicles within the pair radius
+        sep = _min_separation(snap, None)
+    return TickMetrics(int(comms), float(worst), float(sep))
+
+
+def tick_metrics_reference(
+    snap: FleetSnapshot,
+    decision: Decision,
+    gains: ControlGains,
+    pairs: IntArray | None = None,
+) -> TickMetrics:
+    """:func:`tick_metrics` from the metrics functions of SPEC sections 4 and 9 (the tests'
+    oracle for the compiled pass)."""
     g = decision.guidance
     alive = snap.alive & (g.alliance >= 0)
     comms = communications_count(

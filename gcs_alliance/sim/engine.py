@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs_alliance.core import kernels
 from gcs_alliance.core.dynamics import step_point_mass
 from gcs_alliance.core.phases import FleetSnapshot
 from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
@@ -50,8 +51,10 @@ def simulate(
     it stops being controlled and flies straight on, and the phase machine sees it lost).
     ``initial``: start positions and velocities, (n, 2) each, instead of the mission's (to
     replay a flight from the state the ground station started the mission in).
-    Returns the summary (also written to ``summary.json``).
+    Returns the summary (also written to ``summary.json``). ``wall_time_s`` in it starts after
+    the compiled kernels are loaded (compiled, the first time on a fresh checkout).
     """
+    kernels.warm_up()
     wall0 = time.perf_counter()
     plan, gains = mission_plan(mission), control_gains(mission)
     dt = 1.0 / mission.control.rate_hz
