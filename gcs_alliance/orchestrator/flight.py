@@ -23,10 +23,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionState
+from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
 from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError, GcsAllianceError
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
+from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
@@ -70,7 +72,11 @@ class FlightStats:
     ticks: int = 0
     skipped_ticks: int = 0
     setpoints_offered: int = 0
+    #: per setpoint: its position frame's arrival to the setpoint handed to the socket, and
+    #: the part of it the frame waited for the tick to start (its age at the tick's snapshot)
     latencies_s: list[float] = field(default_factory=list)
+    frame_ages_s: list[float] = field(default_factory=list)
+    tick_compute_s: list[float] = field(default_factory=list)  # per tick: snapshot to recorded
     wall_start: float = 0.0
     wall_end: float = 0.0
     mission_time_s: float = 0.0
@@ -196,7 +202,8 @@ async def _fly(
         await preflight(
             net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
         )
-        loop = ControlLoop(net, mission, keys, writer, stats, options, on_event, on_tick)
+        spec = LoopSpec.from_mission(mission)
+        loop = ControlLoop(net, spec, keys, writer, stats, options, on_event, on_tick)
         last = await loop.run()
         completed = last.decision.phase.value == "done"
         action = options.end_action or mission.flight.on_done
@@ -237,13 +244,35 @@ async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
         await net.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
 
 
+@dataclass(frozen=True)
+class LoopSpec:
+    """What the control loop flies, in the core's terms: the plan (its ``sysids`` are the
+    loop's vehicles, in the order of its keys), the gains, the rate and each vehicle's minimum
+    speed. :meth:`from_mission` for a mission file; the benchmark builds one directly (a file
+    stops at 255 sysids)."""
+
+    plan: MissionPlan
+    gains: ControlGains
+    rate_hz: float
+    v_min: np.ndarray | float = 0.0
+
+    @classmethod
+    def from_mission(cls, mission: Mission) -> LoopSpec:
+        return cls(
+            mission_plan(mission),
+            control_gains(mission),
+            mission.control.rate_hz,
+            np.asarray(speed_floor(mission)),
+        )
+
+
 class ControlLoop:
     """The control loop at the mission's rate in vehicle time (issue 4, item 3)."""
 
     def __init__(
         self,
         net: Network,
-        mission: Mission,
+        spec: LoopSpec,
         keys: list[VehicleKey],
         writer: RunWriter,
         stats: FlightStats,
@@ -251,16 +280,15 @@ class ControlLoop:
         on_event: OnEvent | None,
         on_tick: OnTick | None,
     ) -> None:
-        self.net, self.mission, self.keys = net, mission, keys
+        self.net, self.keys = net, keys
         self.writer, self.stats, self.options = writer, stats, options
         self.on_event, self.on_tick = on_event, on_tick
-        self.plan = mission_plan(mission)
-        self.gains = control_gains(mission)
-        self.dt = 1.0 / mission.control.rate_hz
-        self.v_min = np.asarray(speed_floor(mission))
-        self.sysids = np.asarray(mission.sysids, dtype=np.int64)
+        self.plan = spec.plan
+        self.gains = spec.gains
+        self.dt = 1.0 / spec.rate_hz
+        self.v_min = spec.v_min
+        self.sysids = np.asarray(spec.plan.sysids, dtype=np.int64)
         self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
-        self._rx_used: dict[tuple[int, int], float] = {}  # (link, sysid) -> receive time
         # The clock gate: the loop sleeps until half the live vehicles have reported a position
         # at or past the next tick's mission time (the fleet clock is their median), checked
         # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on
@@ -282,16 +310,9 @@ class ControlLoop:
         if len(self._ready) >= self._need:
             self._telemetry.set()
 
-    def _sent(self, msg: Any, link: Any) -> None:
-        if msg.name == SETPOINT:
-            rx = self._rx_used.pop((link.id, int(msg["target_system"])), None)
-            if rx is not None:
-                self.stats.latencies_s.append(self.net.now() - rx)
-
     async def run(self) -> Tick:
         kinds = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
         unsubscribe = [self.net.on_message(k, self._poke) for k in kinds]
-        self.net.on_sent(self._sent)
         try:
             async with asyncio.TaskGroup() as tg:
                 return await self._loop(tg)
@@ -329,7 +350,9 @@ class ControlLoop:
         next_t = 0.0
         offboard_requested = not self.px4
         while True:
-            arrays = net.fleet.snapshot(self.keys, net.now())
+            c0 = time.perf_counter()
+            tick_start = net.now()
+            arrays = net.fleet.snapshot(self.keys, tick_start)
             mission_t = arrays.vehicle_time - base
             ok = np.isfinite(mission_t) & arrays.alive
             if not np.any(ok):
@@ -351,7 +374,7 @@ class ControlLoop:
             snap = FleetSnapshot(t, self.sysids, pos, vel, alive)
             tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
             state = tick.state
-            self._send(tick, arrays.altitude, arrays.receive_time, alive)
+            self._send(tick, arrays.altitude, arrays.receive_time, alive, tick_start)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
@@ -362,6 +385,7 @@ class ControlLoop:
             self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
             self.stats.ticks += 1
             self.stats.mission_time_s = t
+            self.stats.tick_compute_s.append(time.perf_counter() - c0)
             if self.on_event is not None:
                 for e in tick.events:
                     self.on_event(e)
@@ -377,26 +401,30 @@ class ControlLoop:
         altitude: np.ndarray,
         receive_time: np.ndarray,
         alive: np.ndarray,
+        tick_start: float,
     ) -> None:
         """Velocity v + u dt and acceleration u (SPEC section 8) to every live, controlled
         vehicle, with a climb rate that holds its alliance's altitude (no position fields:
-        ArduCopter would read a partly ignored position as a target at x = y = 0)."""
+        ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
+        and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
+        frame's arrival to the end of the batch (an upper bound for every frame of it)."""
         g = tick.decision.guidance
-        send = alive & (g.alliance >= 0)
-        target_alt = g.altitude_m
+        send = np.flatnonzero(alive & (g.alliance >= 0))
         climb = np.clip(
-            ALTITUDE_GAIN_PER_S * (target_alt - np.nan_to_num(altitude, nan=0.0)),
+            ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
             -MAX_CLIMB_MPS,
             MAX_CLIMB_MPS,
         )
-        v, u = tick.velocity_setpoints, tick.accelerations
-        for i in np.flatnonzero(send):
-            key = self.keys[i]
-            if math.isfinite(receive_time[i]):
-                self._rx_used[(key.link, key.sysid)] = float(receive_time[i])
-            self.net.send_setpoint(
-                key,
-                velocity=(float(v[i, 0]), float(v[i, 1]), float(-climb[i])),
-                acceleration=(float(u[i, 0]), float(u[i, 1]), 0.0),
-            )
-            self.stats.setpoints_offered += 1
+        values = np.zeros((send.size, 11))
+        values[:, 3:5] = tick.velocity_setpoints[send]  # vx, vy
+        values[:, 5] = -climb[send]  # vz (down)
+        values[:, 6:8] = tick.accelerations[send]  # afx, afy
+        sent = self.net.send_setpoints(
+            [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
+        )
+        done = self.net.now()
+        rx = receive_time[send][sent]
+        rx = rx[np.isfinite(rx)]
+        self.stats.latencies_s.extend((done - rx).tolist())
+        self.stats.frame_ages_s.extend((tick_start - rx).tolist())
+        self.stats.setpoints_offered += int(send.size)
