@@ -8,25 +8,27 @@ a 20 m grid, far denser than any formation (it would give the control law 8x the
 pairs of a real mission), so the benchmark starts the vehicles on a square grid of ``--spacing``
 (100 m) through a ``SwarmConfig`` subclass that only overrides ``vehicle_inits``.
 
-Ground station, in this process, from the same pieces as the orchestrator
-(``gcs_alliance.orchestrator.flight.ControlLoop._loop`` / ``_send``, rebuilt here because a
-``Mission`` file stops at 255 sysids): a ``Network`` with one ``udpout`` link per vehicle, the
-default telemetry requests (LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE at 10 Hz;
-SYS_STATUS, BATTERY_STATUS 1 Hz), position source ``local`` (the mock's LPN is the mission
-frame), a ``.tlog`` of every frame, vehicles addressed as ``VehicleKey(link, sysid)``; the
-orchestrator's ``preflight`` (GUIDED, arm, take off to ``--altitude`` for all at once); then
-the control loop in vehicle time: wake on position telemetry, ``net.fleet.snapshot``,
-extrapolate to the tick time, ``control_tick`` with a ``MissionPlan`` built from core types
-(ids 1..N; one cruise alliance in a 100 m grid heading north at 12.5 m/s, one objective that
-never activates), ``send_setpoint`` to every vehicle with the altitude-hold climb rate,
-``tick_metrics`` and a ``RunWriter`` row per tick, as the orchestrator does.
+Ground station, in this process: the orchestrator's own pieces. A ``Network`` with one
+``udpout`` link per vehicle, position source ``local`` (the mock's LPN is the mission frame),
+a ``.tlog`` of every frame, vehicles addressed as ``VehicleKey(link, sysid)``; telemetry
+requests: the orchestrator's default (``--telemetry default``: LOCAL_POSITION_NED,
+GLOBAL_POSITION_INT, ATTITUDE; SYS_STATUS, BATTERY_STATUS) or only what the loop needs
+(``lean``), the position message at the orchestrator's rate for N (``position_rate_hz``: 20 Hz
+up to 500 vehicles, 10 Hz at 1000) unless ``--position-hz``; the orchestrator's ``preflight``
+(GUIDED, arm, take off to ``--altitude`` for all at once); then the orchestrator's
+``ControlLoop`` itself (clock gate on position telemetry, ``fleet.snapshot``, extrapolation,
+``control_tick``, the batch ``send_setpoints``, ``tick_metrics``, ``RunWriter``) on a
+``LoopSpec`` made from core types (a ``Mission`` file stops at 255 sysids): ids 1..N, one
+cruise alliance in a 100 m grid heading north at 12.5 m/s, one objective that never activates.
 
 Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks per wall second
 (the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
 clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
-tick used (the snapshot's ``receive_time``) to the moment its setpoint was handed to the
-socket (``net.on_sent``), p50 / p99 over every setpoint, the loop's compute time per tick,
-CPU (% of one core: process CPU time / wall time) and RSS of each process (psutil).
+tick used (the snapshot's ``receive_time``) to the end of the batch that sent its setpoint
+(``FlightStats.latencies_s``: an upper bound for each frame of the batch), split into the
+frame's age at the tick's snapshot and the rest (tick start to sent), p50 / p99 over every
+setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (% of one core:
+process CPU time / wall time) and RSS of each process (psutil).
 The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the ingest ratio
 against a bare pymavlink ``parse_buffer`` loop in the same run is ``bench_ingest``'s, run at the
 end (``--no-ingest`` to skip).
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import cProfile
 import logging
 import math
@@ -49,7 +52,7 @@ import statistics
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -62,16 +65,20 @@ from gcs_alliance.core.phases import (
     FleetSnapshot,
     FormationSpec,
     MissionPlan,
-    MissionState,
     ObjectiveSpec,
 )
-from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
+from gcs_alliance.core.tick import control_tick, tick_metrics
 from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet import VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
-from gcs_alliance.link.messages import OutMessage
-from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Expectation, Link
-from gcs_alliance.orchestrator.flight import ALTITUDE_GAIN_PER_S, MAX_CLIMB_MPS, SETPOINT
+from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Expectation
+from gcs_alliance.orchestrator.flight import (
+    ControlLoop,
+    FlightOptions,
+    FlightStats,
+    LoopSpec,
+    position_rate_hz,
+)
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
 from sitl_mock import Swarm, SwarmConfig, VehicleInit
@@ -153,139 +160,6 @@ def mission_plan(n: int, altitude_m: float) -> MissionPlan:
     )
 
 
-@dataclass
-class LoopStats:
-    ticks: int = 0
-    skipped: int = 0
-    latencies_s: list[float] = field(default_factory=list)
-    ages_s: list[float] = field(default_factory=list)  # frame arrival -> tick start
-    processing_s: list[float] = field(default_factory=list)  # tick start -> sent
-    compute_s: list[float] = field(default_factory=list)
-    fleet_t0: float = math.nan
-    fleet_t1: float = math.nan
-
-
-class BenchLoop:
-    """``ControlLoop._loop`` and ``_send`` with a core ``MissionPlan`` and a wall deadline."""
-
-    def __init__(self, net: Network, keys: list[VehicleKey], plan: MissionPlan, out: Path):
-        self.net, self.keys, self.plan = net, keys, plan
-        self.gains = ControlGains()
-        self.dt = 1.0 / RATE_HZ
-        self.v_min = 0.0
-        self.ids = np.arange(1, len(keys) + 1, dtype=np.int64)
-        self.writer = RunWriter(out, {"sysids": list(range(1, len(keys) + 1))})
-        self.stats = LoopStats()
-        self.measuring = False
-        self.window_s = math.nan
-        self._rx_used: dict[tuple[int, int], tuple[float, float]] = {}
-        self._telemetry = asyncio.Event()
-
-    def _poke(self, *_: object) -> None:
-        self._telemetry.set()
-
-    def _sent(self, msg: OutMessage, link: Link) -> None:
-        if msg.name == SETPOINT:
-            used = self._rx_used.pop((link.id, int(msg["target_system"])), None)
-            if used is not None and self.measuring:
-                now = self.net.now()
-                self.stats.latencies_s.append(now - used[0])
-                self.stats.ages_s.append(used[1] - used[0])
-                self.stats.processing_s.append(now - used[1])
-
-    async def run(self, warmup_s: float, seconds: float) -> LoopStats:
-        unsubscribe = [
-            self.net.on_message(k, self._poke)
-            for k in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
-        ]
-        self.net.on_sent(self._sent)
-        try:
-            await self._loop(warmup_s, seconds)
-        finally:
-            for u in unsubscribe:
-                u()
-            self.writer.close()
-        return self.stats
-
-    async def _loop(self, warmup_s: float, seconds: float) -> None:
-        net, dt, st = self.net, self.dt, self.stats
-        arrays = net.fleet.snapshot(self.keys, net.now())
-        base = arrays.vehicle_time.copy()
-        state: MissionState | None = None
-        next_t = 0.0
-        wall0 = start = time.perf_counter()
-        while True:
-            wall = time.perf_counter() - wall0
-            if not self.measuring and wall >= warmup_s:
-                self.measuring = True
-                st.fleet_t0 = next_t
-                start = time.perf_counter()
-            if self.measuring and wall >= warmup_s + seconds:
-                st.fleet_t1 = next_t
-                self.window_s = time.perf_counter() - start
-                return
-            c0 = time.perf_counter()
-            tick_start = net.now()
-            arrays = net.fleet.snapshot(self.keys, tick_start)
-            mission_t = arrays.vehicle_time - base
-            ok = np.isfinite(mission_t) & arrays.alive
-            fleet_t = float(np.median(mission_t[ok]))
-            if fleet_t + 1e-9 < next_t:
-                self._telemetry.clear()
-                async with asyncio.timeout(5.0):
-                    await self._telemetry.wait()
-                continue
-            behind = int((fleet_t - next_t) // dt)
-            if behind > 0:
-                if self.measuring:
-                    st.skipped += behind
-                next_t += behind * dt
-            t = round(next_t, 9)
-            age = t - mission_t
-            alive = ok & (age <= 5.0)
-            lead = np.clip(np.nan_to_num(age), 0.0, dt)[:, None]
-            pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
-            vel = np.nan_to_num(arrays.velocities)
-            snap = FleetSnapshot(t, self.ids, pos, vel, alive)
-            tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
-            state = tick.state
-            self._send(tick, arrays.altitude, arrays.receive_time, alive, tick_start)
-            metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
-            self.writer.write_events(tick.decision.events)
-            self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
-            if self.measuring:
-                st.ticks += 1
-                st.compute_s.append(time.perf_counter() - c0)
-            next_t += dt
-            await asyncio.sleep(0)  # let the writer send this tick's setpoints
-
-    def _send(
-        self,
-        tick: Tick,
-        altitude: np.ndarray,
-        receive_time: np.ndarray,
-        alive: np.ndarray,
-        tick_start: float,
-    ) -> None:
-        g = tick.decision.guidance
-        send = alive & (g.alliance >= 0)
-        climb = np.clip(
-            ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
-            -MAX_CLIMB_MPS,
-            MAX_CLIMB_MPS,
-        )
-        v, u = tick.velocity_setpoints, tick.accelerations
-        for i in np.flatnonzero(send):
-            key = self.keys[i]
-            if math.isfinite(receive_time[i]):
-                self._rx_used[(key.link, key.sysid)] = (float(receive_time[i]), tick_start)
-            self.net.send_setpoint(
-                key,
-                velocity=(float(v[i, 0]), float(v[i, 1]), float(-climb[i])),
-                acceleration=(float(u[i, 0]), float(u[i, 1]), 0.0),
-            )
-
-
 def _is_closed_expectation(cb: Any) -> bool:
     owner = getattr(cb, "__self__", None)
     return isinstance(owner, Expectation) and owner.future.done()
@@ -339,12 +213,17 @@ def _cpu(p: psutil.Process) -> float:
     return float(t.user + t.system)
 
 
+def _pct(values: list[float], q: float) -> float:
+    return 1e3 * float(np.percentile(values, q)) if values else math.nan
+
+
 async def gcs(
     n: int, ports: list[int], mock: psutil.Process, args: argparse.Namespace, tmp: Path
 ) -> dict[str, Any]:
     me = psutil.Process()
     rates = dict(LEAN_GCS_HZ if args.telemetry == "lean" else DEFAULT_TELEMETRY_HZ)
-    rates["LOCAL_POSITION_NED"] = args.position_hz
+    position_hz = args.position_hz or position_rate_hz(RATE_HZ, n)
+    rates["LOCAL_POSITION_NED"] = position_hz
     cfg = NetworkConfig(
         position_source="local",
         tlog_path=tmp / "flight.tlog",
@@ -362,45 +241,73 @@ async def gcs(
         leaked = leaked_listeners(net)
         if args.fix_listener_leak:
             drop_leaked_listeners(net)
-        loop = BenchLoop(net, keys, mission_plan(n, args.altitude), tmp / "run")
-        task = asyncio.create_task(loop.run(args.warmup, args.seconds))
+        # The orchestrator's own control loop, on a plan made from core types.
+        spec = LoopSpec(mission_plan(n, args.altitude), ControlGains(), RATE_HZ, 0.0)
+        st = FlightStats(wall_start=time.perf_counter())
+        writer = RunWriter(tmp / "run", {"sysids": list(range(1, n + 1))})
+        options = FlightOptions(urls=(), out_dir=tmp)
+        loop = ControlLoop(net, spec, keys, writer, st, options, None, None)
+        task = asyncio.create_task(loop.run())
         await asyncio.sleep(args.warmup)
+        if task.done():
+            writer.close()
+            await task  # the loop's error
+        lat0, tick0, skip0, mt0 = (
+            len(st.latencies_s),
+            len(st.tick_compute_s),
+            st.skipped_ticks,
+            st.mission_time_s,
+        )
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
         machine0 = psutil.cpu_times()
         counters0 = dict(net.counters["total"])
         profiler = cProfile.Profile() if n == args.profile else None
         if profiler is not None:
             profiler.enable()
-        st = await task
+        await asyncio.sleep(args.seconds)
         if profiler is not None:
             profiler.disable()
-            print(f"\ncProfile of the ground station's process over the window, N = {n}:")
-            pstats.Stats(profiler).sort_stats("tottime").print_stats(args.profile_lines)
         wall = time.perf_counter() - wall0
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
         machine1 = psutil.cpu_times()
+        lat = st.latencies_s[lat0:]
+        ages = st.frame_ages_s[lat0:]
+        compute = st.tick_compute_s[tick0:]
+        ticks, skipped, mt1 = len(compute), st.skipped_ticks - skip0, st.mission_time_s
+        failed = task.done()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        writer.close()
+        if profiler is not None:
+            print(f"\ncProfile of the ground station's process over the window, N = {n}:")
+            pstats.Stats(profiler).sort_stats("tottime").print_stats(args.profile_lines)
+        if failed:
+            raise GcsAllianceError("the control loop ended during the window")
         spent = {k: getattr(machine1, k) - getattr(machine0, k) for k in machine1._fields}
         busy = sum(spent.values())
         c = net.counters["total"]
         modes = [net.fleet.get(k).mode for k in keys]
         armed = sum(bool(net.fleet.get(k).armed) for k in keys)
+        proc = [a - b for a, b in zip(lat, ages, strict=True)]
         out: dict[str, Any] = {
             "n": n,
+            "position_hz": position_hz,
             "discovered_s": discovered_s,
             "preflight_s": preflight_s,
-            "window_s": loop.window_s,
-            "ticks_per_s": st.ticks / loop.window_s,
-            "skipped": st.skipped,
-            "vehicle_per_wall": (st.fleet_t1 - st.fleet_t0) / loop.window_s,
-            "lat_p50_ms": 1e3 * float(np.percentile(st.latencies_s, 50)),
-            "lat_p99_ms": 1e3 * float(np.percentile(st.latencies_s, 99)),
-            "age_p50_ms": 1e3 * float(np.percentile(st.ages_s, 50)),
-            "age_p99_ms": 1e3 * float(np.percentile(st.ages_s, 99)),
-            "proc_p50_ms": 1e3 * float(np.percentile(st.processing_s, 50)),
-            "proc_p99_ms": 1e3 * float(np.percentile(st.processing_s, 99)),
-            "setpoints": len(st.latencies_s),
-            "compute_p50_ms": 1e3 * statistics.median(st.compute_s),
-            "compute_p99_ms": 1e3 * float(np.percentile(st.compute_s, 99)),
+            "window_s": wall,
+            "ticks_per_s": ticks / wall,
+            "skipped": skipped,
+            "vehicle_per_wall": (mt1 - mt0) / wall,
+            "lat_p50_ms": _pct(lat, 50),
+            "lat_p99_ms": _pct(lat, 99),
+            "age_p50_ms": _pct(ages, 50),
+            "age_p99_ms": _pct(ages, 99),
+            "proc_p50_ms": _pct(proc, 50),
+            "proc_p99_ms": _pct(proc, 99),
+            "setpoints": len(lat),
+            "compute_p50_ms": _pct(compute, 50),
+            "compute_p99_ms": _pct(compute, 99),
             "cpu_gcs": cpu_me / wall,
             "cpu_mock": cpu_mock / wall,
             "rss_gcs_mb": me.memory_info().rss / 2**20,
@@ -450,7 +357,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--altitude", type=float, default=20.0, help="take-off altitude, m")
     ap.add_argument("--spacing", type=float, default=100.0, help="start grid spacing, m")
     ap.add_argument(
-        "--position-hz", type=float, default=10.0, help="LOCAL_POSITION_NED rate requested"
+        "--position-hz",
+        type=float,
+        default=None,
+        help="LOCAL_POSITION_NED rate requested (default: the orchestrator's, from N)",
     )
     ap.add_argument(
         "--telemetry",
@@ -475,12 +385,13 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         f"on {psutil.cpu_count()} cores"
     )
     print(
-        "| N | ticks/s (target 10) | skipped | vehicle s / wall s | latency p50 / p99 ms "
+        "| N | position Hz | ticks/s (target 10) | skipped | vehicle s / wall s "
+        "| latency p50 / p99 ms "
         "| of which frame age at tick start p50 / p99 | tick start to sent p50 / p99 "
         "| loop compute p50 / p99 ms | CPU GCS / mock | RSS GCS / mock MB | rx frames/s "
         "| preflight s | GUIDED+armed | load avg |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in [int(c) for c in args.counts.split(",")]:
         load = psutil.getloadavg()[0]
@@ -495,7 +406,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         r["load"] = load
         rows.append(r)
         print(
-            f"| {n} | {r['ticks_per_s']:.2f} | {r['skipped']} | {r['vehicle_per_wall']:.3f} "
+            f"| {n} | {r['position_hz']:g} | {r['ticks_per_s']:.2f} | {r['skipped']} "
+            f"| {r['vehicle_per_wall']:.3f} "
             f"| {r['lat_p50_ms']:.1f} / {r['lat_p99_ms']:.1f} "
             f"| {r['age_p50_ms']:.1f} / {r['age_p99_ms']:.1f} "
             f"| {r['proc_p50_ms']:.1f} / {r['proc_p99_ms']:.1f} "

@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.link import Network, NetworkConfig
@@ -183,9 +184,10 @@ def bare_pack(vehicles: int, rounds: int) -> float:
     return time.perf_counter() - t0
 
 
-async def _ours_send(vehicles: int, rounds: int) -> float:
+async def _ours_send(vehicles: int, rounds: int, batch: bool = False) -> float:
     """Ours: ``send_setpoint`` (pure builder + superseded-stream offer) for every vehicle, then
-    the writer encodes and hands each to the (null) transport, ``rounds`` times."""
+    the writer encodes and hands each to the (null) transport, ``rounds`` times; ``batch``: the
+    control loop's ``send_setpoints`` (one numpy pack of the round, sent at once)."""
     sinks: list[Sink] = []
 
     def factory(url: LinkUrl, sink: Sink) -> Transport:
@@ -199,7 +201,12 @@ async def _ours_send(vehicles: int, rounds: int) -> float:
         keys = [v.key for v in net.fleet]
         await asyncio.sleep(0)
         t0 = time.perf_counter()
+        values = np.zeros((len(keys), 11))
+        values[:, 3:5], values[:, 6] = (12.5, 0.1), 0.5
         for _ in range(rounds):
+            if batch:
+                net.send_setpoints(keys, values, type_mask=0x0C07)
+                continue
             for k in keys:
                 net.send_setpoint(k, velocity=(12.5, 0.1, 0.0), acceleration=(0.5, 0.0, 0.0))
             await asyncio.sleep(0)  # the writer drains the round
@@ -264,11 +271,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     sends = rounds * args.vehicles
     pack_t = min(bare_pack(args.vehicles, rounds) for _ in range(3))
     send_t = min(asyncio.run(_ours_send(args.vehicles, rounds)) for _ in range(3))
+    batch_t = min(asyncio.run(_ours_send(args.vehicles, rounds, batch=True)) for _ in range(3))
     rates["send-bare"], rates["send-ours"] = sends / pack_t, sends / send_t
+    rates["send-batch"] = sends / batch_t
     print(f"send path, {sends} setpoints (best of 3):")
     print(f"| pymavlink build + pack | {sends / pack_t:,.0f}/s | 1.00 |")
     print(f"| ours: send_setpoint -> writer -> transport | {sends / send_t:,.0f}/s | "
           f"{pack_t / send_t:.2f} |")  # fmt: skip
+    print(f"| ours, batch: send_setpoints (control loop) | {sends / batch_t:,.0f}/s | "
+          f"{pack_t / batch_t:.2f} |")  # fmt: skip
     if args.socket_s > 0:
         bare = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=False))
         ours = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=True))

@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gcs_alliance.core import kernels
 from gcs_alliance.core.control import ControlGains
 from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
 from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
@@ -112,12 +113,29 @@ def _quiet(_: str) -> None:
     pass
 
 
+#: Position frames per second the ground station budgets for its whole fleet. One Python
+#: process takes in ~35,000 frames/s over its sockets on the reference machine (bench_ingest),
+#: and at N = 1000 the control tick needs about half of the process's core too; 10,000 position
+#: frames/s (plus ~3 slow frames per vehicle per second) leaves it room (docs/benchmarks.md,
+#: "Ground station against the mock at scale").
+POSITION_FRAMES_BUDGET = 10_000.0
+
+
+def position_rate_hz(control_hz: float, vehicles: int) -> float:
+    """The position message's rate: twice the control rate (at most 50 Hz), so that a tick
+    never uses a sample older than half a period (the latency from a frame's arrival to the
+    setpoint that used it is mostly that age), unless the fleet would then exceed
+    :data:`POSITION_FRAMES_BUDGET`: then the budget's share per vehicle, but never below the
+    control rate (each tick a new sample). 10 Hz control: 20 Hz up to 500 vehicles, 10 Hz at
+    1000."""
+    fast = min(2.0 * control_hz, 50.0)
+    return max(control_hz, min(fast, POSITION_FRAMES_BUDGET / max(vehicles, 1)))
+
+
 def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str, float], ...]:
-    """What the control loop needs from each vehicle: its position message at twice the control
-    rate (at most 50 Hz), so that a tick never uses a sample older than half a period (the
-    latency from a frame's arrival to the setpoint that used it is mostly that age), and the
-    rest slowly."""
-    fast = min(2.0 * mission.control.rate_hz, 50.0)
+    """What the control loop needs from each vehicle: its position message at
+    :func:`position_rate_hz`, and the rest slowly."""
+    fast = position_rate_hz(mission.control.rate_hz, len(mission.sysids))
     local = options.position_source == "local"
     return (
         ("LOCAL_POSITION_NED", fast if local else 1.0),
@@ -176,6 +194,8 @@ async def _fly(
 ) -> FlightResult:
     if not options.urls and not net.links:
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
+    # The compiled control law loads (a fresh checkout: compiles) now, not in the first tick.
+    kernels.warm_up()
     for url in options.urls:
         await net.add_link(url)
     say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
