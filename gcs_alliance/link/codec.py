@@ -139,11 +139,6 @@ class Encoder:
         return seq
 
     @property
-    def batchable(self) -> bool:
-        """Whether :func:`pack_setpoints` packs this encoder's frames (not when signing)."""
-        return not self._mav.signing.sign_outgoing
-
-    @property
     def identity(self) -> tuple[int, int]:
         """(sysid, compid) the frames are sent as."""
         return int(self._mav.srcSystem), int(self._mav.srcComponent)
@@ -179,7 +174,8 @@ def pack_setpoints(
     frame: int,
 ) -> list[bytes | None]:
     """MAVLink 2 frames of SET_POSITION_TARGET_LOCAL_NED for n vehicles at once, byte for byte
-    what pymavlink's encoder makes of the same fields (tests/link/test_codec.py checks it).
+    what pymavlink's (unsigned, as our :class:`Encoder`) encoder makes of the same fields
+    (tests/link/test_setpoint_batch.py checks it).
 
     ``seq`` (n,) each frame's sequence number; ``src`` our (sysid, compid); ``target_system``,
     ``target_component`` (n,); ``values`` (n, 11) float: x, y, z, vx, vy, vz, afx, afy, afz,

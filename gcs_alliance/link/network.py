@@ -741,16 +741,14 @@ class Network:
         Returns (n,) whether each frame was handed to the transport; a frame that cannot be
         encoded (a value too large for a float32) or sent is counted in ``tx_errors``.
         """
-        vehicles = [self.fleet.get(r) for r in refs]
-        links = self._links
-        batchable = [links[v.link]._encoder.batchable for v in vehicles]
-        if not all(batchable):  # a signing encoder: the message by message path
-            raise ValueError("send_setpoints cannot sign; use send_setpoint")
-        seq = np.fromiter(
-            (links[v.link]._encoder.take_seq() for v in vehicles), np.int64, len(vehicles)
-        )
-        targets = np.fromiter((v.sysid for v in vehicles), np.int64, len(vehicles))
-        comps = np.fromiter((v.compid for v in vehicles), np.int64, len(vehicles))
+        get, links = self.fleet.get, self._links
+        vehicles = [get(r) for r in refs]
+        n = len(vehicles)
+        seq, targets, comps = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+        for i, v in enumerate(vehicles):
+            seq[i] = links[v.link]._encoder.take_seq()
+            targets[i] = v.sysid
+            comps[i] = v.compid
         cfg = self.config
         frames = pack_setpoints(
             seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, self.time_boot_ms(),
