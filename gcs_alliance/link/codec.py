@@ -53,6 +53,48 @@ def result_name(result: int) -> str:
 
 
 _MAVError: type[Exception] = mavlink.MAVError
+#: MAVLink's CRC-16 (pymavlink's: the C ``fastcrc`` when installed)
+_crc16: Callable[[bytes], int] = (
+    mavlink.mcrf4xx if mavlink.mcrf4xx is not None else (lambda b: int(mavlink.x25crc(b).crc))
+)
+_Header: type = mavlink.MAVLink_header
+
+
+def _simple(cls: Any) -> bool:
+    """A message without arrays or strings: pymavlink's decode is unpack, reorder, construct."""
+    fmt = cls.unpacker.format
+    return all(n == 1 for n in cls.lengths) and "c" not in fmt and "s" not in fmt
+
+
+#: msgid -> (class, unpack, payload size, wire-to-field order, CRC extra byte) of the simple
+#: messages (178 of 301 in ardupilotmega, among them every telemetry type the loop reads)
+_SIMPLE: dict[int, tuple[Any, Any, int, tuple[int, ...], bytes]] = {
+    msg_id: (cls, cls.unpacker.unpack, cls.unpacker.size, tuple(cls.orders), bytes([cls.crc_extra]))
+    for msg_id, cls in mavlink.mavlink_map.items()
+    if _simple(cls)
+}
+
+
+def _decode_simple(data: bytes, spec: tuple[Any, Any, int, tuple[int, ...], bytes]) -> Any:
+    """pymavlink's ``decode`` of one unsigned MAVLink 2 frame of a simple message, without its
+    generic bookkeeping (same CRC check, zero padding, field order and attributes: the test
+    compares every attribute); None if the CRC is wrong (the caller lets pymavlink say why)."""
+    cls, unpack, size, order, extra = spec
+    crc = data[-2] | data[-1] << 8
+    if _crc16(data[1:-2] + extra) != crc:
+        return None
+    mlen = data[1]
+    body = data[10:-2]
+    if mlen < size:
+        body += bytes(size - mlen)
+    t = unpack(body[:size])
+    m = cls(*[t[i] for i in order])
+    buf = bytearray(data)
+    m._msgbuf = buf
+    m._payload = buf[6:-2]  # sic: pymavlink's slice for MAVLink 2 too
+    m._crc = crc
+    m._header = _Header(cls.id, 0, data[3], mlen, data[4], data[5], data[6])
+    return m
 
 
 class FrameParser:
@@ -63,7 +105,10 @@ class FrameParser:
     the parser, goes straight to pymavlink's ``decode`` (the same header, CRC and payload
     checks), skipping ``parse_buffer``'s byte-buffer bookkeeping; anything else (several
     frames, a partial frame, garbage) takes ``parse_buffer``. ``fast=False`` turns the fast
-    path off (the benchmark compares both).
+    path off (the benchmark compares both). An unsigned MAVLink 2 frame of a message without
+    arrays or strings (every telemetry type the control loop reads) is decoded by
+    :func:`_decode_simple`, pymavlink's decode without its generic steps (~2x faster; the same
+    message object, attribute for attribute); a bad CRC still goes to pymavlink's ``decode``.
     """
 
     __slots__ = ("_decode", "_mav", "_parse_buffer", "parse")
@@ -86,6 +131,12 @@ class FrameParser:
                 and n == data[1] + (25 if data[2] else 12)
                 and len(mav.buf) == mav.buf_index
             ) or (magic == 0xFE and n == data[1] + 8 and len(mav.buf) == mav.buf_index):
+                if magic == 0xFD and data[2] == 0:
+                    spec = _SIMPLE.get(data[7] | data[8] << 8 | data[9] << 16)
+                    if spec is not None:
+                        m = _decode_simple(data, spec)
+                        if m is not None:
+                            return [m]
                 try:
                     return [self._decode(bytearray(data))]
                 except _MAVError as exc:
@@ -158,9 +209,6 @@ SETPOINT_FLOATS: tuple[str, ...] = tuple(_SPT.ordered_fieldnames[1:12])  # x .. 
 assert SETPOINT_PAYLOAD.itemsize == _SPT.unpacker.size == 53
 _HEADER = 10  # MAVLink 2: magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
 _CRC_EXTRA = bytes([_SPT.crc_extra])
-_crc16: Callable[[bytes], int] = (
-    mavlink.mcrf4xx if mavlink.mcrf4xx is not None else (lambda b: int(mavlink.x25crc(b).crc))
-)
 
 
 def pack_setpoints(

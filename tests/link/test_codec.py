@@ -109,3 +109,41 @@ def test_fast_path_agrees_with_parse_buffer_frame_by_frame() -> None:
     assert [x.get_type() for x in out] == ["HEARTBEAT"]
     out = p.parse(frames[1]) or []
     assert [x.get_type() for x in out] == ["SET_POSITION_TARGET_LOCAL_NED"]
+
+
+def _attributes(msg: object) -> str:
+    d = dict(vars(msg))
+    d["_header"] = vars(d["_header"])
+    return repr(sorted(d.items()))  # repr: NaN fields compare equal
+
+
+def test_simple_message_fast_decode_is_pymavlinks_decode() -> None:
+    """Every message type without arrays or strings, random payloads (trailing zeros
+    stripped as a sender would, NaN floats included, compat flags set, sequence numbers):
+    the fast decode gives pymavlink's message object attribute for attribute, and a frame with
+    a bad CRC is malformed with pymavlink's reason."""
+    import random
+
+    from gcs_alliance.link.codec import _SIMPLE, _crc16
+
+    rng = random.Random(11)
+    assert {32, 0, 1, 24, 30, 33, 77} <= set(_SIMPLE)  # LPN, HEARTBEAT, SYS_STATUS, ...
+    for msg_id, (cls, _unpack, size, _order, extra) in sorted(_SIMPLE.items()):
+        for k in range(4):
+            payload = bytes(rng.getrandbits(8) for _ in range(size))
+            if k == 1:
+                payload = payload[: size // 2] + bytes(size - size // 2)
+            if k == 2:
+                payload = bytes(size)
+            plen = len(payload.rstrip(b"\x00")) or 1
+            head = bytes([0xFD, plen, 0, k % 2, rng.getrandbits(8), 7, 1,
+                          msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16])  # fmt: skip
+            frame = head + payload[:plen]
+            frame += _crc16(frame[1:] + extra).to_bytes(2, "little")
+            (ours,) = FrameParser().parse(frame) or []
+            theirs = mavlink.MAVLink(None).decode(bytearray(frame))
+            assert type(ours) is cls and _attributes(ours) == _attributes(theirs), cls.msgname
+        bad = bytearray(frame)
+        bad[-1] ^= 0x5A
+        (m_bad,) = FrameParser().parse(bytes(bad)) or []
+        assert is_malformed(m_bad) and "invalid MAVLink CRC" in m_bad.reason
