@@ -11,10 +11,11 @@ pairs of a real mission), so the benchmark starts the vehicles on a square grid 
 Ground station, in this process: the orchestrator's own pieces. A ``Network`` with one
 ``udpout`` link per vehicle, position source ``local`` (the mock's LPN is the mission frame),
 a ``.tlog`` of every frame, vehicles addressed as ``VehicleKey(link, sysid)``; telemetry
-requests: the orchestrator's default (``--telemetry default``: LOCAL_POSITION_NED,
-GLOBAL_POSITION_INT, ATTITUDE; SYS_STATUS, BATTERY_STATUS) or only what the loop needs
-(``lean``), the position message at the orchestrator's rate for N (``position_rate_hz``: 20 Hz
-up to 500 vehicles, 10 Hz at 1000) unless ``--position-hz``; the orchestrator's ``preflight``
+requests: the orchestrator's (``--telemetry default``: ``telemetry_requests``, the position
+message fast, GLOBAL_POSITION_INT 1 Hz, ATTITUDE 2 Hz, SYS_STATUS and BATTERY_STATUS 1 Hz, with
+the mock's other default streams on) or only what the loop needs (``lean``), the position
+message at the orchestrator's rate for N (``position_rate_hz``: 20 Hz up to 500 vehicles,
+10 Hz at 1000) unless ``--position-hz``; the orchestrator's ``preflight``
 (GUIDED, arm, take off to ``--altitude`` for all at once); then the orchestrator's
 ``ControlLoop`` itself (clock gate on position telemetry, ``fleet.snapshot``, extrapolation,
 ``control_tick``, the batch ``send_setpoints``, ``tick_metrics``, ``RunWriter``) on a
@@ -71,13 +72,14 @@ from gcs_alliance.core.tick import control_tick, tick_metrics
 from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet import VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
-from gcs_alliance.link.network import DEFAULT_TELEMETRY_HZ, Expectation
+from gcs_alliance.link.network import Expectation
 from gcs_alliance.orchestrator.flight import (
     ControlLoop,
     FlightOptions,
     FlightStats,
     LoopSpec,
     position_rate_hz,
+    telemetry_requests,
 )
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
@@ -221,8 +223,10 @@ async def gcs(
     n: int, ports: list[int], mock: psutil.Process, args: argparse.Namespace, tmp: Path
 ) -> dict[str, Any]:
     me = psutil.Process()
-    rates = dict(LEAN_GCS_HZ if args.telemetry == "lean" else DEFAULT_TELEMETRY_HZ)
     position_hz = args.position_hz or position_rate_hz(RATE_HZ, n)
+    rates = dict(
+        LEAN_GCS_HZ if args.telemetry == "lean" else telemetry_requests(RATE_HZ, n, "local")
+    )
     rates["LOCAL_POSITION_NED"] = position_hz
     cfg = NetworkConfig(
         position_source="local",
@@ -366,7 +370,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         "--telemetry",
         choices=("default", "lean"),
         default="default",
-        help="default: the orchestrator's requests and the mock's streams; lean: see LEAN_*",
+        help="default: the orchestrator's requests (as `run` makes them) and the mock's other "
+        "default streams; lean: see LEAN_*",
     )
     ap.add_argument(
         "--fix-listener-leak",

@@ -132,11 +132,13 @@ def position_rate_hz(control_hz: float, vehicles: int) -> float:
     return max(control_hz, min(fast, POSITION_FRAMES_BUDGET / max(vehicles, 1)))
 
 
-def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str, float], ...]:
-    """What the control loop needs from each vehicle: its position message at
-    :func:`position_rate_hz`, and the rest slowly."""
-    fast = position_rate_hz(mission.control.rate_hz, len(mission.sysids))
-    local = options.position_source == "local"
+def telemetry_requests(
+    control_hz: float, vehicles: int, position_source: Literal["local", "global"]
+) -> tuple[tuple[str, float], ...]:
+    """What the control loop needs from each vehicle: its position message (by
+    ``position_source``) at :func:`position_rate_hz`, and the rest slowly."""
+    fast = position_rate_hz(control_hz, vehicles)
+    local = position_source == "local"
     return (
         ("LOCAL_POSITION_NED", fast if local else 1.0),
         ("GLOBAL_POSITION_INT", 1.0 if local else fast),
@@ -144,6 +146,11 @@ def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str
         ("SYS_STATUS", 1.0),
         ("BATTERY_STATUS", 1.0),
     )
+
+
+def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str, float], ...]:
+    """:func:`telemetry_requests` for a mission's rate and fleet."""
+    return telemetry_requests(mission.control.rate_hz, len(mission.sysids), options.position_source)
 
 
 def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
