@@ -25,8 +25,8 @@ cruise alliance in a 100 m grid heading north at 12.5 m/s, one objective that ne
 Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks per wall second
 (the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
 clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
-tick used (the snapshot's ``receive_time``) to the end of the batch that sent its setpoint
-(``FlightStats.latencies_s``: an upper bound for each frame of the batch), split into the
+tick used (the snapshot's ``receive_time``) to the moment its setpoint was handed to the
+socket (``FlightStats.latencies_s``, from the times ``send_setpoints`` returns), split into the
 frame's age at the tick's snapshot and the rest (tick start to sent), p50 / p99 over every
 setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (% of one core:
 process CPU time / wall time) and RSS of each process (psutil).

@@ -725,7 +725,7 @@ class Network:
         *,
         type_mask: int,
         frame: int = msgs.MAV_FRAME_LOCAL_NED,
-    ) -> npt.NDArray[np.bool_]:
+    ) -> npt.NDArray[np.float64]:
         """One SET_POSITION_TARGET_LOCAL_NED to each of ``refs``, sent now (the control loop's
         batch path: one numpy pack of every payload, :func:`pack_setpoints`, byte for byte
         what :meth:`send_setpoint` sends; no :class:`OutMessage` or pymavlink object per
@@ -737,9 +737,9 @@ class Network:
         ``tx_by_type``) and logged to the tlog (one write for the batch), and supersedes a
         setpoint for the same vehicle still queued by :meth:`send_setpoint` (counted in
         ``tx_dropped``). The ``on_sent`` callbacks are not called: the caller knows what it
-        sent and when (this returns right after the last frame was handed to its transport).
-        Returns (n,) whether each frame was handed to the transport; a frame that cannot be
-        encoded (a value too large for a float32) or sent is counted in ``tx_errors``.
+        sent and when. Returns (n,) the time (:meth:`now`) each frame was handed to its
+        transport, NaN for one that was not: a frame that cannot be encoded (a value too large
+        for a float32) or sent, counted in ``tx_errors``.
         """
         get, links = self.fleet.get, self._links
         vehicles = [get(r) for r in refs]
@@ -754,7 +754,8 @@ class Network:
             seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, self.time_boot_ms(),
             values, type_mask, frame,
         )  # fmt: skip
-        sent = np.zeros(len(vehicles), dtype=bool)
+        sent = np.full(n, np.nan)
+        clock = self._clock
         logged: list[bytes | bytearray] = []
         for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
             link = links[v.link]
@@ -766,7 +767,7 @@ class Network:
             if fr is None or transport is None or not transport.send(fr, v.peer):
                 c.tx_errors += 1
                 continue
-            sent[i] = True
+            sent[i] = clock()
             c.tx_frames += 1
             c.tx_bytes += len(fr)
             by_type = c.tx_by_type

@@ -434,7 +434,7 @@ class ControlLoop:
         vehicle, with a climb rate that holds its alliance's altitude (no position fields:
         ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
         and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
-        frame's arrival to the end of the batch (an upper bound for every frame of it)."""
+        frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
         send = np.flatnonzero(alive & (g.alliance >= 0))
         climb = np.clip(
@@ -446,12 +446,11 @@ class ControlLoop:
         values[:, 3:5] = tick.velocity_setpoints[send]  # vx, vy
         values[:, 5] = -climb[send]  # vz (down)
         values[:, 6:8] = tick.accelerations[send]  # afx, afy
-        sent = self.net.send_setpoints(
+        sent_at = self.net.send_setpoints(
             [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
         )
-        done = self.net.now()
-        rx = receive_time[send][sent]
-        rx = rx[np.isfinite(rx)]
-        self.stats.latencies_s.extend((done - rx).tolist())
-        self.stats.frame_ages_s.extend((tick_start - rx).tolist())
+        rx = receive_time[send]
+        used = np.isfinite(rx) & np.isfinite(sent_at)
+        self.stats.latencies_s.extend((sent_at[used] - rx[used]).tolist())
+        self.stats.frame_ages_s.extend((tick_start - rx[used]).tolist())
         self.stats.setpoints_offered += int(send.size)
