@@ -26,10 +26,10 @@ Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks p
 (the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
 clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
 tick used (the snapshot's ``receive_time``) to the moment its setpoint was handed to the
-socket (``FlightStats.latencies_s``, from the times ``send_setpoints`` returns), split into the
-frame's age at the tick's snapshot and the rest (tick start to sent), p50 / p99 over every
-setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (% of one core:
-process CPU time / wall time) and RSS of each process (psutil).
+socket (``FlightStats.latency``, from the times ``send_setpoints`` returns; 0.1 ms bins),
+split into the frame's age at the tick's snapshot and the rest (tick start to sent), p50 /
+p99 over every setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (%
+of one core: process CPU time / wall time) and RSS of each process (psutil).
 The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the ingest ratio
 against a bare pymavlink ``parse_buffer`` loop in the same run is ``bench_ingest``'s, run at the
 end (``--no-ingest`` to skip).
@@ -81,6 +81,7 @@ from gcs_alliance.orchestrator.flight import (
     position_rate_hz,
     telemetry_requests,
 )
+from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
 from sitl_mock import Swarm, SwarmConfig, VehicleInit
@@ -219,6 +220,11 @@ def _pct(values: list[float], q: float) -> float:
     return 1e3 * float(np.percentile(values, q)) if values else math.nan
 
 
+def _hist_ms(h: DurationHistogram, q: float) -> float:
+    p = h.percentile(q)
+    return math.nan if p is None else 1e3 * p
+
+
 async def gcs(
     n: int, ports: list[int], mock: psutil.Process, args: argparse.Namespace, tmp: Path
 ) -> dict[str, Any]:
@@ -256,12 +262,8 @@ async def gcs(
         if task.done():
             writer.close()
             await task  # the loop's error
-        lat0, tick0, skip0, mt0 = (
-            len(st.latencies_s),
-            len(st.tick_compute_s),
-            st.skipped_ticks,
-            st.mission_time_s,
-        )
+        marks = (st.latency.copy(), st.frame_age.copy(), st.processing.copy())
+        tick0, skip0, mt0 = len(st.tick_compute_s), st.skipped_ticks, st.mission_time_s
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
         machine0 = psutil.cpu_times()
         counters0 = dict(net.counters["total"])
@@ -274,8 +276,8 @@ async def gcs(
         wall = time.perf_counter() - wall0
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
         machine1 = psutil.cpu_times()
-        lat = st.latencies_s[lat0:]
-        ages = st.frame_ages_s[lat0:]
+        hists = (st.latency, st.frame_age, st.processing)
+        lat, ages, proc = (h.since(m) for h, m in zip(hists, marks, strict=True))
         compute = st.tick_compute_s[tick0:]
         ticks, skipped, mt1 = len(compute), st.skipped_ticks - skip0, st.mission_time_s
         failed = task.done()
@@ -293,7 +295,6 @@ async def gcs(
         c = net.counters["total"]
         modes = [net.fleet.get(k).mode for k in keys]
         armed = sum(bool(net.fleet.get(k).armed) for k in keys)
-        proc = [a - b for a, b in zip(lat, ages, strict=True)]
         out: dict[str, Any] = {
             "n": n,
             "position_hz": position_hz,
@@ -303,13 +304,13 @@ async def gcs(
             "ticks_per_s": ticks / wall,
             "skipped": skipped,
             "vehicle_per_wall": (mt1 - mt0) / wall,
-            "lat_p50_ms": _pct(lat, 50),
-            "lat_p99_ms": _pct(lat, 99),
-            "age_p50_ms": _pct(ages, 50),
-            "age_p99_ms": _pct(ages, 99),
-            "proc_p50_ms": _pct(proc, 50),
-            "proc_p99_ms": _pct(proc, 99),
-            "setpoints": len(lat),
+            "lat_p50_ms": _hist_ms(lat, 50),
+            "lat_p99_ms": _hist_ms(lat, 99),
+            "age_p50_ms": _hist_ms(ages, 50),
+            "age_p99_ms": _hist_ms(ages, 99),
+            "proc_p50_ms": _hist_ms(proc, 50),
+            "proc_p99_ms": _hist_ms(proc, 99),
+            "setpoints": lat.count,
             "compute_p50_ms": _pct(compute, 50),
             "compute_p99_ms": _pct(compute, 99),
             "cpu_gcs": cpu_me / wall,

@@ -34,6 +34,7 @@ from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
 from gcs_alliance.mission.protocol import prepare_failsafe
+from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
@@ -73,26 +74,28 @@ class FlightStats:
     ticks: int = 0
     skipped_ticks: int = 0
     setpoints_offered: int = 0
-    #: per setpoint: its position frame's arrival to the setpoint handed to the socket, and
-    #: the part of it the frame waited for the tick to start (its age at the tick's snapshot)
-    latencies_s: list[float] = field(default_factory=list)
-    frame_ages_s: list[float] = field(default_factory=list)
+    #: per setpoint (bounded histograms): its position frame's arrival to the setpoint handed
+    #: to the socket, split into the frame's age at the tick's snapshot and the tick's start to
+    #: the send
+    latency: DurationHistogram = field(default_factory=DurationHistogram)
+    frame_age: DurationHistogram = field(default_factory=DurationHistogram)
+    processing: DurationHistogram = field(default_factory=DurationHistogram)
     tick_compute_s: list[float] = field(default_factory=list)  # per tick: snapshot to recorded
     wall_start: float = 0.0
     wall_end: float = 0.0
     mission_time_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
-        lat = np.asarray(self.latencies_s)
         wall = max(self.wall_end - self.wall_start, 1e-9)
+        p50, p99 = self.latency.percentile(50), self.latency.percentile(99)
         return {
             "ticks": self.ticks,
             "skipped_ticks": self.skipped_ticks,
             "setpoints_offered": self.setpoints_offered,
             "control_rate_vehicle_hz": max(self.ticks - 1, 0) / max(self.mission_time_s, 1e-9),
             "ticks_per_wall_s": self.ticks / wall,
-            "latency_p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
-            "latency_p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,
+            "latency_p50_ms": None if p50 is None else p50 * 1e3,
+            "latency_p99_ms": None if p99 is None else p99 * 1e3,
             "wall_time_s": wall,
         }
 
@@ -451,6 +454,7 @@ class ControlLoop:
         )
         rx = receive_time[send]
         used = np.isfinite(rx) & np.isfinite(sent_at)
-        self.stats.latencies_s.extend((sent_at[used] - rx[used]).tolist())
-        self.stats.frame_ages_s.extend((tick_start - rx[used]).tolist())
+        self.stats.latency.add(sent_at[used] - rx[used])
+        self.stats.frame_age.add(tick_start - rx[used])
+        self.stats.processing.add(sent_at[used] - tick_start)
         self.stats.setpoints_offered += int(send.size)
