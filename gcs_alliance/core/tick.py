@@ -71,6 +71,41 @@ def control_tick(
         state, decision = start(plan, snap)
     else:
         state, decision = step(plan, state, snap)
+    return _control(plan, gains, state, decision, snap, dt, v_min)
+
+
+def control_refresh(
+    plan: MissionPlan,
+    gains: ControlGains,
+    tick: Tick,
+    snap: FleetSnapshot,
+    dt: float,
+    v_min: ArrayLike,
+) -> Tick:
+    """The control law of ``tick``'s decision (the same alliances, leaders, slots and
+    navigation) on a newer snapshot, without stepping the phase machine: the setpoints a
+    vehicle should get when its own telemetry is fresher than the tick's snapshot.
+
+    The ground station ticks the mission once per control period and refreshes the setpoints
+    of the vehicles whose position arrived since (issue 4: the time from a frame's arrival to
+    the setpoint that used it). The returned Tick has ``tick``'s state, decision and no
+    events; the geofence still clips, its clip events wait for the next tick.
+    """
+    out = _control(plan, gains, tick.state, tick.decision, snap, dt, v_min)
+    return replace(
+        out, state=tick.state, decision=replace(tick.decision, events=()), fence_events=()
+    )
+
+
+def _control(
+    plan: MissionPlan,
+    gains: ControlGains,
+    state: MissionState,
+    decision: Decision,
+    snap: FleetSnapshot,
+    dt: float,
+    v_min: ArrayLike,
+) -> Tick:
     pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
     u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min)
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.control import ControlGains, accelerations
 from gcs_alliance.core.fence import inside
 from gcs_alliance.core.phases import FleetSnapshot, FormationSpec, MissionPlan, ObjectiveSpec
-from gcs_alliance.core.tick import control_tick
+from gcs_alliance.core.tick import control_refresh, control_tick
 
 FENCE = ((-1000.0, -1000.0), (-1000.0, 1000.0), (1000.0, 1000.0), (1000.0, -1000.0))
 
@@ -81,3 +81,32 @@ def test_no_fence_no_clipping() -> None:
     )
     assert not [e for e in tick.events if e.kind.startswith("fence")]
     assert math.isclose(float(tick.velocity_setpoints[0, 0]), 12.5, abs_tol=0.2)
+
+
+def test_refresh_recomputes_the_setpoints_on_a_newer_snapshot_without_stepping() -> None:
+    """control_refresh: the tick's decision on fresher states; same snapshot, same setpoints;
+    no events, the mission state untouched; the fence still clips."""
+    plan, gains, dt = _plan(), ControlGains(), 0.1
+    sysids = np.array([1, 2])
+    alive = np.ones(2, dtype=bool)
+    pos = np.array([[0.0, -60.0], [0.0, 60.0]])
+    vel = np.array([[12.5, 0.0], [11.0, 2.0]])
+    tick = control_tick(plan, gains, None, FleetSnapshot(0.0, sysids, pos, vel, alive), dt, 0.0)
+    assert tick.events  # mission_started
+    same = control_refresh(plan, gains, tick, FleetSnapshot(0.0, sysids, pos, vel, alive), dt, 0.0)
+    np.testing.assert_array_equal(same.velocity_setpoints, tick.velocity_setpoints)
+    assert same.events == () and same.state is tick.state
+    # 40 ms later, vehicle 2 has turned: its setpoint follows its new velocity.
+    vel2 = np.array([[12.5, 0.0], [9.0, 5.0]])
+    newer = FleetSnapshot(0.04, sysids, pos + vel * 0.04, vel2, alive)
+    fresh = control_refresh(plan, gains, tick, newer, dt, 0.0)
+    assert fresh.state is tick.state and fresh.decision.guidance is tick.decision.guidance
+    u = accelerations(newer.positions, vel2, tick.decision.guidance, gains, v_min=0.0)
+    np.testing.assert_allclose(fresh.accelerations, u, atol=1e-12)
+    np.testing.assert_allclose(fresh.velocity_setpoints, vel2 + u * dt, atol=1e-9)
+    assert abs(fresh.velocity_setpoints[1, 1] - tick.velocity_setpoints[1, 1]) > 2.0
+    # At the fence: clipped (inside after one period) but no clip event until the next tick.
+    edge = FleetSnapshot(0.08, sysids, np.array([[999.0, -50.0], [999.0, 50.0]]), vel, alive)
+    clipped = control_refresh(plan, gains, tick, edge, dt, 40 / 3.6)
+    assert np.all(inside(edge.positions + clipped.velocity_setpoints * dt, FENCE))
+    assert clipped.events == () and clipped.state.fence_clipped == tick.state.fence_clipped
