@@ -18,16 +18,18 @@ message at the orchestrator's rate for N (``position_rate_hz``: 20 Hz up to 500 
 10 Hz at 1000) unless ``--position-hz``; the orchestrator's ``preflight``
 (GUIDED, arm, take off to ``--altitude`` for all at once); then the orchestrator's
 ``ControlLoop`` itself (clock gate on position telemetry, ``fleet.snapshot``, extrapolation,
-``control_tick``, the batch ``send_setpoints``, ``tick_metrics``, ``RunWriter``) on a
+``control_tick``, the batch ``send_setpoints``, ``tick_metrics``, ``RunWriter``, and the
+refresher that sends each vehicle's setpoint when its sample arrives; ``--at-tick``: every
+setpoint at the tick instead) on a
 ``LoopSpec`` made from core types (a ``Mission`` file stops at 255 sysids): ids 1..N, one
 cruise alliance in a 100 m grid heading north at 12.5 m/s, one objective that never activates.
 
 Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks per wall second
 (the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
 clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
-tick used (the snapshot's ``receive_time``) to the moment its setpoint was handed to the
+setpoint used (the snapshot's ``receive_time``) to the moment that setpoint was handed to the
 socket (``FlightStats.latency``, from the times ``send_setpoints`` returns; 0.1 ms bins),
-split into the frame's age at the tick's snapshot and the rest (tick start to sent), p50 /
+split into the frame's age at the sending snapshot and the rest (snapshot to sent), p50 /
 p99 over every setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (%
 of one core: process CPU time / wall time) and RSS of each process (psutil).
 The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the ingest ratio
@@ -255,7 +257,7 @@ async def gcs(
         spec = LoopSpec(mission_plan(n, args.altitude), ControlGains(), RATE_HZ, 0.0)
         st = FlightStats(wall_start=time.perf_counter())
         writer = RunWriter(tmp / "run", {"sysids": list(range(1, n + 1))})
-        options = FlightOptions(urls=(), out_dir=tmp)
+        options = FlightOptions(urls=(), out_dir=tmp, send_on_arrival=not args.at_tick)
         loop = ControlLoop(net, spec, keys, writer, st, options, None, None)
         task = asyncio.create_task(loop.run())
         await asyncio.sleep(args.warmup)
@@ -379,6 +381,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         action="store_true",
         help="after preflight, drop the closed expectations' subscribers (the proposed fix)",
     )
+    ap.add_argument(
+        "--at-tick",
+        action="store_true",
+        help="FlightOptions.send_on_arrival=False: every setpoint at the tick (the default "
+        "sends each when its vehicle's sample arrives)",
+    )
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile the GCS at N")
     ap.add_argument("--profile-lines", type=int, default=30)
     ap.add_argument("--no-ingest", action="store_true", help="skip bench_ingest at the end")
@@ -386,7 +394,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     # One warning per vehicle whose message-interval request timed out would flood the table.
     logging.getLogger("gcs_alliance").setLevel(logging.ERROR)
     print(
-        f"telemetry: {args.telemetry}; listener-leak fix: {args.fix_listener_leak}; "
+        f"telemetry: {args.telemetry}; send on arrival: {not args.at_tick}; "
+        f"listener-leak fix: {args.fix_listener_leak}; "
         f"load average before: {psutil.getloadavg()[0]:.2f} "
         f"on {psutil.cpu_count()} cores"
     )

@@ -89,9 +89,11 @@ def control_refresh(
     The ground station ticks the mission once per control period and refreshes the setpoints
     of the vehicles whose position arrived since (issue 4: the time from a frame's arrival to
     the setpoint that used it). The returned Tick has ``tick``'s state, decision and no
-    events; the geofence still clips, its clip events wait for the next tick.
+    events; the geofence still clips, its clip events wait for the next tick. The neighbour
+    pairs are the tick's: within a period a vehicle moves at most v_max dt (1.7 m at 10 Hz),
+    which the guard radius's margin of 2 v_max T (370 m) covers many times over.
     """
-    out = _control(plan, gains, tick.state, tick.decision, snap, dt, v_min)
+    out = _control(plan, gains, tick.state, tick.decision, snap, dt, v_min, tick.pairs)
     return replace(
         out, state=tick.state, decision=replace(tick.decision, events=()), fence_events=()
     )
@@ -105,8 +107,10 @@ def _control(
     snap: FleetSnapshot,
     dt: float,
     v_min: ArrayLike,
+    pairs: IntArray | None = None,
 ) -> Tick:
-    pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
+    if pairs is None:
+        pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
     u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min)
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0

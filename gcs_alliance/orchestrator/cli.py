@@ -43,6 +43,12 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         help="do not upload the fallback routes and failsafe parameters "
         "before take-off (docs/missions-on-vehicles.md)",
     )
+    parser.add_argument(
+        "--send-at-tick",
+        action="store_true",
+        help="send every vehicle's setpoint at the control tick, not as soon as its own "
+        "position arrives (docs/ground-station.md)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
 
@@ -127,6 +133,7 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         lost_after_s=args.lost_after,
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
+        send_on_arrival=not args.send_at_tick,
         **extra,  # type: ignore[arg-type]
     )
 

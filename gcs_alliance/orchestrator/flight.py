@@ -13,6 +13,7 @@ time, or whose link the network declares lost, is lost for the phase machine.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import math
 import time
@@ -26,9 +27,9 @@ import numpy as np
 from gcs_alliance.core import kernels
 from gcs_alliance.core.control import ControlGains
 from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
-from gcs_alliance.core.tick import Tick, control_tick, tick_metrics
+from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError, GcsAllianceError
-from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
+from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.mission.model import Mission
@@ -65,6 +66,12 @@ class FlightOptions:
     vehicle_lost_after_s: float = 5.0
     end_action: Literal["hold", "land", "rtl"] | None = None  # None: the mission's on_done
     upload_fallback: bool = True  # fallback routes and failsafe parameters before take-off
+    #: Send each vehicle's setpoint as soon as its own position arrives (the last tick's
+    #: decision, the control law on that fresh sample: ``core.tick.control_refresh``), about
+    #: once per control period, instead of every vehicle's at the tick; the phase machine still
+    #: steps once per period. False: every vehicle's setpoint at the tick, on samples up to a
+    #: telemetry period old.
+    send_on_arrival: bool = True
 
 
 @dataclass
@@ -115,6 +122,12 @@ Say = Callable[[str], None]
 def _quiet(_: str) -> None:
     pass
 
+
+#: Send on arrival: the shortest time between two refresh runs, as a fraction of the control
+#: period in vehicle time (5 ms at 10 Hz), so that frames arriving together are served by one
+#: run of the control law; converted to wall time with the vehicles' clock rate (a mock 20x
+#: faster than real time: 0.25 ms).
+REFRESH_GAP_PERIODS = 0.05
 
 #: Position frames per second the ground station budgets for its whole fleet. One Python
 #: process takes in ~35,000 frames/s over its sockets on the reference machine (bench_ingest),
@@ -329,12 +342,35 @@ class ControlLoop:
         self._need = 1
         self._ready: set[tuple[int, int]] = set()
         self._heard = False
+        # Send on arrival: the rows whose fresh sample is due a setpoint (its own sample time
+        # at least 0.75 period after the one its last setpoint used) and the newest sample's
+        # mission time; the refresher serves them (at most once per REFRESH_GAP_PERIODS).
+        self.on_arrival = options.send_on_arrival
+        self._row = {(k.link, k.sysid): i for i, k in enumerate(keys)}
+        self._served_t = np.full(len(keys), -np.inf)  # sample time a setpoint last used
+        self._sent_at = np.full(len(keys), -np.inf)  # mission time of the last setpoint
+        self._pending: set[int] = set()
+        self._arrived = asyncio.Event()
+        self._newest_t = -math.inf
+        self._last_tick: Tick | None = None
+        self._last_tick_t = 0.0
+        self._gap_wall_s = REFRESH_GAP_PERIODS * self.dt  # until the clock rate is measured
+        self._tick_walls: collections.deque[tuple[float, float]] = collections.deque(maxlen=20)
 
     def _poke(self, msg: Any, link: Any) -> None:
         self._heard = True
         key = (link.id, msg.get_srcSystem())
         base = self._base.get(key)
-        if base is None or msg.time_boot_ms * 1e-3 - base < self._wake_at - 1e-9:
+        if base is None:
+            return
+        t = msg.time_boot_ms * 1e-3 - base
+        if self.on_arrival:
+            row = self._row.get(key)
+            if row is not None and t - self._served_t[row] >= 0.75 * self.dt - 1e-9:
+                self._pending.add(row)
+                self._newest_t = max(self._newest_t, t)
+                self._arrived.set()
+        if t < self._wake_at - 1e-9:
             return
         self._ready.add(key)
         if len(self._ready) >= self._need:
@@ -372,10 +408,19 @@ class ControlLoop:
                 ) from None
 
     async def _loop(self, tg: asyncio.TaskGroup) -> Tick:
-        net, dt = self.net, self.dt
+        net = self.net
         arrays = net.fleet.snapshot(self.keys, net.now())
         base = arrays.vehicle_time.copy()  # each vehicle's own clock at mission time 0
         self._base = {(k.link, k.sysid): float(b) for k, b in zip(self.keys, base, strict=True)}
+        refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
+        try:
+            return await self._ticks(tg, base)
+        finally:
+            if refresher is not None:  # the TaskGroup would wait for it forever
+                refresher.cancel()
+
+    async def _ticks(self, tg: asyncio.TaskGroup, base: np.ndarray) -> Tick:
+        net, dt = self.net, self.dt
         state: MissionState | None = None
         next_t = 0.0
         offboard_requested = not self.px4
@@ -396,15 +441,19 @@ class ControlLoop:
                 self.stats.skipped_ticks += behind
                 next_t += behind * dt
             t = round(next_t, 9)
-            age = t - mission_t
-            alive = ok & (age <= self.options.vehicle_lost_after_s)
-            lead = np.clip(np.nan_to_num(age), 0.0, dt)[:, None]
-            pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
-            vel = np.nan_to_num(arrays.velocities)
-            snap = FleetSnapshot(t, self.sysids, pos, vel, alive)
+            snap, sample_t = self._snapshot_at(t, base, arrays)
+            alive = snap.alive
             tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
             state = tick.state
-            self._send(tick, arrays.altitude, arrays.receive_time, alive, tick_start)
+            self._last_tick, self._last_tick_t = tick, t
+            self._tick_walls.append((tick_start, t))
+            (w0, t0), (w1, t1) = self._tick_walls[0], self._tick_walls[-1]
+            if t1 > t0 and w1 > w0:  # vehicle seconds per wall second over the last ticks
+                self._gap_wall_s = REFRESH_GAP_PERIODS * dt * (w1 - w0) / (t1 - t0)
+            send = alive
+            if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
+                send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
+            self._send(tick, t, sample_t, arrays.altitude, arrays.receive_time, send, tick_start)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
@@ -425,9 +474,56 @@ class ControlLoop:
                 return tick
             next_t += dt
 
+    def _snapshot_at(
+        self, t: float, base: np.ndarray, arrays: FleetArrays
+    ) -> tuple[FleetSnapshot, np.ndarray]:
+        """The fleet extrapolated to mission time ``t`` (each vehicle by at most one period);
+        also each vehicle's own mission time."""
+        mission_t = arrays.vehicle_time - base
+        ok = np.isfinite(mission_t) & arrays.alive
+        age = t - mission_t
+        alive = ok & (age <= self.options.vehicle_lost_after_s)
+        lead = np.clip(np.nan_to_num(age), 0.0, self.dt)[:, None]
+        pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
+        vel = np.nan_to_num(arrays.velocities)
+        return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
+
+    async def _refresher(self, base: np.ndarray) -> None:
+        """Send on arrival: after each burst of due samples (a couple of event-loop turns to
+        read the rest of it), the last tick's control law on the fresh snapshot, sent to those
+        vehicles."""
+        net = self.net
+        clock = asyncio.get_running_loop().time
+        last = -math.inf
+        while True:
+            await self._arrived.wait()
+            # Batch what arrives together (a mock physics step's burst, a busy link's queue):
+            # at most one run per REFRESH_GAP_PERIODS of the period (vehicle time).
+            await asyncio.sleep(max(0.0, last + self._gap_wall_s - clock()))
+            await asyncio.sleep(0)
+            self._arrived.clear()
+            last = clock()
+            tick = self._last_tick
+            if tick is None or not self._pending:
+                continue
+            rows = np.fromiter(self._pending, dtype=np.intp)
+            self._pending.clear()
+            start = net.now()
+            arrays = net.fleet.snapshot(self.keys, start)
+            t = round(max(self._newest_t, self._last_tick_t), 9)
+            snap, sample_t = self._snapshot_at(t, base, arrays)
+            fresh = control_refresh(self.plan, self.gains, tick, snap, self.dt, self.v_min)
+            send = np.zeros(len(self.keys), dtype=bool)
+            send[rows] = True
+            self._send(
+                fresh, t, sample_t, arrays.altitude, arrays.receive_time, send & snap.alive, start
+            )
+
     def _send(
         self,
         tick: Tick,
+        t: float,
+        sample_t: np.ndarray,
         altitude: np.ndarray,
         receive_time: np.ndarray,
         alive: np.ndarray,
@@ -440,6 +536,11 @@ class ControlLoop:
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
         send = np.flatnonzero(alive & (g.alliance >= 0))
+        if not send.size:
+            return
+        # Each vehicle's own sample time (mission time) that this setpoint used.
+        self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
+        self._sent_at[send] = t
         climb = np.clip(
             ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
             -MAX_CLIMB_MPS,

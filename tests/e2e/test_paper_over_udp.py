@@ -113,6 +113,17 @@ def test_tlog_opens_and_counts_every_setpoint(flight: Any) -> None:
     assert stamps.max() - stamps.min() < flight.summary["gcs"]["wall_time_s"] + 60.0
 
 
+def test_each_vehicle_gets_about_one_setpoint_per_period(flight: Any) -> None:
+    """Setpoints go out as each vehicle's sample arrives (FlightOptions.send_on_arrival), not
+    all at the tick: still about one per vehicle per control period (a sample is served when
+    it is at least 0.75 period after the one the last setpoint used, so with position at
+    20 Hz some periods are served 120 ms apart: the demo measured 0.88 per vehicle per tick)."""
+    g = flight.summary["gcs"]
+    per_period = g["setpoints_offered"] / (g["ticks"] * 5)
+    assert 0.8 <= per_period <= 1.2, per_period
+    assert g["skipped_ticks"] == 0
+
+
 def test_run_directory_is_complete(flight: Any) -> None:
     d = flight.run_dir
     for name in ("meta.json", "states.f64", "events.jsonl", "summary.json", "flight.tlog"):
