@@ -402,7 +402,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     print(
         "| N | position Hz | ticks/s (target 10) | skipped | vehicle s / wall s "
         "| latency p50 / p99 ms "
-        "| of which frame age at tick start p50 / p99 | tick start to sent p50 / p99 "
+        "| of which frame age at the sending snapshot p50 / p99 | snapshot to sent p50 / p99 "
         "| loop compute p50 / p99 ms | CPU GCS / mock | RSS GCS / mock MB | rx frames/s "
         "| preflight s | GUIDED+armed | load avg |"
     )

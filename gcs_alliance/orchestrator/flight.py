@@ -138,12 +138,11 @@ POSITION_FRAMES_BUDGET = 10_000.0
 
 
 def position_rate_hz(control_hz: float, vehicles: int) -> float:
-    """The position message's rate: twice the control rate (at most 50 Hz), so that a tick
-    never uses a sample older than half a period (the latency from a frame's arrival to the
-    setpoint that used it is mostly that age), unless the fleet would then exceed
-    :data:`POSITION_FRAMES_BUDGET`: then the budget's share per vehicle, but never below the
-    control rate (each tick a new sample). 10 Hz control: 20 Hz up to 500 vehicles, 10 Hz at
-    1000."""
+    """The position message's rate: twice the control rate (at most 50 Hz), so that the
+    neighbours' states a setpoint is computed from are at most half a period old, unless
+    the fleet would then exceed :data:`POSITION_FRAMES_BUDGET`: then the budget's share per
+    vehicle, but never below the control rate (each period a new sample). 10 Hz control:
+    20 Hz up to 500 vehicles, 10 Hz at 1000."""
     fast = min(2.0 * control_hz, 50.0)
     return max(control_hz, min(fast, POSITION_FRAMES_BUDGET / max(vehicles, 1)))
 
@@ -337,7 +336,8 @@ class ControlLoop:
         # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on
         # every one of the N x 20 position messages a second.
         self._telemetry = asyncio.Event()
-        self._base: dict[tuple[int, int], float] = {}  # vehicle clock at mission time 0
+        self._row = {(k.link, k.sysid): i for i, k in enumerate(keys)}
+        self._base: list[float] = []  # per row: the vehicle's clock at mission time 0
         self._wake_at = 0.0
         self._need = 1
         self._ready: set[tuple[int, int]] = set()
@@ -346,7 +346,6 @@ class ControlLoop:
         # at least 0.75 period after the one its last setpoint used) and the newest sample's
         # mission time; the refresher serves them (at most once per REFRESH_GAP_PERIODS).
         self.on_arrival = options.send_on_arrival
-        self._row = {(k.link, k.sysid): i for i, k in enumerate(keys)}
         self._served_t = np.full(len(keys), -np.inf)  # sample time a setpoint last used
         self._sent_at = np.full(len(keys), -np.inf)  # mission time of the last setpoint
         self._pending: set[int] = set()
@@ -360,16 +359,14 @@ class ControlLoop:
     def _poke(self, msg: Any, link: Any) -> None:
         self._heard = True
         key = (link.id, msg.get_srcSystem())
-        base = self._base.get(key)
-        if base is None:
+        row = self._row.get(key)
+        if row is None or not self._base:
             return
-        t = msg.time_boot_ms * 1e-3 - base
-        if self.on_arrival:
-            row = self._row.get(key)
-            if row is not None and t - self._served_t[row] >= 0.75 * self.dt - 1e-9:
-                self._pending.add(row)
-                self._newest_t = max(self._newest_t, t)
-                self._arrived.set()
+        t = msg.time_boot_ms * 1e-3 - self._base[row]
+        if self.on_arrival and t - self._served_t[row] >= 0.75 * self.dt - 1e-9:
+            self._pending.add(row)
+            self._newest_t = max(self._newest_t, t)
+            self._arrived.set()
         if t < self._wake_at - 1e-9:
             return
         self._ready.add(key)
@@ -411,7 +408,7 @@ class ControlLoop:
         net = self.net
         arrays = net.fleet.snapshot(self.keys, net.now())
         base = arrays.vehicle_time.copy()  # each vehicle's own clock at mission time 0
-        self._base = {(k.link, k.sysid): float(b) for k, b in zip(self.keys, base, strict=True)}
+        self._base = base.tolist()
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:
             return await self._ticks(tg, base)
@@ -526,16 +523,17 @@ class ControlLoop:
         sample_t: np.ndarray,
         altitude: np.ndarray,
         receive_time: np.ndarray,
-        alive: np.ndarray,
-        tick_start: float,
+        wanted: np.ndarray,
+        snapshot_wall: float,
     ) -> None:
-        """Velocity v + u dt and acceleration u (SPEC section 8) to every live, controlled
-        vehicle, with a climb rate that holds its alliance's altitude (no position fields:
+        """Velocity v + u dt and acceleration u (SPEC section 8) to the ``wanted`` vehicles that
+        are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each vehicle's
+        own, with a climb rate that holds its alliance's altitude (no position fields:
         ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
         and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
-        send = np.flatnonzero(alive & (g.alliance >= 0))
+        send = np.flatnonzero(wanted & (g.alliance >= 0))
         if not send.size:
             return
         # Each vehicle's own sample time (mission time) that this setpoint used.
@@ -556,6 +554,6 @@ class ControlLoop:
         rx = receive_time[send]
         used = np.isfinite(rx) & np.isfinite(sent_at)
         self.stats.latency.add(sent_at[used] - rx[used])
-        self.stats.frame_age.add(tick_start - rx[used])
-        self.stats.processing.add(sent_at[used] - tick_start)
+        self.stats.frame_age.add(snapshot_wall - rx[used])
+        self.stats.processing.add(sent_at[used] - snapshot_wall)
         self.stats.setpoints_offered += int(send.size)
