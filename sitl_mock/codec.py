@@ -70,6 +70,42 @@ ATTITUDE = FastPacker(mavlink.MAVLink_attitude_message)
 _HEADER_LEN_V1 = 6
 
 
+def _without_arrays(cls: Any) -> bool:
+    fmt = cls.unpacker.format
+    return all(n == 1 for n in cls.lengths) and "c" not in fmt and "s" not in fmt
+
+
+#: msgid -> (class, unpack, payload size, wire-to-field order, CRC extra) of the messages
+#: without arrays or strings, the setpoints and heartbeats among them
+_PLAIN: dict[int, tuple[Any, Any, int, tuple[int, ...], bytes]] = {
+    msg_id: (cls, cls.unpacker.unpack, cls.unpacker.size, tuple(cls.orders), bytes([cls.crc_extra]))
+    for msg_id, cls in mavlink.mavlink_map.items()
+    if _without_arrays(cls)
+}
+
+
+def _decode_plain(data: bytes, spec: tuple[Any, Any, int, tuple[int, ...], bytes]) -> Any:
+    """One unsigned MAVLink 2 frame of a message without arrays or strings, decoded as
+    pymavlink's ``decode`` does it (CRC with the extra byte, zero padding, field order, the
+    same attributes; tested) without its generic steps; None if the CRC is wrong."""
+    cls, unpack, size, order, extra = spec
+    crc = data[-2] | data[-1] << 8
+    if crc16(data[1:-2] + extra) != crc:
+        return None
+    body = data[10:-2]
+    if len(body) < size:
+        body += bytes(size - len(body))
+    t = unpack(body[:size])
+    m = cls(*[t[k] for k in order])
+    buf = bytearray(data)
+    m._signed = False
+    m._msgbuf = buf
+    m._payload = buf[6:-2]  # pymavlink's slice, for MAVLink 2 too
+    m._crc = crc
+    m._header = mavlink.MAVLink_header(cls.id, 0, data[3], data[1], data[4], data[5], data[6])
+    return m
+
+
 class FrameParser:
     """Decodes MAVLink 1/2 frames and accounts for every byte in ``counters``.
 
@@ -79,11 +115,16 @@ class FrameParser:
     know), ``rx_bad_crc`` frames with a wrong checksum, ``rx_bad_frames`` other undecodable
     frames (bad length, flags, payload), ``rx_garbage_bytes`` bytes outside any frame, and
     ``rx_truncated`` datagrams ending inside a frame (those bytes in ``rx_truncated_bytes``).
+    A datagram that is exactly one unsigned MAVLink 2 (or MAVLink 1) frame skips
+    ``parse_buffer``: a message without arrays or strings (setpoints, heartbeats) is decoded by
+    :func:`_decode_plain`, any other by pymavlink's ``decode``; a frame either refuses, and
+    every other datagram, takes ``parse_buffer``, which names the fault.
     """
 
     def __init__(self, counters: Counter[str]) -> None:
         self.mav = mavlink.MAVLink(None)
         self.mav.robust_parsing = True
+        self._decode = self.mav.decode
         self.counters = counters
 
     def _reset(self) -> None:
@@ -94,10 +135,29 @@ class FrameParser:
         m.have_prefix_error = False
 
     def feed_datagram(self, data: bytes) -> list[Any]:
-        self._reset()
         c = self.counters
         c["rx_datagrams"] += 1
         c["rx_bytes"] += len(data)
+        n = len(data)
+        if n > 8 and (
+            (data[0] == 0xFD and data[2] == 0 and n == data[1] + 12)  # unsigned MAVLink 2
+            or (data[0] == 0xFE and n == data[1] + 8)  # MAVLink 1
+        ):
+            # One whole frame, the usual datagram: pymavlink's decode (header, CRC, payload
+            # checks) without parse_buffer's byte-buffer steps; any fault takes the full path.
+            spec = _PLAIN.get(data[7] | data[8] << 8 | data[9] << 16) if data[0] == 0xFD else None
+            try:
+                m = _decode_plain(data, spec) if spec else self._decode(bytearray(data))
+            except Exception:
+                m = None
+            if m is not None:
+                c["rx_frames"] += 1
+                c["rx_good_bytes"] += n
+                if isinstance(m, mavlink.MAVLink_unknown):
+                    c["rx_unknown"] += 1
+                    return []
+                return [m]
+        self._reset()
         msgs = self._parse(data)
         left = self.mav.buf_len()
         if left:

@@ -64,6 +64,26 @@ MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_B
     9,
 )
 GLOBAL_SETPOINT_FRAMES = frozenset({5, 6, 11})  # GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT, TERRAIN
+
+
+#: Enum members as plain values for the setpoint path (an enum class attribute lookup costs
+#: about a microsecond, and that path runs 10,000 times a second at 1000 vehicles).
+_GROUND, _TAKEOFF, _VELOCITY, _ACCEL, _GOTO, _TRACK = (
+    int(c) for c in (Ctrl.GROUND, Ctrl.TAKEOFF, Ctrl.VELOCITY, Ctrl.ACCEL, Ctrl.GOTO, Ctrl.TRACK)
+)
+_GUIDED = Behaviour.GUIDED
+
+
+def _yaw_rotate(yaw: float, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A body-frame vector in the local NED frame (rotation by ``yaw`` about down)."""
+    c, sn = math.cos(yaw), math.sin(yaw)
+    return (c * v[0] - sn * v[1], sn * v[0] + c * v[1], v[2])
+
+
+def _add(a: list[float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
 #: Setpoints beyond these are absurd and refused (m, m/s, m/s^2).
 ABSURD_POS_M, ABSURD_VEL_MPS, ABSURD_ACC_MPS2 = 1e6, 500.0, 100.0
 #: Battery: a full one lasts this long armed (sim s); empty forces LAND.
@@ -224,7 +244,7 @@ class Vehicle:
 
     @property
     def airborne(self) -> bool:
-        return int(self.ctx.state.ctrl[self.index]) != Ctrl.GROUND
+        return int(self.ctx.state.ctrl[self.index]) != _GROUND
 
     def time_boot_ms(self) -> int:
         return int(self.ctx.now() * 1000.0) & 0xFFFFFFFF
@@ -599,7 +619,7 @@ class Vehicle:
             c["setpoints_rejected"] += 1
             return
         self.last_setpoint_t = self.ctx.now()
-        if self.mode.behaviour != Behaviour.GUIDED:
+        if self.mode.behaviour != _GUIDED:
             if self.p.leaves_guided_on_timeout:
                 self.last_setpoint = msg  # PX4 keeps it for the switch to OFFBOARD
             c["setpoints_ignored_mode"] += 1
@@ -641,74 +661,76 @@ class Vehicle:
         return not (ignored_all and mask & 1024)  # nothing to follow at all
 
     def _apply_setpoint(self, msg: Any) -> None:
-        """Turn an (already validated) setpoint into flight targets."""
+        """Turn an (already validated) setpoint into flight targets.
+
+        Plain float arithmetic, one row write per state array: at 1000 vehicles and 10 Hz this
+        runs 10,000 times a second (numpy temporaries for 3-vectors cost ~3x as much).
+        """
         s = self.ctx.state
         i = self.index
         mask = msg.type_mask
         is_global = msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
         frame = msg.coordinate_frame
-        pos = s.pos[i]
-        yaw = float(s.yaw[i])
         use_pos_xy = not (mask & 0x3)
         use_pos_z = not (mask & 0x4)
         use_vel_xy = not (mask & 0x18)
         use_vz = not (mask & 0x20)
         use_acc_xy = not (mask & 0xC0)
         if is_global:
-            tn, te, _ = self.ctx.geo.to_ned(
-                msg.lat_int * 1e-7, msg.lon_int * 1e-7, self.ctx.geo.alt0
-            )
-            td = -msg.alt if frame in (6, 11) else self.ctx.geo.alt0 - msg.alt
-            target = np.array([tn, te, td])
+            geo = self.ctx.geo
+            tn, te, _ = geo.to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, geo.alt0)
+            td = -msg.alt if frame in (6, 11) else geo.alt0 - msg.alt
+            target = (tn, te, td)
         else:
-            target = np.array([msg.x, msg.y, msg.z], dtype=np.float64)
-        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
-        acc = np.array([msg.afx, msg.afy, msg.afz], dtype=np.float64)
+            target = (msg.x, msg.y, msg.z)
+        vel = (msg.vx, msg.vy, msg.vz)
+        acc = (msg.afx, msg.afy, msg.afz)
         if not is_global and frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
-            c, sn = math.cos(yaw), math.sin(yaw)
-            rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-            vel, acc = rot @ vel, rot @ acc
+            yaw = float(s.yaw[i])
+            vel, acc = _yaw_rotate(yaw, vel), _yaw_rotate(yaw, acc)
             if frame == MAV_FRAME_BODY_OFFSET_NED:
-                target = pos + rot @ target
+                target = _add(s.pos[i].tolist(), _yaw_rotate(yaw, target))
         elif not is_global and frame == MAV_FRAME_LOCAL_OFFSET_NED:
-            target = pos + target
+            target = _add(s.pos[i].tolist(), target)
         self.last_setpoint = msg
         self.ctx.wp_active[i] = False
         s.use_acc_ff[i] = use_acc_xy
-        s.target_acc[i] = np.where(np.isfinite(acc), acc, 0.0)
-        s.target_vel[i] = np.where(np.isfinite(vel), vel, 0.0)
+        ax, ay, az = (a if math.isfinite(a) else 0.0 for a in acc)
+        vx, vy, vz = (v if math.isfinite(v) else 0.0 for v in vel)
         if use_pos_xy and not use_vel_xy:
-            s.target_vel[i, :2] = 0.0
+            vx = vy = 0.0
         if not use_acc_xy:
-            s.target_acc[i, :2] = 0.0
+            ax = ay = 0.0
+        s.target_acc[i] = (ax, ay, az)
+        s.target_vel[i] = (vx, vy, vz)
+        airborne = self.airborne
         if use_pos_xy:
             s.target_pos[i] = target
-            track = Ctrl.TRACK if use_vel_xy else Ctrl.GOTO  # a moving target, or a place
-            s.ctrl[i] = track if self.airborne else s.ctrl[i]
+            if airborne:  # a moving target, or a place
+                s.ctrl[i] = _TRACK if use_vel_xy else _GOTO
         elif use_vel_xy:
-            if not use_acc_xy:
-                s.target_acc[i, :2] = 0.0
-            s.ctrl[i] = Ctrl.VELOCITY if self.airborne else s.ctrl[i]
+            if airborne:
+                s.ctrl[i] = _VELOCITY
         elif use_acc_xy:
-            s.ctrl[i] = Ctrl.ACCEL if self.airborne else s.ctrl[i]
-        elif self.airborne and int(s.ctrl[i]) not in (Ctrl.TAKEOFF,):
+            if airborne:
+                s.ctrl[i] = _ACCEL
+        elif airborne and int(s.ctrl[i]) != _TAKEOFF:
             s.target_vel[i, :2] = 0.0
-            s.ctrl[i] = Ctrl.VELOCITY
+            s.ctrl[i] = _VELOCITY
         if use_pos_z:
             s.hold_z[i] = target[2]
             s.use_vz[i] = False
-        elif use_vz:
-            s.use_vz[i] = True
         else:
-            s.use_vz[i] = False
+            s.use_vz[i] = use_vz
         s.yaw_target[i] = msg.yaw if not (mask & 1024) else math.nan
-        if not self.airborne and self.armed and self.p.name == "px4":
+        if not airborne and self.armed and self.p.name == "px4":
             climb = (use_pos_z and target[2] < -0.5) or (use_vz and vel[2] < -0.1)
             if climb:  # PX4 offboard takes off from the ground on a climbing setpoint
-                s.ctrl[i] = Ctrl.VELOCITY
-                s.hold_z[i] = target[2] if use_pos_z else s.hold_z[i]
-        if self.airborne and s.ctrl[i] == Ctrl.TAKEOFF:
-            s.ctrl[i] = Ctrl.VELOCITY
+                s.ctrl[i] = _VELOCITY
+                if use_pos_z:
+                    s.hold_z[i] = target[2]
+        if airborne and s.ctrl[i] == _TAKEOFF:
+            s.ctrl[i] = _VELOCITY
         if self.p.name == "px4" or not use_pos_xy:
             self.ctx.sp_deadline[i] = self.ctx.now() + self.params.values["setpoint_timeout"]
 

@@ -130,3 +130,101 @@ def test_cli_prints_urls_and_stops_on_sigint() -> None:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0 and "stopped" in rest
+
+
+def _parse_both(frame: bytes) -> tuple[list[object], Counter[str], list[object], Counter[str]]:
+    """What the single-frame path and parse_buffer make of one frame, with their counters."""
+    fast_c: Counter[str] = Counter()
+    slow_c: Counter[str] = Counter()
+    fast_parser = FrameParser(fast_c)
+    fast = fast_parser.feed_datagram(frame)
+    assert fast_parser.mav.total_packets_received == 0  # parse_buffer was not used
+    slow = FrameParser(slow_c)._parse(frame)
+    return fast, fast_c, slow, slow_c
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    version=st.sampled_from((1, 2)),
+    sysid=st.integers(1, 255),
+    mask=st.integers(0, 0xFFFF),
+    vals=st.lists(floats, min_size=11, max_size=11),
+)
+def test_single_frame_datagram_decodes_as_parse_buffer(
+    version: int, sysid: int, mask: int, vals: list[float]
+) -> None:
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    if version == 1:
+        mav.WIRE_PROTOCOL_VERSION = "1.0"
+    msg = mavlink.MAVLink_set_position_target_local_ned_message(1234, sysid, 1, 1, mask, *vals)
+    frame = bytes(msg.pack(mav, force_mavlink1=version == 1))
+    fast, fast_c, slow, slow_c = _parse_both(frame)
+    assert len(fast) == len(slow) == 1
+    assert fast[0].to_dict() == slow[0].to_dict()  # type: ignore[attr-defined]
+    assert fast[0].get_msgbuf() == slow[0].get_msgbuf() == frame  # type: ignore[attr-defined]
+    for attr in ("_payload", "_crc", "_signed"):
+        assert getattr(fast[0], attr) == getattr(slow[0], attr), attr
+    assert vars(fast[0].get_header()) == vars(slow[0].get_header())  # type: ignore[attr-defined]
+    assert fast_c["rx_frames"] == 1 and fast_c["rx_good_bytes"] == len(frame)
+    assert fast_c["rx_bytes"] == fast_c["rx_good_bytes"] and fast_c["rx_datagrams"] == 1
+    assert (slow_c["rx_frames"], slow_c["rx_good_bytes"]) == (1, len(frame))
+
+
+def test_single_frame_faults_are_named_as_parse_buffer_names_them() -> None:
+    good = Encoder(9).pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    unknown = bytearray(good)
+    unknown[7] = 0xFE  # message id 0x0000FE is not in the dialect ...
+    unknown[8] = 0xFF  # ... nor 0x00FFFE: pymavlink returns MAVLink_unknown (CRC unchecked)
+    for frame, counter in ((bytes(bad_crc), "rx_bad_crc"), (bytes(unknown), "rx_unknown")):
+        c: Counter[str] = Counter()
+        assert FrameParser(c).feed_datagram(frame) == []
+        assert c[counter] == 1, (counter, c)
+        assert c["rx_bytes"] == len(frame)
+        assert (
+            c["rx_bytes"]
+            == c["rx_good_bytes"]
+            + c["rx_bad_bytes"]
+            + c["rx_garbage_bytes"]
+            + c["rx_truncated_bytes"]
+        )
+
+
+@pytest.mark.parametrize(
+    ("frame", "want_pos", "want_vel"),
+    [
+        (1, [30.0, 40.0, -12.0], [1.0, 2.0, -0.5]),  # LOCAL_NED: as given
+        (7, [130.0, 240.0, -22.0], [1.0, 2.0, -0.5]),  # LOCAL_OFFSET_NED: from the vehicle
+        (8, [30.0, 40.0, -12.0], [-2.0, 1.0, -0.5]),  # BODY_NED: velocity turned by yaw 90 deg
+        (9, [60.0, 230.0, -22.0], [-2.0, 1.0, -0.5]),  # BODY_OFFSET_NED: both turned
+    ],
+)
+def test_setpoint_frames_become_these_targets(
+    frame: int, want_pos: list[float], want_vel: list[float]
+) -> None:
+    """A position + velocity + acceleration setpoint (mask 0x0C00) in each local frame, to a
+    vehicle at (100, 200, -10) heading east: the targets the physics then follows."""
+    from sitl_mock import Swarm, SwarmConfig
+
+    sw = Swarm(SwarmConfig(count=2, autopilot="ardupilot"))
+    v = sw.vehicles[1]
+    v.mode = v.p.mode(v.p.guided_mode)
+    v.armed = True
+    s = sw.state
+    s.ctrl[1] = physics.Ctrl.VELOCITY
+    s.pos[1] = (100.0, 200.0, -10.0)
+    s.yaw[1] = np.pi / 2
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    msg = mavlink.MAVLink_set_position_target_local_ned_message(
+        0, v.sysid, 1, frame, 0x0C00, 30.0, 40.0, -12.0, 1.0, 2.0, -0.5, 0.3, -0.2, 0.1, 0, 0
+    )
+    sw._deliver(1, bytes(msg.pack(gcs)))
+    assert v.counters["setpoints_accepted"] == 1
+    want_acc = [0.3, -0.2, 0.1] if frame in (1, 7) else [0.2, 0.3, 0.1]
+    np.testing.assert_allclose(s.target_pos[1], want_pos, atol=1e-4)
+    np.testing.assert_allclose(s.target_vel[1], want_vel, atol=1e-6)
+    np.testing.assert_allclose(s.target_acc[1], want_acc, atol=1e-6)
+    assert s.ctrl[1] == physics.Ctrl.TRACK and s.use_acc_ff[1]
+    assert s.hold_z[1] == pytest.approx(want_pos[2], abs=1e-4) and not s.use_vz[1]
+    assert s.target_pos[0].tolist() == [0.0, 0.0, 0.0]  # the other vehicle is untouched
