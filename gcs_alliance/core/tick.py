@@ -81,6 +81,7 @@ def control_refresh(
     snap: FleetSnapshot,
     dt: float,
     v_min: ArrayLike,
+    rows: IntArray | None = None,
 ) -> Tick:
     """The control law of ``tick``'s decision (the same alliances, leaders, slots and
     navigation) on a newer snapshot, without stepping the phase machine: the setpoints a
@@ -88,15 +89,27 @@ def control_refresh(
 
     The ground station ticks the mission once per control period and refreshes the setpoints
     of the vehicles whose position arrived since (issue 4: the time from a frame's arrival to
-    the setpoint that used it). The returned Tick has ``tick``'s state, decision and no
+    the setpoint that used it). The returned Tick has ``tick``'s state, decision, pairs and no
     events; the geofence still clips, its clip events wait for the next tick. The neighbour
     pairs are the tick's: within a period a vehicle moves at most v_max dt (1.7 m at 10 Hz),
     which the guard radius's margin of 2 v_max T (370 m) covers many times over.
+
+    ``rows``: only these vehicles are recomputed, over the pairs that touch them (a vehicle's
+    acceleration sums its own pairs only, SPEC section 8, so theirs come out exactly as from
+    the whole fleet); every other row keeps ``tick``'s accelerations and setpoints.
     """
-    out = _control(plan, gains, tick.state, tick.decision, snap, dt, v_min, tick.pairs)
-    return replace(
-        out, state=tick.state, decision=replace(tick.decision, events=()), fence_events=()
-    )
+    pairs = tick.pairs
+    if rows is not None:
+        due = np.zeros(snap.positions.shape[0], dtype=bool)
+        due[rows] = True
+        pairs = pairs[due[pairs[:, 0]] | due[pairs[:, 1]]]
+    out = _control(plan, gains, tick.state, tick.decision, snap, dt, v_min, pairs)
+    u, v_sp = out.accelerations, out.velocity_setpoints
+    if rows is not None:
+        u, v_sp = tick.accelerations.copy(), tick.velocity_setpoints.copy()
+        u[rows] = out.accelerations[rows]
+        v_sp[rows] = out.velocity_setpoints[rows]
+    return Tick(tick.state, replace(tick.decision, events=()), u, v_sp, tick.pairs)
 
 
 def _control(

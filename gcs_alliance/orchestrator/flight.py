@@ -487,8 +487,8 @@ class ControlLoop:
 
     async def _refresher(self, base: np.ndarray) -> None:
         """Send on arrival: after each burst of due samples (a couple of event-loop turns to
-        read the rest of it), the last tick's control law on the fresh snapshot, sent to those
-        vehicles."""
+        read the rest of it), the last tick's control law on the fresh snapshot for those
+        vehicles only (over their own neighbour pairs), sent to them."""
         net = self.net
         clock = asyncio.get_running_loop().time
         last = -math.inf
@@ -509,7 +509,9 @@ class ControlLoop:
             arrays = net.fleet.snapshot(self.keys, start)
             t = round(max(self._newest_t, self._last_tick_t), 9)
             snap, sample_t = self._snapshot_at(t, base, arrays)
-            fresh = control_refresh(self.plan, self.gains, tick, snap, self.dt, self.v_min)
+            fresh = control_refresh(
+                self.plan, self.gains, tick, snap, self.dt, self.v_min, rows=rows
+            )
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
             self._send(

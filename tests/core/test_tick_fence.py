@@ -4,6 +4,7 @@ clipped, the acceleration follows it, and the event is reported once per episode
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -110,3 +111,29 @@ def test_refresh_recomputes_the_setpoints_on_a_newer_snapshot_without_stepping()
     clipped = control_refresh(plan, gains, tick, edge, dt, 40 / 3.6)
     assert np.all(inside(edge.positions + clipped.velocity_setpoints * dt, FENCE))
     assert clipped.events == () and clipped.state.fence_clipped == tick.state.fence_clipped
+
+
+def test_refresh_of_some_rows_equals_the_whole_fleets_on_those_rows() -> None:
+    """control_refresh(rows=...): the recomputed vehicles get exactly the setpoints of a refresh
+    of the whole fleet (their pairs only, in the same order); the others keep the tick's."""
+    n = 40
+    rng = np.random.default_rng(7)
+    plan = replace(_plan(), sysids=tuple(range(1, n + 1)), fence=None)
+    gains, dt = ControlGains(), 0.1
+    sysids = np.arange(1, n + 1)
+    alive = np.ones(n, dtype=bool)
+    pos = rng.uniform(-600.0, 600.0, (n, 2))
+    vel = np.column_stack([rng.uniform(10.0, 15.0, n), rng.uniform(-2.0, 2.0, n)])
+    tick = control_tick(plan, gains, None, FleetSnapshot(0.0, sysids, pos, vel, alive), dt, 0.0)
+    assert tick.pairs.shape[0] > 3 * n  # a dense enough neighbourhood to mean something
+    newer = FleetSnapshot(0.05, sysids, pos + vel * 0.05, vel + rng.normal(0.0, 1.0, (n, 2)), alive)
+    whole = control_refresh(plan, gains, tick, newer, dt, 0.0)
+    rows = np.array([0, 3, 17, 18, 39])
+    some = control_refresh(plan, gains, tick, newer, dt, 0.0, rows=rows)
+    np.testing.assert_array_equal(some.accelerations[rows], whole.accelerations[rows])
+    np.testing.assert_array_equal(some.velocity_setpoints[rows], whole.velocity_setpoints[rows])
+    others = np.setdiff1d(np.arange(n), rows)
+    np.testing.assert_array_equal(some.velocity_setpoints[others], tick.velocity_setpoints[others])
+    np.testing.assert_array_equal(some.accelerations[others], tick.accelerations[others])
+    assert not np.array_equal(whole.velocity_setpoints[rows], tick.velocity_setpoints[rows])
+    assert some.pairs is tick.pairs and some.events == () and some.state is tick.state
