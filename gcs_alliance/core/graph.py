@@ -54,7 +54,10 @@ def neighbour_pairs(positions: ArrayLike, radius: float, *, sort: bool = True) -
         d = x[i] - x[j]
         near = np.einsum("ij,ij->i", d, d) <= radius * radius
         return np.stack([i[near], j[near]], axis=1).astype(np.intp)
-    found = cKDTree(x).query_pairs(float(radius), output_type="ndarray")
+    # Sliding-midpoint splits, no node shrinking: ~2/3 of the default build + query time for a
+    # fleet's clustered layout (benchmarks/bench_control.py); the same pairs, exactly.
+    tree = cKDTree(x, balanced_tree=False, compact_nodes=False)
+    found = tree.query_pairs(float(radius), output_type="ndarray")
     pairs: IntArray = found if found.dtype == np.intp else found.astype(np.intp)
     if pairs.shape[0] == 0:
         return pairs.reshape(0, 2)

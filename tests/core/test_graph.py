@@ -114,3 +114,22 @@ def test_bfs_tree_is_consistent_with_hop_counts(seed: int, n: int) -> None:
         assert ecc[0] == hops.max()
     else:
         assert np.all(np.isinf(ecc))
+
+
+@pytest.mark.parametrize("layout", ["clusters", "coincident", "line"])
+def test_neighbour_pairs_match_the_dense_definition_for_large_fleets(layout: str) -> None:
+    """The KD-tree path on the shapes fleets take: tight clusters with repeated points, every
+    vehicle at one place, a long line (the tree is built unbalanced, sliding midpoint)."""
+    rng = np.random.default_rng(11)
+    if layout == "clusters":
+        centres = rng.uniform(0.0, 5000.0, (30, 2))
+        x = np.repeat(centres, 20, axis=0) + rng.normal(0.0, 40.0, (600, 2))
+        x[::7] = x[1::7][: x[::7].shape[0]]  # some coincident vehicles
+    elif layout == "coincident":
+        x = np.zeros((300, 2))
+    else:
+        x = np.column_stack([np.arange(600) * 50.0, np.zeros(600)])
+    pairs = neighbour_pairs(x, 120.0)
+    expected = np.argwhere(np.triu(squareform(pdist(x)) <= 120.0, k=1))
+    assert pairs.shape[0] > x.shape[0]  # dense enough to mean something
+    assert_array_equal(pairs, expected)
