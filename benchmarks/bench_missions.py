@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import statistics
+import sys
 import time
 
 from gcs_alliance.link import Network, NetworkConfig
@@ -53,7 +54,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--counts", default="1,5,20,50")
     ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args(argv)
+    args = ap.parse_args([] if argv is None else argv)
     policy = Policy()
     base, _, _ = median_run(1, 0.0, policy, args.repeat)
     print(f"baseline: 100 items to 1 vehicle, perfect link: {base * 1e3:.1f} ms (median of "
@@ -72,4 +73,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

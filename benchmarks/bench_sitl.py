@@ -8,6 +8,12 @@ datagrams it gets back. Baseline, measured in the same run: a bare pymavlink loo
 and packs the same messages (one sim second of the N-vehicle traffic) with message objects
 and ``msg.pack()``, no sockets, no physics; figures are given as ratios against it.
 
+Second table, the other direction: the mock's cost per setpoint received (a ground station's
+SET_POSITION_TARGET_LOCAL_NED, velocity + acceleration, one per datagram, through the port's
+datagram handler: decode, dispatch, validation, the flight targets), no sockets, against a bare
+pymavlink ``parse_buffer`` loop over the same datagrams in the same run. At 1000 vehicles and
+10 Hz the mock receives 10,000 of them a second.
+
 Run: ``python -m benchmarks.bench_sitl [--counts 10,100,500,1000] [--seconds 4]``.
 """
 
@@ -18,12 +24,14 @@ import asyncio
 import math
 import multiprocessing as mp
 import socket
+import sys
 import time
 from multiprocessing.connection import Connection
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.physics import Ctrl
 
 RATES = {name: 0.0 for name in (
     "SYS_STATUS", "SYSTEM_TIME", "GPS_RAW_INT", "ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT",
@@ -130,11 +138,50 @@ async def run_swarm(n: int, speedup: float, seconds: float) -> dict[str, float]:
         }
 
 
-def main() -> None:
+def setpoint_ingest(n: int, per_vehicle: int = 20, repeats: int = 7) -> tuple[float, float]:
+    """(mock, bare parse_buffer) microseconds per setpoint, best of ``repeats``."""
+    swarm = Swarm(SwarmConfig(count=n))
+    for v in swarm.vehicles:  # guided and airborne, so every setpoint is applied
+        v.mode = v.p.mode(v.p.guided_mode)
+        v.armed = True
+        swarm.state.ctrl[v.index] = Ctrl.VELOCITY
+    handlers = [swarm._datagram_handler(i) for i in range(n)]
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    frames = [
+        (handlers[v.index], bytes(mavlink.MAVLink_set_position_target_local_ned_message(
+            100 * k, v.sysid, 1, 1, 0x0C07, 0, 0, 0, 12.5, 0.3 * k, -0.1, 0.2, -0.4, 0, 0, 0
+        ).pack(gcs)))
+        for k in range(per_vehicle) for v in swarm.vehicles
+    ]  # fmt: skip
+
+    def mock() -> float:
+        t0 = time.perf_counter()
+        for handler, data in frames:
+            handler(data, None)
+        return time.perf_counter() - t0
+
+    bare_mav = mavlink.MAVLink(None)
+    bare_mav.robust_parsing = True
+    parse = bare_mav.parse_buffer
+
+    def bare() -> float:
+        t0 = time.perf_counter()
+        for _, data in frames:
+            parse(data)
+        return time.perf_counter() - t0
+
+    mock_s = min(mock() for _ in range(repeats))
+    bare_s = min(bare() for _ in range(repeats))
+    accepted = sum(v.counters["setpoints_accepted"] for v in swarm.vehicles)
+    assert accepted == repeats * len(frames), (accepted, repeats * len(frames))
+    return 1e6 * mock_s / len(frames), 1e6 * bare_s / len(frames)
+
+
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--counts", default="10,100,500,1000")
     ap.add_argument("--seconds", type=float, default=4.0)
-    args = ap.parse_args()
+    args = ap.parse_args([] if argv is None else argv)
     counts = [int(c) for c in args.counts.split(",")]
     print("| N | baseline pack loop, sim s/wall s | mock as fast as possible, sim s/wall s "
           "| ratio to baseline | msgs/s received | delivered | CPU at speedup 1 |")  # fmt: skip
@@ -149,7 +196,12 @@ def main() -> None:
             f"| {100 * real['cpu']:.0f}% (sim/wall {real['sim_per_wall']:.2f}) |",
             flush=True,
         )
+    print("\n| N | mock, per setpoint received (us) | bare parse_buffer (us) | mock / bare |")
+    print("|---|---|---|---|")
+    for n in counts:
+        mock_us, bare_us = setpoint_ingest(n)
+        print(f"| {n} | {mock_us:.2f} | {bare_us:.2f} | {mock_us / bare_us:.2f} |", flush=True)
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
