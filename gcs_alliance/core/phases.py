@@ -315,7 +315,9 @@ def _finish_step(
                 reason="timeout",
             )
         )
-    state = replace(state, phase=_phase_of(state))
+    phase = _phase_of(state)
+    if phase is not state.phase:
+        state = replace(state, phase=phase)
     return state, _decide(plan, state, idx, tuple(events))
 
 
@@ -482,6 +484,8 @@ def _activate_objectives(
 ) -> MissionState:
     t = idx.snap.time
     status = list(state.objectives)
+    if ObjectiveStatus.PENDING not in status:
+        return state
     alive = idx.snap.alive
     for k, obj in enumerate(plan.objectives):
         if status[k] is not ObjectiveStatus.PENDING:
@@ -507,7 +511,8 @@ def _activate_objectives(
                 required=obj.required,
             )
         )
-    return replace(state, objectives=tuple(status))
+    objectives = tuple(status)
+    return state if objectives == state.objectives else replace(state, objectives=objectives)
 
 
 def _pams(alliances: tuple[Alliance, ...], needed: int) -> list[tuple[int, int]]:
@@ -644,7 +649,8 @@ def _advance_stages(
             for m, p in zip(a.members, idx.pos(a.members), strict=True):
                 if m not in arrived and _dist(p, obj.position) <= obj.zone_radius:
                     arrived[m] = t
-            a = replace(a, arrivals=tuple(sorted(arrived.items())))
+            if len(arrived) != len(a.arrivals):
+                a = replace(a, arrivals=tuple(sorted(arrived.items())))
             if a.stage is Stage.TRANSIT and _dist(lead_pos, obj.position) <= obj.zone_radius:
                 # The direction is the objective's, not the sign of the leader's turn: a leader
                 # flying straight at the centre would make it a coin toss.
@@ -692,7 +698,12 @@ def _advance_stages(
                 _event(t, "at_regroup", f"alliance {a.id} at the regroup point", alliance=a.id)
             )
         alliances.append(a)
-    return replace(state, alliances=tuple(alliances), objectives=tuple(status))
+    new_alliances, objectives = tuple(alliances), tuple(status)
+    if objectives == state.objectives and all(
+        b is a for a, b in zip(state.alliances, new_alliances, strict=True)
+    ):
+        return state  # nothing moved on: no new state object
+    return replace(state, alliances=new_alliances, objectives=objectives)
 
 
 def _merge_or_finish(
@@ -755,7 +766,7 @@ def _merge_or_finish(
             )
         )
         return replace(state, phase=Phase.FAILED, finished_at=t)
-    return replace(state, settled_since=settled)
+    return state if settled == state.settled_since else replace(state, settled_since=settled)
 
 
 # --- guidance ---------------------------------------------------------------------------
