@@ -19,7 +19,7 @@ from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, Encoder, FrameParser
 floats = st.one_of(st.just(0.0), st.floats(-1e6, 1e6, allow_nan=False, width=32))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(
     seq=st.integers(0, 255),
     sysid=st.integers(1, 255),
@@ -143,7 +143,7 @@ def _parse_both(frame: bytes) -> tuple[list[object], Counter[str], list[object],
     return fast, fast_c, slow, slow_c
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(
     version=st.sampled_from((1, 2)),
     sysid=st.integers(1, 255),
@@ -168,6 +168,39 @@ def test_single_frame_datagram_decodes_as_parse_buffer(
     assert fast_c["rx_frames"] == 1 and fast_c["rx_good_bytes"] == len(frame)
     assert fast_c["rx_bytes"] == fast_c["rx_good_bytes"] and fast_c["rx_datagrams"] == 1
     assert (slow_c["rx_frames"], slow_c["rx_good_bytes"]) == (1, len(frame))
+
+
+def test_every_plain_message_decodes_as_pymavlinks_decode() -> None:
+    """The struct path covers every message without arrays or strings (178 in the dialect):
+    random payloads, trailing zeros stripped as senders do, compat flags and sequence numbers
+    set; the message object equals pymavlink's ``decode`` of the frame, attribute for
+    attribute (header included), and parse_buffer was not used."""
+    import random
+
+    from sitl_mock.codec import _PLAIN, crc16
+
+    def attributes(msg: object) -> str:
+        d = dict(vars(msg))
+        d["_header"] = vars(d["_header"])
+        return repr(sorted(d.items()))  # repr: NaN fields compare equal
+
+    rng = random.Random(5)
+    assert {0, 76, 84, 86} <= set(_PLAIN)  # HEARTBEAT, COMMAND_LONG, both setpoints
+    for msg_id, (cls, _unpack, size, _order, extra) in sorted(_PLAIN.items()):
+        for k in range(3):
+            payload = bytes(rng.getrandbits(8) for _ in range(size)) if k < 2 else bytes(size)
+            if k == 1:
+                payload = payload[: size // 2] + bytes(size - size // 2)
+            plen = len(payload.rstrip(b"\x00")) or 1
+            head = bytes([0xFD, plen, 0, k % 2, rng.getrandbits(8), 9, 1,
+                          msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16])  # fmt: skip
+            frame = head + payload[:plen]
+            frame += crc16(frame[1:] + extra).to_bytes(2, "little")
+            parser = FrameParser(Counter())
+            (ours,) = parser.feed_datagram(frame)
+            theirs = mavlink.MAVLink(None).decode(bytearray(frame))
+            assert parser.mav.total_packets_received == 0, cls.msgname
+            assert type(ours) is cls and attributes(ours) == attributes(theirs), cls.msgname
 
 
 def test_single_frame_faults_are_named_as_parse_buffer_names_them() -> None:
