@@ -1,11 +1,11 @@
-"""ACPPA benchmarks (SPEC section 6; issue 2 acceptance): speed and partition quality.
+"""ACPPA benchmarks (docs/algorithm.md §6; issue 2 acceptance): speed and partition quality.
 
 1. Wall time of :func:`acppa_partition` at N = 1000 UAVs, K = 10 objectives (target <= 100 ms),
    against the exact min-makespan baseline measured in the same run (ratio), and the makespan
    gap there.
 2. Makespan gap ACPPA vs exact over 500 seeded random instances of 5-50 UAVs and 1-5
    objectives (target: mean <= 5 %), with and without the local search.
-3. The paper's scenario (SPEC section 10): ACPPA's partition equals the exact one.
+3. The paper's scenario (docs/algorithm.md §10): ACPPA's partition equals the exact one.
 
 ``python -m benchmarks.bench_acppa [--instances 500]``; prints a markdown table.
 """
@@ -29,7 +29,7 @@ from gcs_alliance.core.acppa import (
     exact_min_makespan,
 )
 
-V_MAX = 16.667  # m/s, 60 km/h (SPEC section 10)
+V_MAX = 16.667  # m/s, 60 km/h (docs/algorithm.md §10)
 D_COMMU = 348.0  # m, 1.2 * 290 m
 
 

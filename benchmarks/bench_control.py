@@ -1,4 +1,4 @@
-"""Control step benchmark (SPEC section 8; issue 2 acceptance: <= 1 ms at N = 1000).
+"""Control step benchmark (docs/algorithm.md §8; issue 2 acceptance: <= 1 ms at N = 1000).
 
 Times :func:`gcs_alliance.core.control.accelerations` (neighbour pairs by KD-tree inside the
 call, formation terms, separation guard, saturation) at N = 10, 100, 1000, 5000 against a
@@ -137,7 +137,7 @@ def dense_formation(
     gains: ControlGains,
     saturate_output: bool = True,
 ) -> FloatArray:
-    """The formation terms of SPEC section 8 with full N x N matrices (no separation guard);
+    """The formation terms of docs/algorithm.md §8 with full N x N matrices (no separation guard);
     the same law as ``formation_terms`` (velocity coordination to the leader, eq. 20)."""
     n = positions.shape[0]
     alliance = g.alliance

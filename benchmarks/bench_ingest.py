@@ -41,7 +41,7 @@ from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link.transports import SINGLE_PEER, Peer, Sink, Transport
 from gcs_alliance.link.urls import LinkUrl
 
-# telemetry mix per vehicle per "tick": the control loop's streams (MAVLINK.md, Telemetry)
+# telemetry mix per vehicle per "tick": the control loop's streams (docs/mavlink.md, Telemetry)
 _MIX = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION_NED",
         "ATTITUDE", "HEARTBEAT", "SYS_STATUS")  # fmt: skip
 

@@ -17,8 +17,9 @@ import sys
 import time
 
 from gcs_alliance.link import Network, NetworkConfig
-from gcs_alliance.mission.protocol import upload_fleet
-from gcs_alliance.mission.transaction import Item, Policy
+from gcs_alliance.mission.items import Item
+from gcs_alliance.missionproto.protocol import upload_fleet
+from gcs_alliance.missionproto.transaction import Policy
 from sitl_mock import Swarm, SwarmConfig
 
 ITEMS = tuple(

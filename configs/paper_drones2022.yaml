@@ -1,5 +1,5 @@
 # The reference mission: the scenario of Jiang, Bai and Wang, "Formation Control Algorithm of
-# Multi-UAVs Based on Alliance", Drones 2022, 6, 431, section 5 and Table 1 (SPEC section 10).
+# Multi-UAVs Based on Alliance", Drones 2022, 6, 431, section 5 and Table 1 (docs/algorithm.md §10).
 # Five fixed-wing UAVs fly a V (apex at the origin, open end leading), split into two
 # alliances for two mission places (3 and 2 UAVs), work their task zones, regroup and end
 # in a zigzag. Positions are [north, east] metres about the origin.
@@ -16,7 +16,7 @@ fleet:
   - {sysid: 4, start_m: [100, 0]}
   - {sysid: 5, start_m: [200, 0]}
 
-parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
+parameters:            # Table 1, in SI units (docs/algorithm.md §2 and §10)
   d_wing_m: 6.0
   d_expect_m: 290.0
   lambda_c: 1.2
@@ -30,7 +30,7 @@ parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
   alpha: 6.0
   beta: 5.0
   h: 0.2
-  lambda_1: 0.5        # SPEC section 8: the paper's 5 is underdamped in SI units
+  lambda_1: 0.5        # docs/algorithm.md §8: the paper's 5 is underdamped in SI units
   lambda_2: 5.0
   k_v: 1.0
   k_0: 0.1

@@ -1,8 +1,8 @@
 # The paper's scenario (configs/paper_drones2022.yaml) with the literal Table 1 gain
-# lambda_1 = 5 instead of 0.5. In SI units it leaves the formation modes underdamped (SPEC
+# lambda_1 = 5 instead of 0.5. In SI units it leaves the formation modes underdamped (docs/algorithm.md
 # section 8): compare the two runs' formation error and settling times.
 name: paper_literal_gains
-description: the paper scenario with the literal Table 1 gain lambda_1 = 5 (SPEC section 8), for comparison
+description: the paper scenario with the literal Table 1 gain lambda_1 = 5 (docs/algorithm.md §8), for comparison
 seed: 2022
 
 origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}
@@ -14,7 +14,7 @@ fleet:
   - {sysid: 4, start_m: [100, 0]}
   - {sysid: 5, start_m: [200, 0]}
 
-parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
+parameters:            # Table 1, in SI units (docs/algorithm.md §2 and §10)
   d_wing_m: 6.0
   d_expect_m: 290.0
   lambda_c: 1.2
@@ -28,7 +28,7 @@ parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
   alpha: 6.0
   beta: 5.0
   h: 0.2
-  lambda_1: 5.0        # the literal Table 1 value: underdamped in SI units (SPEC section 8)
+  lambda_1: 5.0        # the literal Table 1 value: underdamped in SI units (docs/algorithm.md §8)
   lambda_2: 5.0
   k_v: 1.0
   k_0: 0.1

@@ -1,3 +1,3 @@
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
 
 raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""The project's error hierarchy (STYLE 13).
+"""The project's error hierarchy (CONTRIBUTING.md rule 13).
 
 Every error a user can cause derives from :class:`GcsAllianceError`; the CLI turns it into a
 one-line message and the exit code below, never a traceback.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gcs_alliance.argv import attach_negative_values
 from gcs_alliance.errors import GcsAllianceError
 from sitl_mock import cli
 
@@ -12,7 +13,7 @@ from sitl_mock import cli
 def run(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl_mock", description=cli.__doc__)
     cli.configure(parser)
-    args = parser.parse_args(argv)
+    args = parser.parse_args(attach_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         return cli.main(args)
     except GcsAllianceError as exc:

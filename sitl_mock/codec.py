@@ -1,9 +1,9 @@
 """MAVLink 2 encoding and decoding for the mock: pymavlink objects, plus a fast path.
 
-pymavlink only encodes and decodes here (STYLE 2). :class:`Encoder` packs any pymavlink message
-with one vehicle's sequence counter. :class:`FastPacker` builds the frames of the hot telemetry
-messages (LOCAL_POSITION_NED, ATTITUDE) straight from their values with ``struct`` and the same
-CRC function pymavlink uses, skipping the message object; it produces byte-identical frames
+pymavlink only encodes and decodes here (CONTRIBUTING.md rule 2). :class:`Encoder` packs any
+pymavlink message with one vehicle's sequence counter. :class:`FastPacker` builds the frames of the
+hot telemetry messages (LOCAL_POSITION_NED, ATTITUDE) straight from their values with ``struct`` and
+the same CRC function pymavlink uses, skipping the message object; it produces byte-identical frames
 (tests/sitl/test_codec.py). :class:`FrameParser` decodes datagrams and accounts for every byte.
 """
 

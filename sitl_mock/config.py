@@ -1,7 +1,7 @@
 """Configuration of a mock swarm: frozen dataclasses, validated once at construction.
 
 Units are SI and in the names. Positions are NED metres about ``origin`` (the mission frame,
-SPEC section 2): a vehicle that starts at ``start_ned = (n, e, 0)`` reports
+docs/algorithm.md §2): a vehicle that starts at ``start_ned = (n, e, 0)`` reports
 ``LOCAL_POSITION_NED`` x = n, y = e, so the ground station's positions match the mission.
 """
 
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 Autopilot = Literal["ardupilot", "px4"]
 Kind = Literal["fixed_wing", "multirotor"]
 
-#: SPEC section 10: speed range [40, 60] km/h, u_max 1.5 m/s^2.
+#: docs/algorithm.md §10: speed range [40, 60] km/h, u_max 1.5 m/s^2.
 DEFAULT_V_MIN = 40.0 / 3.6
 DEFAULT_V_MAX = 60.0 / 3.6
 DEFAULT_U_MAX = 1.5
@@ -111,7 +111,7 @@ class SwarmConfig:
         """The vehicles, explicit or ``count`` multirotors on a 20 m grid, 100 a row east.
 
         Beyond 255 vehicles (one port each) sysids wrap, ``1 + (i - 1) % 255``: each port is its
-        own MAVLink network (MAVLINK.md, Identity); the swarm then keys vehicles by number.
+        own MAVLink network (docs/mavlink.md, Identity); the swarm then keys vehicles by number.
         """
         if self.vehicles is not None:
             return list(self.vehicles)

@@ -1,4 +1,4 @@
-"""The vehicle side of the MAVLink mission protocol (MAVLINK.md, Missions), one per vehicle.
+"""The vehicle side of the MAVLink mission protocol (docs/mavlink.md, Missions), one per vehicle.
 
 No I/O: each handler takes a decoded message (and the wall time) and returns the messages to
 send. Upload: MISSION_COUNT -> MISSION_REQUEST_INT(seq) per item -> MISSION_ITEM(_INT) ->

@@ -2,7 +2,7 @@
 
 Everything that differs between the two autopilots on the wire lives in one frozen
 :class:`Personality`; the vehicle's protocol code asks it and never tests the autopilot's name.
-Mode numbers are the real ones (MAVLINK.md, Modes). The mock's flight code only knows a handful
+Mode numbers are the real ones (docs/mavlink.md, Modes). The mock's flight code only knows a handful
 of *behaviours* (hold, guided, auto, rtl, land, takeoff); each mode maps to one.
 
 The ArduPilot personality is ArduCopter for every airframe: a fixed-wing vehicle keeps
@@ -101,7 +101,7 @@ class Personality:
 
 
 def px4_custom_mode(main: int, sub: int = 0) -> int:
-    """PX4 custom_mode = main << 16 | sub << 24 (MAVLINK.md, Modes)."""
+    """PX4 custom_mode = main << 16 | sub << 24 (docs/mavlink.md, Modes)."""
     return (main << 16) | (sub << 24)
 
 

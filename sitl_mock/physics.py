@@ -1,6 +1,6 @@
-"""Vectorised flight of the whole swarm: one numpy state for N vehicles (SPEC section 3).
+"""Vectorised flight of the whole swarm: one numpy state for N vehicles (docs/algorithm.md §3).
 
-Horizontal motion is the point-mass model of SPEC section 3 in 2-D (north, east), stepped with
+Horizontal motion is the point-mass model of docs/algorithm.md §3 in 2-D (north, east), stepped with
 :func:`gcs_alliance.core.dynamics.step_point_mass`: ``|u| <= u_max``, speed clamped to
 ``[v_min, v_max]``, ``v_min`` applying to fixed-wing vehicles once they have reached it. The
 vertical channel is separate and simpler: the climb rate follows a target altitude (or a
@@ -211,7 +211,8 @@ def desired_horizontal(s: FleetState) -> tuple[FloatArray, FloatArray, FloatArra
     mf = m & fw
     if mf.any():
         vd[mf] = _unit_heading(s.yaw[mf]) * s.v_min[mf, None]
-        # gather speed at full acceleration (a runway run in the air, SPEC has no ground roll)
+        # gather speed at full acceleration (a runway run in the air, docs/algorithm.md has no
+        # ground roll)
         kv[mf] = np.where(s.flying_fw[mf], K_VEL, 1e3)
     return vd, aff, kv
 

@@ -197,7 +197,7 @@ class Swarm:
         self._fail_waiters(UsageError("swarm stopped"))
 
     async def run(self) -> None:
-        """Start, run until cancelled, stop (for a parent TaskGroup, STYLE 6)."""
+        """Start, run until cancelled, stop (for a parent TaskGroup, CONTRIBUTING.md rule 6)."""
         await self.start()
         try:
             assert self._task is not None

@@ -6,7 +6,7 @@ import argparse
 
 import pytest
 
-from gcs_alliance import cli
+from gcs_alliance.cli import main as cli
 from gcs_alliance.errors import CommandError, UsageError
 
 
@@ -41,7 +41,7 @@ def _fake(monkeypatch: pytest.MonkeyPatch, error: BaseException) -> None:
     module = Module()
     module.configure = configure  # type: ignore[attr-defined]
     module.main = main  # type: ignore[attr-defined]
-    monkeypatch.setattr(cli.importlib, "import_module", lambda name: module)
+    monkeypatch.setattr("importlib.import_module", lambda name: module)
 
 
 def test_errors_of_concurrent_tasks_are_one_line_each(

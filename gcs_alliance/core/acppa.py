@@ -1,18 +1,19 @@
-"""ACPPA, the Ant Colony Pheromone Partitioning Algorithm, and its exact baseline (SPEC section 6).
+"""ACPPA, the Ant Colony Pheromone Partitioning Algorithm, and its exact baseline (docs/algorithm.md
+§6).
 
-The potential alliance members (PAMs) split into one alliance per active objective (SPEC
-section 5, step 2). UAV i joins alliance k with probability (paper eq. 12)::
+The potential alliance members (PAMs) split into one alliance per active objective
+(docs/algorithm.md §5, step 2). UAV i joins alliance k with probability (paper eq. 12)::
 
     P(i, k) = tau_ik^alpha * eta_ik^beta / sum_k' tau_ik'^alpha * eta_ik'^beta
     tau_ik  = R_k - n_ik            (remaining demand of k as i sees it)
     eta_ik  = 1 / d_ik              (d_ik: distance from i to objective k, clipped >= 1e-6 m)
 
 and draws by roulette (paper Algorithm 1: ``P_random`` in [0, 1), join the first k with
-``P_random < sum_{k' <= k} P(i, k')``). The settled decisions of SPEC section 6 and ours:
+``P_random < sum_{k' <= k} P(i, k')``). The settled decisions of docs/algorithm.md §6 and ours:
 
-- **n_ik** counts the neighbours of i (``|x_j - x_i| <= d_commu``, SPEC section 4) that are
+- **n_ik** counts the neighbours of i (``|x_j - x_i| <= d_commu``, docs/algorithm.md §4) that are
   currently members of k. i itself is never counted: only PAMs draw, and a PAM is a member of
-  no alliance, so "neighbours" (SPEC) and "neighbours and itself" coincide.
+  no alliance, so "neighbours" (docs/algorithm.md) and "neighbours and itself" coincide.
 - ``tau_ik <= 0`` gives ``P(i, k) = 0``; a UAV with every probability 0 stays a PAM.
 - **Rounds**: every PAM of an ant draws at once from the previous round's n_ik; then each
   alliance with more than R_k members keeps its R_k nearest (by distance to the objective,
@@ -20,11 +21,11 @@ and draws by roulette (paper Algorithm 1: ``P_random`` in [0, 1), join the first
   alliance has exactly R_k members, or after ``max_rounds``.
 - **Fill (ours)**: an ant that hits the round limit with an alliance short fills it
   deterministically from its remaining PAMs, nearest (PAM, objective) pair first, so that the
-  finiteness constraint (SPEC section 5) holds whenever ``sum R_k <= n``.
+  finiteness constraint (docs/algorithm.md §5) holds whenever ``sum R_k <= n``.
 - **Too few UAVs (ours)**: when ``sum R_k > n`` the objectives are served in the given order
   (the caller lists them by priority/activation): objective 0 gets ``min(R_0, n)`` UAVs, the next
   what is left, and so on; the result has ``complete=False``. The mission layer decides what to
-  do with the shortfall (queue or refuse, SPEC section 5); this function only never crashes.
+  do with the shortfall (queue or refuse, docs/algorithm.md §5); this function only never crashes.
 - **Ants and pheromone reinforcement (ours)**: each iteration runs ``ants`` independent ants
   (vectorised as one batch, all drawing from the one seeded ``rng``); the best partition by
   (makespan, then total ETA) is kept across iterations. The next iteration draws with
@@ -49,7 +50,7 @@ and draws by roulette (paper Algorithm 1: ``P_random`` in [0, 1), join the first
   N = 1000, K = 10 in <= 100 ms), and 4 x 4 in between. See ``docs/benchmarks.md``.
 - Deterministic for a given ``rng`` state.
 
-:func:`exact_min_makespan` is the baseline SPEC section 6 asks for: the bottleneck assignment
+:func:`exact_min_makespan` is the baseline docs/algorithm.md §6 asks for: the bottleneck assignment
 (binary search over the sorted distinct ETAs; feasible when a maximum bipartite matching covers
 every one of the ``sum R_k`` slots using only entries <= the threshold), then, among the
 bottleneck-optimal assignments, the one with the least total ETA (``linear_sum_assignment``).
@@ -77,7 +78,7 @@ _TRAIL_GROWTH = 2.0  # trail factor per iteration on a bottleneck alliance's fas
 
 @dataclass(frozen=True)
 class Partition:
-    """A split of n UAVs into K alliances (SPEC section 6).
+    """A split of n UAVs into K alliances (docs/algorithm.md §6).
 
     ``assignment``: ``(n,)`` alliance (objective) index 0..K-1 per UAV, -1 for a UAV that stays
     a PAM. ``makespan_s``: the mission time T, the largest ETA of an assigned UAV (0 when none
@@ -92,7 +93,7 @@ class Partition:
 
 
 def eta_matrix(positions: ArrayLike, objectives: ArrayLike, v_max: float) -> FloatArray:
-    """Earliest time of arrival ``(n, K)`` in seconds: distance / ``v_max`` (SPEC section 5).
+    """Earliest time of arrival ``(n, K)`` in seconds: distance / ``v_max`` (docs/algorithm.md §5).
 
     ``positions``: ``(n, d)`` metres, ``objectives``: ``(K, d)`` metres, ``v_max`` in m/s.
     """
@@ -298,7 +299,7 @@ def acppa_partition(
     iterations: int | None = None,
     local_search: bool = True,
 ) -> Partition:
-    """Partition the PAMs at ``positions`` among ``objectives`` by ACPPA (SPEC section 6).
+    """Partition the PAMs at ``positions`` among ``objectives`` by ACPPA (docs/algorithm.md §6).
 
     ``positions``: ``(n, d)`` metres of the PAMs; ``objectives``: ``(K, d)`` metres;
     ``required``: ``(K,)`` alliance sizes R_k >= 0; ``d_commu`` in metres (neighbours for
@@ -414,7 +415,7 @@ def _as_required(required: ArrayLike, k: int) -> IntArray:
 
 
 def exact_min_makespan(eta: ArrayLike, required: ArrayLike) -> Partition:
-    """The exact min-makespan partition of SPEC section 6's baseline; ``eta``: ``(n, K)`` s.
+    """The exact min-makespan partition of docs/algorithm.md §6's baseline; ``eta``: ``(n, K)`` s.
 
     Minimises the largest ETA of an assigned UAV, then the total ETA among the minimisers.
     ``required``: ``(K,)`` sizes; when ``sum R_k > n`` the same cut as ACPPA applies (objectives

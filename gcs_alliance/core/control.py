@@ -1,5 +1,5 @@
-"""The improved artificial-potential-field consensus law (SPEC section 8, paper eq. 14-20),
-with the pinning term, the separation guard and the leader's navigation that SPEC section 8
+"""The improved artificial-potential-field consensus law (docs/algorithm.md §8, paper eq. 14-20),
+with the pinning term, the separation guard and the leader's navigation that docs/algorithm.md §8
 adds to it.
 
 Everything works over the neighbour pairs found by a KD-tree (never an N x N matrix).
@@ -29,11 +29,11 @@ _TINY = 1e-9
 
 @dataclass(frozen=True)
 class ControlGains:
-    """Parameters of the control law; defaults are the reference mission's (SPEC section 10).
+    """Parameters of the control law; defaults are the reference mission's (docs/algorithm.md §10).
 
-    ``nav_gain`` (s^-1) is the leader's velocity-tracking gain (navigation, SPEC section 8).
-    ``b_repulsion`` is the force gain of eq. (17) (the paper's b); the potential gain a only
-    enters the energy metric (SPEC section 8). ``velocity_consensus``: ``"leader"`` is eq. (20)
+    ``nav_gain`` (s^-1) is the leader's velocity-tracking gain (navigation, docs/algorithm.md §8).
+    ``b_repulsion`` is the force gain of eq. (17) (the paper's b); the potential gain a only enters
+    the energy metric (docs/algorithm.md §8). ``velocity_consensus``: ``"leader"`` is eq. (20)
     (``-k_v (v_i - v_L)``), ``"neighbours"`` eq. (19) (``-k_v sum_j a_ij (v_i - v_j)``).
     """
 
@@ -70,10 +70,10 @@ class Guidance:
     """What the mission phase machine tells the control law, per vehicle (shapes (n,) / (n, 2)).
 
     ``alliance``: alliance index of each vehicle, -1 for a vehicle that is not controlled (lost).
-    ``leader``: index (into the same arrays) of each vehicle's information leader; a leader
-    points at itself. ``offsets``: the formation slot p_i in the mission frame (only differences
-    within an alliance matter). ``nav_velocity``: the velocity each leader should fly (SPEC
-    section 8, navigation); ignored for followers. ``altitude_m``: the altitude to hold.
+    ``leader``: index (into the same arrays) of each vehicle's information leader; a leader points
+    at itself. ``offsets``: the formation slot p_i in the mission frame (only differences within an
+    alliance matter). ``nav_velocity``: the velocity each leader should fly (docs/algorithm.md §8,
+    navigation); ignored for followers. ``altitude_m``: the altitude to hold.
     """
 
     alliance: IntArray
@@ -148,9 +148,9 @@ def formation_terms(
     else:
         dv = _rows(velocities, i) - _rows(velocities, j)
         u -= gains.k_v * _pair_sum(n, i, j, a_ij[:, None] * dv)
-    # Pinning to the leader (ours, SPEC section 8): -k_0 (x_i - x_L - (p_i - p_L)).
+    # Pinning to the leader (ours, docs/algorithm.md §8): -k_0 (x_i - x_L - (p_i - p_L)).
     u -= gains.k_0 * (positions - _rows(positions, lead_idx) - (offsets - _rows(offsets, lead_idx)))
-    # Leaders navigate (SPEC section 8): a saturated velocity-tracking term; no consensus.
+    # Leaders navigate (docs/algorithm.md §8): a saturated velocity-tracking term; no consensus.
     is_leader = guidance.is_leader
     if np.any(is_leader):
         nav = np.nan_to_num(guidance.nav_velocity[is_leader] - velocities[is_leader])
@@ -166,7 +166,7 @@ def separation_guard(
     pairs: IntArray,
     active: NDArray[np.bool_],
 ) -> FloatArray:
-    """Avoidance accelerations (n, 2) for every pair, any alliance (SPEC section 8, ours).
+    """Avoidance accelerations (n, 2) for every pair, any alliance (docs/algorithm.md §8, ours).
 
     For each pair within the guard radius the closest approach is predicted from the relative
     position and velocity over the horizon T = v_max / u_max. When it falls below d_safe each
@@ -261,7 +261,7 @@ def accelerations(
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
 ) -> FloatArray:
-    """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
+    """The commanded acceleration of every vehicle, (n, 2) m/s^2 (docs/algorithm.md §8).
 
     Formation and navigation terms, then the separation guard with priority within the u_max
     budget: ``u = g + sat(u_form, u_max - |g|)`` with ``g = sat(guard, u_max)``. Finite for
@@ -318,7 +318,7 @@ def accelerations_reference(
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
 ) -> FloatArray:
-    """:func:`accelerations` in numpy array operations over the pairs (SPEC section 8): the
+    """:func:`accelerations` in numpy array operations over the pairs (docs/algorithm.md §8): the
     readable statement of the law, and the oracle the compiled kernel is tested against.
 
     Formation and navigation terms, then the separation guard with priority within the u_max
@@ -355,5 +355,5 @@ def accelerations_reference(
 def setpoints(
     velocities: FloatArray, accel: FloatArray, dt: float, v_min: ArrayLike, v_max: float
 ) -> FloatArray:
-    """Velocity setpoints v_i + u_i dt clamped to [v_min, v_max] (SPEC section 8), (n, 2)."""
+    """Velocity setpoints v_i + u_i dt clamped to [v_min, v_max] (docs/algorithm.md §8), (n, 2)."""
     return clamp_speed(velocities + accel * dt, v_min, v_max, heading_hint=velocities)

@@ -1,8 +1,8 @@
-"""Point-mass vehicle model (SPEC section 3, paper eq. 1-3).
+"""Point-mass vehicle model (docs/algorithm.md §3, paper eq. 1-3).
 
 ``x' = v``, ``v' = u`` with ``|u| <= u_max`` and ``v_min <= |v| <= v_max`` (``v_min`` > 0 for
-fixed-wing vehicles, 0 for multirotors). Integration is semi-implicit Euler, velocity first and
-then position with the new velocity (SPEC section 8: explicit Euler is unstable with the gains).
+fixed-wing vehicles, 0 for multirotors). Integration is semi-implicit Euler, velocity first and then
+position with the new velocity (docs/algorithm.md §8: explicit Euler is unstable with the gains).
 
 The in-process simulator and ``sitl_mock`` both step vehicles with :func:`step_point_mass`.
 """
@@ -77,13 +77,8 @@ def step_point_mass(
 
     ``positions``, ``velocities``, ``accelerations``: (n, dim). The acceleration is saturated to
     ``u_max``, the new velocity clamped to ``[v_min, v_max]``, then the position advances with
-    the new velocity (semi-implicit Euler, SPEC section 8).
+    the new velocity (semi-implicit Euler, docs/algorithm.md §8).
     """
     u = saturate(accelerations, u_max)
     v_new = clamp_speed(velocities + u * dt, v_min, v_max, heading_hint=velocities)
     return positions + v_new * dt, v_new
-
-
-def heading_of(velocities: FloatArray) -> FloatArray:
-    """Heading (yaw) in radians of each horizontal velocity, ``atan2(v_east, v_north)``, (n,)."""
-    return np.arctan2(velocities[:, 1], velocities[:, 0])

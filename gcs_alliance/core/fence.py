@@ -1,7 +1,7 @@
 """Geofence geometry and the in-flight setpoint clip (issue 5, item 3). Pure numpy.
 
 The fence is an inclusion polygon ``(m, 2)`` of ``[north, east]`` vertices in metres in the
-mission frame (SPEC section 2), in either winding, not closed (the last vertex joins the
+mission frame (docs/algorithm.md §2), in either winding, not closed (the last vertex joins the
 first). Positions and velocities are ``(n, 2)`` (``(n_vehicles, dim)``, NED, SI units).
 """
 

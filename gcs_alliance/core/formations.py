@@ -1,7 +1,7 @@
-"""Formation shapes and slot assignment (SPEC sections 1 and 8).
+"""Formation shapes and slot assignment (docs/algorithm.md §1 and §8).
 
 A formation is the set of desired relative positions ``p_i`` of an alliance's members
-(SPEC section 1). :func:`formation_offsets` lays the ``n`` slots out in the *heading frame*
+(docs/algorithm.md §1). :func:`formation_offsets` lays the ``n`` slots out in the *heading frame*
 (``forward``, ``right``; forward points along ``heading``) and rotates them into the mission
 frame (``north``, ``east``); ``heading`` is in radians, 0 = north, pi/2 = east. Every result is
 an ``(n, 2)`` array of ``[north, east]`` metres relative to the formation's reference point,
@@ -14,7 +14,7 @@ Shapes (``spacing`` = s, ``arm_angle`` = a, measured from the heading towards th
   ``2k-1`` at ``k * step`` along ``heading + a`` and slot ``2k`` at ``k * step`` along
   ``heading - a``. ``a > pi/2`` makes the arms trail behind the apex (the default, 3pi/4, is
   the classic V flying apex first); ``a < pi/2`` makes them reach forward (the paper's start,
-  SPEC section 10, is heading pi/4 with a = pi/4). ``step = s`` unless the arms are less than
+  docs/algorithm.md §10, is heading pi/4 with a = pi/4). ``step = s`` unless the arms are less than
   60 degrees apart, then it is widened to ``s / (2 sin(angle / 2))`` so that the two slots of a
   rung stay ``s`` apart.
 - ``"wedge"``: the V filled in: rows of a triangular lattice behind the apex (row r, r >= 0,
@@ -38,7 +38,7 @@ Shapes (``spacing`` = s, ``arm_angle`` = a, measured from the heading towards th
 - ``"offsets"``: an explicit ``(m, 2)`` array of ``[forward, right]`` metres in the heading
   frame, ``m >= n``; the first n rows are used. No spacing is enforced.
 
-:func:`assign_slots` gives each member the slot that minimises the total distance (SPEC
+:func:`assign_slots` gives each member the slot that minimises the total distance (docs/algorithm.md
 issue 2: "so that members do not cross": a minimum-total-distance assignment never has two
 straight paths that properly cross, by the triangle inequality).
 """

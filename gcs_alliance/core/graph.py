@@ -1,13 +1,13 @@
-"""Neighbour graph, adjacency weights and hop counts (SPEC sections 4, 7 and 8).
+"""Neighbour graph, adjacency weights and hop counts (docs/algorithm.md §4, 7 and 8).
 
-- :func:`neighbour_pairs`: j is a neighbour of i when ``|x_j - x_i| <= radius`` (SPEC section 4,
-  radius = d_commu), found with a KD-tree so that N = 5000 costs milliseconds, never an N x N
+- :func:`neighbour_pairs`: j is a neighbour of i when ``|x_j - x_i| <= radius`` (docs/algorithm.md
+  §4, radius = d_commu), found with a KD-tree so that N = 5000 costs milliseconds, never an N x N
   matrix. Pairs are returned once each, ``i < j``, sorted.
-- :func:`adjacency_weight`: the bump function ``f`` of SPEC section 8 (paper eq. 14-15).
+- :func:`adjacency_weight`: the bump function ``f`` of docs/algorithm.md §8 (paper eq. 14-15).
 - :func:`hop_counts`, :func:`eccentricities`, :func:`degrees`, :func:`bfs_tree_parents`: the
   undirected communication graph given as ``(P, 2)`` pairs over nodes ``0 .. n-1``; BFS hop
-  counts are the "guided links number" of ICCM (SPEC section 7) and the BFS tree from a leader
-  is what the communications count uses (SPEC section 4).
+  counts are the "guided links number" of ICCM (docs/algorithm.md §7) and the BFS tree from a leader
+  is what the communications count uses (docs/algorithm.md §4).
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def neighbour_pairs(positions: ArrayLike, radius: float, *, sort: bool = True) -
 
 
 def adjacency_weight(distance: ArrayLike, d_expect: float, h: float) -> FloatArray:
-    """SPEC section 8's ``a_ij = f(d_ij / d_expect)``, elementwise over ``distance`` (metres).
+    """docs/algorithm.md §8's ``a_ij = f(d_ij / d_expect)``, elementwise over ``distance`` (metres).
 
     ``f(xi) = 1`` for ``0 <= xi < h``, ``(1 + cos(pi (xi - h) / (1 - h))) / 2`` for
     ``h <= xi <= 1``, 0 otherwise (including negative xi). Continuous at ``h`` (value 1) and

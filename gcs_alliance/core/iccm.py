@@ -1,14 +1,14 @@
-"""ICCM, the Information Concentration Competition Mechanism (SPEC section 7, paper eq. 13).
+"""ICCM, the Information Concentration Competition Mechanism (docs/algorithm.md §7, paper eq. 13).
 
 Inside one alliance of m members, member i's information concentration is::
 
     W_i = sigma_1 * z_i + sigma_2 / g_i
 
-with z_i its degree in the alliance's communication graph (members within ``d_commu`` of each
-other, SPEC section 4) and g_i its eccentricity in that graph (the largest number of hops for a
+with z_i its degree in the alliance's communication graph (members within ``d_commu`` of each other,
+docs/algorithm.md §4) and g_i its eccentricity in that graph (the largest number of hops for a
 message from i to reach a member, BFS). The member with the largest W_i leads.
 
-Decisions (SPEC section 7, and ours where marked):
+Decisions (docs/algorithm.md §7, and ours where marked):
 
 - sigma_1 = sigma_2 = 1 by default.
 - Ties (W within 1e-9) go to the most central member, the smallest sum of distances to the
@@ -74,7 +74,7 @@ def elect_leader(
     sigma_1: float = 1.0,
     sigma_2: float = 1.0,
 ) -> int:
-    """Index (into the members) of the alliance's information leader (SPEC section 7).
+    """Index (into the members) of the alliance's information leader (docs/algorithm.md §7).
 
     ``positions``: ``(m, d)`` metres, ``m >= 1``; ``ids``: ``(m,)`` ints (sysids) for the last
     tie-break; ``d_commu`` in metres. Argmax of :func:`concentration`, ties as in the module

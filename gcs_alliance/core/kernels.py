@@ -1,12 +1,12 @@
 """Compiled per-pair loops of the control law and the per-step metrics (numba).
 
-Numpy pays ~1-5 us per call whatever the array size, and one control step of the law of SPEC
-section 8 written as array operations is ~100 calls over the neighbour pairs (the distances,
-then the formation terms, then the guard, each over freshly gathered rows). These kernels make
-one pass over the pairs instead, computing each pair's difference and distance once for the
-formation terms (SPEC section 8, eq. 16-20) and for the separation guard, then one pass over
-the vehicles. The numpy version in :mod:`gcs_alliance.core.control` stays as the readable
-statement of the law and the tests check the kernels against it.
+Numpy pays ~1-5 us per call whatever the array size, and one control step of the law of
+docs/algorithm.md §8 written as array operations is ~100 calls over the neighbour pairs (the
+distances, then the formation terms, then the guard, each over freshly gathered rows). These kernels
+make one pass over the pairs instead, computing each pair's difference and distance once for the
+formation terms (docs/algorithm.md §8, eq. 16-20) and for the separation guard, then one pass over
+the vehicles. The numpy version in :mod:`gcs_alliance.core.control` stays as the readable statement
+of the law and the tests check the kernels against it.
 
 The kernels are compiled on first use and cached next to this file (``cache=True``), so only
 the first run of a fresh checkout pays the compilation (a few seconds). They are internal:
@@ -36,7 +36,7 @@ def _jit(fn: _F) -> _F:
 
 @_jit
 def _bump(d: float, d_expect: float, h: float) -> float:
-    """a_ij = f(d / d_expect) of SPEC section 8 (graph.adjacency_weight, one value)."""
+    """a_ij = f(d / d_expect) of docs/algorithm.md §8 (graph.adjacency_weight, one value)."""
     xi = d / d_expect
     if 0.0 <= xi < h:
         return 1.0
@@ -249,7 +249,7 @@ def step_metrics(
 ) -> tuple[int, float, float]:
     """(communications count, worst alliance's mean pair formation error, minimum separation
     over the live vehicles among ``pairs``, inf if none): what
-    :func:`gcs_alliance.core.tick.tick_metrics` records each step (SPEC sections 4 and 9),
+    :func:`gcs_alliance.core.tick.tick_metrics` records each step (docs/algorithm.md §4 and §9),
     with the semantics of :func:`gcs_alliance.core.metrics.communications_count`,
     :func:`~gcs_alliance.core.metrics.mean_pair_formation_error` and ``min_separation``."""
     n = x.shape[0]

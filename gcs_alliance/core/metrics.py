@@ -1,4 +1,4 @@
-"""Formation and safety metrics (SPEC sections 4 and 9, paper Definition 2 and eq. 21-23).
+"""Formation and safety metrics (docs/algorithm.md §4 and §9, paper Definition 2 and eq. 21-23).
 
 - :func:`formation_error`: ``sum_{i != j} |(x_i - x_j) - (p_i - p_j)|`` over ordered pairs
   (each unordered pair counts twice, as the paper's sum is written); metres.
@@ -7,8 +7,8 @@
 - :func:`velocity_disagreement`: ``sum_{i != j} |v_i - v_j|`` over ordered pairs; m/s.
 - :func:`min_separation`: the smallest distance between two vehicles (KD-tree, cheap at
   N = 5000); must stay above D_wing.
-- :func:`energy`: E(t) of SPEC section 9 for one alliance.
-- :func:`communications_count`: the paper's Fig. 7 count of SPEC section 4.
+- :func:`energy`: E(t) of docs/algorithm.md §9 for one alliance.
+- :func:`communications_count`: the paper's Fig. 7 count of docs/algorithm.md §4.
 
 Pairwise sums are computed in row blocks, so memory stays ``O(block * m)``, not ``O(m^2)``.
 """
@@ -56,7 +56,7 @@ def _ordered_pair_distance_sum(e: FloatArray) -> float:
 
 
 def formation_error(positions: ArrayLike, offsets: ArrayLike) -> float:
-    """``sum_{i != j} |(x_i - x_j) - (p_i - p_j)|`` in metres (SPEC section 9).
+    """``sum_{i != j} |(x_i - x_j) - (p_i - p_j)|`` in metres (docs/algorithm.md §9).
 
     ``positions``: ``(m, d)`` metres of the alliance's members; ``offsets``: their desired
     relative positions ``p_i``, ``(m, d)``, in the same (mission) frame.
@@ -102,15 +102,15 @@ def energy(
     k_0: float,
     a_potential: float,
 ) -> float:
-    """E(t) of SPEC section 9 for ONE alliance of m members (paper eq. 21-23 with our k_0).
+    """E(t) of docs/algorithm.md §9 for ONE alliance of m members (paper eq. 21-23 with our k_0).
 
     ``E = sum_i [ lambda_1/2 sum_{j != i} a_ij |xbar_i - xbar_j|^2 + 1/2 |vbar_i|^2
     + k_0/2 |xbar_i|^2 + lambda_2 sum_{j != i} U(d_ij) ]`` with
     ``xbar_i = x_i - x_L - (p_i - p_L)``, ``vbar_i = v_i - v_L`` (L = ``leader``, an index into
-    the members), ``a_ij = f(d_ij / d_expect)`` (SPEC section 8) and
+    the members), ``a_ij = f(d_ij / d_expect)`` (docs/algorithm.md §8) and
     ``U(d) = a_potential/2 (1/d - 1/d_expect)^2`` for ``d < d_expect``, else 0.
     Each unordered pair counts once (the ordered double sum halved): that is the form whose
-    time derivative along the control law of SPEC section 8 is ``-k_v sum_i |vbar_i|^2 <= 0``
+    time derivative along the control law of docs/algorithm.md §8 is ``-k_v sum_i |vbar_i|^2 <= 0``
     (the Laplacian quadratic form x^T L x / 2 = 1/4 sum_i sum_j a_ij |x_i - x_j|^2); read with
     each pair twice, the written sum would not be a Lyapunov function of the law (our reading).
     Distances are clipped to >= 1e-6 m so that coincident members give a large, finite E.
@@ -148,7 +148,7 @@ def communications_count(
     count_unallied: bool = False,
     pairs: ArrayLike | None = None,
 ) -> int:
-    """The number of broadcasts received in one time step (SPEC section 4, paper Fig. 7).
+    """The number of broadcasts received in one time step (docs/algorithm.md §4, paper Fig. 7).
 
     ``positions``: ``(n, d)`` metres of every vehicle; ``alliance_id``: ``(n,)`` alliance per
     vehicle, -1 for none; ``leader_index``: ``(n,)`` index (into the n vehicles) of each

@@ -1,4 +1,4 @@
-"""Where a leader flies (SPEC section 8, navigation; the paper has none).
+"""Where a leader flies (docs/algorithm.md §8, navigation; the paper has none).
 
 A goal is plain data; :func:`nav_velocity` turns it into the velocity the leader should fly at
 cruise speed. Followers never navigate: they feel the goal through the consensus law.

@@ -1,4 +1,4 @@
-"""The mission's phases as an explicit, pure state machine (issue 2; SPEC sections 5, 7, 11).
+"""The mission's phases as an explicit, pure state machine (issue 2; docs/algorithm.md §5, 7, 11).
 
     cruise -> (objective detected) -> partition (ACPPA) and election (ICCM)
            -> alliances fly to their objectives -> task at the zone (orbit or hold)
@@ -8,7 +8,7 @@ plus, at any time: leader lost -> re-election; member lost -> repair (recruit a 
 the shortfall; timeout -> failed.
 
 :func:`start` and :func:`step` take a :class:`FleetSnapshot` (the fleet's state at one instant
-of vehicle time, SPEC section 2) and return the new :class:`MissionState` and a
+of vehicle time, docs/algorithm.md §2) and return the new :class:`MissionState` and a
 :class:`Decision` (the guidance for the control law and the events). Nothing here knows whether
 the snapshot came from the in-process simulator or from MAVLink telemetry: the ground station
 drives this very code.
@@ -168,9 +168,6 @@ class Alliance:
     orbit_direction: int = 1
     arrivals: tuple[tuple[int, float], ...] = ()
 
-    def offset_of(self, sysid: int) -> tuple[float, float]:
-        return self.offsets[self.members.index(sysid)]
-
 
 @dataclass(frozen=True)
 class Event:
@@ -224,16 +221,14 @@ class _Index:
     def pos(self, sysids: tuple[int, ...] | list[int]) -> FloatArray:
         return self.snap.positions[[self.row[s] for s in sysids]]
 
-    def vel(self, sysids: tuple[int, ...] | list[int]) -> FloatArray:
-        return self.snap.velocities[[self.row[s] for s in sysids]]
-
 
 def _dist(a: FloatArray | tuple[float, float], b: FloatArray | tuple[float, float]) -> float:
     return float(math.hypot(a[0] - b[0], a[1] - b[1]))
 
 
 def _elect(plan: MissionPlan, idx: _Index, members: tuple[int, ...]) -> int:
-    """ICCM (SPEC section 7) over the members' current positions; returns the leader's sysid."""
+    """ICCM (docs/algorithm.md §7) over the members' current positions; returns the leader's
+    sysid."""
     k = elect_leader(idx.pos(members), np.array(members), plan.d_commu, plan.sigma_1, plan.sigma_2)
     return members[k]
 
@@ -352,6 +347,7 @@ def _handle_losses(
     for s in sorted(newly_lost):
         events.append(_event(t, "vehicle_lost", f"vehicle {s} lost", sysid=s))
     alliances: list[Alliance] = []
+    objectives = list(state.objectives)
     for a in state.alliances:
         gone = [m for m in a.members if m in newly_lost]
         if not gone:
@@ -368,9 +364,21 @@ def _handle_losses(
                     objective=_obj_name(plan, a.objective),
                 )
             )
+            k = a.objective
+            if k is not None and objectives[k] is ObjectiveStatus.ASSIGNED:
+                # Nobody serves it now: open again, to be staffed like a new detection.
+                objectives[k] = ObjectiveStatus.ACTIVE
+                events.append(
+                    _event(
+                        t,
+                        "objective_reopened",
+                        f"objective {_obj_name(plan, k)} open again: its alliance was lost",
+                        objective=_obj_name(plan, k),
+                    )
+                )
             continue
         alliances.append(b)
-    state = replace(state, alliances=tuple(alliances), lost=lost)
+    state = replace(state, alliances=tuple(alliances), objectives=tuple(objectives), lost=lost)
     return _repair(plan, state, idx, events)
 
 
@@ -383,7 +391,7 @@ def _without(
     events: list[Event],
 ) -> Alliance | None:
     """``a`` without the members in ``gone`` (None if nobody is left), with a new leader by
-    ICCM (SPEC section 7) if its leader was among them; ``reason``: ``leader_lost`` or
+    ICCM (docs/algorithm.md §7) if its leader was among them; ``reason``: ``leader_lost`` or
     ``membership``."""
     keep = [i for i, m in enumerate(a.members) if m not in gone]
     if len(keep) == len(a.members):
@@ -415,7 +423,7 @@ def _repair(
     plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
 ) -> MissionState:
     """Alliances short of their objective's requirement recruit the nearest PAMs of the cruise
-    group, or report the shortfall (SPEC section 5: never silently)."""
+    group, or report the shortfall (docs/algorithm.md §5: never silently)."""
     t = idx.snap.time
     alliances = list(state.alliances)
     for n, a in enumerate(alliances):
@@ -516,7 +524,7 @@ def _activate_objectives(
 
 
 def _pams(alliances: tuple[Alliance, ...], needed: int) -> list[tuple[int, int]]:
-    """(sysid, alliance position) of the PAMs (SPEC section 1): first the members of groups
+    """(sysid, alliance position) of the PAMs (docs/algorithm.md §1): first the members of groups
     without an objective (the cruise group, flying on or already regrouping), then, only when
     they are too few for ``needed``, members of alliances whose task is done (they may serve a
     waiting objective, or fill a short alliance, before they regroup)."""
@@ -539,8 +547,8 @@ def _pams(alliances: tuple[Alliance, ...], needed: int) -> list[tuple[int, int]]
 def _partition(
     plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
 ) -> MissionState:
-    """ACPPA (SPEC section 6) over the PAMs and the active objectives, ICCM in each new
-    alliance (SPEC section 7). Objectives that cannot be staffed wait, reported once."""
+    """ACPPA (docs/algorithm.md §6) over the PAMs and the active objectives, ICCM in each new
+    alliance (docs/algorithm.md §7). Objectives that cannot be staffed wait, reported once."""
     t = idx.snap.time
     active = [k for k, s in enumerate(state.objectives) if s is ObjectiveStatus.ACTIVE]
     if not active:

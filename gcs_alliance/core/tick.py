@@ -1,10 +1,10 @@
 """One control period of the mission, the same for the in-process simulator and for the
 ground station over MAVLink (issue 4: "the very same core code").
 
-:func:`control_tick` takes the fleet snapshot, runs the phase machine (SPEC section 5) and the
-control law (SPEC section 8) and returns the new state, the decision, the accelerations and the
-velocity setpoints. :func:`tick_metrics` gives the per-step figures that runs record (SPEC
-section 9).
+:func:`control_tick` takes the fleet snapshot, runs the phase machine (docs/algorithm.md §5) and the
+control law (docs/algorithm.md §8) and returns the new state, the decision, the accelerations and
+the velocity setpoints. :func:`tick_metrics` gives the per-step figures that runs record
+(docs/algorithm.md §9).
 """
 
 from __future__ import annotations
@@ -95,7 +95,7 @@ def control_refresh(
     which the guard radius's margin of 2 v_max T (370 m) covers many times over.
 
     ``rows``: only these vehicles are recomputed, over the pairs that touch them (a vehicle's
-    acceleration sums its own pairs only, SPEC section 8, so theirs come out exactly as from
+    acceleration sums its own pairs only, docs/algorithm.md §8, so theirs come out exactly as from
     the whole fleet); every other row keeps ``tick``'s accelerations and setpoints.
     """
     pairs = tick.pairs
@@ -188,7 +188,7 @@ def tick_metrics(
     gains: ControlGains,
     pairs: IntArray | None = None,
 ) -> TickMetrics:
-    """Per-step figures (SPEC sections 4 and 9). ``pairs``: the tick's neighbour pairs (within
+    """Per-step figures (docs/algorithm.md §4 and §9). ``pairs``: the tick's neighbour pairs (within
     at least d_commu), so that the neighbours are not searched again.
 
     One compiled pass (:func:`gcs_alliance.core.kernels.step_metrics`);
@@ -220,7 +220,7 @@ def tick_metrics_reference(
     gains: ControlGains,
     pairs: IntArray | None = None,
 ) -> TickMetrics:
-    """:func:`tick_metrics` from the metrics functions of SPEC sections 4 and 9 (the tests'
+    """:func:`tick_metrics` from the metrics functions of docs/algorithm.md §4 and §9 (the tests'
     oracle for the compiled pass)."""
     g = decision.guidance
     alive = snap.alive & (g.alliance >= 0)

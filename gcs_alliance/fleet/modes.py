@@ -1,6 +1,6 @@
 """Flight-mode names from a HEARTBEAT's custom_mode, and back, per autopilot personality.
 
-MAVLINK.md "Modes": ArduPilot's custom_mode is the mode number of the vehicle's firmware
+docs/mavlink.md "Modes": ArduPilot's custom_mode is the mode number of the vehicle's firmware
 (ArduCopter for multirotors and anything not a fixed wing; ArduPlane for MAV_TYPE_FIXED_WING);
 PX4's is ``main << 16 | sub << 24`` and DO_SET_MODE takes p2 = main, p3 = sub. Names are
 upper-case; PX4's AUTO sub modes get their usual short names (``HOLD`` = AUTO.LOITER,

@@ -1,5 +1,5 @@
 """Fleet state: one :class:`Vehicle` per (link, sysid), the last message of each type with its
-receive time, and the fleet as arrays for the core (issue 4 item 2; STYLE 5).
+receive time, and the fleet as arrays for the core (issue 4 item 2; CONTRIBUTING.md rule 5).
 
 The hot path (:meth:`Vehicle.record`, called by the link layer for every frame) stores the
 message object and its monotonic receive time in two dicts whose keys already exist after the
@@ -11,7 +11,7 @@ HEARTBEAT, ATTITUDE) are also written, on arrival, into the fleet's preallocated
 handful of array gathers instead of a Python loop over the vehicles.
 
 Frames and units: positions are NED metres in the *mission frame*; velocities NED m/s;
-altitude is metres up above the mission origin; times are seconds. Vehicle time is the
+times are seconds. Vehicle time is the
 ``time_boot_ms`` of the message (seconds since the vehicle booted, its own clock); receive time
 is our monotonic clock at arrival.
 
@@ -21,7 +21,7 @@ Position source (:class:`FleetConfig.position_source`):
   local origin *is* the mission origin (a mock started with the mission's origin, or vehicles
   whose EKF origin was set to it); real autopilots put it at their own EKF origin.
 - ``"global"``: GLOBAL_POSITION_INT (lat/lon degE7, alt AMSL mm, velocity cm/s) converted about
-  ``origin`` with the exact WGS-84 NED conversion of :mod:`gcs_alliance.fleet.geodesy`
+  ``origin`` with the exact WGS-84 NED conversion of :mod:`gcs_alliance.core.geodesy`
   (``geodesy="wgs84"``), or with the flat-earth approximation on a sphere of
   ``earth_radius_m`` (``geodesy="flat"``) to match a vehicle that converts that way itself
   (sitl_mock: 6371000 m; ArduPilot: 6378100 m).
@@ -39,14 +39,14 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy, to_ned
+from gcs_alliance.core.health import HealthPolicy, LinkHealth, classify, health_masks
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.geodesy import flat_earth_to_ned, geodetic_to_ned
 from gcs_alliance.fleet.modes import (
     MAV_MODE_FLAG_SAFETY_ARMED,
     autopilot_name,
     mode_name,
 )
-from gcs_alliance.link.health import HealthPolicy, LinkHealth, classify
 
 Message = Any  # a pymavlink message object
 FloatArray = npt.NDArray[np.float64]
@@ -77,8 +77,8 @@ class FleetConfig:
     origin: GeoOrigin | None = None
     position_source: Literal["local", "global"] | None = None
     health: HealthPolicy = field(default_factory=HealthPolicy)
-    geodesy: Literal["wgs84", "flat"] = "wgs84"
-    earth_radius_m: float = 6_371_000.0
+    geodesy: Geodesy = "wgs84"
+    earth_radius_m: float = EARTH_RADIUS_M
 
     def __post_init__(self) -> None:
         if self.position_source == "global" and self.origin is None:
@@ -93,11 +93,8 @@ class FleetConfig:
         o = self.origin
         if o is None:
             raise ValueError("no origin: the mission frame is the vehicles' local frame")
-        if self.geodesy == "flat":
-            return flat_earth_to_ned(
-                lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m, self.earth_radius_m
-            )
-        return geodetic_to_ned(lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m)
+        origin = (o.lat_deg, o.lon_deg, o.alt_m)
+        return to_ned(lat_deg, lon_deg, alt_m, origin, self.geodesy, self.earth_radius_m)
 
     @property
     def source(self) -> Literal["local", "global"]:
@@ -369,7 +366,7 @@ class FleetArrays:
     """The fleet as the core wants it, rows in the order of the keys asked for.
 
     Shapes (n = len(keys)): ``positions`` (n, 2) north, east m in the mission frame;
-    ``velocities`` (n, 2) m/s; ``altitude`` (n,) m up above the origin; ``climb_rate`` (n,) m/s up;
+    ``velocities`` (n, 2) m/s; ``down`` (n,) m below the origin (NED), ``down_rate`` (n,) m/s;
     ``yaw`` (n,) rad (ATTITUDE); ``vehicle_time`` (n,) s since the vehicle's boot, of the
     position message; ``receive_time`` (n,) monotonic s of that message; ``fresh`` (n,) the
     health is OK (position recent, heartbeat recent); ``alive`` (n,) not LOST; ``armed`` (n,).
@@ -379,8 +376,8 @@ class FleetArrays:
     keys: tuple[VehicleKey | None, ...]
     positions: FloatArray
     velocities: FloatArray
-    altitude: FloatArray
-    climb_rate: FloatArray
+    down: FloatArray
+    down_rate: FloatArray
     yaw: FloatArray
     vehicle_time: FloatArray
     receive_time: FloatArray
@@ -390,7 +387,7 @@ class FleetArrays:
 
 
 class Fleet:
-    """Owns every :class:`Vehicle`, keyed by (link, sysid) (no globals; STYLE 5)."""
+    """Owns every :class:`Vehicle`, keyed by (link, sysid) (no globals; CONTRIBUTING.md rule 5)."""
 
     def __init__(self, config: FleetConfig | None = None) -> None:
         self.config = config or FleetConfig()
@@ -465,9 +462,7 @@ class Fleet:
         t = self.table
         raw = t.pos[rows]
         rt = t.pos_rx[rows]
-        with np.errstate(invalid="ignore"):  # NaN (never received) compares False
-            alive = (now - t.hb_rx[rows]) <= policy.lost_after_s
-            fresh = alive & ((now - rt) <= policy.stale_after_s)
+        alive, fresh = health_masks(now, t.hb_rx[rows], rt, policy)
         if cfg.source == "global":
             north, east, down = cfg.to_mission_frame(
                 raw[:, 0] * 1e-7, raw[:, 1] * 1e-7, raw[:, 2] * 1e-3
@@ -480,8 +475,8 @@ class Fleet:
             keys=keys,
             positions=np.stack([north, east], axis=1),
             velocities=np.ascontiguousarray(vel[:, :2]),
-            altitude=-np.asarray(down, dtype=np.float64),
-            climb_rate=-vel[:, 2],
+            down=np.asarray(down, dtype=np.float64),
+            down_rate=np.ascontiguousarray(vel[:, 2]),
             yaw=t.yaw[rows],
             vehicle_time=t.vehicle_time[rows],
             receive_time=rt,

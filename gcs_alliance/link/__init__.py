@@ -2,9 +2,9 @@
 as data, the command retry cycle, link health, tlog, and the :class:`Network` that ties them
 together (issue 4 item 1; API in docs/link-layer.md)."""
 
+from gcs_alliance.core.health import HealthChange, HealthPolicy, LinkHealth
 from gcs_alliance.link.codec import LinkCounters, command_name, message_id, result_name
 from gcs_alliance.link.commands import CommandPhase, RetryPolicy
-from gcs_alliance.link.health import HealthChange, HealthPolicy, LinkHealth
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.network import (
     DEFAULT_TELEMETRY_HZ,

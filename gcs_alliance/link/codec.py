@@ -1,4 +1,5 @@
-"""MAVLink 2 encoding and decoding with pymavlink's ``ardupilotmega`` dialect (STYLE 2).
+"""MAVLink 2 encoding and decoding with pymavlink's ``ardupilotmega`` dialect (CONTRIBUTING.md rule
+2).
 
 pymavlink only turns bytes into message objects and back here; sockets are ours
 (:mod:`gcs_alliance.link.transports`). A :class:`FrameParser` is one pymavlink parser with
@@ -209,6 +210,22 @@ SETPOINT_FLOATS: tuple[str, ...] = tuple(_SPT.ordered_fieldnames[1:12])  # x .. 
 assert SETPOINT_PAYLOAD.itemsize == _SPT.unpacker.size == 53
 _HEADER = 10  # MAVLink 2: magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes)
 _CRC_EXTRA = bytes([_SPT.crc_extra])
+
+
+#: The float fields of SET_POSITION_TARGET_LOCAL_NED in wire order: the columns of
+#: :func:`pack_setpoints`'s ``values``.
+SETPOINT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate")
+
+
+def setpoint_values(n: int, **columns: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The (n, 11) ``values`` of :func:`pack_setpoints` from columns given by field name
+    (:data:`SETPOINT_FIELDS`: ``vx=..., vz=...``, each (n,) or a scalar); the rest are 0."""
+    out = np.zeros((n, len(SETPOINT_FIELDS)))
+    for name, col in columns.items():
+        if name not in SETPOINT_FIELDS:
+            raise ValueError(f"no setpoint field {name!r}; fields: {', '.join(SETPOINT_FIELDS)}")
+        out[:, SETPOINT_FIELDS.index(name)] = col
+    return out
 
 
 def pack_setpoints(

@@ -1,4 +1,4 @@
-"""The command retry cycle: an explicit state machine (STYLE 4) and its async driver.
+"""The command retry cycle: an explicit state machine (CONTRIBUTING.md rule 4) and its async driver.
 
 A COMMAND_LONG/COMMAND_INT is sent, then we wait ``timeout_s`` for a COMMAND_ACK matched by
 (link, sysid, compid, command). No answer: resend (COMMAND_LONG with ``confirmation`` + 1) until

@@ -1,9 +1,9 @@
-"""Outgoing MAVLink messages as data (STYLE 3): pure functions that return an
+"""Outgoing MAVLink messages as data (CONTRIBUTING.md rule 3): pure functions that return an
 :class:`OutMessage` (a message name and its fields), unit-tested without a socket.
 
 Nothing here encodes bytes or knows a link: :mod:`gcs_alliance.link.codec` turns an
 :class:`OutMessage` into a frame with the link's sequence number and our sysid/compid.
-Constants and type masks follow MAVLINK.md ("Identity", "Setpoints", "Missions").
+Constants and type masks follow docs/mavlink.md ("Identity", "Setpoints", "Missions").
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 FieldValue = int | float | bytes
 Vec3 = tuple[float, float, float]
 
-# MAV_TYPE / MAV_AUTOPILOT / MAV_STATE used by our own heartbeat (MAVLINK.md "Identity").
+# MAV_TYPE / MAV_AUTOPILOT / MAV_STATE used by our own heartbeat (docs/mavlink.md "Identity").
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
@@ -43,7 +43,7 @@ IGNORE_VELOCITY = IGNORE_VX | IGNORE_VY | IGNORE_VZ
 IGNORE_ACCELERATION = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 IGNORE_YAWS = IGNORE_YAW | IGNORE_YAW_RATE
 
-# The masks ArduCopter and PX4 both accept (MAVLINK.md "Setpoints").
+# The masks ArduCopter and PX4 both accept (docs/mavlink.md "Setpoints").
 TYPE_MASK_VELOCITY = 0x0DC7
 TYPE_MASK_ACCELERATION = 0x0C3F
 TYPE_MASK_VELOCITY_ACCELERATION = 0x0C07

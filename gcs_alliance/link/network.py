@@ -32,6 +32,7 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
+from gcs_alliance.core.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.errors import CommandError, FleetError
 from gcs_alliance.fleet.modes import (
     MAV_AUTOPILOT_PX4,
@@ -57,7 +58,6 @@ from gcs_alliance.link.codec import (
     result_name,
 )
 from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
-from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.tlog import TlogWriter
 from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport

@@ -1,4 +1,4 @@
-"""Our own asyncio transports (STYLE 2): UDP in/out, TCP client/server, serial.
+"""Our own asyncio transports (CONTRIBUTING.md rule 2): UDP in/out, TCP client/server, serial.
 
 Every transport delivers received bytes to a ``sink(data, peer)`` callback and sends with
 ``send(data, peer)``. A *peer* is who sent the bytes: the ``(host, port)`` address on a

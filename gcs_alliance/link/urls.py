@@ -1,6 +1,6 @@
 """Connection URLs in pymavlink and MAVSDK syntax, parsed into one frozen :class:`LinkUrl`.
 
-Accepted forms (MAVLINK.md "Connection strings"):
+Accepted forms (docs/mavlink.md "Connection strings"):
 
 pymavlink (``mavutil.mavlink_connection``)
     ``udpin:H:P`` listen; ``udpout:H:P`` send first; ``udp:H:P`` and bare ``H:P`` = udpin;

@@ -21,10 +21,9 @@ from typing import Any
 import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_alliance.fleet.geodesy import flat_earth_to_ned, geodetic_to_ned
-from gcs_alliance.mission.fallback import Geodesy
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy, to_ned
+from gcs_alliance.mission.items import MISSION_TYPES, Item
 from gcs_alliance.mission.model import Origin
-from gcs_alliance.mission.transaction import MISSION_TYPES, Item
 
 GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 
@@ -44,14 +43,7 @@ def _enum_value(enum: str, text: str | int, prefix: str) -> int:
 
 
 def _ned(it: Item, origin: Origin, geodesy: Geodesy, earth_radius_m: float) -> tuple[float, float]:
-    lat, lon = it.x * 1e-7, it.y * 1e-7
-    o = origin
-    if geodesy == "flat":
-        n, e, _ = flat_earth_to_ned(
-            lat, lon, o.alt_m, o.lat_deg, o.lon_deg, o.alt_m, earth_radius_m
-        )
-    else:
-        n, e, _ = geodetic_to_ned(lat, lon, o.alt_m, o.lat_deg, o.lon_deg, o.alt_m)
+    n, e, _ = to_ned(it.x * 1e-7, it.y * 1e-7, origin.alt_m, origin.triple, geodesy, earth_radius_m)
     return round(float(n), 3), round(float(e), 3)
 
 
@@ -59,7 +51,7 @@ def item_to_dict(
     it: Item,
     origin: Origin | None = None,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> dict[str, Any]:
     d: dict[str, Any] = {
         "seq": it.seq,
@@ -127,7 +119,7 @@ def vehicle_document(
     missions: Mapping[int, Sequence[Item] | str],
     origin: Origin | None = None,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> dict[str, Any]:
     """One vehicle's downloaded missions: {mission_type: items, or the error text}."""
     doc: dict[str, Any] = {"sysid": sysid, "autopilot": autopilot}

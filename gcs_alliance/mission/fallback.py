@@ -10,7 +10,7 @@ formation about the regroup point; then NAV_LAND there, NAV_RETURN_TO_LAUNCH, or
 loiter there (``flight.on_done``: land / rtl / hold). Vehicles that no objective needs fly
 straight to the regroup point.
 
-Alliances are planned the way the phase machine makes its first partition (SPEC section 6,
+Alliances are planned the way the phase machine makes its first partition (docs/algorithm.md §6,
 ``core.phases._partition``): objectives served in file order while the fleet suffices, ACPPA
 over the start positions with the generator seeded ``[seed, 0]``. The real flight partitions
 when objectives are detected, on the positions of that moment, so a fallback alliance can differ
@@ -22,7 +22,7 @@ unassigned), plus ``rank * member_separation_m`` within the alliance (rank = pos
 sysid in the alliance), so that vehicles that fly the same circles alone are apart vertically.
 
 Items are MAV_FRAME_GLOBAL_RELATIVE_ALT_INT about the mission origin: NED converted to
-latitude/longitude with ``gcs_alliance.fleet.geodesy`` (``geodesy="wgs84"``) or the
+latitude/longitude with ``gcs_alliance.core.geodesy`` (``geodesy="wgs84"``) or the
 equirectangular sphere a simulator uses (``"flat"``, ``earth_radius_m``; sitl_mock 6371 km).
 """
 
@@ -38,10 +38,10 @@ import numpy as np
 
 from gcs_alliance.core.acppa import acppa_partition
 from gcs_alliance.core.formations import assign_slots
-from gcs_alliance.fleet.geodesy import ned_to_geodetic
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy, ned_to_latlon_e7
+from gcs_alliance.mission.items import Item
 from gcs_alliance.mission.model import Mission, Origin
 from gcs_alliance.mission.plan import formation_spec
-from gcs_alliance.mission.transaction import Item
 
 # MAV_CMD and MAV_FRAME numbers (common.xml)
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH = 16, 17, 19, 20
@@ -49,7 +49,6 @@ NAV_LAND, NAV_TAKEOFF, NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_RALLY_POINT = 21,
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 6
 MISSION, FENCE, RALLY = 0, 1, 2
 
-Geodesy = Literal["wgs84", "flat"]
 WaypointKind = Literal["takeoff", "waypoint", "loiter_time", "loiter_unlim", "land", "rtl"]
 
 
@@ -204,25 +203,6 @@ def fallback_routes(m: Mission, member_separation_m: float = 10.0) -> dict[int, 
     return routes
 
 
-def ned_to_latlon_e7(
-    north: float,
-    east: float,
-    origin: Origin,
-    geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
-) -> tuple[int, int]:
-    """(lat, lon) in degE7 of a mission-frame point."""
-    if geodesy == "flat":
-        k = math.radians(1.0) * earth_radius_m
-        lat = origin.lat_deg + north / k
-        lon = origin.lon_deg + east / (k * math.cos(math.radians(origin.lat_deg)))
-    else:
-        lat, lon, _ = ned_to_geodetic(
-            north, east, 0.0, origin.lat_deg, origin.lon_deg, origin.alt_m
-        )
-    return round(lat * 1e7), round(lon * 1e7)
-
-
 _COMMANDS: dict[str, int] = {
     "takeoff": NAV_TAKEOFF,
     "waypoint": NAV_WAYPOINT,
@@ -255,7 +235,7 @@ def route_items(
     home_item: bool = False,
     home: tuple[float, float] | None = None,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> tuple[Item, ...]:
     """The route as MISSION items (MAV_FRAME_GLOBAL_RELATIVE_ALT_INT). ``home_item``: an
     ArduPilot vehicle keeps item 0 for its home, so a NAV_WAYPOINT at ``home`` (default: the
@@ -264,13 +244,13 @@ def route_items(
     items: list[Item] = []
     if home_item:
         hn, he = home if home is not None else (route.waypoints[0].north, route.waypoints[0].east)
-        x, y = ned_to_latlon_e7(hn, he, origin, geodesy, earth_radius_m)
+        x, y = ned_to_latlon_e7(hn, he, origin.triple, geodesy, earth_radius_m)
         items.append(Item(0, FRAME_GLOBAL, NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, x, y, origin.alt_m))
     for w in route.waypoints:
         x, y = (
             (0, 0)
             if w.kind == "rtl"
-            else ned_to_latlon_e7(w.north, w.east, origin, geodesy, earth_radius_m)
+            else ned_to_latlon_e7(w.north, w.east, origin.triple, geodesy, earth_radius_m)
         )
         p1, p2, p3, p4 = _params(w)
         z = 0.0 if w.kind == "rtl" else w.altitude
@@ -297,13 +277,13 @@ def fence_items(
     polygon_m: Sequence[tuple[float, float]],
     origin: Origin,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> tuple[Item, ...]:
     """An inclusion polygon as FENCE items (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1
     the vertex count, MAV_FRAME_GLOBAL)."""
     out = []
     for k, (n, e) in enumerate(polygon_m):
-        x, y = ned_to_latlon_e7(n, e, origin, geodesy, earth_radius_m)
+        x, y = ned_to_latlon_e7(n, e, origin.triple, geodesy, earth_radius_m)
         out.append(
             Item(
                 k,
@@ -329,12 +309,12 @@ def rally_items(
     altitude_m: float,
     origin: Origin,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> tuple[Item, ...]:
     """Rally points as RALLY items (MAV_CMD_NAV_RALLY_POINT, relative altitude)."""
     out = []
     for k, (n, e) in enumerate(points_m):
-        x, y = ned_to_latlon_e7(n, e, origin, geodesy, earth_radius_m)
+        x, y = ned_to_latlon_e7(n, e, origin.triple, geodesy, earth_radius_m)
         out.append(
             Item(
                 k,
@@ -361,7 +341,7 @@ def vehicle_items(
     *,
     home_item: bool = False,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> dict[int, tuple[Item, ...]]:
     """mission_type -> items for one vehicle: its route, and the fence and rally points when
     the file has them."""

@@ -93,7 +93,7 @@ def _field_errors(exc: ValidationError) -> list[FieldError]:
 
 
 def _semantic_errors(m: Mission) -> list[FieldError]:
-    """Rules across fields, checked once the types are right (SPEC sections 3-5)."""
+    """Rules across fields, checked once the types are right (docs/algorithm.md §3-5)."""
     p = m.parameters
     errors: list[FieldError] = []
     bound = p.eq5_bound_m()

@@ -1,9 +1,9 @@
-"""The mission file's typed model (issue: mission file; SPEC sections 4, 5 and 10).
+"""The mission file's typed model (issue: mission file; docs/algorithm.md §4, 5 and 10).
 
 A mission YAML is parsed and validated once, at the edge, into these frozen models; nothing
-downstream sees a raw dict (STYLE 12). Units are in the field names: ``_m`` metres, ``_s``
-seconds, ``_mps`` m/s, ``_mps2`` m/s^2, ``_deg`` degrees, ``_hz`` hertz. Positions are
-``[north, east]`` in metres about ``origin`` (the mission frame, SPEC section 2).
+downstream sees a raw dict (CONTRIBUTING.md rule 12). Units are in the field names: ``_m`` metres,
+``_s`` seconds, ``_mps`` m/s, ``_mps2`` m/s^2, ``_deg`` degrees, ``_hz`` hertz. Positions are
+``[north, east]`` in metres about ``origin`` (the mission frame, docs/algorithm.md §2).
 
 The format is documented field by field in ``docs/mission-format.md``.
 """
@@ -38,6 +38,11 @@ class Origin(_Model):
     lat_deg: float = Field(ge=-90.0, le=90.0)
     lon_deg: float = Field(ge=-180.0, le=180.0)
     alt_m: float = Field(default=0.0, ge=-500.0, le=9000.0, description="AMSL altitude")
+
+    @property
+    def triple(self) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_m), the form :mod:`gcs_alliance.core.geodesy` takes."""
+        return (self.lat_deg, self.lon_deg, self.alt_m)
 
 
 class Vehicle(_Model):
@@ -89,7 +94,7 @@ class Task(_Model):
 
 
 class Objective(_Model):
-    """A stationary mission place O_k needing ``required_uavs`` UAVs (SPEC sections 1, 5).
+    """A stationary mission place O_k needing ``required_uavs`` UAVs (docs/algorithm.md §1, 5).
 
     It becomes active when a UAV comes within ``detection_radius_m`` of it, or at
     ``activation_time_s`` of mission time, whichever comes first (at least one is needed).
@@ -134,7 +139,7 @@ class Regroup(_Model):
 
 
 class Parameters(_Model):
-    """The algorithm's parameters (SPEC section 10, paper Table 1), SI units."""
+    """The algorithm's parameters (docs/algorithm.md §10, paper Table 1), SI units."""
 
     d_wing_m: PositiveFloat = 6.0
     d_expect_m: PositiveFloat = 290.0
@@ -168,13 +173,14 @@ class Parameters(_Model):
         return self.d_safe_m if self.d_safe_m is not None else 3.0 * self.d_wing_m
 
     def eq5_bound_m(self) -> float:
-        """Right-hand side of eq. (5): D_wing + v_max^2 / u_max + 2 v_max dt (SPEC section 4)."""
+        """Right-hand side of eq. (5): D_wing + v_max^2 / u_max + 2 v_max dt (docs/algorithm.md
+        §4)."""
         v, u, dt = self.v_max_mps, self.u_max_mps2, self.dt_s
         return self.d_wing_m + v * v / u + 2.0 * v * dt
 
 
 class Acppa(_Model):
-    """ACPPA's search budget (SPEC section 6)."""
+    """ACPPA's search budget (docs/algorithm.md §6)."""
 
     ants: int | None = Field(default=None, ge=1, le=10_000, description="None: by fleet size")
     max_rounds: int = Field(default=50, ge=1, le=10_000)
@@ -182,7 +188,7 @@ class Acppa(_Model):
 
 
 class Control(_Model):
-    """Control loop: rate in vehicle time (SPEC section 2)."""
+    """Control loop: rate in vehicle time (docs/algorithm.md §2)."""
 
     rate_hz: float = Field(default=10.0, gt=0.0, le=100.0)
 

@@ -89,5 +89,6 @@ def control_gains(m: Mission) -> ControlGains:
 
 
 def speed_floor(m: Mission) -> list[float]:
-    """Each vehicle's minimum speed (SPEC section 3): v_min for fixed-wing, 0 for multirotors."""
+    """Each vehicle's minimum speed (docs/algorithm.md §3): v_min for fixed-wing, 0 for
+    multirotors."""
     return [m.parameters.v_min_mps if v.kind is VehicleKind.FIXED_WING else 0.0 for v in m.fleet]

@@ -2,7 +2,7 @@
 time driving the core's phase machine and control law (:func:`control_tick`, the very code
 ``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
 
-Time is vehicle time (SPEC section 2): a tick happens when the fleet's telemetry clock
+Time is vehicle time (docs/algorithm.md §2): a tick happens when the fleet's telemetry clock
 (``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission start)
 has advanced by one control period, so the loop runs unchanged against a simulator running 5
 or 20 times faster than real time. Each vehicle's last sample is extrapolated to the tick time
@@ -26,27 +26,23 @@ import numpy as np
 
 from gcs_alliance.core import kernels
 from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
 from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
-from gcs_alliance.errors import FleetError, GcsAllianceError
+from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
+from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
-from gcs_alliance.mission.protocol import prepare_failsafe
+from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
-ALTITUDE_GAIN_PER_S = 0.5  # climb-rate command per metre of altitude error
-MAX_CLIMB_MPS = 3.0
-
-
-class MissionIncomplete(GcsAllianceError):
-    """The mission ended without completing (failed, timed out, every vehicle lost)."""
 
 
 @dataclass(frozen=True)
@@ -450,7 +446,7 @@ class ControlLoop:
             send = alive
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
-            self._send(tick, t, sample_t, arrays.altitude, arrays.receive_time, send, tick_start)
+            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
@@ -458,7 +454,7 @@ class ControlLoop:
                     tg.create_task(net.set_mode(k, "OFFBOARD"))
             metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
             self.writer.write_events(tick.events)
-            self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
+            self.writer.write_step(snap, tick.decision, metrics, altitude_m=-arrays.down)
             self.stats.ticks += 1
             self.stats.mission_time_s = t
             self.stats.tick_compute_s.append(time.perf_counter() - c0)
@@ -477,12 +473,15 @@ class ControlLoop:
         """The fleet extrapolated to mission time ``t`` (each vehicle by at most one period);
         also each vehicle's own mission time."""
         mission_t = arrays.vehicle_time - base
-        ok = np.isfinite(mission_t) & arrays.alive
-        age = t - mission_t
-        alive = ok & (age <= self.options.vehicle_lost_after_s)
-        lead = np.clip(np.nan_to_num(age), 0.0, self.dt)[:, None]
-        pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
-        vel = np.nan_to_num(arrays.velocities)
+        pos, vel, alive = extrapolate_to(
+            t,
+            mission_t,
+            arrays.positions,
+            arrays.velocities,
+            arrays.alive,
+            self.options.vehicle_lost_after_s,
+            self.dt,
+        )
         return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
 
     async def _refresher(self, base: np.ndarray) -> None:
@@ -515,7 +514,7 @@ class ControlLoop:
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
             self._send(
-                fresh, t, sample_t, arrays.altitude, arrays.receive_time, send & snap.alive, start
+                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start
             )
 
     def _send(
@@ -523,14 +522,15 @@ class ControlLoop:
         tick: Tick,
         t: float,
         sample_t: np.ndarray,
-        altitude: np.ndarray,
+        down: np.ndarray,
         receive_time: np.ndarray,
         wanted: np.ndarray,
         snapshot_wall: float,
     ) -> None:
-        """Velocity v + u dt and acceleration u (SPEC section 8) to the ``wanted`` vehicles that
+        """Velocity v + u dt and acceleration u (docs/algorithm.md §8) to the ``wanted`` vehicles
+        that
         are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each vehicle's
-        own, with a climb rate that holds its alliance's altitude (no position fields:
+        own, with a vertical velocity that holds its alliance's altitude (no position fields:
         ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
         and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
@@ -541,15 +541,15 @@ class ControlLoop:
         # Each vehicle's own sample time (mission time) that this setpoint used.
         self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
         self._sent_at[send] = t
-        climb = np.clip(
-            ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
-            -MAX_CLIMB_MPS,
-            MAX_CLIMB_MPS,
+        velocity, accel = tick.velocity_setpoints[send], tick.accelerations[send]
+        values = setpoint_values(
+            send.size,
+            vx=velocity[:, 0],
+            vy=velocity[:, 1],
+            vz=vertical_velocity(g.altitude_m[send], down[send]),
+            afx=accel[:, 0],
+            afy=accel[:, 1],
         )
-        values = np.zeros((send.size, 11))
-        values[:, 3:5] = tick.velocity_setpoints[send]  # vx, vy
-        values[:, 5] = -climb[send]  # vz (down)
-        values[:, 6:8] = tick.accelerations[send]  # afx, afy
         sent_at = self.net.send_setpoints(
             [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
         )

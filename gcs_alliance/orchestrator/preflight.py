@@ -98,7 +98,7 @@ async def preflight(
 
 def _climbing(net: Network, key: VehicleKey) -> bool:
     a = net.fleet.snapshot([key], net.now())
-    return bool(a.altitude[0] > 1.0 or a.climb_rate[0] > 0.5)
+    return bool(-a.down[0] > 1.0 or -a.down_rate[0] > 0.5)
 
 
 PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
@@ -170,7 +170,7 @@ async def _wait_altitude(
     net: Network, keys: Sequence[VehicleKey], altitude_m: float, timeout_s: float, say: Say
 ) -> None:
     def high(k: VehicleKey) -> bool:
-        return bool(net.fleet.snapshot([k], net.now()).altitude[0] >= 0.9 * altitude_m)
+        return bool(-net.fleet.snapshot([k], net.now()).down[0] >= 0.9 * altitude_m)
 
     low = await wait_until(net, keys, high, timeout_s)
     if low:

@@ -1,8 +1,8 @@
-"""Fly a mission on the point-mass model of SPEC section 3, in process.
+"""Fly a mission on the point-mass model of docs/algorithm.md §3, in process.
 
 The loop is the ground station's loop without the radio: snapshot -> :func:`control_tick`
 (phase machine + control law) -> :func:`step_point_mass` -> record. Time is the simulation's
-own clock (SPEC section 2), stepped at the mission's control period.
+own clock (docs/algorithm.md §2), stepped at the mission's control period.
 """
 
 from __future__ import annotations

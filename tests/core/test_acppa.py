@@ -1,4 +1,4 @@
-"""ACPPA and the exact min-makespan baseline (SPEC section 6)."""
+"""ACPPA and the exact min-makespan baseline (docs/algorithm.md §6)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The control law (SPEC section 8): finite, saturated, dissipative, and the guard keeps
+"""The control law (docs/algorithm.md §8): finite, saturated, dissipative, and the guard keeps
 vehicles apart."""
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def test_head_on_pair_is_kept_apart_by_the_guard() -> None:
 @settings(max_examples=25, deadline=None, derandomize=True)
 @given(n=st.integers(2, 8), seed=st.integers(0, 2**31 - 1))
 def test_energy_does_not_increase_without_saturation_and_navigation(n: int, seed: int) -> None:
-    """SPEC section 9: with the leader coasting (no navigation), no saturation, no guard and
+    """docs/algorithm.md §9: with the leader coasting (no navigation), no saturation, no guard and
     a_ij constant (every pair on the plateau d < h d_expect), E(t) is non-increasing up to the
     integration error of semi-implicit Euler at dt = 0.01 s."""
     rng = np.random.default_rng(seed)

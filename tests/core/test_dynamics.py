@@ -1,4 +1,5 @@
-"""The point-mass model (SPEC section 3) and the leaders' navigation (SPEC section 8)."""
+"""The point-mass model (docs/algorithm.md §3) and the leaders' navigation (docs/algorithm.md
+§8)."""
 
 from __future__ import annotations
 

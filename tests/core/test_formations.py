@@ -1,4 +1,4 @@
-"""Formation shapes and slot assignment (SPEC sections 1, 8, 10)."""
+"""Formation shapes and slot assignment (docs/algorithm.md §1, 8, 10)."""
 
 from __future__ import annotations
 

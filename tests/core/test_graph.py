@@ -1,4 +1,4 @@
-"""Neighbour graph, adjacency weights, hop counts (SPEC sections 4, 7, 8)."""
+"""Neighbour graph, adjacency weights, hop counts (docs/algorithm.md §4, 7, 8)."""
 
 from __future__ import annotations
 

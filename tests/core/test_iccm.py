@@ -1,4 +1,4 @@
-"""ICCM leader election (SPEC section 7, paper eq. 13)."""
+"""ICCM leader election (docs/algorithm.md §7, paper eq. 13)."""
 
 from __future__ import annotations
 

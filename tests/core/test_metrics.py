@@ -1,4 +1,4 @@
-"""Formation, safety and communication metrics (SPEC sections 4 and 9)."""
+"""Formation, safety and communication metrics (docs/algorithm.md §4 and §9)."""
 
 from __future__ import annotations
 

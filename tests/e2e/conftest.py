@@ -7,9 +7,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
 from gcs_alliance.mission import Mission, load_mission
-from gcs_alliance.orchestrator.demo import fly_on_mock
 from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -7,8 +7,9 @@ import io
 
 import pytest
 
-from gcs_alliance.cli import build_parser, main
-from gcs_alliance.fleet.cli import parse_origin, run_status
+from gcs_alliance.cli.common import parse_origin
+from gcs_alliance.cli.main import build_parser, main
+from gcs_alliance.cli.status import run_status
 from sitl_mock import Swarm, SwarmConfig
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_alliance.fleet.geodesy import geodetic_to_ned, ned_to_geodetic
+from gcs_alliance.core.geodesy import geodetic_to_ned, ned_to_geodetic
 
 LAT0, LON0, ALT0 = 47.397742, 8.545594, 488.0
 
@@ -58,7 +58,7 @@ def test_round_trip(north: float, east: float, down: float) -> None:
 
 
 def test_flat_earth_matches_a_spherical_simulator() -> None:
-    from gcs_alliance.fleet.geodesy import flat_earth_to_ned
+    from gcs_alliance.core.geodesy import flat_earth_to_ned
 
     r = 6_371_000.0
     k = math.radians(1.0) * r

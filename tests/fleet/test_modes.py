@@ -1,4 +1,4 @@
-"""Mode names per autopilot personality (MAVLINK.md "Modes")."""
+"""Mode names per autopilot personality (docs/mavlink.md "Modes")."""
 
 from __future__ import annotations
 

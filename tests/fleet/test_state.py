@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs_alliance.core.geodesy import ned_to_geodetic
+from gcs_alliance.core.health import HealthPolicy, LinkHealth
 from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet import Fleet, FleetConfig, GeoOrigin, VehicleKey
-from gcs_alliance.fleet.geodesy import ned_to_geodetic
-from gcs_alliance.link.health import HealthPolicy, LinkHealth
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 
@@ -85,15 +86,15 @@ def test_snapshot_local() -> None:
     np.testing.assert_allclose(a.positions[[0, 1, 3]], [[10, -5], [0, 0], [0, 0]])
     assert np.isnan(a.positions[2]).all()
     np.testing.assert_allclose(a.velocities[0], [12.5, 0.5])
-    np.testing.assert_allclose(a.altitude[[0, 1]], [100.0, 100.0])
-    np.testing.assert_allclose(a.climb_rate[0], 1.0)
+    np.testing.assert_allclose(-a.down[[0, 1]], [100.0, 100.0])
+    np.testing.assert_allclose(-a.down_rate[0], 1.0)
     np.testing.assert_allclose(a.yaw[[0, 1]], [0.2, 0.1])
     np.testing.assert_allclose(a.vehicle_time[[0, 1]], [4.0, 2.0])
     np.testing.assert_allclose(a.receive_time[[0, 1]], [1.0, 1.0])
     assert a.fresh.tolist() == [True, True, False, True]
     assert a.alive.tolist() == [True, True, False, True]
     assert a.armed.tolist() == [True, False, False, False]
-    assert a.positions.shape == (4, 2) and a.altitude.shape == (4,)
+    assert a.positions.shape == (4, 2) and a.down.shape == (4,)
     later = f.snapshot([1, 2], now=4.5)
     assert later.fresh.tolist() == [False, False] and later.alive.tolist() == [True, True]
 
@@ -113,9 +114,9 @@ def test_snapshot_global_about_the_origin() -> None:
     a = f.snapshot([4], now=0.0)
     # degE7 quantisation is ~1.1 cm in latitude
     np.testing.assert_allclose(a.positions[0], [1200.0, -800.0], atol=0.02)
-    np.testing.assert_allclose(a.altitude[0], 100.0, atol=0.002)
+    np.testing.assert_allclose(-a.down[0], 100.0, atol=0.002)
     np.testing.assert_allclose(a.velocities[0], [12.5, -0.5])
-    np.testing.assert_allclose(a.climb_rate[0], -0.2)
+    np.testing.assert_allclose(-a.down_rate[0], -0.2)
     assert a.vehicle_time[0] == 7.0
     n, e, d, vn, ve, vd = v.state_ned()  # type: ignore[misc]
     assert abs(n - 1200.0) < 0.02 and abs(e + 800.0) < 0.02 and abs(d + 100.0) < 0.002
@@ -176,7 +177,7 @@ def test_link_quality_from_sequence_numbers() -> None:
     assert Fleet().add(0, 2, 1, None, 0.0).loss == 0.0
 
 
-def _decoded(f: Fleet, refs: list[object], now: float) -> dict[str, Any]:
+def _decoded(f: Fleet, refs: Sequence[VehicleKey], now: float) -> dict[str, Any]:
     """The snapshot as the per-vehicle decoding gives it (the reference for the columns)."""
     cols: dict[str, list[object]] = {k: [] for k in ("state", "yaw", "vt", "rt", "h", "armed")}
     for ref in refs:
@@ -226,16 +227,16 @@ def test_snapshot_columns_equal_decoding_each_vehicle(source: str) -> None:
             else:
                 yaw = float(rng.uniform(-3, 3))
                 v.record("ATTITUDE", mavlink.MAVLink_attitude_message(0, 0, 0, yaw, 0, 0, 0), t)
-    refs: list[object] = [*rng.permutation(keys)[:250].tolist(), VehicleKey(5, 1)]
-    refs = [VehicleKey(*r) for r in refs]
+    picked: list[tuple[int, int]] = rng.permutation(keys)[:250].tolist()
+    refs = [*(VehicleKey(*r) for r in picked), VehicleKey(5, 1)]
     for now in (5.0, 11.0, 14.0):
-        a = f.snapshot(refs, now)  # type: ignore[arg-type]
+        a = f.snapshot(refs, now)
         ref = _decoded(f, refs, now)
         st = ref["state"]
         np.testing.assert_array_equal(a.positions, st[:, :2])
-        np.testing.assert_array_equal(a.altitude, -st[:, 2])
+        np.testing.assert_array_equal(a.down, st[:, 2])
         np.testing.assert_array_equal(a.velocities, st[:, 3:5])
-        np.testing.assert_array_equal(a.climb_rate, -st[:, 5])
+        np.testing.assert_array_equal(a.down_rate, st[:, 5])
         for name, col in (("yaw", "yaw"), ("vehicle_time", "vt"), ("receive_time", "rt")):
             np.testing.assert_array_equal(getattr(a, name), ref[col])
         assert a.fresh.tolist() == [h is LinkHealth.OK for h in ref["h"]]

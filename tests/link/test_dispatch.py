@@ -1,4 +1,4 @@
-"""The inbound dispatch table (STYLE 10), over an in-memory transport."""
+"""The inbound dispatch table (CONTRIBUTING.md rule 10), over an in-memory transport."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from gcs_alliance.link.health import (
+from gcs_alliance.core.health import (
     TRANSITIONS,
     HealthPolicy,
     HealthTracker,

@@ -46,7 +46,7 @@ async def test_discovery_of_several_sysids_on_one_link_and_fleet_arrays() -> Non
         a = net.fleet.snapshot([1, 2, 3], net.now())
         np.testing.assert_allclose(a.positions, [[10, -5], [20, -10], [30, -15]])
         np.testing.assert_allclose(a.velocities, [[12.5, 0]] * 3)
-        np.testing.assert_allclose(a.altitude, [50.0] * 3)
+        np.testing.assert_allclose(-a.down, [50.0] * 3)
         np.testing.assert_allclose(a.vehicle_time, [1.0, 2.0, 3.0])
         assert a.fresh.all() and a.alive.all() and not a.armed.any()
         assert net.counters["total"]["rx_by_type"]["LOCAL_POSITION_NED"] == 3

@@ -86,7 +86,7 @@ async def test_global_positions_about_the_origin_agree_with_local(
             else:  # WGS-84 against the mock's sphere: east scale differs by 0.28 % at 47 deg
                 err = np.linalg.norm(a.positions - truth, axis=1)
                 assert np.all(err <= 0.0035 * np.linalg.norm(truth, axis=1) + 0.02)
-            np.testing.assert_allclose(a.altitude, 0.0, atol=0.01)
+            np.testing.assert_allclose(-a.down, 0.0, atol=0.01)
         finally:
             await net.__aexit__(None, None, None)
 
@@ -127,7 +127,7 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
             stream.cancel()
             a = net.fleet.snapshot([2], net.now())
             assert a.velocities[0, 0] == pytest.approx(5.0, abs=0.3)
-            assert a.altitude[0] == pytest.approx(20.0, abs=1.5)
+            assert -a.down[0] == pytest.approx(20.0, abs=1.5)
             assert net.links[1].counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] > 0
         finally:
             await net.__aexit__(None, None, None)

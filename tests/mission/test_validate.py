@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
 from gcs_alliance.errors import MissionFileError
 from gcs_alliance.mission import load_mission
 

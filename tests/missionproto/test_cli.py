@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
 from gcs_alliance.mission.export import load_items
 from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
-from gcs_alliance.mission.protocol import same_items
+from gcs_alliance.missionproto.protocol import same_items
 from sitl_mock import Swarm
 
 from .conftest import SMALL, mock_swarm, small_mission

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gcs_alliance.core.geodesy import flat_earth_to_ned, geodetic_to_ned
 from gcs_alliance.core.phases import FleetSnapshot
 from gcs_alliance.core.phases import start as start_mission
-from gcs_alliance.fleet.geodesy import flat_earth_to_ned, geodetic_to_ned
 from gcs_alliance.mission import Mission
 from gcs_alliance.mission.fallback import (
     FENCE,

@@ -46,7 +46,8 @@ def test_self_intersections() -> None:
 
 def test_setpoint_inside_is_kept() -> None:
     v, clipped = clip_setpoint_to_fence([[50, 50]], [[5, -3]], SQUARE, 1.0)
-    assert_allclose(v, [[5, -3]]) and not clipped.any()
+    assert_allclose(v, [[5, -3]])
+    assert clipped.tolist() == [False]
 
 
 def test_setpoint_leaving_slides_along_the_fence() -> None:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gcs_alliance.core.fence import clip_setpoint_to_fence, inside
-from gcs_alliance.mission.protocol import prepare_failsafe
+from gcs_alliance.missionproto.protocol import prepare_failsafe
 
 from .conftest import connected, mock_swarm, small_mission
 from .test_gcs_loss import fly, wait_until

@@ -16,7 +16,7 @@ import pytest
 from gcs_alliance.link import Network
 from gcs_alliance.mission import Mission
 from gcs_alliance.mission.fallback import fallback_routes
-from gcs_alliance.mission.protocol import ParamSetting, prepare_failsafe, set_param
+from gcs_alliance.missionproto.protocol import ParamSetting, prepare_failsafe, set_param
 from sitl_mock import Swarm
 
 from .conftest import connected, mock_swarm, small_mission

@@ -7,8 +7,8 @@ import asyncio
 
 import pytest
 
-from gcs_alliance.mission.protocol import fallback_plans, same_items, upload_fleet
-from gcs_alliance.mission.transaction import Item
+from gcs_alliance.mission.items import Item
+from gcs_alliance.missionproto.protocol import fallback_plans, same_items, upload_fleet
 
 from .conftest import connected, mock_swarm, small_mission
 

@@ -10,7 +10,8 @@ import pytest
 
 from gcs_alliance.errors import MissionProtocolError
 from gcs_alliance.mission.fallback import FRAME_GLOBAL_RELATIVE_ALT_INT, NAV_WAYPOINT
-from gcs_alliance.mission.protocol import (
+from gcs_alliance.mission.items import Item
+from gcs_alliance.missionproto.protocol import (
     clear,
     download,
     fallback_plans,
@@ -18,7 +19,7 @@ from gcs_alliance.mission.protocol import (
     upload,
     upload_fleet,
 )
-from gcs_alliance.mission.transaction import Item, Policy
+from gcs_alliance.missionproto.transaction import Policy
 
 from .conftest import connected, mock_swarm, small_mission
 

@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_alliance.mission import transaction as tr
-from gcs_alliance.mission.transaction import (
+from gcs_alliance.mission.items import Item
+from gcs_alliance.missionproto import transaction as tr
+from gcs_alliance.missionproto.transaction import (
     Ack,
     Count,
-    Item,
     ItemReceived,
     Op,
     Phase,

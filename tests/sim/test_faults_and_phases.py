@@ -35,7 +35,7 @@ def test_start_puts_everyone_in_one_formation_led_by_the_most_central() -> None:
     (cruise,) = state.alliances
     assert cruise.stage is Stage.FORMATION
     assert cruise.members == (1, 2, 3, 4, 5)
-    # SPEC section 7: all tie on W; 2 and 4 tie on centrality (565.7 m); the lower sysid wins.
+    # docs/algorithm.md §7: all tie on W; 2 and 4 tie on centrality (565.7 m); the lower sysid wins.
     assert cruise.leader == 2
     assert decision.alliance_count == 1
     # The V slots are the start positions: zero formation error at t = 0.

@@ -1,5 +1,5 @@
 """Acceptance of issue 2: `gcs-alliance simulate configs/paper_drones2022.yaml` reproduces the
-paper (SPEC section 10). One simulation, every number checked."""
+paper (docs/algorithm.md §10). One simulation, every number checked."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
 from gcs_alliance.record.plots import FIGURES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,7 +44,7 @@ def test_alliances_of_three_and_two_led_by_the_middle_member(summary: dict[str, 
     assert sorted(len(a["members"]) for a in summary["alliances"]) == [2, 3]
     three = by_objective["A"]
     assert len(three["members"]) == 3
-    # SPEC section 10: UAV 4 sits in the middle of the 3-member alliance and leads it.
+    # docs/algorithm.md §10: UAV 4 sits in the middle of the 3-member alliance and leads it.
     assert three["leader"] == 4
     assert len(by_objective["B"]["members"]) == 2
     assert set(three["members"]).isdisjoint(by_objective["B"]["members"])

@@ -1,6 +1,6 @@
 """Acceptance of issue 2: 200 seeded random missions keep the minimum separation above D_wing
-(SPEC section 9, "no collision"), with the separation guard of SPEC section 8. This file flies
-seeds 0-99; test_random_missions_second_half.py flies 100-199."""
+(docs/algorithm.md §9, "no collision"), with the separation guard of docs/algorithm.md §8. This file
+flies seeds 0-99; test_random_missions_second_half.py flies 100-199."""
 
 from __future__ import annotations
 

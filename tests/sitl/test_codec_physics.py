@@ -1,5 +1,5 @@
 """Pure parts: the fast packer is byte-identical to pymavlink, the parser accounts for every
-byte, the physics tracks setpoints within its limits (SPEC section 3)."""
+byte, the physics tracks setpoints within its limits (docs/algorithm.md §3)."""
 
 from __future__ import annotations
 

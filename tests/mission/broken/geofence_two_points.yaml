@@ -12,7 +12,7 @@ fleet:
   - {sysid: 4, start_m: [100, 0]}
   - {sysid: 5, start_m: [200, 0]}
 
-parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
+parameters:            # Table 1, in SI units (docs/algorithm.md §2 and §10)
   d_wing_m: 6.0
   d_expect_m: 290.0
   lambda_c: 1.2
@@ -26,7 +26,7 @@ parameters:            # Table 1, in SI units (SPEC sections 2 and 10)
   alpha: 6.0
   beta: 5.0
   h: 0.2
-  lambda_1: 0.5        # SPEC section 8: the paper's 5 is underdamped in SI units
+  lambda_1: 0.5        # docs/algorithm.md §8: the paper's 5 is underdamped in SI units
   lambda_2: 5.0
   k_v: 1.0
   k_0: 0.1

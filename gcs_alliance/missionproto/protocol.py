@@ -1,5 +1,5 @@
 """The mission-protocol client over a :class:`~gcs_alliance.link.Network` (issue 5): the thin
-async driver of :mod:`gcs_alliance.mission.transaction`, the whole fleet at once, and the
+async driver of :mod:`gcs_alliance.missionproto.transaction`, the whole fleet at once, and the
 GCS-loss failsafe set-up.
 
 - :func:`upload`, :func:`download`, :func:`clear`: one vehicle, one mission type; a failure is a
@@ -25,14 +25,16 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy
 from gcs_alliance.errors import FleetError, MissionProtocolError
 from gcs_alliance.fleet.state import VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.network import Link, Network
-from gcs_alliance.mission import transaction as tr
-from gcs_alliance.mission.fallback import Geodesy, fallback_routes, vehicle_items
+from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
+from gcs_alliance.mission.items import Item, mission_type_name
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.mission.transaction import Item, Op, Policy, Transaction, mission_type_name
+from gcs_alliance.missionproto import transaction as tr
+from gcs_alliance.missionproto.transaction import Op, Policy, Transaction
 
 MAV_AUTOPILOT_PX4 = 12
 _INBOX_SIZE = 256
@@ -378,7 +380,7 @@ def fallback_plans(
     mission: Mission,
     *,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
 ) -> dict[VehicleRef, dict[int, tuple[Item, ...]]]:
     """{sysid: {mission_type: items}}: each vehicle's fallback route (with ArduPilot's home
     item 0 if it is an ArduPilot), the fence and the rally points."""
@@ -402,7 +404,7 @@ async def prepare_failsafe(
     *,
     policy: Policy | None = None,
     geodesy: Geodesy = "wgs84",
-    earth_radius_m: float = 6_371_000.0,
+    earth_radius_m: float = EARTH_RADIUS_M,
     on_progress: ProgressCallback | None = None,
     strict: bool = True,
 ) -> dict[int, UploadReport]:

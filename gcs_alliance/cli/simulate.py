@@ -3,33 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.core.tick import Tick
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.record.plots import plot_all
 from gcs_alliance.record.run import read_run
-
-
-def default_run_dir(mission_name: str, now: dt.datetime | None = None) -> Path:
-    """``runs/<UTC time>-<mission name>/`` under the current directory."""
-    now = now or dt.datetime.now(dt.UTC)
-    return Path("runs") / f"{now.strftime('%Y%m%dT%H%M%SZ')}-{mission_name}"
-
-
-def add_out_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--out",
-        metavar="DIR",
-        type=Path,
-        default=None,
-        help="run directory (default: runs/<UTC time>-<mission name>/)",
-    )
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

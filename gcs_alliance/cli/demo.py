@@ -8,10 +8,11 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+from gcs_alliance.cli.common import default_run_dir
+from gcs_alliance.cli.display import FlightDisplay
+from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.cli import add_flight_arguments, flight_options, report
-from gcs_alliance.orchestrator.display import FlightDisplay
 from gcs_alliance.orchestrator.flight import (
     FlightOptions,
     FlightResult,
@@ -19,7 +20,6 @@ from gcs_alliance.orchestrator.flight import (
     OnTick,
     fly_mission,
 )
-from gcs_alliance.sim.cli import default_run_dir
 from sitl_mock import Swarm, SwarmConfig
 
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"

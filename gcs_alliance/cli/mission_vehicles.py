@@ -1,5 +1,5 @@
 """``gcs-alliance mission upload | download | clear``: the mission protocol from the command
-line (issue 5). Registered by :mod:`gcs_alliance.mission.cli`.
+line (issue 5). Registered by :mod:`gcs_alliance.cli.mission`.
 
 Exit status: 0 every vehicle done; 1 a vehicle failed, refused or was not seen; 2 bad input
 (an invalid mission file: nothing is sent, no link is even opened; a bad URL or argument).
@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from gcs_alliance.cli.common import parse_origin
 from gcs_alliance.errors import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -27,13 +28,13 @@ from gcs_alliance.errors import (
     MissionProtocolError,
     UsageError,
 )
-from gcs_alliance.fleet.cli import parse_origin
 from gcs_alliance.fleet.state import Vehicle
 from gcs_alliance.link import Network, NetworkConfig, parse_url
 from gcs_alliance.mission.export import dump, vehicle_document
+from gcs_alliance.mission.items import MISSION_TYPES
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission, Origin
-from gcs_alliance.mission.protocol import (
+from gcs_alliance.missionproto.protocol import (
     UploadReport,
     clear,
     download,
@@ -41,7 +42,7 @@ from gcs_alliance.mission.protocol import (
     prepare_failsafe,
     upload_fleet,
 )
-from gcs_alliance.mission.transaction import MISSION_TYPES, Policy
+from gcs_alliance.missionproto.transaction import Policy
 
 TYPE_NAMES = {v.lower(): k for k, v in MISSION_TYPES.items()}
 

@@ -1,4 +1,5 @@
-"""A vehicle's link health as an explicit state machine (STYLE 4), decided from timestamps.
+"""A vehicle's link health as an explicit state machine (CONTRIBUTING.md rule 4), decided from
+timestamps.
 
 States: ``OK`` (heartbeat and position telemetry recent), ``STALE`` (heartbeat recent, but no
 position telemetry for ``stale_after_s``), ``LOST`` (no heartbeat for ``lost_after_s``).
@@ -12,7 +13,7 @@ Transitions (any state can reach any other; the event names the edge)::
     OK    -> LOST   "lost"                 STALE -> LOST   "lost"
     LOST  -> OK     "regained"             LOST  -> STALE  "regained (telemetry stale)"
 
-Defaults follow MAVLINK.md "Link health": MAVProxy's 5 s for a lost link, 3 s for telemetry.
+Defaults follow docs/mavlink.md "Link health": MAVProxy's 5 s for a lost link, 3 s for telemetry.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from __future__ import annotations
 from collections.abc import Hashable
 from dataclasses import dataclass, field
 from enum import StrEnum
+
+import numpy as np
+import numpy.typing as npt
 
 
 class LinkHealth(StrEnum):
@@ -40,19 +44,39 @@ class HealthPolicy:
             raise ValueError("stale_after_s and lost_after_s must be > 0")
 
 
+def health_masks(
+    now: float,
+    last_heartbeat: npt.NDArray[np.float64],
+    last_telemetry: npt.NDArray[np.float64],
+    policy: HealthPolicy,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """The rule, for many vehicles at once: ``(alive, fresh)`` at ``now`` from the receive
+    times of each vehicle's last heartbeat and last position telemetry (NaN = never received).
+    ``alive``: not LOST (a heartbeat within ``lost_after_s``); ``fresh``: OK (alive, and
+    position telemetry within ``stale_after_s``)."""
+    with np.errstate(invalid="ignore"):  # NaN (never received) compares False
+        alive = (now - last_heartbeat) <= policy.lost_after_s
+        fresh = alive & ((now - last_telemetry) <= policy.stale_after_s)
+    return alive, fresh
+
+
 def classify(
     now: float,
     last_heartbeat: float | None,
     last_telemetry: float | None,
     policy: HealthPolicy,
 ) -> LinkHealth:
-    """The health at ``now`` given the receive times of the last heartbeat and the last
-    position telemetry (``None`` = never received)."""
-    if last_heartbeat is None or now - last_heartbeat > policy.lost_after_s:
+    """The health of one vehicle by :func:`health_masks` (``None`` = never received)."""
+    nan = float("nan")
+    alive, fresh = health_masks(
+        now,
+        np.array([nan if last_heartbeat is None else last_heartbeat]),
+        np.array([nan if last_telemetry is None else last_telemetry]),
+        policy,
+    )
+    if not alive[0]:
         return LinkHealth.LOST
-    if last_telemetry is None or now - last_telemetry > policy.stale_after_s:
-        return LinkHealth.STALE
-    return LinkHealth.OK
+    return LinkHealth.OK if fresh[0] else LinkHealth.STALE
 
 
 TRANSITIONS: dict[tuple[LinkHealth, LinkHealth], str] = {

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gcs_alliance.cli import mission_vehicles as commands
 from gcs_alliance.errors import EXIT_BAD_INPUT, EXIT_OK, MissionFileError
-from gcs_alliance.mission import commands
 from gcs_alliance.mission.load import load_mission
 
 

@@ -22,8 +22,9 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from gcs_alliance.cli.common import parse_origin
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
-from gcs_alliance.fleet.state import GeoOrigin, Vehicle
+from gcs_alliance.fleet.state import Vehicle
 from gcs_alliance.link import Network, NetworkConfig, parse_url
 
 STATUS_TELEMETRY_HZ = (
@@ -72,22 +73,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-request", action="store_true", help="do not ask the vehicles for telemetry rates"
     )
-
-
-def parse_origin(text: str | None) -> GeoOrigin | None:
-    if text is None:
-        return None
-    try:
-        parts = [float(p) for p in text.split(",")]
-    except ValueError:
-        parts = []
-    if len(parts) not in (2, 3) or not all(math.isfinite(p) for p in parts):
-        raise UsageError(
-            f"--origin {text!r}: expected LAT,LON or LAT,LON,ALT in degrees and metres"
-        )
-    if not (-90 <= parts[0] <= 90 and -180 <= parts[1] <= 180):
-        raise UsageError(f"--origin {text!r}: latitude or longitude out of range")
-    return GeoOrigin(*parts)
 
 
 def _check(args: argparse.Namespace) -> None:

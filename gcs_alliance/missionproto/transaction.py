@@ -1,6 +1,7 @@
-"""The mission protocol's client side as an explicit, pure state machine (STYLE 4; MAVLINK.md,
-Missions). No I/O and no clock: :func:`start` and :func:`step` take events and return the new
-state and the messages to send; :mod:`gcs_alliance.mission.protocol` drives them over a Network.
+"""The mission protocol's client side as an explicit, pure state machine (CONTRIBUTING.md
+rule 4; docs/mavlink.md, Missions). No I/O and no clock: :func:`start` and :func:`step` take
+events and return the new state and the messages to send;
+:mod:`gcs_alliance.missionproto.protocol` drives them over a Network.
 
 Three operations, one machine (``Op``):
 
@@ -45,8 +46,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.messages import OutMessage
+from gcs_alliance.mission.items import Item, mission_type_name
 
-MISSION_TYPES = {0: "MISSION", 1: "FENCE", 2: "RALLY"}
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_OPERATION_CANCELLED = 15
 
@@ -55,10 +56,6 @@ def mission_result_name(result: int) -> str:
     """``1`` -> ``MAV_MISSION_ERROR`` (``MAV_MISSION_RESULT_<n>`` if unknown)."""
     entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
     return entry.name if entry is not None else f"MAV_MISSION_RESULT_{result}"
-
-
-def mission_type_name(mission_type: int) -> str:
-    return MISSION_TYPES.get(mission_type, f"type {mission_type}")
 
 
 class Op(StrEnum):
@@ -76,40 +73,22 @@ class Phase(StrEnum):
     FAILED = "failed"
 
 
-@dataclass(frozen=True)
-class Item:
-    """One mission item as MISSION_ITEM_INT carries it: ``x``/``y`` degE7 for global frames,
-    ``z`` metres (frame-relative), params as the command defines them."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int = 0
-
-    def message(self, target_system: int, target_component: int) -> OutMessage:
-        return msgs.mission_item_int(
-            target_system,
-            self.seq,
-            frame=self.frame,
-            command=self.command,
-            x=self.x,
-            y=self.y,
-            z=self.z,
-            params=(self.param1, self.param2, self.param3, self.param4),
-            current=self.current,
-            autocontinue=self.autocontinue,
-            mission_type=self.mission_type,
-            target_component=target_component,
-        )
+def item_message(item: Item, target_system: int, target_component: int) -> OutMessage:
+    """The MISSION_ITEM_INT that carries ``item`` to a vehicle."""
+    return msgs.mission_item_int(
+        target_system,
+        item.seq,
+        frame=item.frame,
+        command=item.command,
+        x=item.x,
+        y=item.y,
+        z=item.z,
+        params=(item.param1, item.param2, item.param3, item.param4),
+        current=item.current,
+        autocontinue=item.autocontinue,
+        mission_type=item.mission_type,
+        target_component=target_component,
+    )
 
 
 @dataclass(frozen=True)
@@ -299,7 +278,7 @@ def _upload(tx: Transaction, event: Event, policy: Policy) -> Step:
                 f"{mission_type_name(tx.mission_type)} (out of range); upload cancelled",
                 cancel,
             )
-        item = tx.items[event.seq].message(sysid, compid)
+        item = item_message(tx.items[event.seq], sysid, compid)
         out_of_order = tx.out_of_order + (event.seq not in (tx.asked, tx.asked + 1))
         return _send(
             tx,

@@ -14,16 +14,17 @@ import sys
 from collections.abc import Sequence
 
 from gcs_alliance import __version__
+from gcs_alliance.argv import attach_negative_values
 from gcs_alliance.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, GcsAllianceError
 
 # name -> (module, one-line help). Modules are imported only when their command runs.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "mission": ("gcs_alliance.mission.cli", "validate, upload, download or clear mission files"),
-    "simulate": ("gcs_alliance.sim.cli", "fly a mission in-process on the point-mass model"),
-    "plot": ("gcs_alliance.record.cli", "redraw the figures of a run directory"),
-    "run": ("gcs_alliance.orchestrator.cli", "fly a mission on a fleet over MAVLink"),
-    "demo": ("gcs_alliance.orchestrator.demo", "fly the paper's mission on a mock swarm"),
-    "status": ("gcs_alliance.fleet.cli", "live table of the vehicles at some URLs"),
+    "mission": ("gcs_alliance.cli.mission", "validate, upload, download or clear mission files"),
+    "simulate": ("gcs_alliance.cli.simulate", "fly a mission in-process on the point-mass model"),
+    "plot": ("gcs_alliance.cli.plot", "redraw the figures of a run directory"),
+    "run": ("gcs_alliance.cli.run", "fly a mission on a fleet over MAVLink"),
+    "demo": ("gcs_alliance.cli.demo", "fly the paper's mission on a mock swarm"),
+    "status": ("gcs_alliance.cli.status", "live table of the vehicles at some URLs"),
     "sitl": ("sitl_mock.cli", "run a MAVLink point-mass swarm (mock SITL)"),
 }
 
@@ -60,7 +61,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args_list = list(sys.argv[1:] if argv is None else argv)
+    args_list = attach_negative_values(sys.argv[1:] if argv is None else argv)
     # Import only the module of the command asked for, so that one command's imports never
     # slow down or break another; '--help' on the top level needs none of them.
     first = next((a for a in args_list if not a.startswith("-")), None)

@@ -6,15 +6,15 @@ import argparse
 import asyncio
 from pathlib import Path
 
+from gcs_alliance.cli.common import add_out_argument, default_run_dir
+from gcs_alliance.cli.display import FlightDisplay
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.display import FlightDisplay
 from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
 from gcs_alliance.record.plots import plot_all
 from gcs_alliance.record.run import read_run
-from gcs_alliance.sim.cli import add_out_argument, default_run_dir
 
 
 def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
