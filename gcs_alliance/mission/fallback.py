@@ -214,13 +214,15 @@ _COMMANDS: dict[str, int] = {
 
 
 def _params(w: Waypoint) -> tuple[float, float, float, float]:
+    """param1..4 of a route item; param4 (yaw) NaN, "keep the heading", only where ArduPilot
+    takes NaN (``items.ardupilot_item_refusal``), else 0."""
     nan = math.nan
     if w.kind == "takeoff":
         return 0.0, 0.0, 0.0, nan
     if w.kind == "waypoint":
         return 0.0, w.radius_m, 0.0, nan
     if w.kind == "loiter_time":
-        return w.hold_s, 0.0, w.radius_m, nan
+        return w.hold_s, 0.0, w.radius_m, 0.0
     if w.kind == "loiter_unlim":
         return 0.0, 0.0, w.radius_m, nan
     if w.kind == "land":
