@@ -98,6 +98,13 @@ def print_urls(swarm: Swarm, out: TextIO) -> None:
         f"origin {swarm.cfg.origin}",
         file=out,
     )
+    if swarm.n > 255 and not swarm.cfg.shared_port:
+        print(
+            f"  {swarm.n} vehicles > 255 sysids: vehicle i (1..{swarm.n}) has sysid "
+            "1 + (i - 1) % 255 on a port of its own, so each port is its own MAVLink network "
+            "and the sysids repeat across ports",
+            file=out,
+        )
     for key in swarm.keys:
         urls = swarm.urls(key)
         v = swarm.vehicle(key)

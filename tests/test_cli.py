@@ -72,3 +72,30 @@ def test_a_bug_in_a_group_is_not_hidden(monkeypatch: pytest.MonkeyPatch) -> None
 def test_interrupt_is_130(monkeypatch: pytest.MonkeyPatch) -> None:
     _fake(monkeypatch, KeyboardInterrupt())
     assert cli.main(["status"]) == 130
+
+
+def test_negative_numbers_after_an_option_are_its_value() -> None:
+    from gcs_alliance.argv import attach_negative_values
+
+    words = ["status", "--origin", "-35.36,149.16", "--once", "udp:1", "--x", "-3"]
+    assert attach_negative_values(words) == [
+        "status", "--origin=-35.36,149.16", "--once", "udp:1", "--x=-3"
+    ]  # fmt: skip
+    assert attach_negative_values(["--origin=-1,2", "-v"]) == ["--origin=-1,2", "-v"]
+
+
+def test_southern_origin_parses_in_either_form() -> None:
+    from gcs_alliance.argv import attach_negative_values
+
+    parser = cli.build_parser("status")
+    for words in (["--origin", "-35.36,149.16"], ["--origin=-35.36,149.16"]):
+        args = parser.parse_args(attach_negative_values(["status", *words, "udp:127.0.0.1:1"]))
+        assert args.origin == "-35.36,149.16"
+
+
+def test_run_without_any_url_is_bad_input(capsys: pytest.CaptureFixture[str]) -> None:
+    from pathlib import Path
+
+    mission = Path(__file__).parent / "missionproto" / "small_mission.yaml"
+    assert cli.main(["run", "--mission", str(mission)]) == 2
+    assert "no connection URL" in capsys.readouterr().err

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
-from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
+from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
@@ -141,6 +141,11 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     urls = mission_urls(mission, list(args.urls), args.ignore_file_urls)
+    if not urls:
+        raise UsageError(
+            "no connection URL: give the vehicles' URLs on the command line "
+            "(e.g. udpout:127.0.0.1:14540) or as fleet[].url in the mission file"
+        )
     out = args.out or default_run_dir(mission.name)
     options = flight_options(
         args,
