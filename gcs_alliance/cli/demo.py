@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -11,15 +10,18 @@ from pathlib import Path
 from gcs_alliance.cli.common import default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
 from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
+from gcs_alliance.cli.seat import run_with_seat
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.flight import (
     FlightOptions,
     FlightResult,
     OnEvent,
+    OnLoop,
     OnTick,
     fly_mission,
 )
+from gcs_alliance.orchestrator.operator import Operator
 from sitl_mock import Swarm, SwarmConfig
 
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
@@ -61,6 +63,7 @@ async def fly_on_mock(
     say: Callable[[str], None] | None = None,
     on_event: OnEvent | None = None,
     on_tick: OnTick | None = None,
+    on_loop: OnLoop | None = None,
 ) -> tuple[FlightResult, Swarm]:
     """Start the mock swarm of ``mission``, fly the mission on it over UDP, stop the swarm.
 
@@ -81,7 +84,12 @@ async def fly_on_mock(
             geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
         )
         result = await fly_mission(
-            mission, opts, say=say or (lambda _: None), on_event=on_event, on_tick=on_tick
+            mission,
+            opts,
+            say=say or (lambda _: None),
+            on_event=on_event,
+            on_tick=on_tick,
+            on_loop=on_loop,
         )
     return result, swarm
 
@@ -90,17 +98,21 @@ def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
     options = flight_options(args, out, urls=())
-    with FlightDisplay(f"demo {mission.name}", mission.max_time_s, quiet=args.quiet) as display:
-        result, _ = asyncio.run(
-            fly_on_mock(
+    with FlightDisplay(f"demo {mission.name}", mission, quiet=args.quiet) as display:
+
+        async def fly(operator: Operator | None, on_event: OnEvent) -> FlightResult:
+            result, _ = await fly_on_mock(
                 mission,
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
                 options=options,
                 say=display.say,
-                on_event=display.on_event,
+                on_event=on_event,
                 on_tick=display.on_tick,
+                on_loop=None if operator is None else operator.attach,
             )
-        )
+            return result
+
+        result = run_with_seat(mission, args, display.on_event, fly, display.run)
     return report(result, not args.no_plots)

@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 from pathlib import Path
 
 from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
+from gcs_alliance.cli.seat import add_ui_arguments, run_with_seat
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, OnEvent, fly_mission
+from gcs_alliance.orchestrator.operator import Operator
 from gcs_alliance.record.plots import plot_all
 from gcs_alliance.record.run import read_run
 
@@ -51,6 +52,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
+    add_ui_arguments(parser)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -149,14 +151,17 @@ def main(args: argparse.Namespace) -> int:
         position_source=args.position_source,
         discover_timeout_s=args.discover_timeout,
     )
-    with FlightDisplay(mission.name, mission.max_time_s, quiet=args.quiet) as display:
-        result = asyncio.run(
-            fly_mission(
+    with FlightDisplay(mission.name, mission, quiet=args.quiet) as display:
+
+        async def fly(operator: Operator | None, on_event: OnEvent) -> FlightResult:
+            return await fly_mission(
                 mission,
                 options,
                 say=display.say,
-                on_event=display.on_event,
+                on_event=on_event,
                 on_tick=display.on_tick,
+                on_loop=None if operator is None else operator.attach,
             )
-        )
+
+        result = run_with_seat(mission, args, display.on_event, fly, display.run)
     return report(result, not args.no_plots)

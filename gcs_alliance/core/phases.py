@@ -822,3 +822,20 @@ def _decide(
     count = sum(1 for a in state.alliances if a.members)
     ids = tuple(a.id for a in state.alliances)
     return Decision(state.phase, guidance, events, count, ids)
+
+
+def add_objective(
+    plan: MissionPlan, state: MissionState, objective: ObjectiveSpec
+) -> tuple[MissionPlan, MissionState]:
+    """A new objective during the mission (an operator's click, issue 12): appended to the
+    plan and to the state as pending, so the next :func:`step` activates it by its own rule
+    (detection radius or activation time, counted from ``state.started_at``) and partitions
+    the PAMs for it like any other. Raises ``ValueError`` once the fleet is in its final
+    formation or the mission is over (nobody would serve it)."""
+    if state.phase in (Phase.FINAL, Phase.DONE, Phase.FAILED):
+        raise ValueError(f"the mission is {state.phase.value}: no objective can be added")
+    if any(o.name == objective.name for o in plan.objectives):
+        raise ValueError(f"an objective named {objective.name!r} exists already")
+    plan = replace(plan, objectives=(*plan.objectives, objective))
+    state = replace(state, objectives=(*state.objectives, ObjectiveStatus.PENDING))
+    return plan, state

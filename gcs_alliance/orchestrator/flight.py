@@ -27,7 +27,15 @@ import numpy as np
 from gcs_alliance.core import kernels
 from gcs_alliance.core.control import ControlGains
 from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
-from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
+from gcs_alliance.core.phases import (
+    Decision,
+    Event,
+    FleetSnapshot,
+    MissionPlan,
+    MissionState,
+    ObjectiveSpec,
+    add_objective,
+)
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
@@ -112,6 +120,9 @@ class FlightResult:
 
 OnEvent = Callable[[Event], None]
 OnTick = Callable[[float, Decision], None]
+#: Called with the control loop when it starts and with None when it has ended (the operator's
+#: seat attaches there: orchestrator/operator.py).
+OnLoop = Callable[["ControlLoop | None"], None]
 Say = Callable[[str], None]
 
 
@@ -187,6 +198,7 @@ async def fly_mission(
     on_event: OnEvent | None = None,
     on_tick: OnTick | None = None,
     network: Network | None = None,
+    on_loop: OnLoop | None = None,
 ) -> FlightResult:
     """Fly ``mission`` on the vehicles at ``options.urls``; returns when it is done or failed.
 
@@ -197,9 +209,9 @@ async def fly_mission(
     """
     options.out_dir.mkdir(parents=True, exist_ok=True)
     if network is not None:
-        return await _fly(network, mission, options, say, on_event, on_tick)
+        return await _fly(network, mission, options, say, on_event, on_tick, on_loop)
     async with Network(network_config(mission, options)) as net:
-        return await _fly(net, mission, options, say, on_event, on_tick)
+        return await _fly(net, mission, options, say, on_event, on_tick, on_loop)
 
 
 async def _fly(
@@ -209,6 +221,7 @@ async def _fly(
     say: Say,
     on_event: OnEvent | None,
     on_tick: OnTick | None,
+    on_loop: OnLoop | None = None,
 ) -> FlightResult:
     if not options.urls and not net.links:
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
@@ -242,7 +255,16 @@ async def _fly(
         )
         spec = LoopSpec.from_mission(mission)
         loop = ControlLoop(net, spec, keys, writer, stats, options, on_event, on_tick)
-        last = await loop.run()
+        if on_loop is not None:
+            on_loop(loop)
+        try:
+            last = await loop.run()
+        finally:
+            if on_loop is not None:
+                on_loop(None)
+        if loop.stopped is not None:  # the operator commanded the vehicles already
+            say(f"mission stopped by the operator: {loop.stopped}")
+            return _finish(net, options, stats, writer, completed=False)
         completed = last.decision.phase.value == "done"
         action = options.end_action or mission.flight.on_done
         say(
@@ -259,6 +281,15 @@ async def _fly(
     finally:
         stats.wall_end = time.perf_counter()
         writer.close()
+    return _finish(net, options, stats, writer, completed)
+
+
+def _finish(
+    net: Network, options: FlightOptions, stats: FlightStats, writer: RunWriter, completed: bool
+) -> FlightResult:
+    """Close the record and write its summary with the ground station's own figures."""
+    stats.wall_end = stats.wall_end or time.perf_counter()
+    writer.close()
     run = read_run(options.out_dir)
     summary = summarize(run, wall_time_s=stats.wall_end - stats.wall_start)
     counters = net.counters
@@ -351,6 +382,88 @@ class ControlLoop:
         self._last_tick_t = 0.0
         self._gap_wall_s = REFRESH_GAP_PERIODS * self.dt  # until the clock rate is measured
         self._tick_walls: collections.deque[tuple[float, float]] = collections.deque(maxlen=20)
+        # Operator hooks (issue 12; orchestrator/operator.py calls them): a paused loop sends
+        # nothing and steps nothing, and its mission clock stops (on resume each vehicle's
+        # clock base moves on by the time paused); released rows are lost to the phase
+        # machine and get no setpoints; a stopped loop returns its last tick.
+        self.paused = False
+        self.stopped: str | None = None  # why the operator stopped the loop
+        self._resumed = asyncio.Event()
+        self._released = np.zeros(len(keys), dtype=bool)
+        self._new_objectives: list[ObjectiveSpec] = []
+        self._state: MissionState | None = None
+        self.last_snapshot: FleetSnapshot | None = None  # the last tick's (for the UI)
+        self.last_down: np.ndarray | None = None
+
+    # --- operator hooks ---------------------------------------------------------------------
+
+    def pause(self) -> None:
+        """Stop stepping and sending from now on (the caller then puts the vehicles in hold)."""
+        self.paused = True
+        self._resumed.clear()
+
+    def resume(self) -> None:
+        """Step and send again (the caller has put the vehicles back in their guided mode)."""
+        self.paused = False
+        self._resumed.set()
+
+    def stop(self, reason: str) -> None:
+        """End the loop at its next turn, not completed (an operator's abort)."""
+        self.stopped = reason
+        self.paused = False
+        self._resumed.set()
+        self._telemetry.set()
+
+    def release(self, sysid: int) -> None:
+        """Take a vehicle out of the formation: no more setpoints, lost to the phase machine
+        (which re-elects or repairs its alliance as for a lost vehicle)."""
+        self._released[self.plan.sysids.index(sysid)] = True
+
+    def add_objective(self, objective: ObjectiveSpec) -> None:
+        """A new objective, taken into the plan at the next tick (:func:`core.phases.add_objective`;
+        it raises ``ValueError`` here already if the mission is too far along)."""
+        if self._state is not None:
+            add_objective(self.plan, self._state, objective)  # validate now, apply at the tick
+        self._new_objectives.append(objective)
+
+    @property
+    def mission_state(self) -> MissionState | None:
+        return self._state
+
+    @property
+    def last_tick(self) -> Tick | None:
+        return self._last_tick
+
+    @property
+    def mission_time(self) -> float:
+        """The last tick's mission time (s; it stands still while paused)."""
+        return self._last_tick_t
+
+    @property
+    def released(self) -> np.ndarray:
+        """(n,) bool, by row of ``keys``: the vehicles taken out of the formation."""
+        return self._released
+
+    def log_event(self, event: Event) -> None:
+        """An event from outside the phase machine (an operator's command) in the run record
+        and the display, like the machine's own."""
+        self.writer.write_events([event])
+        if self.on_event is not None:
+            self.on_event(event)
+
+    async def _wait_resumed(self, base: np.ndarray) -> None:
+        """While paused: wait, then move every vehicle's clock base on by the vehicle time that
+        went by, so that the mission resumes where it stopped (the mission clock stopped)."""
+        paused_at = self._last_tick_t
+        await self._resumed.wait()
+        if self.stopped is not None:
+            return
+        arrays = self.net.fleet.snapshot(self.keys, self.net.now())
+        mission_t = arrays.vehicle_time - base
+        ok = np.isfinite(mission_t)
+        if np.any(ok):
+            base += max(0.0, float(np.median(mission_t[ok])) - paused_at - self.dt)
+            self._base = base.tolist()
 
     def _poke(self, msg: Any, link: Any) -> None:
         self._heard = True
@@ -418,6 +531,16 @@ class ControlLoop:
         next_t = 0.0
         offboard_requested = not self.px4
         while True:
+            if self.paused:
+                await self._wait_resumed(base)
+            if self.stopped is not None:
+                if self._last_tick is None:
+                    raise FleetError(f"stopped before the first tick: {self.stopped}")
+                return self._last_tick
+            if self._new_objectives and state is not None:
+                for o in self._new_objectives:
+                    self.plan, state = add_objective(self.plan, state, o)
+                self._new_objectives.clear()
             c0 = time.perf_counter()
             tick_start = net.now()
             arrays = net.fleet.snapshot(self.keys, tick_start)
@@ -437,8 +560,9 @@ class ControlLoop:
             snap, sample_t = self._snapshot_at(t, base, arrays)
             alive = snap.alive
             tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
-            state = tick.state
+            state = self._state = tick.state
             self._last_tick, self._last_tick_t = tick, t
+            self.last_snapshot, self.last_down = snap, arrays.down
             self._tick_walls.append((tick_start, t))
             (w0, t0), (w1, t1) = self._tick_walls[0], self._tick_walls[-1]
             if t1 > t0 and w1 > w0:  # vehicle seconds per wall second over the last ticks
@@ -482,6 +606,8 @@ class ControlLoop:
             self.options.vehicle_lost_after_s,
             self.dt,
         )
+        if self._released.any():
+            alive = alive & ~self._released
         return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
 
     async def _refresher(self, base: np.ndarray) -> None:
@@ -500,7 +626,8 @@ class ControlLoop:
             self._arrived.clear()
             last = clock()
             tick = self._last_tick
-            if tick is None or not self._pending:
+            if tick is None or not self._pending or self.paused or self.stopped is not None:
+                self._pending.clear()
                 continue
             rows = np.fromiter(self._pending, dtype=np.intp)
             self._pending.clear()

@@ -64,6 +64,14 @@ def mission_meta(mission: Mission, source: str) -> dict[str, Any]:
             "position_m": list(mission.regroup.position_m),
             "radius_m": mission.regroup.radius_m,
         },
+        "origin": {
+            "lat_deg": mission.origin.lat_deg,
+            "lon_deg": mission.origin.lon_deg,
+            "alt_m": mission.origin.alt_m,
+        },
+        "fence_m": None
+        if mission.geofence is None
+        else [list(p) for p in mission.geofence.polygon_m],
         "d_wing_m": mission.parameters.d_wing_m,
         "cruise_speed_mps": mission.parameters.cruise_speed_mps,
         "global_columns": list(GLOBAL_COLUMNS),

@@ -23,6 +23,7 @@ LAYERS = (
     "missionproto",
     "sim",
     "orchestrator",
+    "ui",
     "cli",
 )
 #: Top-level modules every layer may use; they import nothing of ours but each other.
