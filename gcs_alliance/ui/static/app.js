@@ -83,7 +83,7 @@ function drawGrid(box) {
   for (let e = Math.ceil(box[1] / step) * step; e <= box[3]; e += step) {
     L.polyline([ll(box[0], e), ll(box[2], e)], style).addTo(map);
     const p = ll(box[0], e);
-    label(p, `E ${e} m · ${p[1].toFixed(5)}°`, null, "grid-label");
+    label(p, `E ${e} m<br>${p[1].toFixed(5)}°`, null, "grid-label");
   }
 }
 
