@@ -20,6 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
 
 from gcs_alliance.record.run import RunData
 
@@ -34,8 +35,13 @@ FIGURES = (
 )
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    fig.tight_layout()
+def _save(fig: Figure, path: Path, caption: str | None = None) -> Path:
+    """``caption``: what the figure counts, in small print under the axes."""
+    if caption is None:
+        fig.tight_layout()
+    else:
+        fig.text(0.01, 0.015, caption, fontsize=7, color="0.3", va="bottom")
+        fig.tight_layout(rect=(0.0, 0.09, 1.0, 1.0))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -57,32 +63,42 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
     ids = sorted({int(a) for a in np.unique(alliance) if a >= 0})
     cmap = plt.get_cmap("tab10")
     colour = {a: cmap(i % 10) for i, a in enumerate(ids)}
-    for v, sysid in enumerate(run.meta["sysids"]):
+    for v in range(len(run.meta["sysids"])):
         pts = np.stack([east[:, v], north[:, v]], axis=1)
         segs = np.stack([pts[:-1], pts[1:]], axis=1)
         cols = [colour.get(int(a), (0.6, 0.6, 0.6, 1.0)) for a in alliance[1:, v]]
         ax.add_collection(LineCollection(list(segs), colors=cols, linewidths=1.2))
         ax.plot(pts[0, 0], pts[0, 1], "o", color="k", ms=4)
-        if len(run.meta["sysids"]) <= 10:
-            ax.annotate(
-                str(sysid), pts[0], textcoords="offset points", xytext=(-10, -10), fontsize=8
-            )
         lead = leader[:, v] > 0.5
         step = max(1, len(pts) // 60)
         idx = np.flatnonzero(lead)[::step]
         ax.plot(pts[idx, 0], pts[idx, 1], "*", color="k", ms=6, ls="none")
+    if len(run.meta["sysids"]) <= 10:
+        _start_labels(ax, east[0], north[0], run.meta["sysids"])
     for o in run.meta["objectives"]:
         n, e = o["position_m"]
         ax.add_patch(Circle((e, n), o["zone_radius_m"], fill=False, ls="--", color="tab:red"))
         ax.annotate(f"{o['name']} ({o['required_uavs']})", (e, n), color="tab:red", ha="center")
     rn, re_ = run.meta["regroup"]["position_m"]
-    ax.add_patch(
-        Circle((re_, rn), run.meta["regroup"]["radius_m"], fill=False, ls=":", color="tab:green")
+    r = run.meta["regroup"]["radius_m"]
+    ax.add_patch(Circle((re_, rn), r, fill=False, ls=":", color="tab:green"))
+    # Above the zone, outside it: the tracks end inside the zone and come in from below.
+    ax.annotate(
+        "regroup",
+        (re_, rn + r),
+        textcoords="offset points",
+        xytext=(0, 4),
+        color="tab:green",
+        ha="center",
+        va="bottom",
+        bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 1},
     )
-    ax.annotate("regroup", (re_, rn), color="tab:green", ha="center")
     for a in ids:
         ax.plot([], [], color=colour[a], label=f"alliance {a}")
     ax.plot([], [], "*", color="k", ls="none", label="leader")
+    ax.plot([], [], "o", color="k", ms=4, ls="none", label="start (UAV id)")
+    ax.plot([], [], ls="--", color="tab:red", label="objective zone (required UAVs)")
+    ax.plot([], [], ls=":", color="tab:green", label="regroup zone")
     ax.legend(loc="upper left", fontsize=8)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
@@ -91,6 +107,37 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
     ax.autoscale()
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def _start_labels(ax: Axes, east: np.ndarray, north: np.ndarray, sysids: list[int]) -> None:
+    """Each UAV's id beside its start, pushed away from the other starts (radially from their
+    centroid; starts at one point fan out evenly), with a thin line to its point."""
+    ce, cn = float(np.nanmean(east)), float(np.nanmean(north))
+    angles = np.arctan2(north - cn, east - ce)
+    spread = np.hypot(north - cn, east - ce)
+    n = len(sysids)
+    order = np.argsort(angles)
+    for rank, v in enumerate(order):  # coinciding starts: an even fan instead
+        if spread[v] < 1e-6 or np.isnan(angles[v]):
+            angles[v] = 2 * np.pi * rank / n
+    # labels whose directions are close get pushed out further, alternately
+    out = np.full(n, 16.0)
+    for rank, v in enumerate(order):
+        prev = order[rank - 1]
+        if rank and abs(angles[v] - angles[prev]) < np.radians(25):
+            out[v] = out[prev] + 10.0
+    for v, sysid in enumerate(sysids):
+        dx, dy = out[v] * np.cos(angles[v]), out[v] * np.sin(angles[v])
+        ax.annotate(
+            str(sysid),
+            (east[v], north[v]),
+            textcoords="offset points",
+            xytext=(dx, dy),
+            fontsize=8,
+            ha="center",
+            va="center",
+            arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.4"},
+        )
 
 
 def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
@@ -106,15 +153,23 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
     paths.append(_save(fig, out / "alliance_count.png"))
 
     fig, ax = _time_plot(run, "messages received per step", "Communications (Fig. 7)")
-    ax.plot(t, run.column("communications"))
-    paths.append(_save(fig, out / "communications.png"))
+    ax.step(t, run.column("communications"), where="post")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylim(bottom=0)
+    caption = (
+        "Broadcasts received per control step (docs/algorithm.md §4): a follower the leader "
+        "reaches\nthrough its alliance's links within d_commu counts 1; a vehicle cut off "
+        "from its leader, 1 per neighbour."
+    )
+    paths.append(_save(fig, out / "communications.png", caption))
 
     fig, ax = _time_plot(run, "speed (m/s)", "Speeds (Fig. 8)")
     speed = np.hypot(run.vcol("vn_mps"), run.vcol("ve_mps"))
     for v, s in enumerate(sysids):
         ax.plot(t, speed[:, v], label=f"UAV {s}", lw=1)
-    ax.axhline(run.meta["cruise_speed_mps"], color="k", ls=":", lw=0.8)
-    ax.legend(fontsize=7, ncol=5)
+    cruise = run.meta["cruise_speed_mps"]
+    ax.axhline(cruise, color="k", ls=":", lw=0.8, label=f"cruise speed {cruise:g} m/s")
+    ax.legend(fontsize=7, ncol=3)
     paths.append(_save(fig, out / "speeds.png"))
 
     fig, ax = _time_plot(run, "yaw (deg)", "Yaw angles (Fig. 9)")
@@ -130,7 +185,8 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
 
     fig, ax = _time_plot(run, "distance (m)", "Minimum separation between any two UAVs")
     ax.plot(t, run.column("min_separation_m"))
-    ax.axhline(run.meta["d_wing_m"], color="tab:red", ls="--", lw=0.8, label="D_wing")
+    d_wing = run.meta["d_wing_m"]
+    ax.axhline(d_wing, color="tab:red", ls="--", lw=0.8, label=f"D_wing = {d_wing:g} m (wing span)")
     ax.legend(fontsize=8)
     paths.append(_save(fig, out / "min_separation.png"))
     return paths

@@ -10,7 +10,10 @@ from typing import Any
 import pytest
 
 from gcs_alliance.cli.main import main
+from gcs_alliance.mission.load import load_mission
 from gcs_alliance.record.plots import FIGURES
+from gcs_alliance.record.run import read_run
+from gcs_alliance.sim.engine import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"
@@ -94,3 +97,50 @@ def test_plot_redraws_a_run(run_dir: Path, capsys: pytest.CaptureFixture[str]) -
     assert main(["plot", str(run_dir)]) == 0
     assert (run_dir / "speeds.png").exists()
     assert "speeds.png" in capsys.readouterr().out
+
+
+def test_figures_read_at_a_glance(tmp_path: Path) -> None:
+    """Issue 12, item 7: start labels apart, "regroup" outside its zone, integer ticks and a
+    caption on the communications figure, every reference line in a legend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gcs_alliance.record import plots
+
+    simulate(load_mission(PAPER), tmp_path)
+    run = read_run(tmp_path)
+    figs: dict[str, Any] = {}
+    real_save = plots._save
+
+    def keep(fig: Any, path: Path, caption: str | None = None) -> Path:
+        figs[path.name] = (fig, caption)
+        fig.canvas.draw()
+        return real_save(fig, path, caption)
+
+    plots._save = keep  # type: ignore[assignment]
+    try:
+        plots.plot_all(run)
+    finally:
+        plots._save = real_save  # type: ignore[assignment]
+    fig, _ = figs["trajectories.png"]
+    ax = fig.axes[0]
+    starts = {t.get_text(): t for t in ax.texts if t.get_text().isdigit()}
+    assert sorted(starts) == ["1", "2", "3", "4", "5"]
+    from matplotlib.text import Text
+
+    boxes = [Text.get_window_extent(t) for t in starts.values()]  # the text, not its line
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    regroup = next(t for t in ax.texts if t.get_text() == "regroup")
+    rn, _ = run.meta["regroup"]["position_m"]
+    assert regroup.xy[1] >= rn + run.meta["regroup"]["radius_m"]  # at the zone's top edge
+    fig, caption = figs["communications.png"]
+    ticks = fig.axes[0].get_yticks()
+    assert all(float(t).is_integer() for t in ticks)
+    assert caption and "per control step" in caption
+    for name in ("speeds.png", "min_separation.png"):
+        ax = figs[name][0].axes[0]
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("cruise speed" in s or "D_wing" in s for s in labels)
+    plt.close("all")
