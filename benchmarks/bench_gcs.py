@@ -52,6 +52,7 @@ import math
 import multiprocessing as mp
 import pstats
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -260,11 +261,33 @@ async def gcs(
         options = FlightOptions(urls=(), out_dir=tmp, send_on_arrival=not args.at_tick)
         loop = ControlLoop(net, spec, keys, writer, st, options, None, None)
         task = asyncio.create_task(loop.run())
+        ui = contextlib.AsyncExitStack()
+        client: subprocess.Popen[bytes] | None = None
+        publisher = None
+        if args.ui:
+            # The web map served in this event loop, a client (curl, another process, as a
+            # browser would be) reading its live stream for the whole window.
+            from gcs_alliance.orchestrator.operator import Operator
+            from gcs_alliance.ui.app import UiSource
+            from gcs_alliance.ui.live import Publisher
+            from gcs_alliance.ui.seat import UiOptions, serving
+
+            operator = Operator(None)
+            operator.attach(loop)
+            publisher = Publisher(operator.view)
+            source = UiSource({"mode": "live", "meta": {}}, publisher=publisher)
+            server = await ui.enter_async_context(
+                serving(source, UiOptions(port=0), announce=lambda _: None)
+            )
+            client = subprocess.Popen(
+                ["curl", "-sN", server.url + "api/stream", "-o", str(tmp / "stream.txt")]
+            )
         await asyncio.sleep(args.warmup)
         if task.done():
             writer.close()
             await task  # the loop's error
         marks = (st.latency.copy(), st.frame_age.copy(), st.processing.copy())
+        frames0 = 0 if publisher is None else publisher.frames
         tick0, skip0, mt0 = len(st.tick_compute_s), st.skipped_ticks, st.mission_time_s
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
         machine0 = psutil.cpu_times()
@@ -276,6 +299,11 @@ async def gcs(
         if profiler is not None:
             profiler.disable()
         wall = time.perf_counter() - wall0
+        ui_hz = None if publisher is None else (publisher.frames - frames0) / wall
+        if client is not None:
+            client.terminate()
+            client.wait(timeout=10)
+        await ui.aclose()
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
         machine1 = psutil.cpu_times()
         hists = (st.latency, st.frame_age, st.processing)
@@ -298,6 +326,10 @@ async def gcs(
         modes = [net.fleet.get(k).mode for k in keys]
         armed = sum(bool(net.fleet.get(k).armed) for k in keys)
         out: dict[str, Any] = {
+            "ui_frames_per_s": ui_hz,
+            "ui_frames_received": None
+            if client is None
+            else (tmp / "stream.txt").read_text().count("data: "),
             "n": n,
             "position_hz": position_hz,
             "discovered_s": discovered_s,
@@ -390,6 +422,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile the GCS at N")
     ap.add_argument("--profile-lines", type=int, default=30)
     ap.add_argument("--no-ingest", action="store_true", help="skip bench_ingest at the end")
+    ap.add_argument(
+        "--ui",
+        action="store_true",
+        help="serve the web map with a client (curl) reading its live stream (issue 12)",
+    )
     args = ap.parse_args([] if argv is None else argv)
     # One warning per vehicle whose message-interval request timed out would flood the table.
     logging.getLogger("gcs_alliance").setLevel(logging.ERROR)
@@ -437,6 +474,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             f"the window: {r['machine_idle']:.0%} idle, {r['machine_softirq']:.0%} softirq",
             flush=True,
         )
+        if r.get("ui_frames_per_s") is not None:
+            print(
+                f"    web map: {r['ui_frames_per_s']:.2f} frames/s published, "
+                f"{r['ui_frames_received']} received by the client over the run",
+                flush=True,
+            )
         if "mock" in r:
             print(f"    mock: {r['mock']}", flush=True)
     print("\nloop parts offline, same layout, median ms (no network):")

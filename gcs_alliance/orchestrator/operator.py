@@ -125,8 +125,8 @@ class Operator:
     ends every command is refused. Commands are executed one at a time, in order.
     """
 
-    def __init__(self, mission: Mission) -> None:
-        self.mission = mission
+    def __init__(self, mission: Mission | None) -> None:
+        self.mission = mission  # None: no objective can be added (a benchmark's bare plan)
         self.loop: ControlLoop | None = None
         self.events: list[dict[str, Any]] = []  # every event of the run, as recorded
         self.finished = False
@@ -206,7 +206,7 @@ class Operator:
 
     def _add_objective(self, loop: ControlLoop, c: AddObjective) -> Outcome:
         state = loop.mission_state
-        if state is None:
+        if state is None or self.mission is None:
             raise CommandRefused("the mission has not started yet")
         name = c.name or f"op{len(loop.plan.objectives) + 1}"
         obj = {
