@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -33,18 +34,23 @@ def _item(command: int) -> Item:
     return Item(1, 6, command, 0, 1, 0.0, 0.0, 0.0, 0.0, -353632610, 1491652299, 30.0)
 
 
+def _with(item: Item, field: str, value: float) -> Item:
+    changes: dict[str, Any] = {field: value}
+    return replace(item, **changes)
+
+
 @pytest.mark.parametrize("name", sorted(RECORDED))
 def test_nan_rule_matches_the_recording(name: str) -> None:
     base = _item(NAV[name])
     assert ardupilot_item_refusal(base) is None  # all finite: accepted
     fields = ("param1", "param2", "param3", "param4", "z")
-    got = [ardupilot_item_refusal(replace(base, **{f: math.nan})) or 0 for f in fields]
+    got = [ardupilot_item_refusal(_with(base, f, math.nan)) or 0 for f in fields]
     assert tuple(got) == RECORDED[name]
 
 
 def test_infinity_is_refused_in_every_param() -> None:
     base = _item(NAV["WAYPOINT"])
-    got = [ardupilot_item_refusal(replace(base, **{f"param{k}": math.inf})) for k in (1, 2, 3, 4)]
+    got = [ardupilot_item_refusal(_with(base, f"param{k}", math.inf)) for k in (1, 2, 3, 4)]
     assert got == [6, 7, 8, 9]
 
 
