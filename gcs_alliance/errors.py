@@ -93,3 +93,7 @@ class MissionProtocolError(GcsAllianceError):
 
 class FleetError(GcsAllianceError):
     """The fleet is not as the mission needs it (a vehicle missing, lost or not ready)."""
+
+
+class StudyFileError(MissionFileError):
+    """A study file (``gcs-alliance study``) that cannot be read or breaks a rule."""

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "mission": ("gcs_alliance.cli.mission", "validate, upload, download or clear mission files"),
     "simulate": ("gcs_alliance.cli.simulate", "fly a mission in-process on the point-mass model"),
     "plot": ("gcs_alliance.cli.plot", "redraw the figures of a run directory"),
+    "study": ("gcs_alliance.cli.study", "run a robustness study (trials over a grid) on Ray"),
     "run": ("gcs_alliance.cli.run", "fly a mission on a fleet over MAVLink"),
     "demo": ("gcs_alliance.cli.demo", "fly the paper's mission on a mock swarm"),
     "status": ("gcs_alliance.cli.status", "live table of the vehicles at some URLs"),

@@ -22,6 +22,7 @@ LAYERS = (
     "link",
     "missionproto",
     "sim",
+    "study",
     "orchestrator",
     "cli",
 )

@@ -1,0 +1,55 @@
+"""A study's rows on disk: one Parquet file per batch of finished trials in ``rows/``, one row
+per trial, so that an interrupted study resumes with the trials it has not stored.
+
+A batch is written to a temporary name and renamed into place, so a part is either whole or
+absent; a trial whose row was not written yet when the process died is run again, and a row is
+never stored twice (the keys already stored are skipped when the study starts).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+
+class RowStore:
+    """The rows of one study directory."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.rows_dir = directory / "rows"
+        self.rows_dir.mkdir(parents=True, exist_ok=True)
+
+    def parts(self) -> list[Path]:
+        return sorted(self.rows_dir.glob("part-*.parquet"))
+
+    def read(self) -> pa.Table | None:
+        """Every stored row, or None when there is none."""
+        tables = [pq.read_table(p) for p in self.parts()]
+        if not tables:
+            return None
+        return pa.concat_tables(tables, promote_options="default")
+
+    def keys(self) -> set[str]:
+        """The keys of the trials already stored."""
+        keys: set[str] = set()
+        for p in self.parts():
+            keys.update(pq.read_table(p, columns=["key"]).column("key").to_pylist())
+        return keys
+
+    def append(self, rows: Sequence[dict[str, Any]]) -> Path | None:
+        """Store ``rows`` as one new part; returns its path (None for no rows)."""
+        if not rows:
+            return None
+        parts = self.parts()
+        number = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
+        path = self.rows_dir / f"part-{number:06d}.parquet"
+        tmp = path.with_suffix(".tmp")
+        pq.write_table(pa.Table.from_pylist(list(rows)), tmp)
+        os.replace(tmp, path)
+        return path
