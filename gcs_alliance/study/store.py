@@ -17,6 +17,19 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 
+#: Columns that may be None in every row of a batch, and the type they have when not: a batch
+#: of successes has no failure text, yet every part must give the column one type.
+NULLABLE = {"failure": pa.string(), "min_separation_m": pa.float64()}
+
+
+def _typed(table: pa.Table) -> pa.Table:
+    for name, kind in NULLABLE.items():
+        i = table.schema.get_field_index(name)
+        if i >= 0 and pa.types.is_null(table.schema.field(i).type):
+            table = table.set_column(i, name, table.column(i).cast(kind))
+    return table
+
+
 class RowStore:
     """The rows of one study directory."""
 
@@ -50,6 +63,6 @@ class RowStore:
         number = int(parts[-1].stem.split("-")[1]) + 1 if parts else 0
         path = self.rows_dir / f"part-{number:06d}.parquet"
         tmp = path.with_suffix(".tmp")
-        pq.write_table(pa.Table.from_pylist(list(rows)), tmp)
+        pq.write_table(_typed(pa.Table.from_pylist(list(rows))), tmp)
         os.replace(tmp, path)
         return path

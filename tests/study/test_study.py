@@ -152,3 +152,14 @@ def test_study_runs_on_ray_resumes_without_repeating_and_draws(
     for name in ("loss.png", "latency_s.png", "summary.csv", "summary.md", "study.json"):
         assert (out / name).stat().st_size > 0
     assert (out / "summary.md").read_text().count("\n") == 2 + 4
+
+
+def test_parts_have_one_schema_when_a_batch_has_no_failure(tmp_path: Path) -> None:
+    from gcs_alliance.study.store import RowStore
+
+    store = RowStore(tmp_path)
+    store.append([{"key": "a", "failure": None, "min_separation_m": None}])
+    store.append([{"key": "b", "failure": "timeout", "min_separation_m": 3.0}])
+    table = pq.read_table(tmp_path / "rows")
+    assert table.column("failure").to_pylist() == [None, "timeout"]
+    assert store.keys() == {"a", "b"}
