@@ -16,7 +16,6 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-
 #: Columns that may be None in every row of a batch, and the type they have when not: a batch
 #: of successes has no failure text, yet every part must give the column one type.
 NULLABLE = {"failure": pa.string(), "min_separation_m": pa.float64()}
