@@ -9,11 +9,10 @@ handler of its type from the dispatch table (HEARTBEAT, COMMAND_ACK; every other
 "record only"), then the subscribers of its type if any. Nothing is copied into per-message
 dicts; decoding of state is done on demand by :mod:`gcs_alliance.fleet.state`.
 
-Outbound: each :class:`Link` has a bounded queue for messages that must all go out (commands,
-protocol messages: ``await send()`` waits for room) and a table of superseded streams
-(setpoints, heartbeats: a newer sample replaces an unsent older one, and the drop is counted).
-One writer task for the whole network drains the links that have output, so a control tick
-that streams a setpoint to each of 1000 links costs one task wake-up, not 1000.
+Outbound: each :class:`~gcs_alliance.link.link.Link` has a bounded queue for messages that
+must all go out and a table of superseded streams (setpoints, heartbeats). One writer task for
+the whole network drains the links that have output, so a control tick that streams a setpoint
+to each of 1000 links costs one task wake-up, not 1000.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import struct
 import time
 from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable, Sequence
 from dataclasses import dataclass
@@ -46,9 +44,6 @@ from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
     MESSAGE_CLASSES,
-    Encoder,
-    FrameParser,
-    LinkCounters,
     MAVLinkMessage,
     command_name,
     merge_counters,
@@ -58,6 +53,7 @@ from gcs_alliance.link.codec import (
 )
 from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
 from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
+from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.tlog import TlogWriter
 from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
@@ -136,98 +132,6 @@ class NetworkConfig:
             geodesy=self.geodesy,
             earth_radius_m=self.earth_radius_m,
         )
-
-
-class Link:
-    """One connection (a URL): its transport, parsers, vehicles, counters and send queues."""
-
-    def __init__(
-        self,
-        link_id: int,
-        url: LinkUrl,
-        encoder: Encoder,
-        queue_size: int,
-        frame_log: Callable[[bytes], None] | None,
-        on_pending: Callable[[Link], None],
-    ) -> None:
-        self.id = link_id
-        self.url = url
-        self.counters = LinkCounters()
-        self.parsers: dict[Peer, FrameParser] = {}
-        self.vehicles: dict[int, Vehicle] = {}
-        self.transport: Transport | None = None
-        self._encoder = encoder
-        self._frame_log = frame_log
-        #: called as ``cb(message, link)`` after each frame is handed to the transport
-        self.sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
-        self._queue: asyncio.Queue[tuple[OutMessage, Peer | None]] = asyncio.Queue(queue_size)
-        self._streams: dict[Hashable, tuple[OutMessage, Peer | None]] = {}
-        self._on_pending = on_pending  # tells the network's writer this link has output
-
-    def __repr__(self) -> str:
-        return f"Link({self.id}, {str(self.url)!r})"
-
-    @property
-    def local_address(self) -> tuple[str, int] | None:
-        return None if self.transport is None else self.transport.local_address
-
-    async def send(self, message: OutMessage, peer: Peer | None = None) -> None:
-        """Queue a message that must go out; waits while the queue is full."""
-        await self._queue.put((message, peer))
-        self._on_pending(self)
-
-    def offer(self, stream: Hashable, message: OutMessage, peer: Peer | None = None) -> None:
-        """Queue the newest sample of a superseded stream: an unsent older one is dropped."""
-        if stream in self._streams:
-            self.counters.tx_dropped += 1
-        self._streams[stream] = (message, peer)
-        self._on_pending(self)
-
-    def write_now(self, message: OutMessage, peer: Peer | None = None) -> bool:
-        """Encode and send at once (the writer's step; also for tests and benchmarks).
-
-        A message to every peer of a link that has none yet (a listening link nobody has
-        talked to) is skipped: nothing is encoded, counted or logged. A message that cannot be
-        encoded (a field out of range) is logged and counted in ``tx_errors``; the link lives.
-        """
-        c = self.counters
-        transport = self.transport
-        assert transport is not None
-        if peer is None and not transport.peers:
-            return False
-        try:
-            frame = self._encoder.encode(message)
-        except (struct.error, ValueError, TypeError, OverflowError) as exc:
-            c.tx_errors += 1
-            log.error("link %d: cannot encode %s: %s", self.id, message.name, exc)
-            return False
-        if not transport.send(frame, peer):
-            c.tx_errors += 1
-            return False
-        c.tx_frames += 1
-        c.tx_bytes += len(frame)
-        c.tx_by_type[message.name] = c.tx_by_type.get(message.name, 0) + 1
-        if self._frame_log is not None:
-            self._frame_log(frame)
-        for cb in self.sent_callbacks:
-            try:
-                cb(message, self)
-            except Exception:
-                c.handler_errors += 1
-                log.exception("on_sent callback failed")
-        return True
-
-    def flush(self) -> None:
-        """Write everything queued: the command queue first, then the streams' newest samples."""
-        queue, streams = self._queue, self._streams
-        while not queue.empty():
-            self.write_now(*queue.get_nowait())
-        while streams:
-            self.write_now(*streams.pop(next(iter(streams))))
-
-    async def run(self) -> None:
-        assert self.transport is not None
-        await self.transport.run()
 
 
 class Expectation:
@@ -358,8 +262,7 @@ class Network:
                 await self._tg.__aexit__(None, None, None)
         finally:
             for link in self._links:
-                if link.transport is not None:
-                    link.transport.close()
+                link.close()
             await asyncio.sleep(0)  # let the transports' connection_lost callbacks run
             if self._tlog is not None:
                 self._tlog.close()
@@ -414,18 +317,18 @@ class Network:
         heartbeat goes out on it at once (a udpout link announces us this way)."""
         parsed = parse_url(url) if isinstance(url, str) else url
         tlog = self._tlog
+        cfg = self.config
         link = Link(
             len(self._links),
             parsed,
-            Encoder(self.config.gcs_sysid, self.config.gcs_compid),
-            self.config.send_queue_size,
-            None if tlog is None else tlog.write,
-            self._mark_pending,
+            identity=(cfg.gcs_sysid, cfg.gcs_compid),
+            queue_size=cfg.send_queue_size,
+            frame_log=None if tlog is None else tlog.write,
+            on_pending=self._mark_pending,
+            fast_parse=cfg.fast_parse,
         )
         link.sent_callbacks.extend(self._sent_callbacks)
-        transport = self._transport_factory(parsed, partial(self._ingest, link))
-        await transport.open()
-        link.transport = transport
+        await link.open(self._transport_factory(parsed, partial(self._ingest, link)))
         self._links.append(link)
         self._spawn(link.run())
         link.offer("HEARTBEAT", self._heartbeat)
@@ -434,14 +337,10 @@ class Network:
     # --- inbound (hot path) -----------------------------------------------------------------
 
     def _ingest(self, link: Link, data: bytes, peer: Peer) -> None:
-        parser = link.parsers.get(peer)
-        if parser is None:
-            parser = link.parsers[peer] = FrameParser(self.config.fast_parse)
-        c = link.counters
-        c.rx_bytes += len(data)
-        batch = parser.parse(data)
+        batch = link.parse(data, peer)
         if not batch:
             return
+        c = link.counters
         now = self._clock()
         by_type = c.rx_by_type
         vehicles = link.vehicles
@@ -746,7 +645,7 @@ class Network:
         n = len(vehicles)
         seq, targets, comps = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
         for i, v in enumerate(vehicles):
-            seq[i] = links[v.link]._encoder.take_seq()
+            seq[i] = links[v.link].take_seq()
             targets[i] = v.sysid
             comps[i] = v.compid
         cfg = self.config
@@ -758,21 +657,10 @@ class Network:
         clock = self._clock
         logged: list[bytes | bytearray] = []
         for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
-            link = links[v.link]
-            c = link.counters
-            streams = link._streams
-            if streams and streams.pop((v.sysid, "SETPOINT"), None) is not None:
-                c.tx_dropped += 1
-            transport = link.transport
-            if fr is None or transport is None or not transport.send(fr, v.peer):
-                c.tx_errors += 1
-                continue
-            sent[i] = clock()
-            c.tx_frames += 1
-            c.tx_bytes += len(fr)
-            by_type = c.tx_by_type
-            by_type[SETPOINT] = by_type.get(SETPOINT, 0) + 1
-            logged.append(fr)
+            ok = links[v.link].send_frame(fr, v.peer, SETPOINT, (v.sysid, "SETPOINT"))
+            if ok and fr is not None:  # (a None frame is never sent)
+                sent[i] = clock()
+                logged.append(fr)
         if self._tlog is not None and logged:
             self._tlog.write_many(logged)
         return sent
@@ -1059,4 +947,4 @@ class Network:
         }
 
 
-__all__ = ["DEFAULT_TELEMETRY_HZ", "Expectation", "Link", "Network", "NetworkConfig"]
+__all__ = ["DEFAULT_TELEMETRY_HZ", "Expectation", "Network", "NetworkConfig"]

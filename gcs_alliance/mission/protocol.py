@@ -28,7 +28,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs_alliance.errors import FleetError, MissionProtocolError
 from gcs_alliance.fleet.state import VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
-from gcs_alliance.link.network import Link, Network
+from gcs_alliance.link.link import Link
+from gcs_alliance.link.network import Network
 from gcs_alliance.mission import transaction as tr
 from gcs_alliance.mission.fallback import Geodesy, fallback_routes, vehicle_items
 from gcs_alliance.mission.model import Mission

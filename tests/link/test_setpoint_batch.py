@@ -115,11 +115,11 @@ async def test_send_setpoints_over_loopback_counted_logged_superseding(tmp_path:
             values[:, 3:5] = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
             values[:, 6] = 0.25
             refs = [1, VehicleKey(0, 2), 3]
-            seq_before = [lk._encoder.seq for lk in net.links]
+            seq_before = [lk.seq for lk in net.links]
             t0 = net.now()
             sent = net.send_setpoints(refs, values, type_mask=m.TYPE_MASK_VELOCITY_ACCELERATION)
             assert np.all(np.diff(sent) >= 0) and t0 <= sent[0] and sent[-1] <= net.now()
-            assert [lk._encoder.seq for lk in net.links] == [seq_before[0] + 2, seq_before[1] + 1]
+            assert [lk.seq for lk in net.links] == [seq_before[0] + 2, seq_before[1] + 1]
             got_a = await fake_a.wait_for("SET_POSITION_TARGET_LOCAL_NED", 2)
             (got_b,) = await fake_b.wait_for("SET_POSITION_TARGET_LOCAL_NED")
             c = net.counters["total"]
