@@ -18,7 +18,7 @@ message at the orchestrator's rate for N (``position_rate_hz``: 20 Hz up to 500 
 10 Hz at 1000) unless ``--position-hz``; the orchestrator's ``preflight``
 (GUIDED, arm, take off to ``--altitude`` for all at once); then the orchestrator's
 ``ControlLoop`` itself (clock gate on position telemetry, ``fleet.snapshot``, extrapolation,
-``control_tick``, the batch ``send_setpoints``, ``tick_metrics``, ``RunWriter``, and the
+``control_tick``, the batch ``setpoints.send_batch``, ``tick_metrics``, ``RunWriter``, and the
 refresher that sends each vehicle's setpoint when its sample arrives; ``--at-tick``: every
 setpoint at the tick instead) on a
 ``LoopSpec`` made from core types (a ``Mission`` file stops at 255 sysids): ids 1..N, one
@@ -28,7 +28,7 @@ Measured over ``--seconds`` of wall time after ``--warmup`` s of flying: ticks p
 (the achieved control rate; "skipped" ticks are periods the loop fell behind the vehicles'
 clock), vehicle seconds per wall second, the latency from the arrival of the position frame a
 setpoint used (the snapshot's ``receive_time``) to the moment that setpoint was handed to the
-socket (``FlightStats.latency``, from the times ``send_setpoints`` returns; 0.1 ms bins),
+socket (``FlightStats.latency``, from the times ``setpoints.send_batch`` returns; 0.1 ms bins),
 split into the frame's age at the sending snapshot and the rest (snapshot to sent), p50 /
 p99 over every setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (%
 of one core: process CPU time / wall time) and RSS of each process (psutil).

@@ -41,7 +41,7 @@ from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link.transports import SINGLE_PEER, Peer, Sink, Transport
 from gcs_alliance.link.urls import LinkUrl
 
-# telemetry mix per vehicle per "tick": the control loop's streams (MAVLINK.md, Telemetry)
+# telemetry mix per vehicle per "tick": the control loop's streams (docs/mavlink.md, Telemetry)
 _MIX = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION_NED",
         "ATTITUDE", "HEARTBEAT", "SYS_STATUS")  # fmt: skip
 
@@ -185,9 +185,9 @@ def bare_pack(vehicles: int, rounds: int) -> float:
 
 
 async def _ours_send(vehicles: int, rounds: int, batch: bool = False) -> float:
-    """Ours: ``send_setpoint`` (pure builder + superseded-stream offer) for every vehicle, then
+    """Ours: ``setpoints.send`` (pure builder + superseded-stream offer) for every vehicle, then
     the writer encodes and hands each to the (null) transport, ``rounds`` times; ``batch``: the
-    control loop's ``send_setpoints`` (one numpy pack of the round, sent at once)."""
+    control loop's ``setpoints.send_batch`` (one numpy pack of the round, sent at once)."""
     sinks: list[Sink] = []
 
     def factory(url: LinkUrl, sink: Sink) -> Transport:
@@ -205,10 +205,10 @@ async def _ours_send(vehicles: int, rounds: int, batch: bool = False) -> float:
         values[:, 3:5], values[:, 6] = (12.5, 0.1), 0.5
         for _ in range(rounds):
             if batch:
-                net.send_setpoints(keys, values, type_mask=0x0C07)
+                net.setpoints.send_batch(keys, values, type_mask=0x0C07)
                 continue
             for k in keys:
-                net.send_setpoint(k, velocity=(12.5, 0.1, 0.0), acceleration=(0.5, 0.0, 0.0))
+                net.setpoints.send(k, velocity=(12.5, 0.1, 0.0), acceleration=(0.5, 0.0, 0.0))
             await asyncio.sleep(0)  # the writer drains the round
         elapsed = time.perf_counter() - t0
         assert link.counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] == rounds * vehicles
@@ -276,9 +276,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rates["send-batch"] = sends / batch_t
     print(f"send path, {sends} setpoints (best of 3):")
     print(f"| pymavlink build + pack | {sends / pack_t:,.0f}/s | 1.00 |")
-    print(f"| ours: send_setpoint -> writer -> transport | {sends / send_t:,.0f}/s | "
+    print(f"| ours: setpoints.send -> writer -> transport | {sends / send_t:,.0f}/s | "
           f"{pack_t / send_t:.2f} |")  # fmt: skip
-    print(f"| ours, batch: send_setpoints (control loop) | {sends / batch_t:,.0f}/s | "
+    print(f"| ours, batch: setpoints.send_batch (control loop) | {sends / batch_t:,.0f}/s | "
           f"{pack_t / batch_t:.2f} |")  # fmt: skip
     if args.socket_s > 0:
         bare = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=False))

@@ -21,14 +21,11 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable, Sequence
+from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, Literal
-
-import numpy as np
-import numpy.typing as npt
 
 from gcs_alliance.errors import CommandError, FleetError
 from gcs_alliance.fleet.modes import (
@@ -48,13 +45,13 @@ from gcs_alliance.link.codec import (
     command_name,
     merge_counters,
     message_id,
-    pack_setpoints,
     result_name,
 )
 from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
 from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
+from gcs_alliance.link.setpoints import Setpoints
 from gcs_alliance.link.tlog import TlogWriter
 from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
 from gcs_alliance.link.urls import LinkUrl, parse_url
@@ -63,7 +60,6 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
-SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
 
 DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
     ("LOCAL_POSITION_NED", 10.0),
@@ -231,6 +227,8 @@ class Network:
         self._dispatch[BAD_DATA_TYPE] = None
         for t in self._handlers:
             self._rebuild_dispatch(t)
+        #: setpoints out: ``net.setpoints.send(ref, ...)``, ``net.setpoints.send_batch(...)``
+        self.setpoints = Setpoints(self)
 
     # --- life cycle -------------------------------------------------------------------------
 
@@ -303,6 +301,11 @@ class Network:
     @property
     def links(self) -> list[Link]:
         return list(self._links)
+
+    @property
+    def tlog(self) -> TlogWriter | None:
+        """The tlog every frame is written to while running (``config.tlog_path``), or None."""
+        return self._tlog
 
     def now(self) -> float:
         """The network's monotonic clock (receive times are on it)."""
@@ -584,86 +587,6 @@ class Network:
         """Send the newest sample of a superseded stream (non-blocking, drop-oldest)."""
         v = self.fleet.get(ref)
         self._links[v.link].offer((v.sysid, stream), message, v.peer)
-
-    def send_setpoint(
-        self,
-        ref: VehicleRef,
-        *,
-        position: msgs.Vec3 | None = None,
-        z: float | None = None,
-        velocity: msgs.Vec3 | None = None,
-        acceleration: msgs.Vec3 | None = None,
-        yaw: float | None = None,
-        yaw_rate: float | None = None,
-        type_mask: int | None = None,
-        frame: int = msgs.MAV_FRAME_LOCAL_NED,
-    ) -> None:
-        """Stream a SET_POSITION_TARGET_LOCAL_NED to a vehicle (non-blocking; an unsent older
-        setpoint for it is dropped and counted). Units and mask: see
-        :func:`gcs_alliance.link.messages.set_position_target_local_ned`."""
-        v = self.fleet.get(ref)
-        message = msgs.set_position_target_local_ned(
-            v.sysid,
-            time_boot_ms=self.time_boot_ms(),
-            position=position,
-            z=z,
-            velocity=velocity,
-            acceleration=acceleration,
-            yaw=yaw,
-            yaw_rate=yaw_rate,
-            type_mask=type_mask,
-            frame=frame,
-            target_component=v.compid,
-        )
-        self._links[v.link].offer((v.sysid, "SETPOINT"), message, v.peer)
-
-    def send_setpoints(
-        self,
-        refs: Sequence[VehicleRef],
-        values: npt.ArrayLike,
-        *,
-        type_mask: int,
-        frame: int = msgs.MAV_FRAME_LOCAL_NED,
-    ) -> npt.NDArray[np.float64]:
-        """One SET_POSITION_TARGET_LOCAL_NED to each of ``refs``, sent now (the control loop's
-        batch path: one numpy pack of every payload, :func:`pack_setpoints`, byte for byte
-        what :meth:`send_setpoint` sends; no :class:`OutMessage` or pymavlink object per
-        vehicle). ``values`` (n, 11): x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate, the
-        fields ``type_mask`` does not ignore in the units of
-        :func:`~gcs_alliance.link.messages.set_position_target_local_ned`.
-
-        Each frame takes its link's next sequence number, is counted (``tx_frames``,
-        ``tx_by_type``) and logged to the tlog (one write for the batch), and supersedes a
-        setpoint for the same vehicle still queued by :meth:`send_setpoint` (counted in
-        ``tx_dropped``). The ``on_sent`` callbacks are not called: the caller knows what it
-        sent and when. Returns (n,) the time (:meth:`now`) each frame was handed to its
-        transport, NaN for one that was not: a frame that cannot be encoded (a value too large
-        for a float32) or sent, counted in ``tx_errors``.
-        """
-        get, links = self.fleet.get, self._links
-        vehicles = [get(r) for r in refs]
-        n = len(vehicles)
-        seq, targets, comps = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
-        for i, v in enumerate(vehicles):
-            seq[i] = links[v.link].take_seq()
-            targets[i] = v.sysid
-            comps[i] = v.compid
-        cfg = self.config
-        frames = pack_setpoints(
-            seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, self.time_boot_ms(),
-            values, type_mask, frame,
-        )  # fmt: skip
-        sent = np.full(n, np.nan)
-        clock = self._clock
-        logged: list[bytes | bytearray] = []
-        for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
-            ok = links[v.link].send_frame(fr, v.peer, SETPOINT, (v.sysid, "SETPOINT"))
-            if ok and fr is not None:  # (a None frame is never sent)
-                sent[i] = clock()
-                logged.append(fr)
-        if self._tlog is not None and logged:
-            self._tlog.write_many(logged)
-        return sent
 
     @property
     def _heartbeat(self) -> OutMessage:

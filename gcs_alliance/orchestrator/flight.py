@@ -2,12 +2,12 @@
 time driving the core's phase machine and control law (:func:`control_tick`, the very code
 ``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
 
-Time is vehicle time (SPEC section 2): a tick happens when the fleet's telemetry clock
-(``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission start)
-has advanced by one control period, so the loop runs unchanged against a simulator running 5
-or 20 times faster than real time. Each vehicle's last sample is extrapolated to the tick time
-with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s`` of vehicle
-time, or whose link the network declares lost, is lost for the phase machine.
+Time is vehicle time (docs/algorithm.md section 2): a tick happens when the fleet's telemetry
+clock (``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission
+start) has advanced by one control period, so the loop runs unchanged against a simulator
+running 5 or 20 times faster than real time. Each vehicle's last sample is extrapolated to the
+tick time with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s``
+of vehicle time, or whose link the network declares lost, is lost for the phase machine.
 """
 
 from __future__ import annotations
@@ -528,12 +528,12 @@ class ControlLoop:
         wanted: np.ndarray,
         snapshot_wall: float,
     ) -> None:
-        """Velocity v + u dt and acceleration u (SPEC section 8) to the ``wanted`` vehicles that
-        are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each vehicle's
-        own, with a climb rate that holds its alliance's altitude (no position fields:
-        ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
-        and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
-        frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
+        """Velocity v + u dt and acceleration u (docs/algorithm.md section 8) to the ``wanted``
+        vehicles that are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each
+        vehicle's own, with a climb rate that holds its alliance's altitude (no position fields:
+        ArduCopter would read a partly ignored position as a target at x = y = 0), all packed and
+        sent at once (``net.setpoints.send_batch``). Latency: from each used position frame's
+        arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
         send = np.flatnonzero(wanted & (g.alliance >= 0))
         if not send.size:
@@ -550,7 +550,7 @@ class ControlLoop:
         values[:, 3:5] = tick.velocity_setpoints[send]  # vx, vy
         values[:, 5] = -climb[send]  # vz (down)
         values[:, 6:8] = tick.accelerations[send]  # afx, afy
-        sent_at = self.net.send_setpoints(
+        sent_at = self.net.setpoints.send_batch(
             [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
         )
         rx = receive_time[send]

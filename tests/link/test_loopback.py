@@ -168,12 +168,12 @@ async def test_setpoints_are_a_superseded_stream() -> None:
         sent: list[str] = []
         net.on_sent(lambda m, lk: sent.append(m.name))
         for i in range(5):  # no await in between: the writer only sees the last one
-            net.send_setpoint(1, velocity=(float(i), 0.0, 0.0), acceleration=(0.0, 0.0, 0.0))
+            net.setpoints.send(1, velocity=(float(i), 0.0, 0.0), acceleration=(0.0, 0.0, 0.0))
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
         assert (sp.vx, sp.type_mask, sp.target_system, sp.coordinate_frame) == (4.0, 0x0C07, 1, 1)
         assert link.counters.tx_dropped == 4
         assert link.counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] == 1
-        net.send_setpoint(1, velocity=(9.0, 0.0, 0.0))
+        net.setpoints.send(1, velocity=(9.0, 0.0, 0.0))
         sps = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", 2)
         assert sps[-1].vx == 9.0 and link.counters.tx_dropped == 4
         assert sent.count("SET_POSITION_TARGET_LOCAL_NED") == 2
@@ -301,7 +301,7 @@ async def test_wait_vehicle_times_out_with_a_clear_error() -> None:
         with pytest.raises(FleetError, match=r"vehicle\(s\) 7 not seen within 0.05 s"):
             await net.wait_vehicle(7, timeout=0.05)
         with pytest.raises(FleetError, match="has not been discovered"):
-            net.send_setpoint(7, velocity=(1, 0, 0))
+            net.setpoints.send(7, velocity=(1, 0, 0))
 
 
 async def test_bad_links_raise_link_error() -> None:
@@ -330,7 +330,7 @@ async def test_run_inside_a_task_group_and_the_tlog_of_every_frame(tmp_path: Pat
         await net.started.wait()
         await connect(net, fake, 1)
         for i in range(20):
-            net.send_setpoint(1, velocity=(float(i), 0, 0))
+            net.setpoints.send(1, velocity=(float(i), 0, 0))
             await asyncio.sleep(0)
         fake.local_position(1, 0, 0, 0, 0)
         await net.expect("LOCAL_POSITION_NED", timeout=2.0)
@@ -353,7 +353,7 @@ async def test_output_queued_at_exit_still_goes_out() -> None:
     async with asyncio.timeout(10):
         async with Network(QUIET) as net:
             await connect(net, fake, 1)
-            net.send_setpoint(1, velocity=(7.0, 0.0, 0.0))  # no await: left queued at exit
+            net.setpoints.send(1, velocity=(7.0, 0.0, 0.0))  # no await: left queued at exit
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
     assert sp.vx == 7.0
     fake.close()

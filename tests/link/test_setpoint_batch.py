@@ -101,7 +101,7 @@ def test_batch_refuses_what_pymavlink_refuses() -> None:
 @pytest.mark.network
 async def test_send_setpoints_over_loopback_counted_logged_superseding(tmp_path: Path) -> None:
     """Three vehicles on two links: the batch reaches each with its values and its link's
-    next sequence numbers, supersedes a setpoint still queued by send_setpoint (counted as
+    next sequence numbers, supersedes a setpoint still queued by setpoints.send (counted as
     dropped), and every frame is counted and in the tlog (readable by pymavlink)."""
     fake_a, fake_b = await FakeVehicle.start(1, 2), await FakeVehicle.start(3)
     path = tmp_path / "flight.tlog"
@@ -110,14 +110,15 @@ async def test_send_setpoints_over_loopback_counted_logged_superseding(tmp_path:
         async with Network(cfg) as net:
             await connect(net, fake_a, 1, 2)
             await connect(net, fake_b, 3)
-            net.send_setpoint(1, velocity=(99.0, 0.0, 0.0))  # queued, not yet written
+            net.setpoints.send(1, velocity=(99.0, 0.0, 0.0))  # queued, not yet written
             values = np.zeros((3, 11))
             values[:, 3:5] = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
             values[:, 6] = 0.25
             refs = [1, VehicleKey(0, 2), 3]
             seq_before = [lk.seq for lk in net.links]
             t0 = net.now()
-            sent = net.send_setpoints(refs, values, type_mask=m.TYPE_MASK_VELOCITY_ACCELERATION)
+            mask = m.TYPE_MASK_VELOCITY_ACCELERATION
+            sent = net.setpoints.send_batch(refs, values, type_mask=mask)
             assert np.all(np.diff(sent) >= 0) and t0 <= sent[0] and sent[-1] <= net.now()
             assert [lk.seq for lk in net.links] == [seq_before[0] + 2, seq_before[1] + 1]
             got_a = await fake_a.wait_for("SET_POSITION_TARGET_LOCAL_NED", 2)

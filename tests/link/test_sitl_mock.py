@@ -113,7 +113,7 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
             await net.expect("LOCAL_POSITION_NED", high, ref=2, timeout=10.0)
             if px4:  # offboard needs setpoints streaming before the switch
                 for _ in range(5):
-                    net.send_setpoint(2, velocity=(0.0, 0.0, 0.0))
+                    net.setpoints.send(2, velocity=(0.0, 0.0, 0.0))
                     await asyncio.sleep(0.02)
                 stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
                 await net.set_mode(2, "OFFBOARD")
@@ -135,7 +135,7 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
 
 async def _stream(net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
     while True:
-        net.send_setpoint(sysid, velocity=vel)
+        net.setpoints.send(sysid, velocity=vel)
         await asyncio.sleep(0.02)
 
 

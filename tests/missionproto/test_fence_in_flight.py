@@ -37,11 +37,11 @@ async def test_fence_breach_and_clipped_setpoints() -> None:
         t_end = swarm.sim_time + 30.0
         while swarm.sim_time < t_end:
             st = swarm.true_state()
-            net.send_setpoint(1, velocity=(0.0, -8.0, 0.0))
+            net.setpoints.send(1, velocity=(0.0, -8.0, 0.0))
             p2 = st.positions[[1], :2]  # vehicle 2's row
             v, clipped = clip_setpoint_to_fence(p2, WEST, fence, 1.0, margin_m=MARGIN_M)
             clipped_ticks += int(clipped[0])
-            net.send_setpoint(2, velocity=(float(v[0, 0]), float(v[0, 1]), 0.0))
+            net.setpoints.send(2, velocity=(float(v[0, 0]), float(v[0, 1]), 0.0))
             await swarm.wait_sim_time(swarm.sim_time + 0.1, timeout=5)  # a 10 Hz tick
         st = swarm.true_state()
         assert swarm.counters(1)["fence_breaches"] == 1

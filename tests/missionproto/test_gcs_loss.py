@@ -59,7 +59,7 @@ async def setpoint_stream(net: Network, sysids: list[int]) -> AsyncIterator[None
     async def stream() -> None:
         while True:
             for s in sysids:
-                net.send_setpoint(s, velocity=(1.0, 0.0, 0.0))
+                net.setpoints.send(s, velocity=(1.0, 0.0, 0.0))
             await asyncio.sleep(0.02)
 
     task = asyncio.get_running_loop().create_task(stream())
@@ -88,7 +88,7 @@ async def fly(net: Network, swarm: Swarm, sysids: list[int], autopilot: str) -> 
     await wait_until(swarm, lambda: bool(np.all(-swarm.true_state().positions[rows, 2] > ALT - 2)),
                      sim_s=60)  # fmt: skip
     for s in sysids:
-        net.send_setpoint(s, velocity=(1.0, 0.5, 0.0))
+        net.setpoints.send(s, velocity=(1.0, 0.5, 0.0))
 
 
 @pytest.mark.parametrize(("autopilot", "action"), sorted(EXPECTED_MODE))
