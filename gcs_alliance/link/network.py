@@ -1,13 +1,18 @@
 """The :class:`Network`: owns the links, dispatches inbound frames by (link, sysid) into the
-:class:`~gcs_alliance.fleet.Fleet`, sends our heartbeat, runs commands through the retry cycle,
-and offers the request/response primitives (``expecting``/``expect``) that protocol clients
-(missions, parameters) build on. The API is documented in ``docs/link-layer.md``.
+:class:`~gcs_alliance.fleet.Fleet`, discovers vehicles, sends our heartbeat, watches link
+health, and offers the subscriptions and request/response primitives (``on_message``,
+``expecting``/``expect``/``request``) that the commands and the protocol clients (missions,
+parameters) build on. Two parts are composed in: ``net.commands``
+(:class:`~gcs_alliance.link.vehicle_commands.VehicleCommands`: the command retry cycle and the
+vehicle actions) and ``net.setpoints`` (:class:`~gcs_alliance.link.setpoints.Setpoints`). The
+API is documented in ``docs/link-layer.md``.
 
-Inbound path (per datagram, the hot path): the peer's :class:`FrameParser` parses the bytes;
-for each message: count it by type, record it on its vehicle (two dict stores), call the
-handler of its type from the dispatch table (HEARTBEAT, COMMAND_ACK; every other type is
-"record only"), then the subscribers of its type if any. Nothing is copied into per-message
-dicts; decoding of state is done on demand by :mod:`gcs_alliance.fleet.state`.
+Inbound path (per datagram, the hot path): the link parses the bytes
+(:meth:`~gcs_alliance.link.link.Link.parse`); for each message: count it by type, record it on
+its vehicle (two dict stores), then the dispatch table: the handler of its type (HEARTBEAT)
+and the subscribers of its type if any (COMMAND_ACK: ``net.commands``); every other type is
+"record only". Nothing is copied into per-message dicts; decoding of state is done on demand by
+:mod:`gcs_alliance.fleet.state`.
 
 Outbound: each :class:`~gcs_alliance.link.link.Link` has a bounded queue for messages that
 must all go out and a table of superseded streams (setpoints, heartbeats). One writer task for
@@ -27,27 +32,16 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
-from gcs_alliance.errors import CommandError, FleetError
-from gcs_alliance.fleet.modes import (
-    MAV_AUTOPILOT_PX4,
-    MAV_MODE_FLAG_SAFETY_ARMED,
-    ModeRole,
-    mode_name,
-    mode_request,
-    role_mode,
-)
-from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleKey, VehicleRef
+from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
     MESSAGE_CLASSES,
     MAVLinkMessage,
-    command_name,
     merge_counters,
-    message_id,
-    result_name,
 )
-from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
+from gcs_alliance.link.commands import RetryPolicy
 from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
@@ -55,6 +49,7 @@ from gcs_alliance.link.setpoints import Setpoints
 from gcs_alliance.link.tlog import TlogWriter
 from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
 from gcs_alliance.link.urls import LinkUrl, parse_url
+from gcs_alliance.link.vehicle_commands import VehicleCommands
 
 log = logging.getLogger(__name__)
 
@@ -183,8 +178,9 @@ class Expectation:
 
 
 class Network:
-    """Links, fleet, heartbeat, commands and dispatch. Use ``async with Network(cfg) as net``
-    or run ``net.run()`` in a TaskGroup and ``await net.started.wait()``."""
+    """Links, fleet, dispatch, discovery and heartbeat; ``commands`` and ``setpoints`` for
+    output to vehicles. Use ``async with Network(cfg) as net`` or run ``net.run()`` in a
+    TaskGroup and ``await net.started.wait()``."""
 
     def __init__(
         self,
@@ -204,8 +200,6 @@ class Network:
         self._tasks: set[asyncio.Task[Any]] = set()
         self._tlog: TlogWriter | None = None
         self._listeners: dict[str, tuple[MessageCallback, ...]] = {}
-        self._acks: dict[tuple[int, int, int, int], asyncio.Queue[int]] = {}
-        self._command_locks: dict[tuple[int, int, int, int], asyncio.Lock] = {}
         self._discovery_waiters: dict[VehicleRef, list[asyncio.Future[Vehicle]]] = {}
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
@@ -213,13 +207,8 @@ class Network:
         self._pending: dict[Link, None] = {}
         self._wake_writer = asyncio.Event()
         self._health = HealthTracker()
-        self.command_stats: dict[str, int] = {
-            "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
-            "telemetry_requests_failed": 0,
-        }  # fmt: skip
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
-            "COMMAND_ACK": self._on_command_ack,
         }
         # STYLE 10: every type of the dialect maps to None (record only) or its dispatcher; a
         # type missing from the table is not in the dialect and is logged once.
@@ -229,6 +218,8 @@ class Network:
             self._rebuild_dispatch(t)
         #: setpoints out: ``net.setpoints.send(ref, ...)``, ``net.setpoints.send_batch(...)``
         self.setpoints = Setpoints(self)
+        #: commands and vehicle actions: ``net.commands.arm(ref)``, ``.set_mode(ref, "GUIDED")``
+        self.commands = VehicleCommands(self)
 
     # --- life cycle -------------------------------------------------------------------------
 
@@ -237,9 +228,9 @@ class Network:
         await self._tg.__aenter__()
         if self.config.tlog_path is not None:
             self._tlog = TlogWriter(self.config.tlog_path)
-        self._spawn(self._heartbeats())
-        self._spawn(self._watch_health())
-        self._spawn(self._writer())
+        self.spawn(self._heartbeats())
+        self.spawn(self._watch_health())
+        self.spawn(self._writer())
         self.started.set()
         return self
 
@@ -271,7 +262,9 @@ class Network:
         async with self:
             await asyncio.Event().wait()
 
-    def _spawn(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
+    def spawn(self, coro: Coroutine[Any, Any, Any]) -> asyncio.Task[Any]:
+        """Run ``coro`` as a task of the network's TaskGroup (cancelled when the network
+        stops; its failure is the network's); RuntimeError if the network is not running."""
         if self._tg is None:
             coro.close()
             raise RuntimeError("the Network is not running (use 'async with net' or net.run())")
@@ -333,7 +326,7 @@ class Network:
         link.sent_callbacks.extend(self._sent_callbacks)
         await link.open(self._transport_factory(parsed, partial(self._ingest, link)))
         self._links.append(link)
-        self._spawn(link.run())
+        self.spawn(link.run())
         link.offer("HEARTBEAT", self._heartbeat)
         return link
 
@@ -430,25 +423,11 @@ class Network:
             except Exception:
                 link.counters.handler_errors += 1
                 log.exception("discovery callback failed")
-        if self.config.request_telemetry and self.config.telemetry_hz and self._tg is not None:
-            self._spawn(self._request_telemetry(v))
         return v
 
     def _on_heartbeat(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
         if v is not None and m._header.srcComponent == v.compid:
             v.peer = peer  # a vehicle that moved to another address is answered there
-
-    def _on_command_ack(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
-        target = getattr(m, "target_system", 0)
-        if target not in (0, self.config.gcs_sysid):
-            return  # an ack for another ground station
-        hdr = m._header
-        inbox = self._acks.get((link.id, hdr.srcSystem, hdr.srcComponent, m.command))
-        if inbox is None:
-            return
-        if inbox.full():
-            inbox.get_nowait()
-        inbox.put_nowait(int(m.result))
 
     # --- subscriptions and request/response -------------------------------------------------
 
@@ -617,254 +596,16 @@ class Network:
             if self._tlog is not None:
                 self._tlog.flush()
 
-    # --- commands ---------------------------------------------------------------------------
-
-    async def command(
-        self,
-        ref: VehicleRef,
-        command: int,
-        p1: float = 0.0,
-        p2: float = 0.0,
-        p3: float = 0.0,
-        p4: float = 0.0,
-        p5: float = 0.0,
-        p6: float = 0.0,
-        p7: float = 0.0,
-        *,
-        compid: int | None = None,
-        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
-        policy: RetryPolicy | None = None,
-    ) -> int:
-        """Send a COMMAND_LONG through the retry cycle; the MAV_RESULT if it is in ``accept``,
-        else CommandError(sysid, command name, result name) (result "TIMEOUT" if no ack)."""
-        v = self.fleet.get(ref)
-        target = v.compid if compid is None else compid
-        message = msgs.command_long(
-            v.sysid, command, (p1, p2, p3, p4, p5, p6, p7), target_component=target
-        )
-        return await self._command(v, message, command, target, accept, policy)
-
-    async def command_int(
-        self,
-        ref: VehicleRef,
-        command: int,
-        *,
-        frame: int,
-        params: tuple[float, ...] = (),
-        x: int = 0,
-        y: int = 0,
-        z: float = 0.0,
-        compid: int | None = None,
-        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
-        policy: RetryPolicy | None = None,
-    ) -> int:
-        """As :meth:`command`, with COMMAND_INT (lat/lon as degE7 ``x``/``y``)."""
-        v = self.fleet.get(ref)
-        target = v.compid if compid is None else compid
-        message = msgs.command_int(
-            v.sysid, command, frame=frame, params=params, x=x, y=y, z=z, target_component=target
-        )
-        return await self._command(v, message, command, target, accept, policy)
-
-    async def send_command(
-        self,
-        ref: VehicleRef,
-        message: OutMessage,
-        *,
-        accept: Collection[int] = (MAV_RESULT_ACCEPTED,),
-    ) -> int:
-        """Run a prebuilt COMMAND_LONG/COMMAND_INT (from :mod:`messages`) through the cycle."""
-        v = self.fleet.get(ref)
-        command, target = int(message["command"]), int(message["target_component"])
-        return await self._command(v, message, command, target, accept, None)
-
-    async def _command(
-        self,
-        v: Vehicle,
-        message: OutMessage,
-        command: int,
-        compid: int,
-        accept: Collection[int],
-        policy: RetryPolicy | None,
-    ) -> int:
-        key = (v.link, v.sysid, compid, command)
-        link = self._links[v.link]
-        stats = self.command_stats
-        stats["commands"] += 1
-
-        async def send(m: OutMessage) -> None:
-            stats["transmissions"] += 1
-            await link.send(m, v.peer)
-
-        lock = self._command_locks.setdefault(key, asyncio.Lock())
-        async with lock:
-            inbox: asyncio.Queue[int] = asyncio.Queue(16)
-            self._acks[key] = inbox  # registered before the first send
-            try:
-                state = await run_command(send, inbox, message, policy or self.config.retry)
-            finally:
-                del self._acks[key]
-        name = command_name(command)
-        if state.phase is CommandPhase.TIMED_OUT:
-            stats["timeouts"] += 1
-            attempts = state.attempt
-            raise CommandError(v.sysid, name, "TIMEOUT", f"no COMMAND_ACK after {attempts} sends")
-        assert state.result is not None
-        if state.result not in accept:
-            stats["refused"] += 1
-            raise CommandError(v.sysid, name, result_name(state.result))
-        stats["accepted"] += 1
-        return state.result
-
-    async def set_mode(self, ref: VehicleRef, mode: str, *, timeout: float | None = None) -> None:
-        """Switch mode (DO_SET_MODE with the autopilot's numbers) and wait until the
-        vehicle's heartbeat shows it; CommandError if refused, unknown or not reached."""
-        v = self.fleet.get(ref)
-        wanted = mode.strip().upper()
-        try:
-            custom, sub = mode_request(v.autopilot, v.mav_type, wanted)
-        except ValueError as exc:
-            raise CommandError(v.sysid, "MAV_CMD_DO_SET_MODE", "UNKNOWN_MODE", str(exc)) from None
-
-        def shows_mode(hb: MAVLinkMessage) -> bool:
-            return bool(
-                hb._header.srcComponent == v.compid
-                and mode_name(hb.autopilot, hb.type, hb.custom_mode) == wanted
-            )
-
-        with self.expecting("HEARTBEAT", shows_mode, ref=v.key) as exp:
-            await self._command(
-                v,
-                msgs.do_set_mode(v.sysid, custom, sub),
-                176,
-                v.compid,
-                (MAV_RESULT_ACCEPTED,),
-                None,
-            )
-            try:
-                await exp.wait(self.config.mode_timeout_s if timeout is None else timeout)
-            except TimeoutError:
-                raise CommandError(
-                    v.sysid,
-                    "MAV_CMD_DO_SET_MODE",
-                    "MODE_NOT_REACHED",
-                    f"wanted {wanted}, heartbeat shows {v.mode}",
-                ) from None
-
-    async def arm(
-        self,
-        ref: VehicleRef,
-        *,
-        arm: bool = True,
-        force: bool = False,
-        timeout: float | None = None,
-    ) -> None:
-        """Arm (or disarm) and wait until the heartbeat shows it."""
-        v = self.fleet.get(ref)
-        name = "MAV_CMD_COMPONENT_ARM_DISARM"
-
-        def shows(hb: MAVLinkMessage) -> bool:
-            armed = bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
-            return bool(hb._header.srcComponent == v.compid and armed == arm)
-
-        with self.expecting("HEARTBEAT", shows, ref=v.key) as exp:
-            await self._command(
-                v,
-                msgs.arm(v.sysid, arm=arm, force=force),
-                400,
-                v.compid,
-                (MAV_RESULT_ACCEPTED,),
-                None,
-            )
-            try:
-                await exp.wait(self.config.mode_timeout_s if timeout is None else timeout)
-            except TimeoutError:
-                raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
-
-    async def takeoff(self, ref: VehicleRef, altitude_m: float) -> int:
-        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above the vehicle. ArduPilot: p7 is that
-        relative altitude (in GUIDED). PX4: p7 is AMSL, so it is the vehicle's
-        GLOBAL_POSITION_INT altitude plus ``altitude_m``; without one, NaN params make PX4 use
-        its MIS_TAKEOFF_ALT (MAVLINK.md "Commands")."""
-        v = self.fleet.get(ref)
-        alt: float | None = altitude_m
-        if v.autopilot == MAV_AUTOPILOT_PX4:
-            gp = v.message("GLOBAL_POSITION_INT")
-            alt = None if gp is None else gp.alt / 1000.0 + altitude_m
-        return await self._command(
-            v, msgs.takeoff(v.sysid, alt), 22, v.compid, (MAV_RESULT_ACCEPTED,), None
-        )
-
-    async def set_role_mode(
-        self, refs: Iterable[VehicleRef] | None = None, role: ModeRole = "brake"
-    ) -> dict[VehicleKey, str]:
-        """Put vehicles (default: every one not LOST) in the mode playing ``role`` for their
-        autopilot (``brake``: ArduCopter BRAKE, PX4 HOLD), concurrently. Never raises: returns
-        vehicle -> "OK" or the error text (for the Ctrl-C / fatal-error path)."""
-        now = self._clock()
-        if refs is None:
-            targets = [v for v in self.fleet if v.health(now) is not LinkHealth.LOST]
-        else:
-            targets = [self.fleet.get(r) for r in refs]
-
-        async def one(v: Vehicle) -> str:
-            try:
-                await self.set_mode(v.key, role_mode(v.autopilot, role))
-            except (CommandError, ValueError) as exc:
-                return str(exc)
-            return "OK"
-
-        results = await asyncio.gather(*(one(v) for v in targets))
-        return {v.key: r for v, r in zip(targets, results, strict=True)}
-
-    async def land(self, ref: VehicleRef) -> int:
-        v = self.fleet.get(ref)
-        return await self._command(
-            v, msgs.land(v.sysid), 21, v.compid, (MAV_RESULT_ACCEPTED,), None
-        )
-
-    async def set_message_interval(
-        self, ref: VehicleRef, msg_type: str, rate_hz: float | None
-    ) -> int:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for one message (``None`` default rate, 0 off)."""
-        v = self.fleet.get(ref)
-        m = msgs.set_message_interval(v.sysid, message_id(msg_type), rate_hz)
-        return await self._command(v, m, 511, v.compid, (MAV_RESULT_ACCEPTED,), None)
-
-    async def request_telemetry(
-        self, ref: VehicleRef, rates_hz: Iterable[tuple[str, float]] | None = None
-    ) -> dict[str, str]:
-        """Ask for each (message, Hz) — default ``config.telemetry_hz`` — concurrently;
-        returns message -> "ACCEPTED" or the error text (never raises for a refusal)."""
-        rates = list(self.config.telemetry_hz if rates_hz is None else rates_hz)
-
-        async def one(name: str, hz: float) -> str:
-            try:
-                await self.set_message_interval(ref, name, hz)
-                return "ACCEPTED"
-            except CommandError as exc:
-                self.command_stats["telemetry_requests_failed"] += 1
-                return exc.result
-
-        results = await asyncio.gather(*(one(n, hz) for n, hz in rates))
-        return {n: r for (n, _), r in zip(rates, results, strict=True)}
-
-    async def _request_telemetry(self, v: Vehicle) -> None:
-        results = await self.request_telemetry(v.key)
-        refused = {k: r for k, r in results.items() if r != "ACCEPTED"}
-        if refused:
-            log.warning("vehicle %d: message intervals not set: %s", v.sysid, refused)
-
     # --- counters ---------------------------------------------------------------------------
 
     @property
     def counters(self) -> dict[str, Any]:
         """Everything received, sent, dropped and malformed: ``total`` (summed), ``links``
-        (per link id), ``commands`` (command_stats), ``vehicles`` (count)."""
+        (per link id), ``commands`` (``commands.stats``), ``vehicles`` (count)."""
         return {
             "total": merge_counters(link.counters for link in self._links),
             "links": {link.id: link.counters.as_dict() for link in self._links},
-            "commands": dict(self.command_stats),
+            "commands": dict(self.commands.stats),
             "vehicles": len(self.fleet),
             "tlog_records": 0 if self._tlog is None else self._tlog.records,
         }

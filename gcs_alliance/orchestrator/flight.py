@@ -258,7 +258,7 @@ async def _fly(
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                await asyncio.shield(net.set_role_mode(keys, "brake"))
+                await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
         raise
     finally:
         stats.wall_end = time.perf_counter()
@@ -281,9 +281,9 @@ async def _fly(
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
     if action == "land":
-        await asyncio.gather(*(net.land(k) for k in keys), return_exceptions=True)
+        await asyncio.gather(*(net.commands.land(k) for k in keys), return_exceptions=True)
     else:
-        await net.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
+        await net.commands.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
 
 
 @dataclass(frozen=True)
@@ -455,7 +455,7 @@ class ControlLoop:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
                 for k in self.px4:
-                    tg.create_task(net.set_mode(k, "OFFBOARD"))
+                    tg.create_task(net.commands.set_mode(k, "OFFBOARD"))
             metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
             self.writer.write_events(tick.events)
             self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)

@@ -75,21 +75,21 @@ async def preflight(
         failures = await _each(
             net,
             ardupilot,
-            lambda k: net.set_mode(k, "GUIDED"),
+            lambda k: net.commands.set_mode(k, "GUIDED"),
             lambda k: net.fleet.get(k).mode == "GUIDED",
         )
         if failures:
             raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
     say(f"arming {len(keys)} vehicle(s)")
-    failures = await _each(net, keys, net.arm, lambda k: bool(net.fleet.get(k).armed))
+    failures = await _each(net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed))
     if failures:
         refused = {k for k, _ in failures}
         armed = [k for k in keys if k not in refused]
-        await _each(net, armed, lambda k: net.arm(k, arm=False))
+        await _each(net, armed, lambda k: net.commands.arm(k, arm=False))
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
     failures = await _each(
-        net, keys, lambda k: net.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+        net, keys, lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")

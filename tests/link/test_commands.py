@@ -24,6 +24,13 @@ from gcs_alliance.link.commands import (
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from tests.link.memory import MemoryTransport, ScriptedVehicle
 
+ARM, TAKEOFF, LAND, SET_MODE, SET_MESSAGE_INTERVAL = (
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_DO_SET_MODE,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+)
 POLICY = RetryPolicy(timeout_s=0.5, attempts=3, in_progress_timeout_s=3.0)
 ACCEPTED, DENIED, IN_PROGRESS = (
     mavlink.MAV_RESULT_ACCEPTED,
@@ -126,26 +133,26 @@ async def rig() -> AsyncIterator[tuple[Network, ScriptedVehicle]]:
 
 async def test_command_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, veh = rig
-    assert await net.command(3, 400, 1.0) == ACCEPTED
+    assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
     assert len(veh.commands) == 1 and veh.commands[0].confirmation == 0
-    assert net.command_stats["accepted"] == 1
+    assert net.commands.stats["accepted"] == 1
 
 
 async def test_command_retried_after_silence(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, veh = rig
-    veh.script[400] = [None, None, ACCEPTED]
-    assert await net.command(3, 400, 1.0) == ACCEPTED
+    veh.script[ARM] = [None, None, ACCEPTED]
+    assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
     assert [c.confirmation for c in veh.commands] == [0, 1, 2]
-    assert net.command_stats["transmissions"] == 3
+    assert net.commands.stats["transmissions"] == 3
 
 
 async def test_command_timeout_names_vehicle_and_command(
     rig: tuple[Network, ScriptedVehicle],
 ) -> None:
     net, veh = rig
-    veh.script[21] = [None]
+    veh.script[LAND] = [None]
     with pytest.raises(CommandError) as info:
-        await net.land(3)
+        await net.commands.land(3)
     e = info.value
     assert (e.sysid, e.command, e.result) == (3, "MAV_CMD_NAV_LAND", "TIMEOUT")
     assert len(veh.commands) == 3
@@ -154,31 +161,32 @@ async def test_command_timeout_names_vehicle_and_command(
 
 async def test_refusal_raises_with_the_mav_result(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, veh = rig
-    veh.script[400] = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
+    veh.script[ARM] = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
     with pytest.raises(CommandError) as info:
-        await net.command(3, 400, 1.0)
+        await net.commands.command(3, ARM, 1.0)
     assert (info.value.sysid, info.value.command, info.value.result) == (
         3,
         "MAV_CMD_COMPONENT_ARM_DISARM",
         "MAV_RESULT_TEMPORARILY_REJECTED",
     )
     assert len(veh.commands) == 1  # a refusal is an answer: no retry
-    assert await net.command(3, 400, 1.0, accept=(1,)) == 1  # accepted as the caller allows
+    # accepted as the caller allows
+    assert await net.commands.command(3, ARM, 1.0, accept=(1,)) == 1
 
 
 async def test_in_progress_then_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, veh = rig
     # IN_PROGRESS at once, then nothing for longer than the plain timeout, then the final ack
-    veh.script[22] = [IN_PROGRESS]
+    veh.script[TAKEOFF] = [IN_PROGRESS]
 
     async def finish_later() -> None:
         await asyncio.sleep(0.15)  # > 0.05 s command timeout, < 0.3 s in-progress timeout
         veh.transport.inject(
-            veh.frame(mavlink.MAVLink_command_ack_message(22, ACCEPTED, 0, 0, 255, 190))
+            veh.frame(mavlink.MAVLink_command_ack_message(TAKEOFF, ACCEPTED, 0, 0, 255, 190))
         )
 
     task = asyncio.create_task(finish_later())
-    assert await net.command(3, 22, p7=10.0) == ACCEPTED
+    assert await net.commands.command(3, TAKEOFF, p7=10.0) == ACCEPTED
     await task
     assert len(veh.commands) == 1
 
@@ -187,9 +195,9 @@ async def test_in_progress_without_final_ack_times_out(
     rig: tuple[Network, ScriptedVehicle],
 ) -> None:
     net, veh = rig
-    veh.script[22] = [IN_PROGRESS]
+    veh.script[TAKEOFF] = [IN_PROGRESS]
     with pytest.raises(CommandError, match="TIMEOUT"):
-        await net.command(3, 22)
+        await net.commands.command(3, TAKEOFF)
     assert len(veh.commands) == 1
 
 
@@ -197,16 +205,16 @@ async def test_ack_for_another_gcs_or_command_is_ignored(
     rig: tuple[Network, ScriptedVehicle],
 ) -> None:
     net, veh = rig
-    veh.script[400] = [None, ACCEPTED]
-    other_gcs = veh.frame(mavlink.MAVLink_command_ack_message(400, DENIED, 0, 0, 200, 190))
-    other_cmd = veh.frame(mavlink.MAVLink_command_ack_message(21, DENIED, 0, 0, 255, 190))
+    veh.script[ARM] = [None, ACCEPTED]
+    other_gcs = veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 200, 190))
+    other_cmd = veh.frame(mavlink.MAVLink_command_ack_message(LAND, DENIED, 0, 0, 255, 190))
 
     async def noise() -> None:
         await asyncio.sleep(0)
         veh.transport.inject(other_gcs + other_cmd)
 
     task = asyncio.create_task(noise())
-    assert await net.command(3, 400, 1.0) == ACCEPTED
+    assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
     await task
     assert len(veh.commands) == 2
 
@@ -214,10 +222,12 @@ async def test_ack_for_another_gcs_or_command_is_ignored(
 async def test_concurrent_commands_to_one_vehicle(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, veh = rig
     results = await asyncio.gather(
-        net.command(3, 400, 1.0), net.command(3, 511, 32, 100000), net.command(3, 400, 1.0)
+        net.commands.command(3, ARM, 1.0),
+        net.commands.command(3, SET_MESSAGE_INTERVAL, 32, 100000),
+        net.commands.command(3, ARM, 1.0),
     )
     assert results == [ACCEPTED] * 3
-    assert [c.command for c in veh.commands].count(400) == 2
+    assert [c.command for c in veh.commands].count(ARM) == 2
 
 
 async def test_set_mode_waits_for_the_heartbeat(rig: tuple[Network, ScriptedVehicle]) -> None:
@@ -225,23 +235,24 @@ async def test_set_mode_waits_for_the_heartbeat(rig: tuple[Network, ScriptedVehi
 
     def answer_with_heartbeat(m: object) -> None:
         on_send(m)
-        if getattr(m, "command", None) == 176:
+        if getattr(m, "command", None) == SET_MODE:
             asyncio.get_running_loop().call_soon(veh.heartbeat, 1, int(m.param2))  # type: ignore[attr-defined]
 
     on_send = veh.transport.on_send
     assert on_send is not None
     veh.transport.on_send = answer_with_heartbeat
-    await net.set_mode(3, "guided")
+    await net.commands.set_mode(3, "guided")
     assert net.fleet.get(3).mode == "GUIDED"
 
 
 async def test_set_mode_not_reached_and_unknown(rig: tuple[Network, ScriptedVehicle]) -> None:
     net, _veh = rig
     with pytest.raises(CommandError) as info:
-        await net.set_mode(3, "LOITER", timeout=0.1)  # acked, but the heartbeat never shows it
+        # acked, but the heartbeat never shows it
+        await net.commands.set_mode(3, "LOITER", timeout=0.1)
     assert info.value.result == "MODE_NOT_REACHED" and "heartbeat shows STABILIZE" in str(
         info.value
     )
     with pytest.raises(CommandError) as info:
-        await net.set_mode(3, "WARP")
+        await net.commands.set_mode(3, "WARP")
     assert info.value.result == "UNKNOWN_MODE" and "GUIDED" in str(info.value)

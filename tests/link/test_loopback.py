@@ -22,6 +22,13 @@ from tests.link.fake_vehicle import FakeVehicle
 
 pytestmark = pytest.mark.network
 
+ARM, TAKEOFF, LAND, SET_MODE, SET_MESSAGE_INTERVAL = (
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_DO_SET_MODE,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+)
 QUIET = NetworkConfig(request_telemetry=False, command_timeout_s=0.1, mode_timeout_s=1.0)
 
 
@@ -79,8 +86,8 @@ async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() ->
         one.heartbeat(1)
         two.heartbeat(2)
         await net.wait_vehicles([1, 2], timeout=2.0)
-        assert await net.command(1, 400, 1.0) == 0
-        assert await net.command(2, 400, 1.0) == 0
+        assert await net.commands.command(1, ARM, 1.0) == 0
+        assert await net.commands.command(2, ARM, 1.0) == 0
         assert len(one.of_type("COMMAND_LONG")) == 1 and len(two.of_type("COMMAND_LONG")) == 1
         assert len(link.parsers) == 2  # one parser per peer address
         # vehicle 1 restarts on another port: answered there after its next heartbeat
@@ -88,7 +95,7 @@ async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() ->
         seen = net.expecting("HEARTBEAT", lambda m: True, ref=1)
         moved.heartbeat(1)
         await seen.wait(2.0)
-        assert await net.command(1, 400, 0.0) == 0
+        assert await net.commands.command(1, ARM, 0.0) == 0
         assert len(moved.of_type("COMMAND_LONG")) == 1 and len(one.of_type("COMMAND_LONG")) == 1
         for f in (one, two, moved):
             f.close()
@@ -98,19 +105,19 @@ async def test_arm_mode_takeoff_and_refusal_over_udp() -> None:
     fake = await FakeVehicle.start(4)
     async with asyncio.timeout(10), Network(QUIET) as net:
         await connect(net, fake, 4)
-        await net.arm(4)
-        await net.set_mode(4, "GUIDED")
+        await net.commands.arm(4)
+        await net.commands.set_mode(4, "GUIDED")
         v = net.fleet.get(4)
         assert (v.armed, v.mode) == (True, "GUIDED")
-        assert await net.set_role_mode() == {VehicleKey(0, 4): "OK"}
+        assert await net.commands.set_role_mode() == {VehicleKey(0, 4): "OK"}
         assert v.mode == "BRAKE"
-        await net.set_mode(4, "GUIDED")
-        assert await net.takeoff(4, 25.0) == 0
+        await net.commands.set_mode(4, "GUIDED")
+        assert await net.commands.takeoff(4, 25.0) == 0
         takeoff = fake.of_type("COMMAND_LONG")[-1]
-        assert (takeoff.command, takeoff.param7) == (22, 25.0)
-        fake.results[400] = [mavlink.MAV_RESULT_DENIED]
+        assert (takeoff.command, takeoff.param7) == (TAKEOFF, 25.0)
+        fake.results[ARM] = [mavlink.MAV_RESULT_DENIED]
         with pytest.raises(CommandError) as info:
-            await net.arm(4, arm=False)
+            await net.commands.arm(4, arm=False)
         assert (
             str(info.value) == "vehicle 4: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_DENIED"
         )
@@ -121,21 +128,21 @@ async def test_px4_personality_mode_numbers() -> None:
     fake = await FakeVehicle.start(5, autopilot=mavlink.MAV_AUTOPILOT_PX4)
     async with asyncio.timeout(10), Network(QUIET) as net:
         await connect(net, fake, 5)
-        await net.set_mode(5, "OFFBOARD")
+        await net.commands.set_mode(5, "OFFBOARD")
         cmd = fake.of_type("COMMAND_LONG")[-1]
-        assert (cmd.command, cmd.param1, cmd.param2, cmd.param3) == (176, 1.0, 6.0, 0.0)
+        assert (cmd.command, cmd.param1, cmd.param2, cmd.param3) == (SET_MODE, 1.0, 6.0, 0.0)
         assert net.fleet.get(5).custom_mode == 0x00060000
-        await net.set_mode(5, "HOLD")
+        await net.commands.set_mode(5, "HOLD")
         assert net.fleet.get(5).mode == "HOLD"
-        await net.takeoff(5, 30.0)
+        await net.commands.takeoff(5, 30.0)
         assert np.isnan(fake.of_type("COMMAND_LONG")[-1].param7)  # PX4: MIS_TAKEOFF_ALT
         seen = net.expecting("GLOBAL_POSITION_INT")
         fake.send(5, mavlink.MAVLink_global_position_int_message(0, 0, 0, 488_000, 0, 0, 0, 0, 0))
         await seen.wait(2.0)
-        await net.takeoff(5, 30.0)
+        await net.commands.takeoff(5, 30.0)
         assert fake.of_type("COMMAND_LONG")[-1].param7 == 518.0  # PX4: AMSL
-        fake.results[176] = [mavlink.MAV_RESULT_DENIED]
-        assert await net.set_role_mode([5], "guided") == {
+        fake.results[SET_MODE] = [mavlink.MAV_RESULT_DENIED]
+        assert await net.commands.set_role_mode([5], "guided") == {
             VehicleKey(0, 5): "vehicle 5: MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED"
         }
     fake.close()
@@ -149,14 +156,15 @@ async def test_telemetry_intervals_requested_on_discovery() -> None:
     async with asyncio.timeout(10), Network(cfg) as net:
         await connect(net, fake, 1)
         cmds = await fake.wait_for("COMMAND_LONG", 3)
-        got = sorted((int(c.param1), c.param2) for c in cmds if c.command == 511)
+        got = sorted((int(c.param1), c.param2) for c in cmds if c.command == SET_MESSAGE_INTERVAL)
         assert got == [(1, 1e6), (30, 200000.0), (32, 100000.0)]
-        assert await net.request_telemetry(1, [("GPS_RAW_INT", 2.0)]) == {"GPS_RAW_INT": "ACCEPTED"}
-        fake.results[511] = [mavlink.MAV_RESULT_UNSUPPORTED]
-        assert await net.request_telemetry(1, [("HOME_POSITION", 1.0)]) == {
+        got_rates = await net.commands.request_telemetry(1, [("GPS_RAW_INT", 2.0)])
+        assert got_rates == {"GPS_RAW_INT": "ACCEPTED"}
+        fake.results[SET_MESSAGE_INTERVAL] = [mavlink.MAV_RESULT_UNSUPPORTED]
+        assert await net.commands.request_telemetry(1, [("HOME_POSITION", 1.0)]) == {
             "HOME_POSITION": "MAV_RESULT_UNSUPPORTED"
         }
-        assert net.command_stats["telemetry_requests_failed"] == 1
+        assert net.commands.stats["telemetry_requests_failed"] == 1
     fake.close()
 
 
@@ -288,8 +296,8 @@ async def test_same_sysid_on_two_links_needs_a_key() -> None:
         b.heartbeat(1)
         await net.wait_vehicles([VehicleKey(0, 1), VehicleKey(1, 1)], timeout=2.0)
         with pytest.raises(FleetError, match="name the link"):
-            await net.command(1, 400, 1.0)
-        assert await net.command(VehicleKey(1, 1), 400, 1.0) == 0
+            await net.commands.command(1, ARM, 1.0)
+        assert await net.commands.command(VehicleKey(1, 1), ARM, 1.0) == 0
         assert len(b.of_type("COMMAND_LONG")) == 1 and not a.of_type("COMMAND_LONG")
     a.close()
     b.close()
@@ -410,8 +418,8 @@ async def test_tcp_client_link() -> None:
     async with asyncio.timeout(10), Network(QUIET) as net:
         await net.add_link(f"tcp:127.0.0.1:{port}")
         await net.wait_vehicle(6, timeout=2.0)
-        assert await net.command(6, 400, 1.0) == 0
-        assert vehicles[0].commands[0].command == 400
+        assert await net.commands.command(6, ARM, 1.0) == 0
+        assert vehicles[0].commands[0].command == ARM
     server.close()
     await server.wait_closed()
 
@@ -430,7 +438,7 @@ async def test_tcp_server_link() -> None:
                 v.feed(data)
 
         pumping = asyncio.get_running_loop().create_task(pump())
-        assert await net.command(8, 400, 1.0) == 0
+        assert await net.commands.command(8, ARM, 1.0) == 0
         assert link.transport is not None and len(link.transport.peers) == 1
         writer.close()
         await writer.wait_closed()
@@ -448,8 +456,8 @@ async def test_serial_link_over_a_pty() -> None:
             await net.add_link(f"{os.ttyname(slave)},57600")
             v.heartbeat()
             await net.wait_vehicle(3, timeout=2.0)
-            assert await net.command(3, 400, 1.0) == 0
-            assert v.commands[0].command == 400
+            assert await net.commands.command(3, ARM, 1.0) == 0
+            assert v.commands[0].command == ARM
     finally:
         loop.remove_reader(master)
         os.close(master)

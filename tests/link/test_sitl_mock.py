@@ -58,7 +58,7 @@ async def test_discovery_and_telemetry_into_fleet_arrays(swarm: Swarm) -> None:
             assert np.all(a.vehicle_time > 0)
             total = net.counters["total"]
             assert total["rx_malformed"] == 0 and total["rx_frames"] > 10
-            assert net.command_stats["timeouts"] == 0
+            assert net.commands.stats["timeouts"] == 0
         finally:
             await net.__aexit__(None, None, None)
 
@@ -98,12 +98,12 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
         try:
             await swarm.wait_sim_time(1.5, timeout=5.0)  # ready_after_s: GPS fix, pre-arm ok
             if px4:
-                await net.arm(2)
-                await net.takeoff(2, 20.0)  # PX4: TAKEOFF mode, then HOLD at the altitude
+                await net.commands.arm(2)
+                await net.commands.takeoff(2, 20.0)  # PX4: TAKEOFF mode, then HOLD at the altitude
             else:
-                await net.set_mode(2, "GUIDED")
-                await net.arm(2)
-                await net.takeoff(2, 20.0)
+                await net.commands.set_mode(2, "GUIDED")
+                await net.commands.arm(2)
+                await net.commands.takeoff(2, 20.0)
             v = net.fleet.get(2)
             assert v.armed
 
@@ -116,7 +116,7 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
                     net.setpoints.send(2, velocity=(0.0, 0.0, 0.0))
                     await asyncio.sleep(0.02)
                 stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
-                await net.set_mode(2, "OFFBOARD")
+                await net.commands.set_mode(2, "OFFBOARD")
             else:
                 stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
 
@@ -144,7 +144,7 @@ async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> Non
         net = await connected(swarm, NetworkConfig(request_telemetry=False))
         try:
             with pytest.raises(CommandError) as info:
-                await net.takeoff(3, 20.0)  # not armed
+                await net.commands.takeoff(3, 20.0)  # not armed
             expected = (
                 "MAV_RESULT_FAILED" if swarm.cfg.autopilot == "ardupilot" else "MAV_RESULT_DENIED"
             )
@@ -199,7 +199,7 @@ async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None
             v = net.fleet.get(1)
             base_count, base_lost = v.rx_count, v.rx_lost
             for hz in (1.0, 2.0, 4.0, 5.0, 100.0) * 4:
-                assert await net.set_message_interval(1, "ATTITUDE", hz) == 0
+                assert await net.commands.set_message_interval(1, "ATTITUDE", hz) == 0
             enough = asyncio.Event()
 
             def count(m: object, link: object) -> None:
@@ -210,10 +210,10 @@ async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None
             await enough.wait()
             lost, got = v.rx_lost - base_lost, v.rx_count - base_count
             assert 0.06 < lost / (lost + got) < 0.14
-            assert net.command_stats["accepted"] == 20
+            assert net.commands.stats["accepted"] == 20
             # (how many were resent varies: P(no resend in 20) = 0.81^20 = 1.5 %; the retry
             # cycle itself is tested deterministically over the in-memory transport)
-            assert net.command_stats["transmissions"] >= 20
+            assert net.commands.stats["transmissions"] >= 20
         finally:
             await net.__aexit__(None, None, None)
 
@@ -234,4 +234,4 @@ async def test_shared_port_several_sysids_on_one_link_and_tcp() -> None:
             np.testing.assert_allclose(a.positions, truth, atol=0.5)
             tcp = await net.add_link(swarm.urls(2)["pymavlink_tcp"])
             v = await net.wait_vehicle(VehicleKey(tcp.id, 2), timeout=5.0)
-            assert await net.set_message_interval(v.key, "ATTITUDE", 2.0) == 0
+            assert await net.commands.set_message_interval(v.key, "ATTITUDE", 2.0) == 0

@@ -77,9 +77,9 @@ async def fly(net: Network, swarm: Swarm, sysids: list[int], autopilot: str) -> 
 
     async def one(s: int) -> None:
         if autopilot == "ardupilot":
-            await net.set_mode(s, "GUIDED")
-        await net.arm(s)
-        await net.takeoff(s, ALT)
+            await net.commands.set_mode(s, "GUIDED")
+        await net.commands.arm(s)
+        await net.commands.takeoff(s, ALT)
 
     async with asyncio.TaskGroup() as tg:
         for s in sysids:
@@ -107,7 +107,7 @@ async def test_gcs_loss_switches_to_the_configured_action(autopilot: str, action
                             await set_param(net, s, ParamSetting("COM_OF_LOSS_T", 2.0))
                         await swarm.wait_sim_time(swarm.sim_time + 1.5, timeout=10)
                         for s in sysids:
-                            await net.set_mode(s, "OFFBOARD")
+                            await net.commands.set_mode(s, "OFFBOARD")
                     reports = await prepare_failsafe(net, sysids, m, geodesy="flat")
                     assert swarm.true_state().modes[0] in ("GUIDED", "OFFBOARD")
                 assert all(r.ok for r in reports.values()), reports

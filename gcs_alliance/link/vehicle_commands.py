@@ -1,0 +1,306 @@
+"""Commands to the vehicles of a :class:`~gcs_alliance.link.network.Network`, as
+``net.commands``: COMMAND_LONG / COMMAND_INT through the retry cycle of
+:mod:`gcs_alliance.link.commands`, and the vehicle actions built on it (set mode, arm, take off,
+land, the role modes of the Ctrl-C path, message intervals and the telemetry request made on
+discovery).
+
+Acks. Every COMMAND_ACK naming us (target_system 0 or our sysid) goes to the inbox of the
+command waiting for it, matched by (link, sysid, compid, command); the inbox is registered
+before the first send, so an early ack is never lost. Concurrent identical commands to one
+vehicle are serialised (one lock per key). Commands are named by pymavlink's ``MAV_CMD_*``
+constants, never by number; :func:`~gcs_alliance.link.codec.command_name` names them in errors.
+
+Everything here goes through the network's public API: ``fleet``, ``config``, ``send``,
+``on_message``, ``on_vehicle``, ``expecting``, ``spawn`` and ``now``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Collection, Iterable
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.errors import CommandError
+from gcs_alliance.fleet.modes import (
+    MAV_AUTOPILOT_PX4,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    ModeRole,
+    mode_name,
+    mode_request,
+    role_mode,
+)
+from gcs_alliance.fleet.state import Vehicle, VehicleKey, VehicleRef
+from gcs_alliance.link import messages as msgs
+from gcs_alliance.link.codec import MAVLinkMessage, command_name, message_id, result_name
+from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
+from gcs_alliance.link.health import LinkHealth
+from gcs_alliance.link.link import Link
+from gcs_alliance.link.messages import OutMessage
+
+if TYPE_CHECKING:
+    from gcs_alliance.link.network import Network
+
+log = logging.getLogger(__name__)
+
+#: (link id, sysid, compid, command): what a COMMAND_ACK is matched by
+AckKey = tuple[int, int, int, int]
+ACCEPTED: tuple[int, ...] = (MAV_RESULT_ACCEPTED,)
+
+
+class VehicleCommands:
+    """Commands and vehicle actions over a network (``net.commands``; the network makes one).
+
+    ``stats`` counts ``commands``, ``transmissions``, ``accepted``, ``refused``, ``timeouts``
+    and ``telemetry_requests_failed`` (also in ``net.counters["commands"]``).
+    """
+
+    def __init__(self, net: Network) -> None:
+        self._net = net
+        self._acks: dict[AckKey, asyncio.Queue[int]] = {}
+        self._locks: dict[AckKey, asyncio.Lock] = {}
+        self.stats: dict[str, int] = {
+            "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
+            "telemetry_requests_failed": 0,
+        }  # fmt: skip
+        net.on_message("COMMAND_ACK", self._on_ack)
+        net.on_vehicle(self._on_vehicle)
+
+    # --- the retry cycle --------------------------------------------------------------------
+
+    async def command(
+        self,
+        ref: VehicleRef,
+        command: int,
+        p1: float = 0.0,
+        p2: float = 0.0,
+        p3: float = 0.0,
+        p4: float = 0.0,
+        p5: float = 0.0,
+        p6: float = 0.0,
+        p7: float = 0.0,
+        *,
+        compid: int | None = None,
+        accept: Collection[int] = ACCEPTED,
+        policy: RetryPolicy | None = None,
+    ) -> int:
+        """Send a COMMAND_LONG through the retry cycle; the MAV_RESULT if it is in ``accept``,
+        else CommandError(sysid, command name, result name) (result "TIMEOUT" if no ack)."""
+        v = self._net.fleet.get(ref)
+        target = v.compid if compid is None else compid
+        message = msgs.command_long(
+            v.sysid, command, (p1, p2, p3, p4, p5, p6, p7), target_component=target
+        )
+        return await self._run(v, message, target, accept, policy)
+
+    async def command_int(
+        self,
+        ref: VehicleRef,
+        command: int,
+        *,
+        frame: int,
+        params: tuple[float, ...] = (),
+        x: int = 0,
+        y: int = 0,
+        z: float = 0.0,
+        compid: int | None = None,
+        accept: Collection[int] = ACCEPTED,
+        policy: RetryPolicy | None = None,
+    ) -> int:
+        """As :meth:`command`, with COMMAND_INT (lat/lon as degE7 ``x``/``y``)."""
+        v = self._net.fleet.get(ref)
+        target = v.compid if compid is None else compid
+        message = msgs.command_int(
+            v.sysid, command, frame=frame, params=params, x=x, y=y, z=z, target_component=target
+        )
+        return await self._run(v, message, target, accept, policy)
+
+    async def _run(
+        self,
+        v: Vehicle,
+        message: OutMessage,
+        compid: int,
+        accept: Collection[int] = ACCEPTED,
+        policy: RetryPolicy | None = None,
+    ) -> int:
+        """Run a COMMAND_LONG/COMMAND_INT (its ``command`` field names it) to ``v`` through
+        the cycle, its ack expected from ``compid``."""
+        net = self._net
+        command = int(message["command"])
+        key = (v.link, v.sysid, compid, command)
+        stats = self.stats
+        stats["commands"] += 1
+
+        async def send(m: OutMessage) -> None:
+            stats["transmissions"] += 1
+            await net.send(v.key, m)
+
+        lock = self._locks.setdefault(key, asyncio.Lock())
+        async with lock:
+            inbox: asyncio.Queue[int] = asyncio.Queue(16)
+            self._acks[key] = inbox  # registered before the first send
+            try:
+                state = await run_command(send, inbox, message, policy or net.config.retry)
+            finally:
+                del self._acks[key]
+        name = command_name(command)
+        if state.phase is CommandPhase.TIMED_OUT:
+            stats["timeouts"] += 1
+            attempts = state.attempt
+            raise CommandError(v.sysid, name, "TIMEOUT", f"no COMMAND_ACK after {attempts} sends")
+        assert state.result is not None
+        if state.result not in accept:
+            stats["refused"] += 1
+            raise CommandError(v.sysid, name, result_name(state.result))
+        stats["accepted"] += 1
+        return state.result
+
+    def _on_ack(self, m: MAVLinkMessage, link: Link) -> None:
+        target = getattr(m, "target_system", 0)
+        if target not in (0, self._net.config.gcs_sysid):
+            return  # an ack for another ground station
+        hdr = m._header
+        inbox = self._acks.get((link.id, hdr.srcSystem, hdr.srcComponent, m.command))
+        if inbox is None:
+            return
+        if inbox.full():
+            inbox.get_nowait()
+        inbox.put_nowait(int(m.result))
+
+    # --- vehicle actions --------------------------------------------------------------------
+
+    async def set_mode(self, ref: VehicleRef, mode: str, *, timeout: float | None = None) -> None:
+        """Switch mode (MAV_CMD_DO_SET_MODE with the autopilot's numbers) and wait until the
+        vehicle's heartbeat shows it; CommandError if refused, unknown or not reached."""
+        net = self._net
+        v = net.fleet.get(ref)
+        name = command_name(mavlink.MAV_CMD_DO_SET_MODE)
+        wanted = mode.strip().upper()
+        try:
+            custom, sub = mode_request(v.autopilot, v.mav_type, wanted)
+        except ValueError as exc:
+            raise CommandError(v.sysid, name, "UNKNOWN_MODE", str(exc)) from None
+
+        def shows_mode(hb: MAVLinkMessage) -> bool:
+            return bool(
+                hb._header.srcComponent == v.compid
+                and mode_name(hb.autopilot, hb.type, hb.custom_mode) == wanted
+            )
+
+        with net.expecting("HEARTBEAT", shows_mode, ref=v.key) as exp:
+            await self._run(v, msgs.do_set_mode(v.sysid, custom, sub), v.compid)
+            try:
+                await exp.wait(net.config.mode_timeout_s if timeout is None else timeout)
+            except TimeoutError:
+                raise CommandError(
+                    v.sysid, name, "MODE_NOT_REACHED", f"wanted {wanted}, heartbeat shows {v.mode}"
+                ) from None
+
+    async def arm(
+        self,
+        ref: VehicleRef,
+        *,
+        arm: bool = True,
+        force: bool = False,
+        timeout: float | None = None,
+    ) -> None:
+        """Arm (or disarm) with MAV_CMD_COMPONENT_ARM_DISARM and wait until the heartbeat
+        shows it; CommandError if refused or not shown (``NOT_ARMED``, ``NOT_DISARMED``)."""
+        net = self._net
+        v = net.fleet.get(ref)
+        name = command_name(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+
+        def shows(hb: MAVLinkMessage) -> bool:
+            armed = bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            return bool(hb._header.srcComponent == v.compid and armed == arm)
+
+        with net.expecting("HEARTBEAT", shows, ref=v.key) as exp:
+            await self._run(v, msgs.arm(v.sysid, arm=arm, force=force), v.compid)
+            try:
+                await exp.wait(net.config.mode_timeout_s if timeout is None else timeout)
+            except TimeoutError:
+                raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
+
+    async def takeoff(self, ref: VehicleRef, altitude_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above the vehicle. ArduPilot: p7 is that
+        relative altitude (in GUIDED). PX4: p7 is AMSL, so it is the vehicle's
+        GLOBAL_POSITION_INT altitude plus ``altitude_m``; without one, NaN params make PX4 use
+        its MIS_TAKEOFF_ALT (docs/mavlink.md "Commands")."""
+        v = self._net.fleet.get(ref)
+        alt: float | None = altitude_m
+        if v.autopilot == MAV_AUTOPILOT_PX4:
+            gp = v.message("GLOBAL_POSITION_INT")
+            alt = None if gp is None else gp.alt / 1000.0 + altitude_m
+        return await self._run(v, msgs.takeoff(v.sysid, alt), v.compid)
+
+    async def land(self, ref: VehicleRef) -> int:
+        """MAV_CMD_NAV_LAND at the vehicle's position."""
+        v = self._net.fleet.get(ref)
+        return await self._run(v, msgs.land(v.sysid), v.compid)
+
+    async def set_role_mode(
+        self, refs: Iterable[VehicleRef] | None = None, role: ModeRole = "brake"
+    ) -> dict[VehicleKey, str]:
+        """Put vehicles (default: every one not LOST) in the mode playing ``role`` for their
+        autopilot (``brake``: ArduCopter BRAKE, PX4 HOLD), concurrently. Never raises: returns
+        vehicle -> "OK" or the error text (for the Ctrl-C / fatal-error path)."""
+        fleet, now = self._net.fleet, self._net.now()
+        if refs is None:
+            targets = [v for v in fleet if v.health(now) is not LinkHealth.LOST]
+        else:
+            targets = [fleet.get(r) for r in refs]
+
+        async def one(v: Vehicle) -> str:
+            try:
+                await self.set_mode(v.key, role_mode(v.autopilot, role))
+            except (CommandError, ValueError) as exc:
+                return str(exc)
+            return "OK"
+
+        results = await asyncio.gather(*(one(v) for v in targets))
+        return {v.key: r for v, r in zip(targets, results, strict=True)}
+
+    # --- telemetry rates --------------------------------------------------------------------
+
+    async def set_message_interval(
+        self, ref: VehicleRef, msg_type: str, rate_hz: float | None
+    ) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for one message (``None`` default rate, 0 off)."""
+        v = self._net.fleet.get(ref)
+        m = msgs.set_message_interval(v.sysid, message_id(msg_type), rate_hz)
+        return await self._run(v, m, v.compid)
+
+    async def request_telemetry(
+        self, ref: VehicleRef, rates_hz: Iterable[tuple[str, float]] | None = None
+    ) -> dict[str, str]:
+        """Ask for each (message, Hz) — default ``config.telemetry_hz`` — concurrently;
+        returns message -> "ACCEPTED" or the error text (never raises for a refusal)."""
+        rates = list(self._net.config.telemetry_hz if rates_hz is None else rates_hz)
+
+        async def one(name: str, hz: float) -> str:
+            try:
+                await self.set_message_interval(ref, name, hz)
+                return "ACCEPTED"
+            except CommandError as exc:
+                self.stats["telemetry_requests_failed"] += 1
+                return exc.result
+
+        results = await asyncio.gather(*(one(n, hz) for n, hz in rates))
+        return {n: r for (n, _), r in zip(rates, results, strict=True)}
+
+    def _on_vehicle(self, v: Vehicle) -> None:
+        # A vehicle is discovered on a link, and links exist only while the network runs.
+        cfg = self._net.config
+        if cfg.request_telemetry and cfg.telemetry_hz:
+            self._net.spawn(self._request_telemetry(v))
+
+    async def _request_telemetry(self, v: Vehicle) -> None:
+        results = await self.request_telemetry(v.key)
+        refused = {k: r for k, r in results.items() if r != "ACCEPTED"}
+        if refused:
+            log.warning("vehicle %d: message intervals not set: %s", v.sysid, refused)
+
+
+__all__ = ["VehicleCommands"]
