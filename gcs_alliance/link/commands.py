@@ -1,4 +1,5 @@
-"""The command retry cycle: an explicit state machine (STYLE 4) and its async driver.
+"""The command retry cycle: an explicit state machine (CONTRIBUTING.md rule 4) and its async
+driver.
 
 A COMMAND_LONG/COMMAND_INT is sent, then we wait ``timeout_s`` for a COMMAND_ACK matched by
 (link, sysid, compid, command). No answer: resend (COMMAND_LONG with ``confirmation`` + 1) until
@@ -19,13 +20,16 @@ States and transitions (events ``Sent``, ``Ack(result)``, ``Timeout``)::
     IN_PROGRESS  --Timeout-->              TIMED_OUT
 
 :func:`step` is the whole machine (pure, no clock); :func:`run_command` drives it with a send
-function and an inbox of ack results that the caller registered *before* the first send.
+function, an inbox of ack results that the caller registered *before* the first send, and a
+:data:`Timer` that the waits are timed by (``asyncio.timeout``; a test passes a virtual clock's
+and steps time itself).
 """
 
 from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable
+from contextlib import AbstractAsyncContextManager
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
@@ -35,6 +39,10 @@ from gcs_alliance.link.messages import OutMessage, with_confirmation
 
 MAV_RESULT_ACCEPTED: int = mavlink.MAV_RESULT_ACCEPTED
 MAV_RESULT_IN_PROGRESS: int = mavlink.MAV_RESULT_IN_PROGRESS
+
+#: ``timer(seconds)``: an async context manager that raises TimeoutError out of its body once
+#: that many seconds have passed on its clock (:func:`asyncio.timeout`: the event loop's)
+Timer = Callable[[float], AbstractAsyncContextManager[object]]
 
 
 class CommandPhase(StrEnum):
@@ -123,11 +131,13 @@ async def run_command(
     acks: asyncio.Queue[int],
     message: OutMessage,
     policy: RetryPolicy,
+    timer: Timer = asyncio.timeout,
 ) -> CommandState:
     """Drive the retry cycle to its end: DONE (with ``result``) or TIMED_OUT.
 
     ``acks`` receives the MAV_RESULT of every matching COMMAND_ACK; it must be registered
-    with the dispatcher before this is called so an early ack is never lost.
+    with the dispatcher before this is called so an early ack is never lost. Each wait for an
+    ack lasts ``state.wait_s`` on ``timer``'s clock.
     """
     state = start()
     while not state.finished:
@@ -136,7 +146,7 @@ async def run_command(
             state = step(state, Sent(), policy)
             continue
         try:
-            async with asyncio.timeout(state.wait_s):
+            async with timer(state.wait_s):
                 result = await acks.get()
         except TimeoutError:
             state = step(state, Timeout(), policy)

@@ -41,7 +41,7 @@ from gcs_alliance.link.codec import (
     MAVLinkMessage,
     merge_counters,
 )
-from gcs_alliance.link.commands import RetryPolicy
+from gcs_alliance.link.commands import RetryPolicy, Timer
 from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
@@ -180,13 +180,20 @@ class Expectation:
 class Network:
     """Links, fleet, dispatch, discovery and heartbeat; ``commands`` and ``setpoints`` for
     output to vehicles. Use ``async with Network(cfg) as net`` or run ``net.run()`` in a
-    TaskGroup and ``await net.started.wait()``."""
+    TaskGroup and ``await net.started.wait()``.
+
+    ``clock`` (monotonic seconds) stamps every receive time; ``command_timer`` times the
+    commands' waits (:data:`~gcs_alliance.link.commands.Timer`: ``asyncio.timeout``, or a test's
+    virtual clock); ``transport_factory(url, sink)`` makes each link's transport (tests put
+    in-memory ones in).
+    """
 
     def __init__(
         self,
         config: NetworkConfig | None = None,
         *,
         clock: Clock = time.monotonic,
+        command_timer: Timer = asyncio.timeout,
         transport_factory: TransportFactory = make_transport,
     ) -> None:
         self.config = config or NetworkConfig()
@@ -219,7 +226,7 @@ class Network:
         #: setpoints out: ``net.setpoints.send(ref, ...)``, ``net.setpoints.send_batch(...)``
         self.setpoints = Setpoints(self)
         #: commands and vehicle actions: ``net.commands.arm(ref)``, ``.set_mode(ref, "GUIDED")``
-        self.commands = VehicleCommands(self)
+        self.commands = VehicleCommands(self, timer=command_timer)
 
     # --- life cycle -------------------------------------------------------------------------
 

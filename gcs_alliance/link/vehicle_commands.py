@@ -10,6 +10,10 @@ before the first send, so an early ack is never lost. Concurrent identical comma
 vehicle are serialised (one lock per key). Commands are named by pymavlink's ``MAV_CMD_*``
 constants, never by number; :func:`~gcs_alliance.link.codec.command_name` names them in errors.
 
+Time. Every wait here (for an ack, for a heartbeat to show a mode or the armed bit) is timed
+by the ``timer`` passed in (:data:`~gcs_alliance.link.commands.Timer`, default
+``asyncio.timeout``), so a test can step the retry cycle on a virtual clock.
+
 Everything here goes through the network's public API: ``fleet``, ``config``, ``send``,
 ``on_message``, ``on_vehicle``, ``expecting``, ``spawn`` and ``now``.
 """
@@ -35,13 +39,19 @@ from gcs_alliance.fleet.modes import (
 from gcs_alliance.fleet.state import Vehicle, VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import MAVLinkMessage, command_name, message_id, result_name
-from gcs_alliance.link.commands import MAV_RESULT_ACCEPTED, CommandPhase, RetryPolicy, run_command
+from gcs_alliance.link.commands import (
+    MAV_RESULT_ACCEPTED,
+    CommandPhase,
+    RetryPolicy,
+    Timer,
+    run_command,
+)
 from gcs_alliance.link.health import LinkHealth
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 
 if TYPE_CHECKING:
-    from gcs_alliance.link.network import Network
+    from gcs_alliance.link.network import Expectation, Network
 
 log = logging.getLogger(__name__)
 
@@ -53,12 +63,14 @@ ACCEPTED: tuple[int, ...] = (MAV_RESULT_ACCEPTED,)
 class VehicleCommands:
     """Commands and vehicle actions over a network (``net.commands``; the network makes one).
 
-    ``stats`` counts ``commands``, ``transmissions``, ``accepted``, ``refused``, ``timeouts``
-    and ``telemetry_requests_failed`` (also in ``net.counters["commands"]``).
+    ``timer`` times every wait (see the module's doc). ``stats`` counts ``commands``,
+    ``transmissions``, ``accepted``, ``refused``, ``timeouts`` and
+    ``telemetry_requests_failed`` (also in ``net.counters["commands"]``).
     """
 
-    def __init__(self, net: Network) -> None:
+    def __init__(self, net: Network, *, timer: Timer = asyncio.timeout) -> None:
         self._net = net
+        self._timer = timer
         self._acks: dict[AckKey, asyncio.Queue[int]] = {}
         self._locks: dict[AckKey, asyncio.Lock] = {}
         self.stats: dict[str, int] = {
@@ -142,7 +154,8 @@ class VehicleCommands:
             inbox: asyncio.Queue[int] = asyncio.Queue(16)
             self._acks[key] = inbox  # registered before the first send
             try:
-                state = await run_command(send, inbox, message, policy or net.config.retry)
+                policy = policy or net.config.retry
+                state = await run_command(send, inbox, message, policy, self._timer)
             finally:
                 del self._acks[key]
         name = command_name(command)
@@ -192,7 +205,7 @@ class VehicleCommands:
         with net.expecting("HEARTBEAT", shows_mode, ref=v.key) as exp:
             await self._run(v, msgs.do_set_mode(v.sysid, custom, sub), v.compid)
             try:
-                await exp.wait(net.config.mode_timeout_s if timeout is None else timeout)
+                await self._shown(exp, timeout)
             except TimeoutError:
                 raise CommandError(
                     v.sysid, name, "MODE_NOT_REACHED", f"wanted {wanted}, heartbeat shows {v.mode}"
@@ -219,9 +232,15 @@ class VehicleCommands:
         with net.expecting("HEARTBEAT", shows, ref=v.key) as exp:
             await self._run(v, msgs.arm(v.sysid, arm=arm, force=force), v.compid)
             try:
-                await exp.wait(net.config.mode_timeout_s if timeout is None else timeout)
+                await self._shown(exp, timeout)
             except TimeoutError:
                 raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
+
+    async def _shown(self, exp: Expectation, timeout: float | None) -> None:
+        """Wait for the heartbeat ``exp`` expects: ``timeout`` s, default ``mode_timeout_s``;
+        TimeoutError if it did not come."""
+        async with self._timer(self._net.config.mode_timeout_s if timeout is None else timeout):
+            await asyncio.shield(exp.future)
 
     async def takeoff(self, ref: VehicleRef, altitude_m: float) -> int:
         """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above the vehicle. ArduPilot: p7 is that

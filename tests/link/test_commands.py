@@ -1,5 +1,5 @@
-"""The command retry cycle: the pure machine, and the Network driving it over an in-memory
-transport (no sockets)."""
+"""The command retry cycle: the pure machine, its driver and the network's commands over an
+in-memory transport (no sockets), timed by a virtual clock the tests step (no wall delays)."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.errors import CommandError
 from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.commands import (
     Ack,
     CommandPhase,
@@ -18,11 +19,14 @@ from gcs_alliance.link.commands import (
     RetryPolicy,
     Sent,
     Timeout,
+    run_command,
     start,
     step,
 )
+from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from tests.link.memory import MemoryTransport, ScriptedVehicle
+from tests.link.virtual_clock import VirtualClock
 
 ARM, TAKEOFF, LAND, SET_MODE, SET_MESSAGE_INTERVAL = (
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
@@ -97,7 +101,34 @@ def test_policy_validation() -> None:
         RetryPolicy(timeout_s=0)
 
 
-# --- the Network's command path over an in-memory transport -------------------------------
+async def test_run_command_waits_on_the_clock_it_is_given() -> None:
+    """The driver alone: silence resends after the timeout; each IN_PROGRESS restarts the
+    long wait (4 s after the first one it still waits, the limit being 3 s per ack)."""
+    clock = VirtualClock()
+    sent: list[OutMessage] = []
+    acks: asyncio.Queue[int] = asyncio.Queue()
+
+    async def send(m: OutMessage) -> None:
+        sent.append(m)
+
+    message = msgs.command_long(1, ARM, (1.0,))
+    task = asyncio.create_task(run_command(send, acks, message, POLICY, clock.timeout))
+    await clock.waiting(0.5)
+    clock.advance(0.5)  # no answer: resent
+    await clock.waiting(0.5)
+    acks.put_nowait(IN_PROGRESS)
+    await clock.waiting(3.0)
+    clock.advance(2.0)
+    acks.put_nowait(IN_PROGRESS)
+    await clock.waiting(3.0)
+    clock.advance(2.0)
+    acks.put_nowait(ACCEPTED)
+    state = await task
+    assert (state.phase, state.attempt, state.result) == (CommandPhase.DONE, 2, ACCEPTED)
+    assert state.in_progress_acks == 2 and [m["confirmation"] for m in sent] == [0, 1]
+
+
+# --- the network's commands over an in-memory transport ----------------------------------
 
 
 FAST = NetworkConfig(
@@ -107,6 +138,9 @@ FAST = NetworkConfig(
     request_telemetry=False,
     mode_timeout_s=0.5,
 )
+WAIT, IN_PROGRESS_WAIT = FAST.command_timeout_s, FAST.command_in_progress_timeout_s
+
+RigT = tuple[Network, ScriptedVehicle, VirtualClock]
 
 
 class Rig:
@@ -120,47 +154,55 @@ class Rig:
 
 
 @pytest.fixture
-async def rig() -> AsyncIterator[tuple[Network, ScriptedVehicle]]:
+async def rig() -> AsyncIterator[RigT]:
     r = Rig()
+    clock = VirtualClock()
     async with asyncio.timeout(20):
-        async with Network(FAST, transport_factory=r.factory) as net:
+        net = Network(FAST, command_timer=clock.timeout, transport_factory=r.factory)
+        async with net:
             await net.add_link(parse_url("udpout:127.0.0.1:9"))
             vehicle = ScriptedVehicle(r.transports[0], sysid=3)
             vehicle.heartbeat()
             await net.wait_vehicle(3, timeout=1.0)
-            yield net, vehicle
+            yield net, vehicle, clock
 
 
-async def test_command_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
+async def test_command_accepted(rig: RigT) -> None:
+    net, veh, _ = rig
     assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
     assert len(veh.commands) == 1 and veh.commands[0].confirmation == 0
     assert net.commands.stats["accepted"] == 1
 
 
-async def test_command_retried_after_silence(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
+async def test_command_retried_after_silence(rig: RigT) -> None:
+    net, veh, clock = rig
     veh.script[ARM] = [None, None, ACCEPTED]
-    assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
+    task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+    for _ in range(2):  # unanswered: the timeout passes, the command is resent
+        await clock.waiting(WAIT)
+        clock.advance(WAIT)
+    assert await task == ACCEPTED
     assert [c.confirmation for c in veh.commands] == [0, 1, 2]
     assert net.commands.stats["transmissions"] == 3
 
 
-async def test_command_timeout_names_vehicle_and_command(
-    rig: tuple[Network, ScriptedVehicle],
-) -> None:
-    net, veh = rig
+async def test_command_timeout_names_vehicle_and_command(rig: RigT) -> None:
+    net, veh, clock = rig
     veh.script[LAND] = [None]
+    task = asyncio.create_task(net.commands.land(3))
+    for _ in range(3):
+        await clock.waiting(WAIT)
+        clock.advance(WAIT)
     with pytest.raises(CommandError) as info:
-        await net.commands.land(3)
+        await task
     e = info.value
     assert (e.sysid, e.command, e.result) == (3, "MAV_CMD_NAV_LAND", "TIMEOUT")
     assert len(veh.commands) == 3
     assert "vehicle 3: MAV_CMD_NAV_LAND refused: TIMEOUT" in str(e)
 
 
-async def test_refusal_raises_with_the_mav_result(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
+async def test_refusal_raises_with_the_mav_result(rig: RigT) -> None:
+    net, veh, _ = rig
     veh.script[ARM] = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED]
     with pytest.raises(CommandError) as info:
         await net.commands.command(3, ARM, 1.0)
@@ -174,53 +216,45 @@ async def test_refusal_raises_with_the_mav_result(rig: tuple[Network, ScriptedVe
     assert await net.commands.command(3, ARM, 1.0, accept=(1,)) == 1
 
 
-async def test_in_progress_then_accepted(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
-    # IN_PROGRESS at once, then nothing for longer than the plain timeout, then the final ack
+async def test_in_progress_then_accepted(rig: RigT) -> None:
+    net, veh, clock = rig
     veh.script[TAKEOFF] = [IN_PROGRESS]
-
-    async def finish_later() -> None:
-        await asyncio.sleep(0.15)  # > 0.05 s command timeout, < 0.3 s in-progress timeout
-        veh.transport.inject(
-            veh.frame(mavlink.MAVLink_command_ack_message(TAKEOFF, ACCEPTED, 0, 0, 255, 190))
-        )
-
-    task = asyncio.create_task(finish_later())
-    assert await net.commands.command(3, TAKEOFF, p7=10.0) == ACCEPTED
-    await task
+    task = asyncio.create_task(net.commands.command(3, TAKEOFF, p7=10.0))
+    await clock.waiting(IN_PROGRESS_WAIT)  # IN_PROGRESS came: the long wait, no resend
+    clock.advance(0.15)  # > the 0.05 s command timeout, < the 0.3 s in-progress timeout
+    veh.transport.inject(
+        veh.frame(mavlink.MAVLink_command_ack_message(TAKEOFF, ACCEPTED, 0, 0, 255, 190))
+    )
+    assert await task == ACCEPTED
     assert len(veh.commands) == 1
 
 
-async def test_in_progress_without_final_ack_times_out(
-    rig: tuple[Network, ScriptedVehicle],
-) -> None:
-    net, veh = rig
+async def test_in_progress_without_final_ack_times_out(rig: RigT) -> None:
+    net, veh, clock = rig
     veh.script[TAKEOFF] = [IN_PROGRESS]
+    task = asyncio.create_task(net.commands.command(3, TAKEOFF))
+    await clock.waiting(IN_PROGRESS_WAIT)
+    clock.advance(IN_PROGRESS_WAIT)
     with pytest.raises(CommandError, match="TIMEOUT"):
-        await net.commands.command(3, TAKEOFF)
+        await task
     assert len(veh.commands) == 1
 
 
-async def test_ack_for_another_gcs_or_command_is_ignored(
-    rig: tuple[Network, ScriptedVehicle],
-) -> None:
-    net, veh = rig
+async def test_ack_for_another_gcs_or_command_is_ignored(rig: RigT) -> None:
+    net, veh, clock = rig
     veh.script[ARM] = [None, ACCEPTED]
     other_gcs = veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 200, 190))
     other_cmd = veh.frame(mavlink.MAVLink_command_ack_message(LAND, DENIED, 0, 0, 255, 190))
-
-    async def noise() -> None:
-        await asyncio.sleep(0)
-        veh.transport.inject(other_gcs + other_cmd)
-
-    task = asyncio.create_task(noise())
-    assert await net.commands.command(3, ARM, 1.0) == ACCEPTED
-    await task
+    task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+    await clock.waiting(WAIT)  # the first send, unanswered
+    veh.transport.inject(other_gcs + other_cmd)  # neither is an answer to it
+    clock.advance(WAIT)
+    assert await task == ACCEPTED
     assert len(veh.commands) == 2
 
 
-async def test_concurrent_commands_to_one_vehicle(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
+async def test_concurrent_commands_to_one_vehicle(rig: RigT) -> None:
+    net, veh, _ = rig
     results = await asyncio.gather(
         net.commands.command(3, ARM, 1.0),
         net.commands.command(3, SET_MESSAGE_INTERVAL, 32, 100000),
@@ -230,8 +264,8 @@ async def test_concurrent_commands_to_one_vehicle(rig: tuple[Network, ScriptedVe
     assert [c.command for c in veh.commands].count(ARM) == 2
 
 
-async def test_set_mode_waits_for_the_heartbeat(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, veh = rig
+async def test_set_mode_waits_for_the_heartbeat(rig: RigT) -> None:
+    net, veh, _ = rig
 
     def answer_with_heartbeat(m: object) -> None:
         on_send(m)
@@ -245,11 +279,13 @@ async def test_set_mode_waits_for_the_heartbeat(rig: tuple[Network, ScriptedVehi
     assert net.fleet.get(3).mode == "GUIDED"
 
 
-async def test_set_mode_not_reached_and_unknown(rig: tuple[Network, ScriptedVehicle]) -> None:
-    net, _veh = rig
+async def test_set_mode_not_reached_and_unknown(rig: RigT) -> None:
+    net, _veh, clock = rig
+    task = asyncio.create_task(net.commands.set_mode(3, "LOITER", timeout=0.1))
+    await clock.waiting(0.1)  # acked; now the wait for a heartbeat that shows LOITER
+    clock.advance(0.1)
     with pytest.raises(CommandError) as info:
-        # acked, but the heartbeat never shows it
-        await net.commands.set_mode(3, "LOITER", timeout=0.1)
+        await task
     assert info.value.result == "MODE_NOT_REACHED" and "heartbeat shows STABILIZE" in str(
         info.value
     )
