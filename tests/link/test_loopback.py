@@ -229,7 +229,8 @@ async def test_expect_and_request_for_protocol_clients() -> None:
         assert reply.param_value == 3.0 and len(asked) == 2
         with pytest.raises(TimeoutError):
             await net.expect("MISSION_ACK", ref=1, timeout=0.05, send=msgs.mission_count(1, 0))
-        assert fake.of_type("MISSION_COUNT")[0].count == 0
+        (count,) = await fake.wait_for("MISSION_COUNT")  # sent, though never answered
+        assert count.count == 0
         seen: list[int] = []
         off = net.on_message("PARAM_VALUE", lambda m, link: seen.append(link.id))
         await net.request(1, msgs.param_request_read(1, "X"), "PARAM_VALUE", timeout=0.5)

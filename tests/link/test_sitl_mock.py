@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 
 import numpy as np
 import pytest
@@ -111,14 +111,10 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
                 return bool(m.z < -19.0)  # type: ignore[attr-defined]
 
             await net.expect("LOCAL_POSITION_NED", high, ref=2, timeout=10.0)
-            if px4:  # offboard needs setpoints streaming before the switch
-                for _ in range(5):
-                    net.setpoints.send(2, velocity=(0.0, 0.0, 0.0))
-                    await asyncio.sleep(0.02)
-                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+            stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+            if px4:  # OFFBOARD needs setpoints streaming before the switch
+                await _until(swarm, swarm.vehicle(2).offboard_signal)
                 await net.commands.set_mode(2, "OFFBOARD")
-            else:
-                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
 
             def moving_north(m: object) -> bool:
                 return bool(abs(m.vx - 5.0) < 0.3 and abs(m.vy) < 0.3)  # type: ignore[attr-defined]
@@ -131,6 +127,14 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
             assert net.links[1].counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] > 0
         finally:
             await net.__aexit__(None, None, None)
+
+
+async def _until(swarm: Swarm, condition: Callable[[], bool], sim_s: float = 5.0) -> None:
+    """Step the mock's sim time until ``condition()`` holds (AssertionError after ``sim_s``)."""
+    t_end = swarm.sim_time + sim_s
+    while not condition():
+        assert swarm.sim_time < t_end, f"condition not met within {sim_s} sim s"
+        await swarm.wait_sim_time(swarm.sim_time + 0.05, timeout=5.0)
 
 
 async def _stream(net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
