@@ -27,13 +27,11 @@ import contextlib
 import logging
 import time
 from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
-from dataclasses import dataclass
 from functools import partial
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.state import Fleet, FleetConfig, GeoOrigin, Vehicle, VehicleRef
+from gcs_alliance.fleet.state import Fleet, Vehicle, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
@@ -41,8 +39,10 @@ from gcs_alliance.link.codec import (
     MAVLinkMessage,
     merge_counters,
 )
-from gcs_alliance.link.commands import RetryPolicy, Timer
-from gcs_alliance.link.health import HealthChange, HealthPolicy, HealthTracker, LinkHealth
+from gcs_alliance.link.commands import Timer
+from gcs_alliance.link.config import DEFAULT_TELEMETRY_HZ, NetworkConfig
+from gcs_alliance.link.expectation import Expectation, Predicate
+from gcs_alliance.link.health import HealthChange, HealthTracker, LinkHealth
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.setpoints import Setpoints
@@ -56,125 +56,10 @@ log = logging.getLogger(__name__)
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 
-DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
-    ("LOCAL_POSITION_NED", 10.0),
-    ("GLOBAL_POSITION_INT", 10.0),
-    ("ATTITUDE", 10.0),
-    ("SYS_STATUS", 1.0),
-    ("BATTERY_STATUS", 1.0),
-)
-
 MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
-Predicate = Callable[[MAVLinkMessage], bool]
 TransportFactory = Callable[[LinkUrl, Sink], Transport]
 Handler = Callable[["Link", Vehicle | None, MAVLinkMessage, Peer], None]
 Clock = Callable[[], float]
-
-
-@dataclass(frozen=True)
-class NetworkConfig:
-    """Settings of a :class:`Network` (seconds, hertz; MAVLINK.md for the defaults).
-
-    ``command_attempts`` counts transmissions (3 = MAVSDK's "0.5 s x 3"). ``telemetry_hz``
-    is requested with SET_MESSAGE_INTERVAL from each vehicle when it is discovered (if
-    ``request_telemetry``). ``origin``/``position_source`` set the mission frame of the fleet
-    (see :mod:`gcs_alliance.fleet.state`). ``send_queue_size`` bounds each link's command queue.
-    ``fast_parse`` enables the one-frame-datagram fast path of :class:`FrameParser`.
-    """
-
-    gcs_sysid: int = 255
-    gcs_compid: int = 190
-    heartbeat_hz: float = 1.0
-    stale_after_s: float = 3.0
-    lost_after_s: float = 5.0
-    command_timeout_s: float = 0.5
-    command_attempts: int = 3
-    command_in_progress_timeout_s: float = 3.0
-    mode_timeout_s: float = 3.0
-    tlog_path: Path | None = None
-    telemetry_hz: tuple[tuple[str, float], ...] = DEFAULT_TELEMETRY_HZ
-    request_telemetry: bool = True
-    origin: GeoOrigin | None = None
-    position_source: Literal["local", "global"] | None = None
-    geodesy: Literal["wgs84", "flat"] = "wgs84"
-    earth_radius_m: float = 6_371_000.0
-    send_queue_size: int = 1024
-    health_interval_s: float = 0.2
-    fast_parse: bool = True
-
-    def __post_init__(self) -> None:
-        if not (1 <= self.gcs_sysid <= 255 and 0 <= self.gcs_compid <= 255):
-            raise ValueError("gcs_sysid must be 1..255 and gcs_compid 0..255")
-        if self.heartbeat_hz <= 0:
-            raise ValueError("heartbeat_hz must be > 0")
-
-    @property
-    def retry(self) -> RetryPolicy:
-        return RetryPolicy(
-            self.command_timeout_s, self.command_attempts, self.command_in_progress_timeout_s
-        )
-
-    @property
-    def fleet(self) -> FleetConfig:
-        return FleetConfig(
-            origin=self.origin,
-            position_source=self.position_source,
-            health=HealthPolicy(self.stale_after_s, self.lost_after_s),
-            geodesy=self.geodesy,
-            earth_radius_m=self.earth_radius_m,
-        )
-
-
-class Expectation:
-    """A registered wait for the first inbound message matching types, vehicle and predicate.
-
-    Created by :meth:`Network.expecting` (registered at once, before anything is sent); use as
-    a context manager so it is unregistered on every path.
-    """
-
-    def __init__(
-        self,
-        net: Network,
-        types: Collection[str],
-        predicate: Predicate | None,
-        ref: VehicleRef | None,
-    ) -> None:
-        self._net = net
-        self.types = tuple(types)
-        self._predicate = predicate
-        self._ref = ref
-        self.future: asyncio.Future[MAVLinkMessage] = asyncio.get_running_loop().create_future()
-        for t in self.types:
-            net.on_message(t, self._check)
-
-    def _check(self, msg: MAVLinkMessage, link: Link) -> None:
-        if self.future.done():
-            return
-        if self._ref is not None and not self._net.fleet.matches(
-            self._ref, link.id, msg._header.srcSystem
-        ):
-            return
-        if self._predicate is not None and not self._predicate(msg):
-            return
-        self.future.set_result(msg)
-
-    async def wait(self, timeout: float) -> MAVLinkMessage:
-        """The matching message; TimeoutError after ``timeout`` seconds."""
-        try:
-            async with asyncio.timeout(timeout):
-                return await asyncio.shield(self.future)
-        finally:
-            self.close()
-
-    def close(self) -> None:
-        for t in self.types:
-            self._net.off_message(t, self._check)
-
-    def __enter__(self) -> Expectation:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class Network:
@@ -217,8 +102,8 @@ class Network:
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
         }
-        # STYLE 10: every type of the dialect maps to None (record only) or its dispatcher; a
-        # type missing from the table is not in the dialect and is logged once.
+        # CONTRIBUTING.md rule 10: every type of the dialect maps to None (record only) or its
+        # dispatcher; a type missing from the table is not in the dialect and is logged once.
         self._dispatch: dict[str, Handler | None] = dict.fromkeys(MESSAGE_CLASSES)
         self._dispatch[BAD_DATA_TYPE] = None
         for t in self._handlers:
@@ -618,4 +503,5 @@ class Network:
         }
 
 
+# NetworkConfig and Expectation live in their own modules; importable from here as before.
 __all__ = ["DEFAULT_TELEMETRY_HZ", "Expectation", "Network", "NetworkConfig"]

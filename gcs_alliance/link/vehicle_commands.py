@@ -51,7 +51,8 @@ from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 
 if TYPE_CHECKING:
-    from gcs_alliance.link.network import Expectation, Network
+    from gcs_alliance.link.expectation import Expectation
+    from gcs_alliance.link.network import Network
 
 log = logging.getLogger(__name__)
 
