@@ -187,6 +187,10 @@ class Network:
     def links(self) -> list[Link]:
         return list(self._links)
 
+    def link(self, link_id: int) -> Link:
+        """The link of that id (``vehicle.link``); IndexError if there is none."""
+        return self._links[link_id]
+
     @property
     def tlog(self) -> TlogWriter | None:
         """The tlog every frame is written to while running (``config.tlog_path``), or None."""

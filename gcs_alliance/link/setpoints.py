@@ -65,7 +65,7 @@ class Setpoints:
             frame=frame,
             target_component=v.compid,
         )
-        net.stream(v.key, STREAM, message)
+        net.link(v.link).offer((v.sysid, STREAM), message, v.peer)
 
     def send_batch(
         self,

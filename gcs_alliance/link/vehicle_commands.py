@@ -58,7 +58,7 @@ log = logging.getLogger(__name__)
 
 #: (link id, sysid, compid, command): what a COMMAND_ACK is matched by
 AckKey = tuple[int, int, int, int]
-ACCEPTED: tuple[int, ...] = (MAV_RESULT_ACCEPTED,)
+ONLY_ACCEPTED: tuple[int, ...] = (MAV_RESULT_ACCEPTED,)
 
 
 class VehicleCommands:
@@ -96,7 +96,7 @@ class VehicleCommands:
         p7: float = 0.0,
         *,
         compid: int | None = None,
-        accept: Collection[int] = ACCEPTED,
+        accept: Collection[int] = ONLY_ACCEPTED,
         policy: RetryPolicy | None = None,
     ) -> int:
         """Send a COMMAND_LONG through the retry cycle; the MAV_RESULT if it is in ``accept``,
@@ -119,7 +119,7 @@ class VehicleCommands:
         y: int = 0,
         z: float = 0.0,
         compid: int | None = None,
-        accept: Collection[int] = ACCEPTED,
+        accept: Collection[int] = ONLY_ACCEPTED,
         policy: RetryPolicy | None = None,
     ) -> int:
         """As :meth:`command`, with COMMAND_INT (lat/lon as degE7 ``x``/``y``)."""
@@ -135,7 +135,7 @@ class VehicleCommands:
         v: Vehicle,
         message: OutMessage,
         compid: int,
-        accept: Collection[int] = ACCEPTED,
+        accept: Collection[int] = ONLY_ACCEPTED,
         policy: RetryPolicy | None = None,
     ) -> int:
         """Run a COMMAND_LONG/COMMAND_INT (its ``command`` field names it) to ``v`` through
