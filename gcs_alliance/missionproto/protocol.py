@@ -29,7 +29,8 @@ from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy
 from gcs_alliance.errors import FleetError, MissionProtocolError
 from gcs_alliance.fleet.state import VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
-from gcs_alliance.link.network import Link, Network
+from gcs_alliance.link.link import Link
+from gcs_alliance.link.network import Network
 from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
 from gcs_alliance.mission.items import Item, mission_type_name
 from gcs_alliance.mission.model import Mission

@@ -2,12 +2,12 @@
 time driving the core's phase machine and control law (:func:`control_tick`, the very code
 ``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
 
-Time is vehicle time (docs/algorithm.md §2): a tick happens when the fleet's telemetry clock
-(``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission start)
-has advanced by one control period, so the loop runs unchanged against a simulator running 5
-or 20 times faster than real time. Each vehicle's last sample is extrapolated to the tick time
-with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s`` of vehicle
-time, or whose link the network declares lost, is lost for the phase machine.
+Time is vehicle time (docs/algorithm.md section 2): a tick happens when the fleet's telemetry
+clock (``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission
+start) has advanced by one control period, so the loop runs unchanged against a simulator
+running 5 or 20 times faster than real time. Each vehicle's last sample is extrapolated to the
+tick time with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s``
+of vehicle time, or whose link the network declares lost, is lost for the phase machine.
 """
 
 from __future__ import annotations
@@ -276,7 +276,7 @@ async def _fly(
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                await asyncio.shield(net.set_role_mode(keys, "brake"))
+                await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
         raise
     finally:
         stats.wall_end = time.perf_counter()
@@ -308,9 +308,9 @@ def _finish(
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
     if action == "land":
-        await asyncio.gather(*(net.land(k) for k in keys), return_exceptions=True)
+        await asyncio.gather(*(net.commands.land(k) for k in keys), return_exceptions=True)
     else:
-        await net.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
+        await net.commands.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
 
 
 @dataclass(frozen=True)
@@ -575,7 +575,7 @@ class ControlLoop:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
                 for k in self.px4:
-                    tg.create_task(net.set_mode(k, "OFFBOARD"))
+                    tg.create_task(net.commands.set_mode(k, "OFFBOARD"))
             metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
             self.writer.write_events(tick.events)
             self.writer.write_step(snap, tick.decision, metrics, altitude_m=-arrays.down)
@@ -654,12 +654,11 @@ class ControlLoop:
         wanted: np.ndarray,
         snapshot_wall: float,
     ) -> None:
-        """Velocity v + u dt and acceleration u (docs/algorithm.md §8) to the ``wanted`` vehicles
-        that
-        are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each vehicle's
-        own, with a vertical velocity that holds its alliance's altitude (no position fields:
-        ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
-        and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
+        """Velocity v + u dt and acceleration u (docs/algorithm.md section 8) to the ``wanted``
+        vehicles that are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each
+        vehicle's own, with a vertical velocity that holds its alliance's altitude (no position
+        fields: ArduCopter would read a partly ignored position as a target at x = y = 0), all
+        packed and sent at once (``net.setpoints.send_batch``). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
         send = np.flatnonzero(wanted & (g.alliance >= 0))
@@ -677,7 +676,7 @@ class ControlLoop:
             afx=accel[:, 0],
             afy=accel[:, 1],
         )
-        sent_at = self.net.send_setpoints(
+        sent_at = self.net.setpoints.send_batch(
             [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
         )
         rx = receive_time[send]

@@ -257,12 +257,14 @@ class Operator:
 
     @staticmethod
     async def _modes(net: Network, keys: list[VehicleKey], role: ModeRole) -> dict[int, str]:
-        results = await net.set_role_mode(keys, role)
+        results = await net.commands.set_role_mode(keys, role)
         return {k.sysid: r for k, r in results.items()}
 
     @staticmethod
     async def _land(net: Network, keys: list[VehicleKey]) -> dict[int, str]:
-        results = await asyncio.gather(*(net.land(k) for k in keys), return_exceptions=True)
+        results = await asyncio.gather(
+            *(net.commands.land(k) for k in keys), return_exceptions=True
+        )
         return {
             k.sysid: "OK" if not isinstance(r, BaseException) else str(r)
             for k, r in zip(keys, results, strict=True)

@@ -43,11 +43,27 @@ def _modules() -> Iterator[tuple[str, Path]]:
             yield ".".join(parts), path
 
 
-def _imports(module: str, path: Path) -> Iterator[tuple[str, int]]:
-    """(imported module, line) of every import in the file, relative ones resolved."""
+def _type_only_lines(tree: ast.AST) -> set[int]:
+    """Lines of the imports under ``if TYPE_CHECKING:`` (for annotations only; never run)."""
+    lines: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING":
+            for inner in node.body:
+                for sub in ast.walk(inner):
+                    if isinstance(sub, ast.Import | ast.ImportFrom):
+                        lines.add(sub.lineno)
+    return lines
+
+
+def _imports(module: str, path: Path, at_run_time: bool = False) -> Iterator[tuple[str, int]]:
+    """(imported module, line) of every import in the file, relative ones resolved;
+    ``at_run_time``: without those under ``if TYPE_CHECKING:``."""
     tree = ast.parse(path.read_text(), str(path))
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    skip = _type_only_lines(tree) if at_run_time else set()
     for node in ast.walk(tree):
+        if getattr(node, "lineno", None) in skip:
+            continue
         if isinstance(node, ast.Import):
             for alias in node.names:
                 yield alias.name, node.lineno
@@ -112,7 +128,8 @@ def test_no_import_cycles() -> None:
     known = dict(_modules())
     graph: dict[str, set[str]] = {m: set() for m in known}
     for module, path in known.items():
-        for target, _ in _imports(module, path):
+        # a type-only import back (``if TYPE_CHECKING:``) names a type; it imports nothing
+        for target, _ in _imports(module, path, at_run_time=True):
             if target in known and target != module:
                 graph[module].add(target)
     # a package's __init__ re-exporting its modules is not a cycle with them
