@@ -1,9 +1,11 @@
 """Autopilot personalities: ArduCopter and PX4 mode numbers and command behaviour.
 
 Everything that differs between the two autopilots on the wire lives in one frozen
-:class:`Personality`; the vehicle's protocol code asks it and never tests the autopilot's name.
-Mode numbers are the real ones (MAVLINK.md, Modes). The mock's flight code only knows a handful
-of *behaviours* (hold, guided, auto, rtl, land, takeoff); each mode maps to one.
+:class:`Personality`; the vehicle's protocol code asks it. Modes are :class:`Mode` enums, one
+:class:`~enum.IntEnum` per autopilot (:class:`CopterMode`, :class:`Px4Mode`) whose values are
+the real ``custom_mode`` numbers (docs/mavlink.md, Modes) and whose names print as the
+autopilots name them (``GUIDED``, ``OFFBOARD``). The mock's flight code only knows a handful of
+*behaviours* (hold, guided, auto, rtl, land, takeoff); each mode carries one.
 
 The ArduPilot personality is ArduCopter for every airframe: a fixed-wing vehicle keeps
 ArduCopter's mode numbers and HEARTBEAT type QUADROTOR (clients would otherwise decode its modes
@@ -15,9 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 from types import MappingProxyType
 from typing import Literal
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 
 class Behaviour(StrEnum):
@@ -31,21 +35,70 @@ class Behaviour(StrEnum):
     TAKEOFF = "takeoff"
 
 
-# MAV_RESULT
-ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED, IN_PROGRESS = 0, 1, 2, 3, 4, 5
+class Mode(IntEnum):
+    """A flight mode: its value is the HEARTBEAT ``custom_mode``, its name the autopilot's.
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_TYPE_FIXED_WING = 1
-MAV_TYPE_QUADROTOR = 2
+    Each member also carries its :class:`Behaviour` and whether entering it needs a position
+    estimate. ``str(mode)`` is the name (``f"{mode}"`` prints ``GUIDED``, not ``4``).
+    """
 
-
-@dataclass(frozen=True)
-class Mode:
-    name: str
-    custom_mode: int
     behaviour: Behaviour
-    needs_position: bool = True
+    needs_position: bool
+
+    def __new__(cls, custom_mode: int, behaviour: Behaviour, needs_position: bool = True) -> Mode:
+        member = int.__new__(cls, custom_mode)
+        member._value_ = custom_mode
+        member.behaviour = behaviour
+        member.needs_position = needs_position
+        return member
+
+    @property
+    def custom_mode(self) -> int:
+        return int(self)
+
+    def __str__(self) -> str:
+        return self.name
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """PX4 custom_mode = main << 16 | sub << 24 (docs/mavlink.md, Modes)."""
+    return (main << 16) | (sub << 24)
+
+
+# PX4's own numbering (px4_custom_mode.h), not a MAVLink enum.
+PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
+PX4_MAIN_OFFBOARD, PX4_MAIN_STABILIZED = 6, 7
+PX4_AUTO_TAKEOFF, PX4_AUTO_LOITER, PX4_AUTO_MISSION, PX4_AUTO_RTL, PX4_AUTO_LAND = 2, 3, 4, 5, 6
+
+B = Behaviour
+
+
+class CopterMode(Mode):
+    """ArduCopter's modes (the ones the mock flies), numbered as pymavlink's COPTER_MODE_*."""
+
+    STABILIZE = mavlink.COPTER_MODE_STABILIZE, B.HOLD, False
+    ALT_HOLD = mavlink.COPTER_MODE_ALT_HOLD, B.HOLD, False
+    AUTO = mavlink.COPTER_MODE_AUTO, B.AUTO
+    GUIDED = mavlink.COPTER_MODE_GUIDED, B.GUIDED
+    LOITER = mavlink.COPTER_MODE_LOITER, B.HOLD
+    RTL = mavlink.COPTER_MODE_RTL, B.RTL
+    LAND = mavlink.COPTER_MODE_LAND, B.LAND, False
+    BRAKE = mavlink.COPTER_MODE_BRAKE, B.HOLD
+
+
+class Px4Mode(Mode):
+    """PX4's modes: custom_mode = main << 16 | sub << 24 (:func:`px4_custom_mode`)."""
+
+    MANUAL = px4_custom_mode(PX4_MAIN_MANUAL), B.HOLD, False
+    ALTCTL = px4_custom_mode(PX4_MAIN_ALTCTL), B.HOLD, False
+    POSCTL = px4_custom_mode(PX4_MAIN_POSCTL), B.HOLD
+    TAKEOFF = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF), B.TAKEOFF
+    HOLD = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER), B.HOLD
+    MISSION = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_MISSION), B.AUTO
+    RTL = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_RTL), B.RTL
+    LAND = px4_custom_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND), B.LAND, False
+    OFFBOARD = px4_custom_mode(PX4_MAIN_OFFBOARD), B.GUIDED
+    STABILIZED = px4_custom_mode(PX4_MAIN_STABILIZED), B.HOLD, False
 
 
 @dataclass(frozen=True)
@@ -53,16 +106,16 @@ class Personality:
     """One autopilot's conventions (see the module docstring)."""
 
     name: Literal["ardupilot", "px4"]
-    autopilot: int
-    modes: tuple[Mode, ...]
-    default_mode: str
-    guided_mode: str  # the mode in which setpoints are accepted
-    auto_mode: str
-    hold_mode: str
-    land_mode: str
-    rtl_mode: str
-    takeoff_mode: str | None  # PX4 has a TAKEOFF mode; ArduCopter takes off in GUIDED
-    mode_after_takeoff: str | None  # None: stay in the mode the takeoff was commanded in
+    autopilot: int  # MAV_AUTOPILOT
+    modes: type[Mode]
+    default_mode: Mode
+    guided_mode: Mode  # the mode in which setpoints are accepted
+    auto_mode: Mode
+    hold_mode: Mode
+    land_mode: Mode
+    rtl_mode: Mode
+    takeoff_mode: Mode | None  # PX4 has a TAKEOFF mode; ArduCopter takes off in GUIDED
+    mode_after_takeoff: Mode | None  # None: stay in the mode the takeoff was commanded in
     setpoint_timeout_s: float
     leaves_guided_on_timeout: bool  # PX4 leaves OFFBOARD; ArduCopter brakes and stays GUIDED
     refusal: int  # MAV_RESULT for a command refused in this state
@@ -74,17 +127,15 @@ class Personality:
 
     def mav_type(self, kind: str) -> int:
         if self.name == "px4" and kind == "fixed_wing":
-            return MAV_TYPE_FIXED_WING
-        return MAV_TYPE_QUADROTOR
+            return int(mavlink.MAV_TYPE_FIXED_WING)
+        return int(mavlink.MAV_TYPE_QUADROTOR)
 
-    def mode(self, name: str) -> Mode:
-        return _mode_index(self)[name]
+    def mode(self, which: str | Mode) -> Mode:
+        """This autopilot's mode by name (``"GUIDED"``) or as a member; KeyError if unknown."""
+        return _mode_index(self)[which if isinstance(which, str) else which.name]
 
     def mode_by_number(self, custom_mode: int) -> Mode | None:
-        for m in self.modes:
-            if m.custom_mode == custom_mode:
-                return m
-        return None
+        return _mode_numbers(self).get(custom_mode)
 
     def decode_set_mode(self, param2: float, param3: float) -> Mode | None:
         """The mode a DO_SET_MODE (p2 custom mode, p3 PX4 sub mode) asks for, or None."""
@@ -92,20 +143,16 @@ class Personality:
             return None
         if self.name == "px4":
             main, sub = int(param2), int(param3)
-            if main == 4 and sub == 0:
-                sub = 3  # AUTO without a sub mode: PX4 goes to Hold (AUTO.LOITER)
-            if main != 4:
+            if main == PX4_MAIN_AUTO and sub == 0:
+                sub = PX4_AUTO_LOITER  # AUTO without a sub mode: PX4 goes to Hold (AUTO.LOITER)
+            if main != PX4_MAIN_AUTO:
                 sub = 0
             return self.mode_by_number(px4_custom_mode(main, sub))
         return self.mode_by_number(int(param2))
 
 
-def px4_custom_mode(main: int, sub: int = 0) -> int:
-    """PX4 custom_mode = main << 16 | sub << 24 (MAVLINK.md, Modes)."""
-    return (main << 16) | (sub << 24)
-
-
 _MODE_INDEX: dict[str, MappingProxyType[str, Mode]] = {}
+_MODE_NUMBERS: dict[str, MappingProxyType[int, Mode]] = {}
 
 
 def _mode_index(p: Personality) -> MappingProxyType[str, Mode]:
@@ -116,33 +163,38 @@ def _mode_index(p: Personality) -> MappingProxyType[str, Mode]:
     return idx
 
 
-B = Behaviour
+def _mode_numbers(p: Personality) -> MappingProxyType[int, Mode]:
+    idx = _MODE_NUMBERS.get(p.name)
+    if idx is None:
+        idx = MappingProxyType({int(m): m for m in p.modes})
+        _MODE_NUMBERS[p.name] = idx
+    return idx
+
+
 ARDUCOPTER = Personality(
     name="ardupilot",
-    autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA,
-    modes=(
-        Mode("STABILIZE", 0, B.HOLD, needs_position=False),
-        Mode("ALT_HOLD", 2, B.HOLD, needs_position=False),
-        Mode("AUTO", 3, B.AUTO),
-        Mode("GUIDED", 4, B.GUIDED),
-        Mode("LOITER", 5, B.HOLD),
-        Mode("RTL", 6, B.RTL),
-        Mode("LAND", 9, B.LAND, needs_position=False),
-        Mode("BRAKE", 17, B.HOLD),
-    ),
-    default_mode="STABILIZE",
-    guided_mode="GUIDED",
-    auto_mode="AUTO",
-    hold_mode="LOITER",
-    land_mode="LAND",
-    rtl_mode="RTL",
+    autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    modes=CopterMode,
+    default_mode=CopterMode.STABILIZE,
+    guided_mode=CopterMode.GUIDED,
+    auto_mode=CopterMode.AUTO,
+    hold_mode=CopterMode.LOITER,
+    land_mode=CopterMode.LAND,
+    rtl_mode=CopterMode.RTL,
     takeoff_mode=None,
     mode_after_takeoff=None,
     setpoint_timeout_s=3.0,
     leaves_guided_on_timeout=False,
-    refusal=FAILED,
+    refusal=mavlink.MAV_RESULT_FAILED,
     mission_starts_at=1,
-    accepts_setpoint_frames=frozenset({1, 7, 8, 9}),
+    accepts_setpoint_frames=frozenset(
+        {
+            mavlink.MAV_FRAME_LOCAL_NED,
+            mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+            mavlink.MAV_FRAME_BODY_NED,
+            mavlink.MAV_FRAME_BODY_OFFSET_NED,
+        }
+    ),
     rejects_force_bit=True,
     takeoff_param7_is_amsl=False,
     acks_set_mode_message=True,
@@ -150,32 +202,21 @@ ARDUCOPTER = Personality(
 
 PX4 = Personality(
     name="px4",
-    autopilot=MAV_AUTOPILOT_PX4,
-    modes=(
-        Mode("MANUAL", px4_custom_mode(1), B.HOLD, needs_position=False),
-        Mode("ALTCTL", px4_custom_mode(2), B.HOLD, needs_position=False),
-        Mode("POSCTL", px4_custom_mode(3), B.HOLD),
-        Mode("TAKEOFF", px4_custom_mode(4, 2), B.TAKEOFF),
-        Mode("HOLD", px4_custom_mode(4, 3), B.HOLD),
-        Mode("MISSION", px4_custom_mode(4, 4), B.AUTO),
-        Mode("RTL", px4_custom_mode(4, 5), B.RTL),
-        Mode("LAND", px4_custom_mode(4, 6), B.LAND, needs_position=False),
-        Mode("OFFBOARD", px4_custom_mode(6), B.GUIDED),
-        Mode("STABILIZED", px4_custom_mode(7), B.HOLD, needs_position=False),
-    ),
-    default_mode="HOLD",
-    guided_mode="OFFBOARD",
-    auto_mode="MISSION",
-    hold_mode="HOLD",
-    land_mode="LAND",
-    rtl_mode="RTL",
-    takeoff_mode="TAKEOFF",
-    mode_after_takeoff="HOLD",
+    autopilot=mavlink.MAV_AUTOPILOT_PX4,
+    modes=Px4Mode,
+    default_mode=Px4Mode.HOLD,
+    guided_mode=Px4Mode.OFFBOARD,
+    auto_mode=Px4Mode.MISSION,
+    hold_mode=Px4Mode.HOLD,
+    land_mode=Px4Mode.LAND,
+    rtl_mode=Px4Mode.RTL,
+    takeoff_mode=Px4Mode.TAKEOFF,
+    mode_after_takeoff=Px4Mode.HOLD,
     setpoint_timeout_s=0.5,
     leaves_guided_on_timeout=True,
-    refusal=DENIED,
+    refusal=mavlink.MAV_RESULT_DENIED,
     mission_starts_at=0,
-    accepts_setpoint_frames=frozenset({1, 8}),
+    accepts_setpoint_frames=frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED}),
     rejects_force_bit=False,
     takeoff_param7_is_amsl=True,
     acks_set_mode_message=False,

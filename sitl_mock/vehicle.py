@@ -14,7 +14,7 @@ import random
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -25,21 +25,17 @@ from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
 from sitl_mock.geo import FlatEarth
 from sitl_mock.params import PARAM_TABLES, ParamStore
-from sitl_mock.personality import (
-    ACCEPTED,
-    DENIED,
-    FAILED,
-    TEMPORARILY_REJECTED,
-    UNSUPPORTED,
-    Behaviour,
-    Mode,
-    Personality,
-)
+from sitl_mock.personality import Behaviour, CopterMode, Mode, Personality
 from sitl_mock.physics import Ctrl, FleetState, attitude
 from sitl_mock.streams import DATA_STREAM_GROUPS, STREAM_INDEX, StreamTable
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
+
+ACCEPTED: Final[int] = mavlink.MAV_RESULT_ACCEPTED
+TEMPORARILY_REJECTED: Final[int] = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED: Final[int] = mavlink.MAV_RESULT_DENIED
+UNSUPPORTED: Final[int] = mavlink.MAV_RESULT_UNSUPPORTED
 
 # MAV_SYS_STATUS sensor bits (MAVLINK.md, Telemetry)
 SENSORS_PRESENT = (
@@ -136,7 +132,7 @@ class Vehicle:
         self.encoder = Encoder(init.sysid, 1)
         self.counters: Counter[str] = Counter()
         self.faults = FaultConfig()
-        self.mode: Mode = self.p.mode(self.p.default_mode)
+        self.mode: Mode = self.p.default_mode
         self.dead = False
         s = ctx.state
         i = index
@@ -396,7 +392,7 @@ class Vehicle:
         if not math.isfinite(alt) or alt <= 0.0 or alt > 10_000.0:
             return self._refuse("Takeoff: bad altitude")
         if self.p.takeoff_mode is not None:
-            self.mode = self.p.mode(self.p.takeoff_mode)
+            self.mode = self.p.takeoff_mode
         self.start_takeoff(alt)
         return ACCEPTED
 
@@ -409,10 +405,10 @@ class Vehicle:
         s.use_vz[i] = False
 
     def cmd_land(self, p: list[float], frame: int) -> int:
-        return self.change_mode(self.p.mode(self.p.land_mode))
+        return self.change_mode(self.p.land_mode)
 
     def cmd_rtl(self, p: list[float], frame: int) -> int:
-        return self.change_mode(self.p.mode(self.p.rtl_mode))
+        return self.change_mode(self.p.rtl_mode)
 
     def cmd_set_mode(self, p: list[float], frame: int) -> int:
         if not math.isfinite(p[0]) or not (int(p[0]) & 1):
@@ -574,7 +570,7 @@ class Vehicle:
         first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
         if first is not None and first < len(self.mission.missions[0]):
             self.mission.current = first
-        return self.change_mode(self.p.mode(self.p.auto_mode))
+        return self.change_mode(self.p.auto_mode)
 
     def cmd_reposition(self, p: list[float], frame: int) -> int:
         """DO_REPOSITION: fly to lat/lon/alt (p5..p7, NaN keeps the current value)."""
@@ -590,7 +586,7 @@ class Vehicle:
             n, e, _ = self.ctx.geo.to_ned(lat, lon, self.ctx.geo.alt0)
         if math.isfinite(alt):
             d = -alt if frame in (3, 6) else self.ctx.geo.alt0 - alt
-        mode = self.p.mode(self.p.guided_mode if self.p.name == "ardupilot" else self.p.hold_mode)
+        mode = self.p.guided_mode if self.p.name == "ardupilot" else self.p.hold_mode
         self.mode = mode
         self.mission_running = False
         self.ctx.sp_deadline[i] = math.inf
@@ -740,7 +736,7 @@ class Vehicle:
         self.counters["setpoint_timeouts"] += 1
         if self.p.leaves_guided_on_timeout:
             self.statustext("Offboard signal lost: Hold")
-            self.set_mode(self.p.mode(self.p.hold_mode))
+            self.set_mode(self.p.hold_mode)
         else:
             self.hold_here()
 
@@ -931,7 +927,7 @@ class Vehicle:
                 self.fly_current_item()
             return
         if self.p.mode_after_takeoff is not None and self.mode.behaviour == Behaviour.TAKEOFF:
-            self.mode = self.p.mode(self.p.mode_after_takeoff)
+            self.mode = self.p.mode_after_takeoff
         s.ctrl[i] = Ctrl.HOLD
         s.hold_xy[i] = s.pos[i, :2]
         if s.fixed_wing[i]:
@@ -958,7 +954,7 @@ class Vehicle:
             self._check_fence()
             if self.battery_fraction() <= 0.0 and self.mode.behaviour != Behaviour.LAND:
                 self.statustext("Battery failsafe: LAND", 2)
-                self.set_mode(self.p.mode(self.p.land_mode))
+                self.set_mode(self.p.land_mode)
 
     def _check_gcs_failsafe(self, now: float) -> None:
         action = int(self.params.values["gcs_failsafe"])
@@ -978,7 +974,7 @@ class Vehicle:
         ):
             self.set_mode(mode)
         elif mode.behaviour == Behaviour.AUTO:
-            self.set_mode(self.p.mode(self.p.rtl_mode))
+            self.set_mode(self.p.rtl_mode)
         else:
             self.set_mode(mode)
 
@@ -986,12 +982,13 @@ class Vehicle:
         """ArduCopter FS_GCS_ENABLE: 1 RTL, 2 continue mission (AUTO), 5 LAND, 7 BRAKE;
         PX4 NAV_DLL_ACT: 1 Hold, 2 RTL, 3 Land, 4 Mission (a mock extension)."""
         p = self.p
+        table: dict[int, Mode]
         if p.name == "ardupilot":
             table = {1: p.rtl_mode, 2: p.auto_mode, 3: p.rtl_mode, 4: p.rtl_mode, 5: p.land_mode,
-                     6: p.rtl_mode, 7: "BRAKE"}  # fmt: skip
+                     6: p.rtl_mode, 7: CopterMode.BRAKE}  # fmt: skip
         else:
             table = {1: p.hold_mode, 2: p.rtl_mode, 3: p.land_mode, 4: p.auto_mode}
-        return p.mode(table.get(action, p.rtl_mode))
+        return table.get(action, p.rtl_mode)
 
     def _check_fence(self) -> None:
         if not self.params.values["fence_enable"] or self.fence_breached:
@@ -1008,15 +1005,16 @@ class Vehicle:
         self.fence_breached = True
         self.counters["fence_breaches"] += 1
         action = int(self.params.values["fence_action"])
+        mode: Mode | None
         if self.p.name == "ardupilot":
-            mode = {0: None, 2: self.p.land_mode, 4: "BRAKE"}.get(action, self.p.rtl_mode)
+            mode = {0: None, 2: self.p.land_mode, 4: CopterMode.BRAKE}.get(action, self.p.rtl_mode)
         else:
             mode = {2: self.p.hold_mode, 3: self.p.rtl_mode, 5: self.p.land_mode}.get(
                 int(self.params.values["fence_enable"]), self.p.rtl_mode
             )
         self.statustext("Fence breached", 2)
         if mode is not None:
-            self.set_mode(self.p.mode(mode))
+            self.set_mode(mode)
 
     def battery_fraction(self) -> float:
         return float(self.ctx.battery[self.index])
@@ -1314,4 +1312,4 @@ _BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
     245: Vehicle.extended_sys_state,
 }
 
-__all__ = ["FAILED", "SimContext", "Vehicle"]
+__all__ = ["BATTERY_ENDURANCE_S", "SimContext", "Vehicle"]
