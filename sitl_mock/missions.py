@@ -1,4 +1,4 @@
-"""The vehicle side of the MAVLink mission protocol (MAVLINK.md, Missions), one per vehicle.
+"""The vehicle side of the MAVLink mission protocol (docs/mavlink.md, Missions), one per vehicle.
 
 No I/O: each handler takes a decoded message (and the wall time) and returns the messages to
 send. Upload: MISSION_COUNT -> MISSION_REQUEST_INT(seq) per item -> MISSION_ITEM(_INT) ->
@@ -13,7 +13,8 @@ re-requesting to the vehicle and gives up after ~2.5 s) is sent again, up to
 :data:`MAX_RESENDS` times, then the upload is abandoned and the old mission kept. A repeat of
 the last item after the upload completed (our ACK was lost) gets the ACK again.
 
-Faults (issue 5) make the server misbehave on purpose; see :class:`MissionFault`.
+Faults (issue 5) make the server misbehave on purpose; see :class:`MissionFault`. Flying the
+stored mission is :mod:`sitl_mock.mission_exec`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import StrEnum
-from typing import Any
+from typing import Any, Final
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -31,12 +32,31 @@ MAX_RESENDS = 10
 CAPACITY = 724  # items per mission type, as a small ArduPilot board
 
 # MAV_MISSION_RESULT
-ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE = 0, 1, 2, 3, 4
-INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
+ACCEPTED: Final[int] = mavlink.MAV_MISSION_ACCEPTED
+ERROR: Final[int] = mavlink.MAV_MISSION_ERROR
+UNSUPPORTED_FRAME: Final[int] = mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+UNSUPPORTED: Final[int] = mavlink.MAV_MISSION_UNSUPPORTED
+NO_SPACE: Final[int] = mavlink.MAV_MISSION_NO_SPACE
+INVALID_SEQUENCE: Final[int] = mavlink.MAV_MISSION_INVALID_SEQUENCE
+DENIED: Final[int] = mavlink.MAV_MISSION_DENIED
+OPERATION_CANCELLED: Final[int] = mavlink.MAV_MISSION_OPERATION_CANCELLED
 
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # GLOBAL*, *_INT, TERRAIN
-LOCAL_FRAMES = frozenset({1, 7})
-MISSION_FRAME = 2
+#: Item frames with x/y in degrees * 1e7 (GLOBAL*, *_INT, TERRAIN).
+GLOBAL_FRAMES: Final[frozenset[int]] = frozenset(
+    {
+        mavlink.MAV_FRAME_GLOBAL,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        mavlink.MAV_FRAME_GLOBAL_INT,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    }
+)
+#: Item frames with x/y in metres * 1e4.
+LOCAL_FRAMES: Final[frozenset[int]] = frozenset(
+    {mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED}
+)
+MISSION_FRAME: Final[int] = mavlink.MAV_FRAME_MISSION
 
 
 class MissionFaultKind(StrEnum):
@@ -140,7 +160,11 @@ class MissionServer:
         on_changed: Callable[[int], None],
         first_current: int = 0,
     ) -> None:
-        self.missions: dict[int, list[MissionItem]] = {0: [], 1: [], 2: []}
+        self.missions: dict[int, list[MissionItem]] = {
+            mavlink.MAV_MISSION_TYPE_MISSION: [],
+            mavlink.MAV_MISSION_TYPE_FENCE: [],
+            mavlink.MAV_MISSION_TYPE_RALLY: [],
+        }
         self.current = 0
         self._first_current = first_current
         self._upload: _Upload | None = None
@@ -212,7 +236,10 @@ class MissionServer:
 
     def current_message(self, active: bool) -> Any:
         total = len(self.missions[0])
-        state = 1 if total == 0 else (3 if active else 2)
+        if total == 0:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        else:
+            state = mavlink.MISSION_STATE_ACTIVE if active else mavlink.MISSION_STATE_NOT_STARTED
         return mavlink.MAVLink_mission_current_message(self.current, total, state, 0)
 
     def tick(self, now: float) -> list[Any]:
@@ -311,14 +338,12 @@ def _valid_item(item: MissionItem) -> bool:
 
 
 # Navigation commands the mock flies (others are skipped): MAV_CMD_NAV_*
-NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF = (
-    16,
-    17,
-    19,
-    20,
-    21,
-    22,
-)
+NAV_WAYPOINT: Final[int] = mavlink.MAV_CMD_NAV_WAYPOINT
+NAV_LOITER_UNLIM: Final[int] = mavlink.MAV_CMD_NAV_LOITER_UNLIM
+NAV_LOITER_TIME: Final[int] = mavlink.MAV_CMD_NAV_LOITER_TIME
+NAV_RTL: Final[int] = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+NAV_LAND: Final[int] = mavlink.MAV_CMD_NAV_LAND
+NAV_TAKEOFF: Final[int] = mavlink.MAV_CMD_NAV_TAKEOFF
 NAV_COMMANDS = frozenset(
     {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF}
 )

@@ -1,9 +1,14 @@
-"""The vehicle's parameter set: a few real parameters of each autopilot, in their own units.
+"""The vehicle's parameter set: a few real parameters of each autopilot, in their own units,
+and the PARAM_* protocol that serves them.
 
 Each :class:`ParamSpec` maps a wire name (``WPNAV_SPEED``, in cm/s) to one internal quantity
 (``cruise_speed``, in m/s): ``wire = internal * scale``. Integer parameters travel as
 ``MAV_PARAM_TYPE_INT32`` encoded the autopilot's way: ArduPilot casts the integer to the float
 field (C cast), PX4 copies its bytes (bytewise), as MAVSDK expects of each.
+
+Protocol: PARAM_REQUEST_LIST sends every PARAM_VALUE, PARAM_REQUEST_READ one (by name, or by
+index when it is >= 0); PARAM_SET answers with the value now in force (unchanged if refused).
+Unknown names are counted (``params_unknown``) and not answered.
 """
 
 from __future__ import annotations
@@ -12,9 +17,15 @@ import math
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Final
 
-MAV_PARAM_TYPE_INT32 = 6
-MAV_PARAM_TYPE_REAL32 = 9
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+if TYPE_CHECKING:
+    from sitl_mock.vehicle import Vehicle
+
+MAV_PARAM_TYPE_INT32: Final[int] = mavlink.MAV_PARAM_TYPE_INT32
+MAV_PARAM_TYPE_REAL32: Final[int] = mavlink.MAV_PARAM_TYPE_REAL32
 
 
 @dataclass(frozen=True)
@@ -119,3 +130,42 @@ class ParamStore:
             value = float(round(value))
         self.values[p.key] = value / p.scale
         return True
+
+
+# -- the PARAM_* protocol -----------------------------------------------------------------------
+def send_param(v: Vehicle, index: int) -> None:
+    name, value, ptype = v.params.wire(index)
+    v.send(mavlink.MAVLink_param_value_message(
+        name.encode(), value, ptype, len(v.params), index))  # fmt: skip
+
+
+def on_param_request_list(v: Vehicle, msg: Any) -> None:
+    for k in range(len(v.params)):
+        send_param(v, k)
+
+
+def on_param_request_read(v: Vehicle, msg: Any) -> None:
+    idx: int | None = msg.param_index
+    if idx is None or idx < 0:
+        idx = v.params.index_of(_param_name(msg.param_id))
+    if idx is None or not 0 <= idx < len(v.params):
+        v.counters["params_unknown"] += 1
+        return
+    send_param(v, idx)
+
+
+def on_param_set(v: Vehicle, msg: Any) -> None:
+    idx = v.params.index_of(_param_name(msg.param_id))
+    if idx is None:
+        v.counters["params_unknown"] += 1
+        return
+    if v.params.set_wire(idx, msg.param_value):
+        v.counters["params_set"] += 1
+        v.apply_params()
+    send_param(v, idx)  # the echo carries the value now in force
+
+
+def _param_name(raw: bytes | str) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.rstrip("\x00")

@@ -1,0 +1,150 @@
+"""Failsafes, checked at a few Hz of sim time while the vehicle is armed and in flight.
+
+- **GCS loss** (off by default): once a GCS HEARTBEAT (type GCS) was seen, no message from that
+  GCS for FS_GCS_TIMEOUT / COM_DL_LOSS_T sim seconds switches to the mode the action parameter
+  names (:func:`gcs_failsafe_mode`); any message counts as contact, and contact regained for a
+  second re-arms it.
+- **Fence**: with FENCE_ENABLE (PX4: GF_ACTION) set, leaving the uploaded fence (inclusion and
+  exclusion polygons and circles) or climbing above FENCE_ALT_MAX triggers the fence action,
+  once.
+- **Battery**: an empty battery forces LAND.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, Final
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_mock import missions as ms
+from sitl_mock.geo import FlatEarth
+from sitl_mock.personality import Behaviour, CopterMode, Mode
+
+if TYPE_CHECKING:
+    from sitl_mock.vehicle import Vehicle
+
+MAV_TYPE_GCS: Final[int] = mavlink.MAV_TYPE_GCS
+MAV_SEVERITY_CRITICAL: Final[int] = mavlink.MAV_SEVERITY_CRITICAL
+_POLYGON_INCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+_POLYGON_EXCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+_CIRCLE_INCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+_CIRCLE_EXCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+
+
+# -- GCS contact --------------------------------------------------------------------------------
+def on_heartbeat(v: Vehicle, msg: Any) -> None:
+    if msg.type == MAV_TYPE_GCS:
+        v.gcs_peers.add((msg.get_srcSystem(), msg.get_srcComponent()))
+        v.gcs_last_contact = v.ctx.now()
+
+
+def note_contact(v: Vehicle, msg: Any) -> None:
+    """Any message from a known GCS is contact."""
+    peer = (msg.get_srcSystem(), msg.get_srcComponent())
+    if peer in v.gcs_peers:
+        v.gcs_last_contact = v.ctx.now()
+
+
+# -- the checks ---------------------------------------------------------------------------------
+def check(v: Vehicle, now: float) -> None:
+    """Every failsafe, in flight (the caller checks armed and airborne)."""
+    _check_gcs_failsafe(v, now)
+    _check_fence(v)
+    if v.battery_fraction() <= 0.0 and v.mode.behaviour != Behaviour.LAND:
+        v.statustext("Battery failsafe: LAND", MAV_SEVERITY_CRITICAL)
+        v.set_mode(v.p.land_mode)
+
+
+def _check_gcs_failsafe(v: Vehicle, now: float) -> None:
+    action = int(v.params.values["gcs_failsafe"])
+    if action == 0 or not v.gcs_peers or v.failsafe == "gcs":
+        if v.failsafe == "gcs" and now - v.gcs_last_contact < 1.0:
+            v.failsafe = ""  # contact regained: the failsafe may fire again later
+        return
+    if now - v.gcs_last_contact < v.params.values["gcs_timeout"]:
+        return
+    v.failsafe = "gcs"
+    v.counters["gcs_failsafes"] += 1
+    mode = gcs_failsafe_mode(v, action)
+    v.statustext(f"GCS Failsafe: {mode.name}", MAV_SEVERITY_CRITICAL)
+    if mode.behaviour == Behaviour.AUTO and len(v.mission.missions[0]) > v.p.mission_starts_at:
+        v.set_mode(mode)
+    elif mode.behaviour == Behaviour.AUTO:
+        v.set_mode(v.p.rtl_mode)
+    else:
+        v.set_mode(mode)
+
+
+def gcs_failsafe_mode(v: Vehicle, action: int) -> Mode:
+    """ArduCopter FS_GCS_ENABLE: 1 RTL, 2 continue mission (AUTO), 5 LAND, 7 BRAKE;
+    PX4 NAV_DLL_ACT: 1 Hold, 2 RTL, 3 Land, 4 Mission (a mock extension)."""
+    p = v.p
+    table: dict[int, Mode]
+    if p.name == "ardupilot":
+        table = {1: p.rtl_mode, 2: p.auto_mode, 3: p.rtl_mode, 4: p.rtl_mode, 5: p.land_mode,
+                 6: p.rtl_mode, 7: CopterMode.BRAKE}  # fmt: skip
+    else:
+        table = {1: p.hold_mode, 2: p.rtl_mode, 3: p.land_mode, 4: p.auto_mode}
+    return table.get(action, p.rtl_mode)
+
+
+def _check_fence(v: Vehicle) -> None:
+    values = v.params.values
+    if not values["fence_enable"] or v.fence_breached:
+        return
+    pos = v.ctx.state.pos[v.index]
+    alt_max = values["fence_alt_max"]
+    breach = alt_max > 0 and -pos[2] > alt_max
+    if not breach:
+        breach = not inside_fence(v.mission.missions[1], v.ctx.geo, float(pos[0]), float(pos[1]))
+    if not breach:
+        return
+    v.fence_breached = True
+    v.counters["fence_breaches"] += 1
+    action = int(values["fence_action"])
+    p = v.p
+    mode: Mode | None
+    if p.name == "ardupilot":  # FENCE_ACTION: 0 report only, 2 LAND, 4 BRAKE, else RTL
+        mode = {0: None, 2: p.land_mode, 4: CopterMode.BRAKE}.get(action, p.rtl_mode)
+    else:  # GF_ACTION: 2 Hold, 3 RTL, 5 Land, else RTL
+        mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(
+            int(values["fence_enable"]), p.rtl_mode
+        )
+    v.statustext("Fence breached", MAV_SEVERITY_CRITICAL)
+    if mode is not None:
+        v.set_mode(mode)
+
+
+# -- fence geometry -----------------------------------------------------------------------------
+def inside_fence(items: list[ms.MissionItem], geo: FlatEarth, n: float, e: float) -> bool:
+    """Inside every inclusion polygon and circle; outside every exclusion polygon and circle."""
+    polygons: list[tuple[bool, list[tuple[float, float]]]] = []
+    k = 0
+    while k < len(items):
+        it = items[k]
+        if it.command in (_POLYGON_INCLUSION, _POLYGON_EXCLUSION):
+            count = max(int(it.param1), 1)
+            verts = [geo.to_ned(q.x * 1e-7, q.y * 1e-7, geo.alt0)[:2] for q in items[k : k + count]]
+            polygons.append((it.command == _POLYGON_INCLUSION, verts))
+            k += count
+            continue
+        if it.command in (_CIRCLE_INCLUSION, _CIRCLE_EXCLUSION):
+            cn, ce, _ = geo.to_ned(it.x * 1e-7, it.y * 1e-7, geo.alt0)
+            inside = math.hypot(n - cn, e - ce) <= it.param1
+            if inside != (it.command == _CIRCLE_INCLUSION):
+                return False
+        k += 1
+    return all(point_in_polygon(n, e, verts) == inclusion for inclusion, verts in polygons)
+
+
+def point_in_polygon(x: float, y: float, verts: list[tuple[float, float]]) -> bool:
+    inside = False
+    j = len(verts) - 1
+    for i in range(len(verts)):
+        xi, yi = verts[i]
+        xj, yj = verts[j]
+        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi + 1e-300) + xi:
+            inside = not inside
+        j = i
+    return inside
