@@ -2,8 +2,10 @@
 battery drain and mission-protocol faults (issue 3 item 5, issue 5).
 
 Times are simulation seconds (the sim clock), probabilities per frame and per direction. A
-frame's delay is ``latency_s + U(0, jitter_s)`` of sim time, turned into wall time at the
-swarm's speedup. :func:`plan_delivery` decides a frame's fate and is pure given its RNG.
+frame's delay is ``latency_s + U(0, jitter_s)`` of sim time, kept on the sim clock: the swarm
+sends (or hands to the vehicle) a delayed frame at the end of the first step at or after it is
+due, so a loop that runs late stretches no latency. :func:`plan_delivery` decides a frame's
+fate and is pure given its RNG.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ import math
 import random
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -161,6 +162,8 @@ class Swarm:
         self._shared_parser = FrameParser(self.shared_counters)
         self._waiters: list[tuple[float, int, asyncio.Future[None]]] = []
         self._waiter_seq = 0
+        self._delayed: list[tuple[float, int, Callable[..., None], tuple[Any, ...]]] = []
+        self._delayed_seq = 0
         self._task: asyncio.Task[None] | None = None
         self._failure: BaseException | None = None
         self.lag_s = 0.0
@@ -197,7 +200,7 @@ class Swarm:
         self._fail_waiters(UsageError("swarm stopped"))
 
     async def run(self) -> None:
-        """Start, run until cancelled, stop (for a parent TaskGroup, STYLE 6)."""
+        """Start, run until cancelled, stop (for a parent TaskGroup, CONTRIBUTING.md rule 6)."""
         await self.start()
         try:
             assert self._task is not None
@@ -335,14 +338,25 @@ class Swarm:
                 return
             if len(delays) > 1:
                 c["duplicated_by_fault"] += 1
-            loop = asyncio.get_running_loop()
             for d in delays:
                 if d <= 0:
                     self._send_now(i, frame)
                 else:
-                    loop.call_later(self._wall(d), self._send_now, i, frame)
+                    self._later(d, self._send_now, i, frame)
 
         return emit
+
+    def _later(self, delay_s: float, fn: Callable[..., None], *args: Any) -> None:
+        """Call ``fn(*args)`` at the end of the first step at or after ``delay_s`` sim seconds
+        from now: a fault's latency is kept on the sim clock, however late the loop runs."""
+        self._delayed_seq += 1
+        heapq.heappush(self._delayed, (self._t + delay_s, self._delayed_seq, fn, args))
+
+    def _run_delayed(self, t: float) -> None:
+        q = self._delayed
+        while q and q[0][0] <= t:
+            _, _, fn, args = heapq.heappop(q)
+            fn(*args)
 
     def _wall(self, sim_s: float) -> float:
         return sim_s / self.cfg.speedup if math.isfinite(self.cfg.speedup) else 0.0
@@ -372,9 +386,11 @@ class Swarm:
             if not delays:
                 v.counters["rx_dropped_by_fault"] += 1
                 return
-            loop = asyncio.get_running_loop()
             for d in delays:
-                loop.call_later(self._wall(d), self._deliver, i, data)
+                if d <= 0:
+                    self._deliver(i, data)
+                else:
+                    self._later(d, self._deliver, i, data)
 
         return on_datagram
 
@@ -410,9 +426,11 @@ class Swarm:
         delays = plan_delivery(v.faults, v.rng, self._t)
         if not delays:
             v.counters["rx_dropped_by_fault"] += 1
-        loop = asyncio.get_running_loop()
         for d in delays:
-            loop.call_later(self._wall(d), v.handle, msg)
+            if d <= 0:
+                v.handle(msg)
+            else:
+                self._later(d, v.handle, msg)
 
     def _tcp_handler(self, i: int) -> Any:
         parsers: dict[Any, FrameParser] = {}
@@ -433,7 +451,7 @@ class Swarm:
                     if d <= 0:
                         v.handle(msg)
                     else:
-                        asyncio.get_running_loop().call_later(self._wall(d), v.handle, msg)
+                        self._later(d, v.handle, msg)
 
         return on_data
 
@@ -511,6 +529,8 @@ class Swarm:
                     self._kill(v)
                 v.slow_tick(t, wall)
         self._stream(t)
+        if self._delayed:
+            self._run_delayed(t)
         self._wake(t)
 
     def _kill(self, v: Vehicle) -> None:
