@@ -1,8 +1,16 @@
-"""Helpers for the sitl_mock tests: a tiny asyncio MAVLink client over real loopback UDP."""
+"""Helpers for the sitl_mock tests: a tiny asyncio MAVLink client over real loopback UDP.
+
+Timing rule: the mock runs on the sim clock, and on a loaded machine the client may read a
+burst of telemetry long (in sim time) after it was sent. So a test never samples what it has
+received after a fixed delay: it counts by the messages' own stamps (``time_boot_ms``, sim
+time) once a message stamped past the window has arrived (:meth:`Client.count_in_window`,
+:meth:`Client.flush`), or waits for a condition under a timeout (:func:`until`).
+"""
 
 from __future__ import annotations
 
 import asyncio
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -12,6 +20,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_mock import Swarm, SwarmConfig
 
 Predicate = Callable[[Any], bool]
+#: The client's receive buffer: a burst the loop reads late is delayed, never dropped.
+RCVBUF = 1 << 20
 
 
 class Client(asyncio.DatagramProtocol):
@@ -27,13 +37,14 @@ class Client(asyncio.DatagramProtocol):
 
     def connection_made(self, transport: Any) -> None:
         self.transport = transport
+        transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF)
 
     def datagram_received(self, data: bytes, addr: Any) -> None:
         for m in self.parser.parse_buffer(data) or []:
             self.received.append(m)
             for w in list(self._waiters):
                 name, pred, fut = w
-                if not fut.done() and m.get_type() == name and pred(m):
+                if not fut.done() and name in ("", m.get_type()) and pred(m):
                     fut.set_result(m)
                     self._waiters.remove(w)
 
@@ -45,7 +56,8 @@ class Client(asyncio.DatagramProtocol):
         self.transport.sendto(data, self.addr)
 
     def expect(self, name: str, pred: Predicate = lambda m: True) -> asyncio.Future[Any]:
-        """Register a wait for the next ``name`` message matching ``pred`` (before sending)."""
+        """Register a wait for the next ``name`` message (``""``: any) matching ``pred``
+        (before sending)."""
         fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
         self._waiters.append((name, pred, fut))
         return fut
@@ -63,6 +75,34 @@ class Client(asyncio.DatagramProtocol):
         async with asyncio.timeout(timeout):
             return await fut
 
+    async def seen(self, name: str, pred: Predicate = lambda m: True, timeout: float = 5.0) -> Any:
+        """The first ``name`` (``""``: any) message received so far matching ``pred``, else the
+        next one."""
+        for m in self.received:
+            if name in ("", m.get_type()) and pred(m):
+                return m
+        return await self.wait(name, pred, timeout)
+
+    async def wait_stamped(self, t_ms: float, timeout: float = 10.0) -> Any:
+        """A message stamped (``time_boot_ms``) at ``t_ms`` or later, received so far or next.
+
+        The vehicle sends in stamp order over one socket, and loopback keeps the order: once
+        it is here, every message the vehicle sent before it is here too (unless a latency or
+        jitter fault is delaying frames).
+        """
+        return await self.seen("", lambda m: getattr(m, "time_boot_ms", -1) >= t_ms, timeout)
+
+    async def flush(self, swarm: Swarm, timeout: float = 10.0) -> None:
+        """Until everything the vehicle has sent up to now (sim time) has been received."""
+        await self.wait_stamped(swarm.sim_time * 1000.0, timeout)
+
+    async def count_in_window(self, name: str, t0: float, t1: float, timeout: float = 10.0) -> int:
+        """How many ``name`` messages are stamped in [t0, t1) sim seconds: counted once a
+        message stamped at t1 or later has arrived, so the window is complete."""
+        await self.wait_stamped(t1 * 1000.0, timeout)
+        lo, hi = t0 * 1000.0, t1 * 1000.0
+        return sum(1 for m in self.received if m.get_type() == name and lo <= m.time_boot_ms < hi)
+
     async def command(
         self, command: int, *params: float, target: int = 0, timeout: float = 5.0
     ) -> int:
@@ -77,6 +117,15 @@ class Client(asyncio.DatagramProtocol):
     def close(self) -> None:
         if self.transport is not None:
             self.transport.close()
+
+
+async def until(swarm: Swarm, pred: Callable[[], bool], timeout: float = 10.0) -> float:
+    """Wait, one sim step at a time, until ``pred()`` holds (checked between steps, before the
+    next one runs); the sim time at which it first did. TimeoutError after ``timeout`` wall s."""
+    async with asyncio.timeout(timeout):
+        while not pred():
+            await swarm.wait_sim_time(swarm.sim_time + 1e-9)
+    return swarm.sim_time
 
 
 async def connect(swarm: Swarm, key: int) -> Client:

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_mock import Swarm
+from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.personality import PERSONALITIES
 
-from .conftest import Client
+from .conftest import Client, connect, until
 
 pytestmark = pytest.mark.network
 
@@ -87,7 +87,8 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
     assert hb.custom_mode == p.mode(p.default_mode).custom_mode
     assert hb.base_mode & 1 and not hb.base_mode & 128 and hb.system_status == 3
     t0 = swarm.sim_time
-    await swarm.wait_sim_time(t0 + 5, timeout=5)
+    window_s = 5.0
+    late = await client.wait_stamped((t0 + window_s) * 1000.0)  # all sent until t0 + 5 is here
     names = {m.get_type() for m in client.received}
     for name in (
         "SYS_STATUS",
@@ -97,7 +98,7 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
         "LOCAL_POSITION_NED",
         "ATTITUDE",
         "EXTENDED_SYS_STATE",
-        "HOME_POSITION",
+        "HOME_POSITION",  # 0.2 Hz: at least one in any 5 s
     ):
         assert name in names, name
     lpn = [m for m in client.received if m.get_type() == "LOCAL_POSITION_NED"]
@@ -108,10 +109,11 @@ async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autop
     )
     ss = [m for m in client.received if m.get_type() == "SYS_STATUS"][-1]
     assert ss.onboard_control_sensors_health & 0x10000020 == 0x10000020  # pre-arm + GPS healthy
-    # time_boot_ms follows the sim clock (speedup 20)
-    assert lpn[-1].time_boot_ms / 1000 == pytest.approx(swarm.sim_time, abs=0.5)
-    rate = sum(1 for m in lpn if m.time_boot_ms >= t0 * 1000) / 5.0
-    assert 3.0 <= rate <= 5.0  # default 4 Hz of sim time
+    # time_boot_ms is the sim clock (speedup 20): stamped at or before the sim time it arrived
+    assert (t0 + window_s) * 1000 <= late.time_boot_ms <= swarm.sim_time * 1000 + 1
+    # default 4 Hz of sim time: 20 stamps in a 5 s window, give or take one at an edge
+    n = await client.count_in_window("LOCAL_POSITION_NED", t0, t0 + window_s)
+    assert abs(n - 4.0 * window_s) <= 1
 
 
 async def test_message_interval_and_data_stream(
@@ -124,26 +126,21 @@ async def test_message_interval_and_data_stream(
     assert (await asyncio.wait_for(mi, 5)).interval_us == 20_000
     assert await client.command(511, 9999, 1000, target=2) != ACCEPTED  # cannot stream that
 
-    # Count by the messages' own time_boot_ms (sim time) over a 2 s window, after waiting a
-    # little longer so that every message of the window has been delivered even on a loaded
-    # machine: the count is then a property of the stream, not of the scheduler.
-    def in_window(name: str, t0: float) -> int:
-        lo, hi = t0 * 1000.0, (t0 + 2.0) * 1000.0
-        return sum(1 for m in client.received if m.get_type() == name and lo <= m.time_boot_ms < hi)
-
-    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
-    client.received.clear()
+    # Count by the messages' own time_boot_ms (sim time) in a window that starts after the
+    # change took effect, once a message stamped past its end has arrived: the count is then a
+    # property of the stream, not of when the loop got round to reading it. A strictly periodic
+    # stream has rate * window stamps in a half-open window, give or take one at an edge.
+    window_s = 2.0
     t0 = swarm.sim_time + 0.5
-    await swarm.wait_sim_time(t0 + 3.0, timeout=10)
-    assert 95 <= in_window("LOCAL_POSITION_NED", t0) <= 105
-    assert in_window("ATTITUDE", t0) == 0
+    n = await client.count_in_window("LOCAL_POSITION_NED", t0, t0 + window_s)
+    assert abs(n - 50.0 * window_s) <= 1
+    assert await client.count_in_window("ATTITUDE", t0, t0 + window_s) == 0
     if autopilot == "ardupilot":  # REQUEST_DATA_STREAM: EXTRA1 (ATTITUDE) at 10 Hz
         client.send(mavlink.MAVLink_request_data_stream_message(2, 1, 10, 10, 1))
-        await swarm.wait_sim_time(swarm.sim_time + 0.3, timeout=5)
-        client.received.clear()
-        t0 = swarm.sim_time + 0.5
-        await swarm.wait_sim_time(t0 + 3.0, timeout=10)
-        assert 19 <= in_window("ATTITUDE", t0) <= 21
+        first = await client.wait("ATTITUDE", timeout=10)  # it was off: this one is the new stream
+        t0 = first.time_boot_ms / 1000.0 + 0.5
+        n = await client.count_in_window("ATTITUDE", t0, t0 + window_s)
+        assert abs(n - 10.0 * window_s) <= 1
 
 
 async def test_request_message(swarm: Swarm, client: Client, autopilot: str) -> None:
@@ -189,10 +186,31 @@ async def test_params(swarm: Swarm, client: Client, autopilot: str) -> None:
     assert ro.param_type == 6  # INT32
 
 
+async def test_refusals_before_ready(autopilot: str) -> None:
+    """No position yet (GPS fix and pre-arm after ready_after_s): arming and the modes that
+    need a position are refused. The vehicle is never ready in this test (ready_after_s far
+    beyond it), so the refusal does not race the sim clock."""
+    refusal = PERSONALITIES[autopilot].refusal
+    cfg = SwarmConfig(count=3, speedup=20.0, autopilot=autopilot, ready_after_s=1e6)  # type: ignore[arg-type]
+    async with Swarm(cfg) as swarm:
+        c = await connect(swarm, 2)
+        try:
+            assert await c.command(400, 1, target=2) == refusal
+            assert (
+                await set_mode(c, autopilot, "LOITER" if autopilot == "ardupilot" else "POSCTL")
+                == refusal
+            )
+            text = await c.seen("STATUSTEXT", lambda m: m.text.startswith("PreArm"))
+            assert text.text == "PreArm: Need Position Estimate"
+            assert not swarm.true_state().armed[1]
+            gps = await c.wait("GPS_RAW_INT", timeout=10)
+            assert gps.fix_type == 1  # no fix
+        finally:
+            c.close()
+
+
 async def test_refusals(swarm: Swarm, client: Client, autopilot: str) -> None:
     refusal = PERSONALITIES[autopilot].refusal
-    assert swarm.sim_time < swarm.cfg.ready_after_s
-    assert await client.command(400, 1, target=2) == refusal  # not ready: no position yet
     await swarm.wait_sim_time(1.5, timeout=5)
     assert await client.command(22, 0, 0, 0, 0, 0, 0, 10, target=2) == refusal  # disarmed
     assert await client.command(31999, target=2) == UNSUPPORTED
@@ -205,13 +223,11 @@ async def test_refusals(swarm: Swarm, client: Client, autopilot: str) -> None:
     # a command for vehicle 3 sent to vehicle 2's port: ignored and counted
     before = swarm.counters(2).get("rx_wrong_target", 0)
     client.send(mavlink.MAVLink_command_long_message(3, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-    await swarm.wait_sim_time(swarm.sim_time + 1, timeout=5)
-    assert swarm.counters(2)["rx_wrong_target"] == before + 1
+    await until(swarm, lambda: swarm.counters(2)["rx_wrong_target"] == before + 1)
     assert not swarm.true_state().armed[1]
     # setpoints outside GUIDED/OFFBOARD: ignored and counted
     client.send(setpoint(1.0, 0.0))
-    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
-    assert swarm.counters(2)["setpoints_ignored_mode"] == 1
+    await until(swarm, lambda: swarm.counters(2)["setpoints_ignored_mode"] == 1)
     assert await client.command(400, 1, target=2) == ACCEPTED
     hb = await client.wait("HEARTBEAT", lambda m: m.base_mode & 128)
     assert hb.system_status == 4
@@ -225,14 +241,15 @@ async def test_velocity_setpoints_and_timeout(swarm: Swarm, client: Client, auto
     st = swarm.true_state()
     np.testing.assert_allclose(st.velocities[1, :2], [2.0, 1.0], atol=0.05)
     assert st.positions[1, 2] == pytest.approx(-10.0, abs=0.3)  # z position held
-    echo = echo_fut.result()
+    echo = await asyncio.wait_for(echo_fut, 5)
     assert echo.type_mask == VEL_ACC_Z and echo.vx == 2.0
     # NaN and absurd setpoints are refused and counted, never applied
     rejected = swarm.counters(2).get("setpoints_rejected", 0)
+    accepted = swarm.counters(2)["setpoints_accepted"]
     client.send(setpoint(math.nan, 1.0))
     client.send(setpoint(1e6, 1.0))
-    await swarm.wait_sim_time(swarm.sim_time + 0.05, timeout=5)
-    assert swarm.counters(2)["setpoints_rejected"] == rejected + 2
+    await until(swarm, lambda: swarm.counters(2)["setpoints_rejected"] == rejected + 2)
+    assert swarm.counters(2)["setpoints_accepted"] == accepted
     # stop streaming: after the timeout the vehicle brakes and holds
     timeout_s = PERSONALITIES[autopilot].setpoint_timeout_s
     await stream_setpoints(swarm, client, 0.2, vx=2.0, vy=1.0)
@@ -278,10 +295,12 @@ async def test_global_setpoint_and_land(swarm: Swarm, client: Client, autopilot:
 
 
 async def test_timesync(swarm: Swarm, client: Client) -> None:
+    sent_at = swarm.sim_time
     reply = await client.request(
         mavlink.MAVLink_timesync_message(0, 123456789), "TIMESYNC", lambda m: m.ts1 == 123456789
     )
-    assert reply.tc1 == pytest.approx(swarm.sim_time * 1e9, abs=0.5e9)
+    # the vehicle's clock (sim ns) when it answered: after we asked, before we read the answer
+    assert int(sent_at * 1e9) <= reply.tc1 <= swarm.sim_time * 1e9
 
 
 async def test_link_faults(swarm: Swarm, client: Client) -> None:
@@ -291,24 +310,30 @@ async def test_link_faults(swarm: Swarm, client: Client) -> None:
     sent = c["tx_frames"] + c["dropped_by_fault"]
     assert 0.35 < c["dropped_by_fault"] / sent < 0.65
     t = swarm.sim_time
+    dropped = swarm.counters(2)["dropped_by_fault"]
     swarm.faults(2).set(loss=0.0, link_down_at=t + 1, link_up_at=t + 3)
-    await swarm.wait_sim_time(t + 1.05, timeout=5)
-    n_before = len(client.received)
-    await swarm.wait_sim_time(t + 2.9, timeout=5)
-    assert len(client.received) == n_before  # nothing while the link is down
-    await client.wait("HEARTBEAT", timeout=5)
-    assert swarm.sim_time >= t + 3
+    await client.wait_stamped((t + 3) * 1000.0)  # the link is back up ...
+    step_ms = 1000.0 / swarm.cfg.sim_rate_hz
+    stamps = [m.time_boot_ms for m in client.received if hasattr(m, "time_boot_ms")]
+    # ... and nothing stamped while it was down arrived (a step of slack at each edge)
+    assert not [ms for ms in stamps if (t + 1) * 1000 + step_ms <= ms < (t + 3) * 1000 - step_ms]
+    assert swarm.counters(2)["dropped_by_fault"] > dropped
     swarm.faults(2).set(die_at=swarm.sim_time + 0.5)
     await swarm.wait_sim_time(swarm.sim_time + 1.0, timeout=5)
     assert not swarm.true_state().alive[1]
-    n_dead = len(client.received)
+    t_dead = swarm.sim_time
     with pytest.raises(TimeoutError):
         await client.command(512, 148, target=2, timeout=0.5)
-    assert len(client.received) == n_dead
+    # nothing sent after it died: no answer, no message stamped later
+    assert not [m for m in client.received if m.get_type() == "AUTOPILOT_VERSION"]
+    assert all(
+        m.time_boot_ms <= t_dead * 1000 for m in client.received if hasattr(m, "time_boot_ms")
+    )
 
 
 async def test_battery_drain(swarm: Swarm, client: Client) -> None:
     swarm.faults(2).set(battery_drain_per_s=0.1)
     await swarm.wait_sim_time(swarm.sim_time + 5, timeout=5)
-    b = await client.wait("BATTERY_STATUS")
-    assert b.battery_remaining <= 51
+    assert swarm.true_state().battery[1] <= 0.51  # 10 % a sim second
+    b = await client.wait("BATTERY_STATUS", lambda m: m.battery_remaining <= 51, timeout=10)
+    assert b.battery_remaining >= 0
