@@ -16,6 +16,7 @@ from sitl_mock import Swarm, SwarmConfig, VehicleInit
 pytestmark = pytest.mark.network
 
 SPEEDUP = 10.0
+SETPOINT_PERIOD_S = 0.1  # sim s between streamed setpoints (PX4's offboard timeout: 0.5 s)
 STARTS = [(0.0, 0.0, 0.0), (30.0, -20.0, 0.0), (-15.0, 45.0, 0.0)]
 
 
@@ -114,11 +115,11 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
             if px4:  # offboard needs setpoints streaming before the switch
                 for _ in range(5):
                     net.send_setpoint(2, velocity=(0.0, 0.0, 0.0))
-                    await asyncio.sleep(0.02)
-                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+                    await swarm.wait_sim_time(swarm.sim_time + SETPOINT_PERIOD_S, timeout=5.0)
+            loop = asyncio.get_running_loop()
+            stream = loop.create_task(_stream(swarm, net, 2, (5.0, 0.0, 0.0)))
+            if px4:
                 await net.set_mode(2, "OFFBOARD")
-            else:
-                stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
 
             def moving_north(m: object) -> bool:
                 return bool(abs(m.vx - 5.0) < 0.3 and abs(m.vy) < 0.3)  # type: ignore[attr-defined]
@@ -133,10 +134,12 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
             await net.__aexit__(None, None, None)
 
 
-async def _stream(net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
+async def _stream(swarm: Swarm, net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
+    """Setpoints paced by the sim clock, as a GCS's control loop in vehicle time does: a loaded
+    machine that runs the sim in bursts then cannot starve PX4's 0.5 s (sim) offboard timeout."""
     while True:
         net.send_setpoint(sysid, velocity=vel)
-        await asyncio.sleep(0.02)
+        await swarm.wait_sim_time(swarm.sim_time + SETPOINT_PERIOD_S, timeout=5.0)
 
 
 async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> None:

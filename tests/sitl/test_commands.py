@@ -79,7 +79,8 @@ async def test_attitude_yaw_follows_velocity(swarm: Swarm, client: Client, autop
     await stream_setpoints(swarm, client, 6.0, vx=0.0, vy=2.0)
     att_fut, vfr_fut = client.expect("ATTITUDE"), client.expect("VFR_HUD")
     await stream_setpoints(swarm, client, 1.5, vx=0.0, vy=2.0)
-    att, vfr = att_fut.result(), vfr_fut.result()
+    async with asyncio.timeout(10):  # sent by now, but maybe not read yet on a loaded machine
+        att, vfr = await att_fut, await vfr_fut
     assert att.yaw == pytest.approx(math.pi / 2, abs=0.02)  # flying east
     assert vfr.heading == 90 and vfr.groundspeed == pytest.approx(2.0, abs=0.05)
 
@@ -100,13 +101,16 @@ async def test_body_frame_velocity(swarm: Swarm, client: Client, autopilot: str)
 
 
 async def test_optional_streams(swarm: Swarm, client: Client) -> None:
+    asked_at = swarm.sim_time
     for msgid in (2, 31):  # SYSTEM_TIME, ATTITUDE_QUATERNION, off by default
         assert await client.command(511, msgid, 200_000, target=2) == ACCEPTED
-    q = await client.wait("ATTITUDE_QUATERNION")
+    q = await client.seen("ATTITUDE_QUATERNION")
     assert q.q1 == pytest.approx(1.0)
-    st = await client.wait("SYSTEM_TIME")
-    assert st.time_boot_ms / 1000 == pytest.approx(swarm.sim_time, abs=0.5)
-    gps = await client.wait("GPS_RAW_INT")
+    st = await client.seen("SYSTEM_TIME")
+    # stamped with the sim clock: after it was asked for, no later than now
+    assert int(asked_at * 1000) <= st.time_boot_ms <= swarm.sim_time * 1000
+    ready_us = swarm.cfg.ready_after_s * 1e6  # GPS fix from then on (sim time)
+    gps = await client.seen("GPS_RAW_INT", lambda m: m.time_usec >= ready_us, timeout=10)
     assert gps.fix_type == 3 and gps.satellites_visible >= 6
 
 

@@ -142,7 +142,7 @@ async def test_mission_faults(swarm: Swarm, client: Client, fault: str, check: s
             client.send(items[r.seq])
         elif check == "range":
             break
-    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
+    await client.flush(swarm)  # every answer the vehicle sent has arrived (a duplicate ACK too)
     all_acks = [m for m in client.received if m.get_type() == "MISSION_ACK"]
     if check == "nack":
         assert acks == [(1, 0)] and reqs == [0, 1]

@@ -13,10 +13,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.mission import load_mission
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.physics import Ctrl
+from sitl_mock.swarm import SLOW_TICK_HZ
 
-from .conftest import Client, connect
+from .conftest import Client, connect, until
 from .test_missions import item, upload
-from .test_protocol import ACCEPTED, VEL_ACC_Z, set_mode, setpoint, stream_setpoints, take_off
+from .test_protocol import ACCEPTED, VEL_ACC_Z, setpoint, stream_setpoints, take_off
 
 pytestmark = pytest.mark.network
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
@@ -63,15 +65,16 @@ async def test_shared_port_routes_by_sysid() -> None:
         c = await connect(swarm, 1)
         try:
             await swarm.wait_sim_time(swarm.sim_time + 2, timeout=5)
+            await c.flush(swarm)  # one socket for all three: everything sent until now is here
             sysids = {m.get_srcSystem() for m in c.received if m.get_type() == "HEARTBEAT"}
-            assert sysids == {1, 2, 3}
+            assert sysids == {1, 2, 3}  # 1 Hz each: every one in 2 s
             ack = c.expect("COMMAND_ACK")
             c.send(mavlink.MAVLink_command_long_message(3, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
             async with asyncio.timeout(5):
                 assert (await ack).get_srcSystem() == 3
             c.send(mavlink.MAVLink_command_long_message(9, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
-            await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
-            assert swarm.shared_counters["rx_wrong_target"] == 1
+            await until(swarm, lambda: swarm.shared_counters["rx_wrong_target"] == 1)
+            await c.flush(swarm)
             acks = [m.get_srcSystem() for m in c.received if m.get_type() == "COMMAND_ACK"]
             assert acks == [3]
         finally:
@@ -124,16 +127,21 @@ async def test_gcs_failsafe(action: int, mode: str) -> None:
             assert await upload(c, items) == 0
             await take_off(swarm, c, "ardupilot", 10.0)
             await stream_setpoints(swarm, c, 2.0, vx=1.0, vy=0.0)
-            for name, value in (("FS_GCS_ENABLE", float(action)), ("FS_GCS_TIMEOUT", 5.0)):
+            timeout_s = 5.0
+            for name, value in (("FS_GCS_ENABLE", float(action)), ("FS_GCS_TIMEOUT", timeout_s)):
+                last_sent = swarm.sim_time  # the GCS's last message goes out after this
                 await c.request(
                     mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 6),
                     "PARAM_VALUE",
                     lambda m, n=name: m.param_id == n,
                 )
-            t_lost = swarm.sim_time
-            await swarm.wait_sim_time(t_lost + 4.0, timeout=5)
-            assert swarm.true_state().modes[1] == "GUIDED"  # before the timeout
-            await swarm.wait_sim_time(t_lost + 6.0, timeout=5)
+            echoed = swarm.sim_time  # it was handled before its echo arrived
+            # The vehicle last heard the GCS in [last_sent, echoed]; the failsafe fires at the
+            # first slow tick (5 Hz of sim time) a timeout after that, and not before.
+            v = swarm.vehicle(2)
+            t_fired = await until(swarm, lambda: v.mode.name != "GUIDED", timeout=20)
+            tick_s = 1.0 / SLOW_TICK_HZ
+            assert last_sent + timeout_s <= t_fired <= echoed + timeout_s + tick_s + 1e-6
             assert swarm.true_state().modes[1] == mode
             assert swarm.counters(2)["gcs_failsafes"] == 1
             if mode == "AUTO":
@@ -203,16 +211,17 @@ async def test_latency_and_duplication() -> None:
             swarm.faults(2).set(latency_s=1.0)
             t0 = swarm.sim_time
             assert await c.command(512, 148, target=2) == ACCEPTED
-            assert swarm.sim_time - t0 >= 2.0  # 1 s in, 1 s out (sim time)
+            # 1 s in, 1 s out, of sim time (delays are kept on the sim clock, however late the
+            # loop runs; a float ulp of slack for the sums of sim steps)
+            assert swarm.sim_time - t0 >= 2.0 - 1e-9
             swarm.faults(2).set(latency_s=0.0, duplicate=1.0)
             await swarm.wait_sim_time(swarm.sim_time + 1.5, timeout=5)  # delayed frames land
-            c.received.clear()
+            await c.flush(swarm)
+            start = len(c.received)  # both copies of a frame go out together: none split here
             await swarm.wait_sim_time(swarm.sim_time + 3, timeout=5)
-            seqs = [m.get_seq() for m in c.received if m.get_type() == "HEARTBEAT"]
-            # The clear() may fall between the two copies of the first heartbeat, and the
-            # second copy of the last may still be in flight: judge the ones in between.
-            middle = set(seqs) - {seqs[0], seqs[-1]}
-            assert len(middle) >= 1 and all(seqs.count(q) == 2 for q in middle)
+            await c.flush(swarm)
+            seqs = [m.get_seq() for m in c.received[start:] if m.get_type() == "HEARTBEAT"]
+            assert len(set(seqs)) >= 2 and all(seqs.count(q) == 2 for q in seqs)  # 1 Hz, 3 s
             swarm.faults(2).clear()
             assert swarm.faults(2).config.perfect_link
         finally:
@@ -231,5 +240,33 @@ async def test_more_than_255_vehicles_are_keyed_by_number() -> None:
             c.close()
 
 
-def test_vel_acc_mask_constant() -> None:
-    assert VEL_ACC_Z == 0x0C03 and set_mode is not None
+def test_vel_acc_z_mask_flies_velocity_and_acceleration_at_a_held_altitude() -> None:
+    """VEL_ACC_Z (the mask the setpoints above use) ignores x, y, yaw and yaw rate: the vehicle
+    follows the velocity with the acceleration fed forward and holds z (no sockets)."""
+    p = mavlink
+    ignored = (
+        p.POSITION_TARGET_TYPEMASK_X_IGNORE | p.POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | p.POSITION_TARGET_TYPEMASK_YAW_IGNORE | p.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+    )  # fmt: skip
+    assert ignored == VEL_ACC_Z
+    sw = Swarm(SwarmConfig(count=2, autopilot="ardupilot"))
+    v = sw.vehicles[1]
+    v.mode = v.p.guided_mode
+    v.armed = True
+    s = sw.state
+    s.ctrl[1] = Ctrl.HOLD
+    s.pos[1] = (5.0, 20.0, -10.0)
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    sp = setpoint(2.0, -1.0, z=-12.0, ax=0.3, ay=-0.2, target=v.sysid)
+    sw._deliver(1, bytes(sp.pack(gcs)))
+    assert v.counters["setpoints_accepted"] == 1
+    assert s.ctrl[1] == Ctrl.VELOCITY and s.use_acc_ff[1] and not s.use_vz[1]
+    np.testing.assert_allclose(s.target_vel[1], [2.0, -1.0, 0.0])
+    np.testing.assert_allclose(s.target_acc[1], [0.3, -0.2, 0.0])
+    assert s.hold_z[1] == -12.0 and math.isnan(s.yaw_target[1])
+    # and the vehicle flies it: 2 m/s north, 1 m/s west, at 12 m
+    for _ in range(500):
+        sw._step(1.0 / sw.cfg.sim_rate_hz, slow=False)
+        sw._deliver(1, bytes(setpoint(2.0, -1.0, z=-12.0, target=v.sysid).pack(gcs)))
+    np.testing.assert_allclose(s.vel[1, :2], [2.0, -1.0], atol=0.05)
+    assert s.pos[1, 2] == pytest.approx(-12.0, abs=0.1)
