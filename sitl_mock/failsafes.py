@@ -102,15 +102,14 @@ def _check_fence(v: Vehicle) -> None:
         return
     v.fence_breached = True
     v.counters["fence_breaches"] += 1
-    action = int(values["fence_action"])
     p = v.p
     mode: Mode | None
     if p.name == "ardupilot":  # FENCE_ACTION: 0 report only, 2 LAND, 4 BRAKE, else RTL
+        action = int(values["fence_action"])
         mode = {0: None, 2: p.land_mode, 4: CopterMode.BRAKE}.get(action, p.rtl_mode)
-    else:  # GF_ACTION: 2 Hold, 3 RTL, 5 Land, else RTL
-        mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(
-            int(values["fence_enable"]), p.rtl_mode
-        )
+    else:  # PX4 has no FENCE_ACTION: GF_ACTION both enables and names it (2 Hold, 3 RTL, 5 Land)
+        action = int(values["fence_enable"])
+        mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(action, p.rtl_mode)
     v.statustext("Fence breached", MAV_SEVERITY_CRITICAL)
     if mode is not None:
         v.set_mode(mode)

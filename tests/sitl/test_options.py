@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.mission import load_mission
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.params import encode_value
 from sitl_mock.physics import Ctrl
 from sitl_mock.swarm import SLOW_TICK_HZ
 
@@ -270,3 +271,36 @@ def test_vel_acc_z_mask_flies_velocity_and_acceleration_at_a_held_altitude() -> 
         sw._deliver(1, bytes(setpoint(2.0, -1.0, z=-12.0, target=v.sysid).pack(gcs)))
     np.testing.assert_allclose(s.vel[1, :2], [2.0, -1.0], atol=0.05)
     assert s.pos[1, 2] == pytest.approx(-12.0, abs=0.1)
+
+
+@pytest.mark.parametrize(("gf_action", "mode"), [(2, "HOLD"), (3, "RTL"), (5, "LAND")])
+def test_px4_fence_breach_takes_the_gf_action(gf_action: int, mode: str) -> None:
+    """PX4 names the fence action in GF_ACTION (it has no FENCE_ACTION): a breach switches to
+    it. (The breach used to look up FENCE_ACTION, a KeyError that stopped the swarm's loop.)"""
+    sw = Swarm(SwarmConfig(count=2, autopilot="px4"))
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    geo = sw._ctx.geo
+    v = sw.vehicle(2)
+
+    def send(msg: mavlink.MAVLink_message) -> None:
+        sw._deliver(1, bytes(msg.pack(gcs)))
+
+    corners = [(-50.0, -50.0), (-50.0, 100.0), (50.0, 100.0), (50.0, -50.0)]
+    send(mavlink.MAVLink_mission_count_message(2, 1, len(corners), 1))
+    for k, (n, e) in enumerate(corners):
+        lat, lon, _ = geo.point_to_global(n, e, 0.0)
+        x, y = round(lat * 1e7), round(lon * 1e7)
+        vertex = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+        item_int = mavlink.MAVLink_mission_item_int_message
+        send(item_int(2, 1, k, 5, vertex, 0, 1, len(corners), 0, 0, 0, x, y, 0, 1))
+    assert len(v.mission.missions[1]) == 4
+    wire = encode_value(gf_action, integer=True, bytewise=True)  # PX4's INT32 encoding
+    send(mavlink.MAVLink_param_set_message(2, 1, b"GF_ACTION", wire, 6))
+    assert v.params.values["fence_enable"] == gf_action
+    v.mode = v.p.guided_mode
+    v.armed = True
+    sw.state.ctrl[1] = Ctrl.HOLD
+    sw.state.pos[1] = (80.0, 20.0, -10.0)  # north of the fence
+    sw._step(1.0 / sw.cfg.sim_rate_hz, slow=True)
+    assert v.counters["fence_breaches"] == 1
+    assert v.mode.name == mode
