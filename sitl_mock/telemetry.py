@@ -42,9 +42,8 @@ CAPABILITIES: Final[int] = (
     | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )  # fmt: skip
-#: The bit the PX4 personality adds. It was meant as PARAM_ENCODE_BYTEWISE (1 << 12 was its
-#: number as PARAM_UNION in old MAVLink); MAVLink now numbers it COMPASS_CALIBRATION.
-CAP_PX4_EXTRA: Final[int] = M.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
+#: How each personality encodes integer parameters (docs/sitl-mock.md, Personalities).
+CAP_PARAM_ENCODE_BYTEWISE: Final[int] = M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
 CAP_PARAM_ENCODE_C_CAST: Final[int] = M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 
 _FLAG_CUSTOM: Final[int] = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -227,7 +226,7 @@ def position_target(v: Vehicle, want_global: bool) -> Any:
 
 def autopilot_version(v: Vehicle) -> Any:
     px4 = v.p.name == "px4"
-    caps = CAPABILITIES | (CAP_PX4_EXTRA if px4 else CAP_PARAM_ENCODE_C_CAST)
+    caps = CAPABILITIES | (CAP_PARAM_ENCODE_BYTEWISE if px4 else CAP_PARAM_ENCODE_C_CAST)
     # flight_sw_version: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
     official = M.FIRMWARE_VERSION_TYPE_OFFICIAL
     sw = (1 << 24) | (15 << 16) | official if px4 else (4 << 24) | (6 << 16) | (0 << 8) | official

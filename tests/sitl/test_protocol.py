@@ -148,6 +148,12 @@ async def test_request_message(swarm: Swarm, client: Client, autopilot: str) -> 
     assert await client.command(512, 148, target=2) == ACCEPTED
     caps = (await asyncio.wait_for(av, 5)).capabilities
     assert caps & 4 and caps & 8192  # MISSION_INT, MAVLINK2
+    c_cast = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST  # INT32 parameters' encoding
+    bytewise = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert (caps & c_cast, caps & bytewise) == (
+        (c_cast, 0) if autopilot == "ardupilot" else (0, bytewise)
+    )
+    assert not caps & mavlink.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
     home = client.expect("HOME_POSITION")
     assert await client.command(512, 242, target=2) == ACCEPTED
     h = await asyncio.wait_for(home, 5)
