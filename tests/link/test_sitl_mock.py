@@ -16,6 +16,7 @@ from sitl_mock import Swarm, SwarmConfig, VehicleInit
 pytestmark = pytest.mark.network
 
 SPEEDUP = 10.0
+SETPOINT_PERIOD_S = 0.1  # sim s between streamed setpoints (PX4's offboard timeout: 0.5 s)
 STARTS = [(0.0, 0.0, 0.0), (30.0, -20.0, 0.0), (-15.0, 45.0, 0.0)]
 
 
@@ -111,7 +112,7 @@ async def test_mode_arm_takeoff_and_velocity_setpoints(swarm: Swarm) -> None:
                 return bool(m.z < -19.0)  # type: ignore[attr-defined]
 
             await net.expect("LOCAL_POSITION_NED", high, ref=2, timeout=10.0)
-            stream = asyncio.get_running_loop().create_task(_stream(net, 2, (5.0, 0.0, 0.0)))
+            stream = asyncio.get_running_loop().create_task(_stream(swarm, net, 2, (5.0, 0.0, 0.0)))
             if px4:  # OFFBOARD needs setpoints streaming before the switch
                 await _until(swarm, swarm.vehicle(2).offboard_signal)
                 await net.commands.set_mode(2, "OFFBOARD")
@@ -137,10 +138,12 @@ async def _until(swarm: Swarm, condition: Callable[[], bool], sim_s: float = 5.0
         await swarm.wait_sim_time(swarm.sim_time + 0.05, timeout=5.0)
 
 
-async def _stream(net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
+async def _stream(swarm: Swarm, net: Network, sysid: int, vel: tuple[float, float, float]) -> None:
+    """Setpoints paced by the sim clock, as a GCS's control loop in vehicle time does: a loaded
+    machine that runs the sim in bursts then cannot starve PX4's 0.5 s (sim) offboard timeout."""
     while True:
         net.setpoints.send(sysid, velocity=vel)
-        await asyncio.sleep(0.02)
+        await swarm.wait_sim_time(swarm.sim_time + SETPOINT_PERIOD_S, timeout=5.0)
 
 
 async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -22,7 +24,7 @@ def item(
 
 
 def route(
-    swarm: Swarm, points: list[tuple[float, float]], alt: float = 10.0
+    swarm: Swarm, points: Sequence[tuple[float, float]], alt: float = 10.0
 ) -> list[mavlink.MAVLink_message]:
     geo = swarm._ctx.geo
     out = []
@@ -59,7 +61,7 @@ async def download(c: Client, mtype: int = 0) -> list[mavlink.MAVLink_message]:
             await c.request(
                 mavlink.MAVLink_mission_request_int_message(2, 1, k, mtype),
                 "MISSION_ITEM_INT",
-                lambda m, k=k: m.seq == k,
+                lambda m, k=k: bool(m.seq == k),  # type: ignore[misc]
             )
         )
     c.send(mavlink.MAVLink_mission_ack_message(2, 1, 0, mtype))
@@ -142,7 +144,7 @@ async def test_mission_faults(swarm: Swarm, client: Client, fault: str, check: s
             client.send(items[r.seq])
         elif check == "range":
             break
-    await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=5)
+    await client.flush(swarm)  # every answer the vehicle sent has arrived (a duplicate ACK too)
     all_acks = [m for m in client.received if m.get_type() == "MISSION_ACK"]
     if check == "nack":
         assert acks == [(1, 0)] and reqs == [0, 1]
