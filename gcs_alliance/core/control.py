@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gcs_alliance.core.dynamics import FloatArray, clamp_speed, norms, saturate
 from gcs_alliance.core.graph import adjacency_weight, neighbour_pairs
+from gcs_alliance.core.obstacles import ObstacleField, signed_distance
 
 IntArray = NDArray[np.intp]
 _TINY = 1e-9
@@ -260,6 +261,7 @@ def accelerations(
     gains: ControlGains,
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
+    obstacles: ObstacleField | None = None,
 ) -> FloatArray:
     """The commanded acceleration of every vehicle, (n, 2) m/s^2 (SPEC section 8).
 
@@ -273,6 +275,10 @@ def accelerations(
     Computed in one compiled pass over the pairs (:func:`gcs_alliance.core.kernels
     .control_step`); :func:`accelerations_reference` is the same law in numpy array
     operations, the statement the tests hold the kernel to.
+
+    ``obstacles``: the no-fly zones; their repulsion and the turning-circle guard
+    (:func:`obstacle_terms_reference`, docs/obstacles.md) then act on every controlled
+    vehicle after the law above, in a second compiled pass (``kernels.obstacle_step``).
     """
     n = positions.shape[0]
     if n == 0:
@@ -307,6 +313,27 @@ def accelerations(
         gains.separation_guard,
         gains.saturate_output,
     )
+    if obstacles is not None and obstacles.count and gains.saturate_output:
+        out, _ = kernels.obstacle_step(
+            np.ascontiguousarray(positions, dtype=np.float64),
+            np.ascontiguousarray(velocities, dtype=np.float64),
+            out,
+            np.ascontiguousarray(guidance.alliance >= 0),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,))),
+            obstacles.circles,
+            obstacles.vertices,
+            obstacles.starts,
+            obstacles.margins,
+            obstacles.bounds,
+            obstacles.influence_m,
+            obstacles.gain,
+            obstacles.buffer_m,
+            gains.u_max,
+            gains.v_max,
+            obstacles.dt,
+            obstacles.repulsion,
+            obstacles.guard,
+        )
     return out
 
 
@@ -317,6 +344,7 @@ def accelerations_reference(
     gains: ControlGains,
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
+    obstacles: ObstacleField | None = None,
 ) -> FloatArray:
     """:func:`accelerations` in numpy array operations over the pairs (SPEC section 8): the
     readable statement of the law, and the oracle the compiled kernel is tested against.
@@ -349,7 +377,113 @@ def accelerations_reference(
     else:
         u = saturate(u, gains.u_max)
     u[guidance.alliance < 0] = 0.0
+    if obstacles is not None and obstacles.count:
+        u, _ = obstacle_terms_reference(
+            positions, velocities, u, guidance.alliance >= 0, v_min, obstacles, gains
+        )
     return u
+
+
+def _turning_circle_free(
+    q: FloatArray, w: FloatArray, obstacles: ObstacleField, u_max: float
+) -> NDArray[np.bool_]:
+    """(n,) True where one of the two turning circles (radius |w|^2 / u_max, either side) of
+    a vehicle at ``q`` with velocity ``w`` is ``buffer_m`` clear of every keep-out zone."""
+    speed = norms(w)
+    radius = speed**2 / u_max
+    perp = np.stack([-w[:, 1], w[:, 0]], axis=1) / np.maximum(speed, 1e-6)[:, None]
+    need = radius + obstacles.buffer_m
+    free = np.zeros(q.shape[0], dtype=bool)
+    for side in (1.0, -1.0):
+        sd, _ = signed_distance(q + side * radius[:, None] * perp, obstacles)
+        free |= sd.min(axis=1) >= need
+    still = speed < 1e-6
+    if np.any(still):
+        sd, _ = signed_distance(q[still], obstacles)
+        free[still] = sd.min(axis=1) >= obstacles.buffer_m
+    return free
+
+
+def obstacle_terms_reference(
+    positions: FloatArray,
+    velocities: FloatArray,
+    u: FloatArray,
+    active: NDArray[np.bool_],
+    v_min: ArrayLike,
+    obstacles: ObstacleField,
+    gains: ControlGains,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The obstacle terms after the law (docs/obstacles.md), for every controlled vehicle of
+    any alliance: returns the accelerations (n, 2) and ``guarded`` (n,), True where the
+    turning-circle guard overrode them.
+
+    1. Repulsion (Khatib's FIRAS term): ``eta (1/rho - 1/rho_0) / rho^2`` along the outward
+       normal of each keep-out zone whose signed distance rho (floored at 1 m) is below
+       rho_0 = ``influence_m``; added to ``u`` and saturated to u_max again.
+    2. Turning-circle guard (the hard guarantee): the state one period ahead under that
+       acceleration (semi-implicit Euler, speed clamped to [v_min, v_max], as the vehicle
+       model integrates it) must keep at least one of its two turning circles (radius
+       |v|^2 / u_max) ``buffer_m`` clear of every keep-out zone. If not, the vehicle turns at
+       u_max now onto a free turning circle of its current state (the one the law leans
+       to when both are free; the clearer one if neither is). A vehicle on a free circle can
+       fly it for ever, so no vehicle enters a keep-out zone (docs/obstacles.md, the
+       guarantee and its conditions).
+
+    Vehicles farther than ``max(rho_0, 2 v_max^2 / u_max + buffer) + 2 v_max dt`` from every
+    zone are left as they are (neither term can act on them).
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    n = x.shape[0]
+    out = np.array(u, dtype=np.float64, copy=True)
+    guarded = np.zeros(n, dtype=bool)
+    r_max = gains.v_max**2 / gains.u_max
+    reach = max(obstacles.influence_m, 2.0 * r_max + obstacles.buffer_m)
+    reach += 2.0 * gains.v_max * obstacles.dt
+    sd, normal = signed_distance(x, obstacles)
+    near = np.asarray(active, dtype=bool) & (sd.min(axis=1) < reach)
+    if not np.any(near):
+        return out, guarded
+    rows = np.flatnonzero(near)
+    a = out[rows]
+    if obstacles.repulsion:
+        rho = np.maximum(sd[rows], 1.0)
+        inside = sd[rows] < obstacles.influence_m
+        mag = np.where(
+            inside, obstacles.gain * (1.0 / rho - 1.0 / obstacles.influence_m) / rho**2, 0.0
+        )
+        a = saturate(a + np.einsum("ik,ikd->id", mag, normal[rows]), gains.u_max)
+    out[rows] = a
+    if not obstacles.guard:
+        return out, guarded
+    floor = np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,))[rows]
+    w = clamp_speed(v[rows] + a * obstacles.dt, floor, gains.v_max)
+    q = x[rows] + w * obstacles.dt
+    unsafe = ~_turning_circle_free(q, w, obstacles, gains.u_max)
+    if not np.any(unsafe):
+        return out, guarded
+    rows, a = rows[unsafe], a[unsafe]
+    guarded[rows] = True
+    vel = v[rows]
+    speed = norms(vel)
+    perp = np.stack([-vel[:, 1], vel[:, 0]], axis=1) / np.maximum(speed, 1e-12)[:, None]
+    radius = speed**2 / gains.u_max
+    need = radius + obstacles.buffer_m
+    sr = signed_distance(x[rows] + radius[:, None] * perp, obstacles)[0].min(axis=1)
+    sl = signed_distance(x[rows] - radius[:, None] * perp, obstacles)[0].min(axis=1)
+    lean_right = np.einsum("ij,ij->i", perp, a) >= 0.0
+    right = np.where(
+        (sr >= need) & (sl >= need),
+        lean_right,
+        np.where((sr >= need) | (sl >= need), sr >= need, sr >= sl),
+    )
+    turn = np.where(right, 1.0, -1.0)[:, None] * gains.u_max * perp
+    still = speed < 1e-6
+    if np.any(still):
+        k = np.argmin(sd[rows[still]], axis=1)
+        turn[still] = gains.u_max * normal[rows[still], k]
+    out[rows] = turn
+    return out, guarded
 
 
 def setpoints(

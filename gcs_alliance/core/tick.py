@@ -124,7 +124,9 @@ def _control(
 ) -> Tick:
     if pairs is None:
         pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
-    u = accelerations(snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min)
+    u = accelerations(
+        snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min, plan.obstacles
+    )
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
     v_sp[uncontrolled] = snap.velocities[uncontrolled]
