@@ -38,6 +38,13 @@ from gcs_alliance.core.navigation import (
     Orbit,
     nav_velocity,
 )
+from gcs_alliance.core.obstacles import (
+    ObstacleField,
+    clearance,
+    plan_path_graded,
+    segment_clearance,
+    signed_distance,
+)
 
 
 class Phase(StrEnum):
@@ -136,6 +143,15 @@ class MissionPlan:
     altitude: float = 100.0
     altitude_step: float = 0.0
     fence: tuple[tuple[float, float], ...] | None = None  # inclusion polygon, [north, east]
+    # No-fly zones and the escape from local minima (docs/obstacles.md). A leader in transit
+    # or returning that gets no nearer its goal by stall_progress metres in stall_time
+    # seconds is stalled; with escape on it then flies the sub-goals of escape_route().
+    obstacles: ObstacleField | None = None
+    escape: bool = True
+    stall_time: float = 45.0
+    stall_progress: float = 50.0
+    escape_accept: float = 150.0  # a sub-goal within this is reached
+    escape_detour: float = 300.0  # side step of a detour when no obstacle blocks the goal
 
 
 @dataclass(frozen=True)
@@ -167,6 +183,13 @@ class Alliance:
     layer: int = 0
     orbit_direction: int = 1
     arrivals: tuple[tuple[int, float], ...] = ()
+    # Stagnation (docs/obstacles.md): the stage, the leader's best distance to its goal and
+    # when it was reached; since when the alliance is stalled; the escape's sub-goals left
+    # and the clearance they were planned with.
+    progress: tuple[str, float, float] | None = None
+    stalled_at: float | None = None
+    escape: tuple[tuple[float, float], ...] = ()
+    escape_clearance: float = 0.0
 
     def offset_of(self, sysid: int) -> tuple[float, float]:
         return self.offsets[self.members.index(sysid)]
@@ -697,6 +720,7 @@ def _advance_stages(
             events.append(
                 _event(t, "at_regroup", f"alliance {a.id} at the regroup point", alliance=a.id)
             )
+        a = _track_progress(plan, a, lead_pos, t, events)
         alliances.append(a)
     new_alliances, objectives = tuple(alliances), tuple(status)
     if objectives == state.objectives and all(
@@ -769,6 +793,187 @@ def _merge_or_finish(
     return state if settled == state.settled_since else replace(state, settled_since=settled)
 
 
+# --- stagnation and escape (docs/obstacles.md) ---------------------------------------------
+
+
+def _goal_point(plan: MissionPlan, a: Alliance) -> tuple[float, float] | None:
+    """The point an alliance flies to in transit or on return (None in other stages)."""
+    if a.stage is Stage.TRANSIT and a.objective is not None:
+        return plan.objectives[a.objective].position
+    if a.stage is Stage.RETURN:
+        return plan.regroup_point
+    return None
+
+
+def _track_progress(
+    plan: MissionPlan, a: Alliance, lead: FloatArray, t: float, events: list[Event]
+) -> Alliance:
+    """The stagnation detector and the escape's bookkeeping for one alliance."""
+    goal = _goal_point(plan, a)
+    if goal is None:
+        if a.progress is None and not a.escape and a.stalled_at is None:
+            return a
+        return replace(a, progress=None, stalled_at=None, escape=())
+    d = _dist(lead, goal)
+    if a.progress is None or a.progress[0] != a.stage.value:
+        return replace(a, progress=(a.stage.value, d, t), stalled_at=None, escape=())
+    _, best, since = a.progress
+    if a.escape:
+        a = _advance_escape(plan, a, lead, goal, t)
+    if d < best - plan.stall_progress:
+        if a.stalled_at is not None:
+            events.append(
+                _event(
+                    t,
+                    "escaped",
+                    f"alliance {a.id}: leader {a.leader} progressing to "
+                    f"{_goal_name(plan, a)} again after {t - since:.0f} s without progress, "
+                    f"at [{lead[0]:.0f}, {lead[1]:.0f}]",
+                    alliance=a.id,
+                    objective=_obj_name(plan, a.objective),
+                    leader=a.leader,
+                    position_m=[float(lead[0]), float(lead[1])],
+                    distance_m=d,
+                    stalled_since=since,
+                    stalled_s=t - since,
+                )
+            )
+        return replace(a, progress=(a.stage.value, d, t), stalled_at=None)
+    if a.stalled_at is None and t - since >= plan.stall_time:
+        route = escape_route(plan, lead, goal) if plan.escape else None
+        near = ""
+        data: dict[str, Any] = {}
+        if plan.obstacles is not None and plan.obstacles.count:
+            c = clearance(lead[None], plan.obstacles)[0]
+            k = int(np.argmin(signed_distance(lead[None], plan.obstacles)[0][0]))
+            near = f", {c:.0f} m from no-fly zone {plan.obstacles.names[k]}"
+            data = {"obstacle": plan.obstacles.names[k], "obstacle_clearance_m": float(c)}
+        events.append(
+            _event(
+                t,
+                "stalled",
+                f"alliance {a.id}: leader {a.leader} stalled at [{lead[0]:.0f}, "
+                f"{lead[1]:.0f}], {d:.0f} m from {_goal_name(plan, a)}{near}: no "
+                f"{plan.stall_progress:g} m of progress since {since:.1f} s"
+                + (f"; escaping by {len(route[0])} sub-goal(s)" if route else ""),
+                alliance=a.id,
+                objective=_obj_name(plan, a.objective),
+                leader=a.leader,
+                position_m=[float(lead[0]), float(lead[1])],
+                distance_m=d,
+                best_distance_m=best,
+                stalled_since=since,
+                escape=[list(p) for p in route[0]] if route else None,
+                **data,
+            )
+        )
+        a = replace(a, stalled_at=t)
+        if route:
+            a = replace(a, escape=route[0], escape_clearance=route[1])
+        return a
+    if (
+        plan.escape
+        and a.stalled_at is not None
+        and not a.escape
+        and t - a.stalled_at >= plan.stall_time
+    ):
+        # Still stalled once the sub-goals are flown: plan again from here.
+        route = escape_route(plan, lead, goal, attempt=int((t - since) // plan.stall_time))
+        if route:
+            events.append(
+                _event(
+                    t,
+                    "escape_replanned",
+                    f"alliance {a.id}: still stalled; {len(route[0])} new sub-goal(s)",
+                    alliance=a.id,
+                    objective=_obj_name(plan, a.objective),
+                    position_m=[float(lead[0]), float(lead[1])],
+                    escape=[list(p) for p in route[0]],
+                )
+            )
+            return replace(a, stalled_at=t, escape=route[0], escape_clearance=route[1])
+    return a
+
+
+def _goal_name(plan: MissionPlan, a: Alliance) -> str:
+    return (
+        "the regroup point"
+        if a.objective is None or a.stage is Stage.RETURN
+        else (plan.objectives[a.objective].name)
+    )
+
+
+def _advance_escape(
+    plan: MissionPlan, a: Alliance, lead: FloatArray, goal: tuple[float, float], t: float
+) -> Alliance:
+    """Drop the sub-goals reached (within escape_accept) or made needless (the next one, or
+    the goal after the last, is in straight view at half the planned clearance). When the
+    last goes, the stall clock restarts: a new plan only after stall_time more without
+    progress."""
+    route = list(a.escape)
+    while route:
+        nxt = route[1] if len(route) > 1 else goal
+        reached = _dist(lead, route[0]) <= plan.escape_accept
+        visible = False
+        if not reached and plan.obstacles is not None and plan.obstacles.count:
+            need = 0.5 * a.escape_clearance
+            visible = bool(
+                segment_clearance(lead[None], np.asarray(nxt)[None], plan.obstacles)[0] >= need
+            )
+        if not (reached or visible):
+            break
+        route.pop(0)
+    if len(route) == len(a.escape):
+        return a
+    if not route and a.stalled_at is not None:
+        return replace(a, escape=(), stalled_at=t)
+    return replace(a, escape=tuple(route))
+
+
+def escape_route(
+    plan: MissionPlan,
+    lead: FloatArray,
+    goal: tuple[float, float],
+    attempt: int = 0,
+) -> tuple[tuple[tuple[float, float], ...], float] | None:
+    """The virtual sub-goals of the escape (docs/obstacles.md) from ``lead`` to ``goal`` and
+    the clearance they keep, without the goal itself; None when there are none.
+
+    When a no-fly zone blocks the straight line, the vertices of the shortest path around the
+    zones grown by the largest clearance that has one (the influence range of the repulsion,
+    then half, then the guard's buffer): a visibility graph. When none does (the block is
+    other vehicles, as two alliances head-on), one side-step sub-goal escape_detour to the
+    right of the course and as far ahead (to the left on every other attempt, or when the
+    right is in a zone), as vessels keep to starboard."""
+    obs = plan.obstacles
+    g = np.asarray(goal, dtype=np.float64)
+    if obs is not None and obs.count:
+        straight = segment_clearance(lead[None], g[None], obs)[0]
+        if straight < obs.buffer_m:
+            c = obs.influence_m
+            found = plan_path_graded(lead, g, obs, (c, 0.5 * c, 2.0 * obs.buffer_m, obs.buffer_m))
+            if found is not None and len(found[0]) > 1:
+                return found[0][:-1], found[1]
+    course = g - lead
+    norm = float(np.hypot(*course))
+    if norm < 1e-6:
+        return None
+    e = course / norm
+    right = np.array([-e[1], e[0]])
+    sides = (1.0, -1.0) if attempt % 2 == 0 else (-1.0, 1.0)
+    step = min(plan.escape_detour, 0.5 * norm)
+    for side in sides:
+        p = lead + step * (e + side * right)
+        if (
+            obs is not None
+            and obs.count
+            and (segment_clearance(lead[None], p[None], obs)[0] < obs.buffer_m)
+        ):
+            continue
+        return ((float(p[0]), float(p[1])),), 0.0
+    return None
+
+
 # --- guidance ---------------------------------------------------------------------------
 
 
@@ -777,6 +982,8 @@ def _goal(plan: MissionPlan, a: Alliance, fixed_wing: bool) -> Goal:
         return Heading(plan.cruise_heading)
     if a.stage is Stage.FINAL:
         return Heading(plan.final_formation.heading)
+    if a.escape and a.stage in (Stage.TRANSIT, Stage.RETURN):
+        return GoTo(a.escape[0])  # the escape's next sub-goal
     if a.stage is Stage.RETURN:
         return GoTo(plan.regroup_point)
     if a.stage is Stage.WAIT:
