@@ -3,10 +3,11 @@
 
 Each vehicle's route: take-off at its start; its planned alliance's route to the objective
 (a waypoint at its slot of the alliance's formation laid about the objective, heading from
-the alliance's start centroid to it); a loiter for the task duration at the objective
-(NAV_LOITER_TIME, the orbit radius, negative for ``orbit_direction: anticlockwise``; a ``hold``
-task loiters at the slot); its slot of the final
-formation about the regroup point; then NAV_LAND there, NAV_RETURN_TO_LAUNCH, or an unlimited
+the alliance's start centroid to it; a leg that would cross a no-fly zone goes around it
+by the shortest path of ``core.obstacles.plan_path``, docs/obstacles.md); a loiter for the
+task duration at the objective (NAV_LOITER_TIME, the orbit radius, negative for
+``orbit_direction: anticlockwise``; a ``hold`` task loiters at the slot); its slot of the
+final formation about the regroup point; then NAV_LAND there, NAV_RETURN_TO_LAUNCH, or an unlimited
 loiter there (``flight.on_done``: land / rtl / hold). Vehicles that no objective needs fly
 straight to the regroup point.
 
@@ -38,14 +39,16 @@ import numpy as np
 
 from gcs_alliance.core.acppa import acppa_partition
 from gcs_alliance.core.formations import assign_slots
+from gcs_alliance.core.obstacles import ObstacleField, plan_path_graded, segment_clearance
 from gcs_alliance.fleet.geodesy import ned_to_geodetic
 from gcs_alliance.mission.model import Mission, Origin
-from gcs_alliance.mission.plan import formation_spec
+from gcs_alliance.mission.plan import formation_spec, obstacle_field
 from gcs_alliance.mission.transaction import Item
 
 # MAV_CMD and MAV_FRAME numbers (common.xml)
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH = 16, 17, 19, 20
 NAV_LAND, NAV_TAKEOFF, NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_RALLY_POINT = 21, 22, 5001, 5100
+NAV_FENCE_POLYGON_VERTEX_EXCLUSION, NAV_FENCE_CIRCLE_EXCLUSION = 5002, 5004
 FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 6
 MISSION, FENCE, RALLY = 0, 1, 2
 
@@ -164,6 +167,7 @@ def fallback_routes(m: Mission, member_separation_m: float = 10.0) -> dict[int, 
         zip(everyone, _slots_about(m.regroup.position_m, at_transit, final), strict=True)
     )
     routes: dict[int, FallbackRoute] = {}
+    field = obstacle_field(m)
     for s in everyone:
         k = plan[s]
         alt = altitude[s]
@@ -197,11 +201,33 @@ def fallback_routes(m: Mission, member_separation_m: float = 10.0) -> dict[int, 
             wps.append(Waypoint("rtl", n0, e0, alt))
         else:
             wps.append(Waypoint("loiter_unlim", rn, re, alt))
+        if field is not None:
+            wps = _around_obstacles(wps, field)
         alliance = tuple(sorted(g for g, kk in plan.items() if kk == k)) if k is not None else ()
         routes[s] = FallbackRoute(
             s, m.objectives[k].name if k is not None else None, alliance, tuple(wps)
         )
     return routes
+
+
+def _around_obstacles(wps: list[Waypoint], field: ObstacleField) -> list[Waypoint]:
+    """``wps`` with waypoints inserted where a straight leg would come within the guard's
+    buffer of a keep-out zone: the shortest path around the zones (``plan_path_graded``, the
+    escape's planner), as waypoints at the leg's end altitude. A leg with no way around is
+    left as it is (the mission's validation then names it)."""
+    out = [wps[0]]
+    c = field.influence_m
+    for w in wps[1:]:
+        prev = out[-1]
+        a, b = (prev.north, prev.east), (w.north, w.east)
+        blocked = w.kind != "rtl" and a != b
+        if blocked and segment_clearance([a], [b], field)[0] < field.buffer_m:
+            clearances = (c, 0.5 * c, 2.0 * field.buffer_m, field.buffer_m)
+            found = plan_path_graded(a, b, field, clearances)
+            if found is not None:
+                out += [Waypoint("waypoint", n, e, w.altitude) for n, e in found[0][:-1]]
+        out.append(w)
+    return out
 
 
 def ned_to_latlon_e7(
@@ -324,6 +350,62 @@ def fence_items(
     return tuple(out)
 
 
+def exclusion_items(
+    m: Mission,
+    first_seq: int = 0,
+    geodesy: Geodesy = "wgs84",
+    earth_radius_m: float = 6_371_000.0,
+) -> tuple[Item, ...]:
+    """The no-fly zones as FENCE items, numbered from ``first_seq``: a polygon as
+    MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION items (param1 the vertex count), a circle as one
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION (param1 the radius), MAV_FRAME_GLOBAL. The zone itself
+    is sent, not grown by its margin: the autopilot's breach line is the zone, the ground
+    station keeps the margin (docs/obstacles.md)."""
+    out: list[Item] = []
+    for o in m.obstacles:
+        if o.polygon_m is not None:
+            for n, e in o.polygon_m:
+                x, y = ned_to_latlon_e7(n, e, m.origin, geodesy, earth_radius_m)
+                out.append(
+                    Item(
+                        first_seq + len(out),
+                        FRAME_GLOBAL,
+                        NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+                        0,
+                        1,
+                        float(len(o.polygon_m)),
+                        0,
+                        0,
+                        0,
+                        x,
+                        y,
+                        0.0,
+                        FENCE,
+                    )
+                )
+        else:
+            assert o.center_m is not None and o.radius_m is not None
+            x, y = ned_to_latlon_e7(o.center_m[0], o.center_m[1], m.origin, geodesy, earth_radius_m)
+            out.append(
+                Item(
+                    first_seq + len(out),
+                    FRAME_GLOBAL,
+                    NAV_FENCE_CIRCLE_EXCLUSION,
+                    0,
+                    1,
+                    float(o.radius_m),
+                    0,
+                    0,
+                    0,
+                    x,
+                    y,
+                    0.0,
+                    FENCE,
+                )
+            )
+    return tuple(out)
+
+
 def rally_items(
     points_m: Sequence[tuple[float, float]],
     altitude_m: float,
@@ -363,13 +445,17 @@ def vehicle_items(
     geodesy: Geodesy = "wgs84",
     earth_radius_m: float = 6_371_000.0,
 ) -> dict[int, tuple[Item, ...]]:
-    """mission_type -> items for one vehicle: its route, and the fence and rally points when
-    the file has them."""
+    """mission_type -> items for one vehicle: its route, and the fence (the geofence's
+    inclusion polygon, then the no-fly zones as exclusions) and rally points when the file
+    has them."""
     out = {MISSION: route_items(
         route, m.origin, home_item=home_item, geodesy=geodesy, earth_radius_m=earth_radius_m
     )}  # fmt: skip
     if m.geofence is not None:
         out[FENCE] = fence_items(m.geofence.polygon_m, m.origin, geodesy, earth_radius_m)
+    if m.obstacles:
+        inclusion = out.get(FENCE, ())
+        out[FENCE] = inclusion + exclusion_items(m, len(inclusion), geodesy, earth_radius_m)
     if m.rally:
         out[RALLY] = rally_items(m.rally, m.flight.altitude_m, m.origin, geodesy, earth_radius_m)
     return out

@@ -9,13 +9,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from pydantic import ValidationError
 
 from gcs_alliance.core.fence import circle_inside, inside, segment_inside
+from gcs_alliance.core.obstacles import segment_clearance_each, signed_distance
 from gcs_alliance.errors import FieldError, MissionFileError
 from gcs_alliance.mission.fallback import fallback_routes
 from gcs_alliance.mission.model import Mission, VehicleKind
+from gcs_alliance.mission.plan import obstacle_field
 
 _RULES = {
     "greater_than": "must be > {gt}",
@@ -243,6 +246,75 @@ def _fence_errors(m: Mission) -> list[FieldError]:
     return errors
 
 
+def _obstacle_errors(m: Mission) -> list[FieldError]:
+    """No-fly zones (docs/obstacles.md): every start, objective, orbit, the regroup point and
+    its waiting orbit, rally point and fallback route must be clear of every zone grown by its
+    margin (the keep-out zone). Each error names the zone."""
+    field = obstacle_field(m)
+    if field is None:
+        return []
+    errors: list[FieldError] = []
+
+    def check(path: str, point: tuple[float, float], radius: float = 0.0, what: str = "") -> None:
+        sd, _ = signed_distance([point], field)
+        for k in range(len(m.obstacles)):
+            if sd[0, k] - radius <= 0.0:
+                o = m.obstacles[k]
+                where = what or f"[{point[0]:g}, {point[1]:g}]"
+                errors.append(
+                    FieldError(
+                        path,
+                        f"{where} enters no-fly zone {m.obstacle_label(k)} grown by its "
+                        f"margin_m ({o.margin_m:g} m)",
+                    )
+                )
+
+    for i, v in enumerate(m.fleet):
+        check(f"fleet[{i}].start_m", v.start_m)
+    for k, o in enumerate(m.objectives):
+        check(f"objectives[{k}].position_m", o.position_m)
+        if o.task.kind == "orbit":
+            check(
+                f"objectives[{k}].task.orbit_radius_m",
+                o.position_m,
+                o.task.orbit_radius_m,
+                f"the {o.task.orbit_radius_m:g} m orbit about {o.name}",
+            )
+    check("regroup.position_m", m.regroup.position_m)
+    check(
+        "regroup.radius_m",
+        m.regroup.position_m,
+        0.5 * m.regroup.radius_m,
+        f"the {0.5 * m.regroup.radius_m:g} m waiting orbit about the regroup point",
+    )
+    for i, r in enumerate(m.rally):
+        check(f"rally[{i}]", r)
+    if errors:
+        return errors
+    for sysid, route in fallback_routes(m).items():
+        legs = route.legs()
+        if m.flight.on_done == "rtl" and route.waypoints[-1].kind == "rtl":
+            last = [w for w in route.waypoints if w.kind != "rtl"][-1]
+            legs.append(
+                ((last.north, last.east), (route.waypoints[0].north, route.waypoints[0].east))
+            )
+        for a, b in legs:
+            sd = segment_clearance_each([a], [b], field)[0]
+            hit = np.flatnonzero(sd <= 0.0)
+            if hit.size:
+                k = int(hit[0])
+                errors.append(
+                    FieldError(
+                        f"obstacles[{k}]",
+                        f"the fallback route of vehicle {sysid} enters no-fly zone "
+                        f"{m.obstacle_label(k)} on the leg [{a[0]:.0f}, {a[1]:.0f}] -> "
+                        f"[{b[0]:.0f}, {b[1]:.0f}] and there is no way around it",
+                    )
+                )
+                break
+    return errors
+
+
 def parse_mission(data: Any, source: str = "<mission>") -> Mission:
     """Validate an already-parsed YAML document; raises :class:`MissionFileError`."""
     if not isinstance(data, Mapping):
@@ -256,6 +328,8 @@ def parse_mission(data: Any, source: str = "<mission>") -> Mission:
     errors = _semantic_errors(mission)
     if not errors:
         errors = _fence_errors(mission)
+    if not errors:
+        errors = _obstacle_errors(mission)
     if errors:
         raise MissionFileError(source, errors)
     return mission

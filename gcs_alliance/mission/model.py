@@ -221,6 +221,66 @@ class Geofence(_Model):
         return polygon
 
 
+class Obstacle(_Model):
+    """A no-fly zone: a circle (``center_m``, ``radius_m``) or a simple polygon
+    (``polygon_m``), grown by ``margin_m``; no vehicle may enter the grown zone (the keep-out
+    zone, docs/obstacles.md). Uploaded to the vehicles as an exclusion fence item (the zone
+    itself, without the margin)."""
+
+    name: str | None = Field(default=None, min_length=1)
+    polygon_m: tuple[Position, ...] | None = Field(
+        default=None, min_length=3, description="[north, east] vertices"
+    )
+    center_m: Position | None = None
+    radius_m: PositiveFloat | None = None
+    margin_m: float = Field(default=30.0, ge=0.0, le=10_000.0)
+
+    @field_validator("polygon_m")
+    @classmethod
+    def _simple_polygon(cls, polygon: tuple[Position, ...] | None) -> tuple[Position, ...] | None:
+        if polygon is None:
+            return None
+        crossing = self_intersections(polygon)
+        if crossing:
+            i, j = crossing[0]
+            raise ValueError(f"edges {i} and {j} cross; the polygon must be simple")
+        if abs(signed_area(polygon)) < 1.0:
+            raise ValueError("the polygon encloses no area (collinear or repeated vertices)")
+        return polygon
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> Obstacle:
+        circle = self.center_m is not None or self.radius_m is not None
+        if self.polygon_m is not None and circle:
+            raise ValueError("give either polygon_m or center_m and radius_m, not both")
+        if self.polygon_m is None and (self.center_m is None or self.radius_m is None):
+            raise ValueError("needs polygon_m, or center_m and radius_m")
+        return self
+
+    @property
+    def is_circle(self) -> bool:
+        return self.polygon_m is None
+
+
+class Avoidance(_Model):
+    """How the control law treats the no-fly zones, and the escape from the potential
+    field's local minima (docs/obstacles.md). ``escape: false`` is the paper's law with the
+    repulsion and the guard only: a stalled alliance stays stalled."""
+
+    escape: bool = True
+    stall_time_s: PositiveFloat = Field(
+        default=45.0, description="no progress for this long is a stall"
+    )
+    stall_progress_m: PositiveFloat = Field(
+        default=50.0, description="what counts as progress toward the goal"
+    )
+    influence_m: PositiveFloat = Field(default=150.0, description="repulsion range rho_0")
+    repulsion_gain: float = Field(default=1.4e5, ge=0.0, description="eta, m^3/s^2")
+    guard_buffer_m: float = Field(default=10.0, ge=0.0, description="turning-circle clearance")
+    escape_accept_m: PositiveFloat = Field(default=150.0, description="sub-goal reached within")
+    detour_m: PositiveFloat = Field(default=300.0, description="side step with no zone in the way")
+
+
 class Failsafe(_Model):
     """What each vehicle does on its own when the ground station goes silent (issue 5)."""
 
@@ -252,6 +312,22 @@ class Mission(_Model):
     geofence: Geofence | None = None
     rally: tuple[Position, ...] = Field(default=(), description="rally points [north, east]")
     failsafe: Failsafe | None = None
+    obstacles: tuple[Obstacle, ...] = Field(default=(), description="no-fly zones")
+    avoidance: Avoidance = Avoidance()
+
+    @field_validator("obstacles")
+    @classmethod
+    def _unique_obstacle_names(cls, obstacles: tuple[Obstacle, ...]) -> tuple[Obstacle, ...]:
+        names = [o.name for o in obstacles if o.name is not None]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate obstacle names: {', '.join(dup)}")
+        return obstacles
+
+    def obstacle_label(self, k: int) -> str:
+        """``obstacles[k]`` with its name: how errors and events name a no-fly zone."""
+        name = self.obstacles[k].name
+        return f"obstacles[{k}] ({name})" if name else f"obstacles[{k}]"
 
     @field_validator("fleet")
     @classmethod

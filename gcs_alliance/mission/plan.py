@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 
 from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.obstacles import ObstacleField
+from gcs_alliance.core.obstacles import obstacle_field as _field
 from gcs_alliance.core.phases import FormationSpec, MissionPlan, ObjectiveSpec
 from gcs_alliance.mission.model import Formation, Mission, VehicleKind
 
@@ -65,6 +67,42 @@ def mission_plan(m: Mission) -> MissionPlan:
         altitude=m.flight.altitude_m,
         altitude_step=m.flight.altitude_step_m,
         fence=None if m.geofence is None else m.geofence.polygon_m,
+        obstacles=obstacle_field(m),
+        escape=m.avoidance.escape,
+        stall_time=m.avoidance.stall_time_s,
+        stall_progress=m.avoidance.stall_progress_m,
+        escape_accept=m.avoidance.escape_accept_m,
+        escape_detour=m.avoidance.detour_m,
+    )
+
+
+def obstacle_field(m: Mission) -> ObstacleField | None:
+    """The file's no-fly zones for the core (None without any), names as
+    :meth:`Mission.obstacle_label` gives them, with the avoidance parameters."""
+    if not m.obstacles:
+        return None
+    circles: list[tuple[float, float, float, float]] = []
+    polygons: list[tuple[tuple[tuple[float, float], ...], float]] = []
+    circle_ids: list[int] = []
+    polygon_ids: list[int] = []
+    for k, o in enumerate(m.obstacles):
+        if o.polygon_m is not None:
+            polygons.append((o.polygon_m, o.margin_m))
+            polygon_ids.append(k)
+        else:
+            assert o.center_m is not None and o.radius_m is not None
+            circles.append((o.center_m[0], o.center_m[1], o.radius_m, o.margin_m))
+            circle_ids.append(k)
+    av = m.avoidance
+    return _field(
+        circles=circles,
+        polygons=polygons,
+        names=[m.obstacle_label(k) for k in range(len(m.obstacles))],
+        order=circle_ids + polygon_ids,
+        influence_m=av.influence_m,
+        gain=av.repulsion_gain,
+        buffer_m=av.guard_buffer_m,
+        dt=1.0 / m.control.rate_hz,
     )
 
 
