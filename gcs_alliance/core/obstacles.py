@@ -323,11 +323,21 @@ def plan_path_graded(
     goal: ArrayLike,
     obstacles: ObstacleField,
     clearances: Sequence[float],
+    slack: float = 1.25,
 ) -> tuple[tuple[tuple[float, float], ...], float] | None:
-    """:func:`plan_path` at the first clearance of ``clearances`` (largest first) that has a
-    path: the path and that clearance; None if none has."""
+    """:func:`plan_path` at each clearance of ``clearances`` (largest first): the path of the
+    largest clearance that is at most ``slack`` times as long as the shortest found (a wide
+    berth is worth a little length, not a detour round the whole field), and that clearance;
+    None if no clearance has a path."""
+    s = np.asarray(start, dtype=np.float64).reshape(2)
+    found: list[tuple[tuple[tuple[float, float], ...], float, float]] = []
     for c in clearances:
         path = plan_path(start, goal, obstacles, c)
         if path is not None:
-            return path, c
-    return None
+            pts = np.concatenate([s[None], np.asarray(path)])
+            found.append((path, c, float(np.hypot(*np.diff(pts, axis=0).T).sum())))
+    if not found:
+        return None
+    shortest = min(f[2] for f in found)
+    path, c, _ = next(f for f in found if f[2] <= slack * shortest)
+    return path, c

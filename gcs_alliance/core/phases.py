@@ -184,8 +184,9 @@ class Alliance:
     orbit_direction: int = 1
     arrivals: tuple[tuple[int, float], ...] = ()
     # Stagnation (docs/obstacles.md): the stage, the leader's best distance to its goal and
-    # when it was reached; since when the alliance is stalled; the escape's sub-goals left
-    # and the clearance they were planned with.
+    # when it was reached (restarted when an escape's sub-goals are flown or replanned); the
+    # last progress before the current stall (None: not stalled); the escape's sub-goals
+    # left and the clearance they were planned with.
     progress: tuple[str, float, float] | None = None
     stalled_at: float | None = None
     escape: tuple[tuple[float, float], ...] = ()
@@ -822,20 +823,21 @@ def _track_progress(
         a = _advance_escape(plan, a, lead, goal, t)
     if d < best - plan.stall_progress:
         if a.stalled_at is not None:
+            began = a.stalled_at
             events.append(
                 _event(
                     t,
                     "escaped",
                     f"alliance {a.id}: leader {a.leader} progressing to "
-                    f"{_goal_name(plan, a)} again after {t - since:.0f} s without progress, "
+                    f"{_goal_name(plan, a)} again after {t - began:.0f} s without progress, "
                     f"at [{lead[0]:.0f}, {lead[1]:.0f}]",
                     alliance=a.id,
                     objective=_obj_name(plan, a.objective),
                     leader=a.leader,
                     position_m=[float(lead[0]), float(lead[1])],
                     distance_m=d,
-                    stalled_since=since,
-                    stalled_s=t - since,
+                    stalled_since=began,
+                    stalled_s=t - began,
                 )
             )
         return replace(a, progress=(a.stage.value, d, t), stalled_at=None)
@@ -867,18 +869,14 @@ def _track_progress(
                 **data,
             )
         )
-        a = replace(a, stalled_at=t)
+        a = replace(a, stalled_at=since)
         if route:
             a = replace(a, escape=route[0], escape_clearance=route[1])
         return a
-    if (
-        plan.escape
-        and a.stalled_at is not None
-        and not a.escape
-        and t - a.stalled_at >= plan.stall_time
-    ):
-        # Still stalled once the sub-goals are flown: plan again from here.
-        route = escape_route(plan, lead, goal, attempt=int((t - since) // plan.stall_time))
+    if plan.escape and a.stalled_at is not None and not a.escape and t - since >= plan.stall_time:
+        # Still no progress stall_time after the sub-goals were flown: plan again from here.
+        attempt = int((t - a.stalled_at) // plan.stall_time)
+        route = escape_route(plan, lead, goal, attempt=attempt)
         if route:
             events.append(
                 _event(
@@ -891,7 +889,12 @@ def _track_progress(
                     escape=[list(p) for p in route[0]],
                 )
             )
-            return replace(a, stalled_at=t, escape=route[0], escape_clearance=route[1])
+            return replace(
+                a,
+                progress=(a.stage.value, d, t),
+                escape=route[0],
+                escape_clearance=route[1],
+            )
     return a
 
 
@@ -926,7 +929,8 @@ def _advance_escape(
     if len(route) == len(a.escape):
         return a
     if not route and a.stalled_at is not None:
-        return replace(a, escape=(), stalled_at=t)
+        d = _dist(lead, goal)
+        return replace(a, escape=(), progress=(a.stage.value, d, t))
     return replace(a, escape=tuple(route))
 
 

@@ -5,6 +5,9 @@
 - ``alliance_count.png`` (Fig. 6), ``communications.png`` (Fig. 7), ``speeds.png`` (Fig. 8),
   ``yaw.png`` (Fig. 9)
 - ``formation_error.png`` and ``min_separation.png`` over time
+
+No-fly zones, and the ``stalled`` / ``escaped`` events, are drawn on the trajectories; the
+stalls are shaded on the two time plots of ours (docs/obstacles.md).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Polygon
 
 from gcs_alliance.record.run import RunData
 
@@ -80,6 +83,7 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
         Circle((re_, rn), run.meta["regroup"]["radius_m"], fill=False, ls=":", color="tab:green")
     )
     ax.annotate("regroup", (re_, rn), color="tab:green", ha="center")
+    _draw_obstacles(ax, run)
     for a in ids:
         ax.plot([], [], color=colour[a], label=f"alliance {a}")
     ax.plot([], [], "*", color="k", ls="none", label="leader")
@@ -91,6 +95,62 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
     ax.autoscale()
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def _draw_obstacles(ax: Axes, run: RunData) -> None:
+    """No-fly zones (filled) with their margins (dotted), and each ``stalled`` (a red cross,
+    with the time) and ``escaped`` event (a green triangle) where the leader was
+    (docs/obstacles.md)."""
+    for z in run.meta.get("obstacles", ()):
+        if "polygon_m" in z:
+            pts = [(e, n) for n, e in z["polygon_m"]]
+            ax.add_patch(Polygon(pts, closed=True, color="0.55", alpha=0.6, lw=0))
+            ax.add_patch(Polygon(pts, closed=True, fill=False, ls=":", color="0.3", lw=0.8))
+        else:
+            n, e = z["center_m"]
+            ax.add_patch(Circle((e, n), z["radius_m"], color="0.55", alpha=0.6, lw=0))
+            ax.add_patch(
+                Circle((e, n), z["radius_m"] + z["margin_m"], fill=False, ls=":", color="0.3")
+            )
+    t0 = run.time[0] if run.time.size else 0.0
+    for e in run.events:
+        if e["kind"] == "stalled":
+            n, east = e["position_m"]
+            ax.plot(east, n, "x", color="tab:red", ms=10, mew=2.5, zorder=5)
+            ax.annotate(
+                f"stalled {e['time_s'] - t0:.0f} s",
+                (east, n),
+                textcoords="offset points",
+                xytext=(6, 6),
+                color="tab:red",
+                fontsize=8,
+            )
+        elif e["kind"] == "escaped":
+            n, east = e["position_m"]
+            ax.plot(east, n, "^", color="tab:green", ms=8, zorder=5)
+            ax.annotate(
+                f"escaped {e['time_s'] - t0:.0f} s ({e['stalled_s']:.0f} s stalled)",
+                (east, n),
+                textcoords="offset points",
+                xytext=(6, -10),
+                color="tab:green",
+                fontsize=8,
+            )
+    ax.plot([], [], "x", color="tab:red", mew=2.5, ls="none", label="stalled")
+    ax.plot([], [], "^", color="tab:green", ls="none", label="escaped")
+
+
+def _mark_stalls(ax: Axes, run: RunData, t0: float) -> None:
+    """Shade each stall on a time plot, from its last progress to its escape (or the end)."""
+    end = run.time[-1] - t0 if run.time.size else 0.0
+    began: dict[int, float] = {}
+    for e in run.events:
+        if e["kind"] == "stalled":
+            began[e["alliance"]] = e["stalled_since"] - t0
+        elif e["kind"] == "escaped" and e["alliance"] in began:
+            ax.axvspan(began.pop(e["alliance"]), e["time_s"] - t0, color="tab:red", alpha=0.12)
+    for b in began.values():
+        ax.axvspan(b, end, color="tab:red", alpha=0.12)
 
 
 def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
@@ -126,11 +186,13 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
 
     fig, ax = _time_plot(run, "mean pair error (m)", "Formation error (worst alliance)")
     ax.semilogy(t, np.maximum(run.column("formation_error_m"), 1e-3))
+    _mark_stalls(ax, run, run.time[0] if run.time.size else 0.0)
     paths.append(_save(fig, out / "formation_error.png"))
 
     fig, ax = _time_plot(run, "distance (m)", "Minimum separation between any two UAVs")
     ax.plot(t, run.column("min_separation_m"))
     ax.axhline(run.meta["d_wing_m"], color="tab:red", ls="--", lw=0.8, label="D_wing")
+    _mark_stalls(ax, run, run.time[0] if run.time.size else 0.0)
     ax.legend(fontsize=8)
     paths.append(_save(fig, out / "min_separation.png"))
     return paths

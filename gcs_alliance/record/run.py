@@ -45,6 +45,24 @@ class RunDirError(GcsAllianceError):
 
 
 def mission_meta(mission: Mission, source: str) -> dict[str, Any]:
+    meta = _meta(mission, source)
+    if mission.obstacles:  # no-fly zones (docs/obstacles.md); absent without any
+        meta["obstacles"] = [
+            {
+                "name": mission.obstacle_label(k),
+                "margin_m": o.margin_m,
+                **(
+                    {"polygon_m": [list(p) for p in o.polygon_m]}
+                    if o.polygon_m is not None
+                    else {"center_m": list(o.center_m or ()), "radius_m": o.radius_m}
+                ),
+            }
+            for k, o in enumerate(mission.obstacles)
+        ]
+    return meta
+
+
+def _meta(mission: Mission, source: str) -> dict[str, Any]:
     return {
         "format": 1,
         "source": source,

@@ -92,8 +92,57 @@ def summarize(run: RunData, wall_time_s: float | None = None) -> dict[str, Any]:
             final_formation_error_m=float(run.column("formation_error_m")[-1]),
             communications_total=int(run.column("communications").sum()),
         )
+    if "obstacles" in run.meta or any(e["kind"] == "stalled" for e in events):
+        out.update(obstacle_summary(run, float(end_t)))
     if wall_time_s is not None:
         out["wall_time_s"] = round(wall_time_s, 3)
+    return out
+
+
+def obstacle_summary(run: RunData, end_t: float) -> dict[str, Any]:
+    """``stalls``: each stall (docs/obstacles.md) with where, since when and for how long
+    (until its ``escaped`` event, or the end of the run); ``min_obstacle_clearance_m``: the
+    smallest signed distance of any live vehicle to any no-fly zone grown by its margin over
+    the recorded steps (negative: inside one)."""
+    start = run.time[0] if run.time.size else 0.0
+    stalls: list[dict[str, Any]] = []
+    open_by_alliance: dict[int, dict[str, Any]] = {}
+    for e in run.events:
+        if e["kind"] == "stalled":
+            entry = {
+                "alliance": e["alliance"],
+                "objective": e.get("objective"),
+                "leader": e["leader"],
+                "position_m": e["position_m"],
+                "distance_m": e["distance_m"],
+                "since_s": e["stalled_since"] - start,
+                "detected_at_s": e["time_s"] - start,
+                "escaped_at_s": None,
+                "duration_s": end_t - e["stalled_since"],
+                "obstacle": e.get("obstacle"),
+            }
+            stalls.append(entry)
+            open_by_alliance[e["alliance"]] = entry
+        elif e["kind"] == "escaped" and e["alliance"] in open_by_alliance:
+            entry = open_by_alliance.pop(e["alliance"])
+            entry["escaped_at_s"] = e["time_s"] - start
+            entry["escaped_position_m"] = e["position_m"]
+            entry["duration_s"] = e["stalled_s"]
+    out: dict[str, Any] = {"stalls": stalls}
+    zones = run.meta.get("obstacles")
+    if zones and run.time.size:
+        from gcs_alliance.core.obstacles import clearance, obstacle_field
+
+        circles = [
+            (z["center_m"][0], z["center_m"][1], z["radius_m"], z["margin_m"])
+            for z in zones
+            if "center_m" in z
+        ]
+        polys = [(z["polygon_m"], z["margin_m"]) for z in zones if "polygon_m" in z]
+        field = obstacle_field(circles=circles, polygons=polys)
+        alive = run.vcol("alive") > 0.5
+        pos = np.stack([run.vcol("north_m")[alive], run.vcol("east_m")[alive]], axis=1)
+        out["min_obstacle_clearance_m"] = float(clearance(pos, field).min()) if pos.size else None
     return out
 
 

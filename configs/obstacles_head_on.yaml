@@ -1,0 +1,59 @@
+# Beyond the paper (issue 14): two alliances whose routes cross head-on. Alliance A serves
+# objective A to the east and returns west to the regroup point; the cruise group, sent west
+# first, is called back east to objective B when it activates, so the two meet nose to nose
+# on the same line. Multirotors, abreast formations, every vehicle on a collision course
+# with one of the other alliance. Measured (docs/obstacles.md): the separation guard's
+# sideways dodge already lets them pass, with or without the escape; no stall is detected.
+name: obstacles_head_on
+description: six multirotors in two alliances meeting head-on
+seed: 14
+
+origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}
+
+fleet:
+  - {sysid: 1, start_m: [-150, 100], kind: multirotor}
+  - {sysid: 2, start_m: [-50, 100], kind: multirotor}
+  - {sysid: 3, start_m: [50, 100], kind: multirotor}
+  - {sysid: 4, start_m: [-150, -100], kind: multirotor}
+  - {sysid: 5, start_m: [-50, -100], kind: multirotor}
+  - {sysid: 6, start_m: [50, -100], kind: multirotor}
+
+parameters:
+  d_wing_m: 6.0
+  d_expect_m: 290.0
+  v_min_mps: 11.111
+  v_max_mps: 16.667
+  u_max_mps2: 1.5
+  cruise_speed_mps: 12.5
+
+control: {rate_hz: 10}
+flight: {altitude_m: 100, on_done: hold}
+
+cruise:
+  heading_deg: 270
+  formation: {shape: grid, spacing_m: 100, heading_deg: 270}
+
+objectives:
+  - name: A
+    position_m: [0, 3000]
+    required_uavs: 3
+    activation_time_s: 0
+    zone_radius_m: 300
+    task: {kind: hold, duration_s: 30}
+    formation: {shape: line, spacing_m: 80}
+  - name: B
+    position_m: [0, 5000]
+    required_uavs: 3
+    activation_time_s: 120
+    zone_radius_m: 300
+    task: {kind: hold, duration_s: 30}
+    formation: {shape: line, spacing_m: 80}
+
+regroup:
+  position_m: [0, -4000]
+  radius_m: 400
+  formation: {shape: grid, spacing_m: 100, heading_deg: 270}
+  settle_time_s: 30
+  formation_tolerance_m: 3.0
+
+max_time_s: 1500
