@@ -308,7 +308,8 @@ def _obstacle_errors(m: Mission) -> list[FieldError]:
                         f"obstacles[{k}]",
                         f"the fallback route of vehicle {sysid} enters no-fly zone "
                         f"{m.obstacle_label(k)} on the leg [{a[0]:.0f}, {a[1]:.0f}] -> "
-                        f"[{b[0]:.0f}, {b[1]:.0f}] and there is no way around it",
+                        f"[{b[0]:.0f}, {b[1]:.0f}], and no path around the no-fly zones reaches "
+                        "the leg's end",
                     )
                 )
                 break
