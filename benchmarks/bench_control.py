@@ -29,7 +29,14 @@ before the kernel, a second baseline), and the parts: ``neighbour_pairs`` alone 
 the step calls it), the numpy ``formation_terms`` alone. Each variant is called once before
 timing, so the kernel's compilation (or cache load) is not in the figures.
 
-``python -m benchmarks.bench_control [--counts 10,100,1000,5000]``; prints a markdown table.
+No-fly zones (issue 14: the step at N = 1000 with 50 zones within 1.5x of the step without):
+``obstacle_field_for`` scatters K zones over the layout's extent (half circles of radius
+50-200 m, half rectangles of 100-600 m by 60-300 m at a random angle, margin 30 m, seeded);
+``measure_obstacles`` times the full step with and without them, the two calls alternated so
+that the host's noise falls on both, and counts the vehicles within the obstacle terms'
+reach. ``--obstacles K`` (default 50) at ``--obstacle-counts`` (default 1000).
+
+``python -m benchmarks.bench_control [--counts 10,100,1000,5000]``; prints markdown tables.
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ from gcs_alliance.core.control import (
     pair_radius,
 )
 from gcs_alliance.core.graph import neighbour_pairs
+from gcs_alliance.core.obstacles import ObstacleField, clearance, obstacle_field
 from gcs_alliance.mission import load_mission
 from gcs_alliance.mission.plan import control_gains
 
@@ -221,10 +229,60 @@ def measure(n: int, gains: ControlGains, budget_s: float) -> dict[str, Any]:
     return out
 
 
+def obstacle_field_for(lay: Layout, k: int, seed: int = 14) -> ObstacleField:
+    """K zones over the layout's bounding box (module docstring)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = lay.positions.min(axis=0), lay.positions.max(axis=0)
+    circles, polygons = [], []
+    for i in range(k):
+        c = rng.uniform(lo, hi)
+        if i % 2 == 0:
+            circles.append((float(c[0]), float(c[1]), float(rng.uniform(50.0, 200.0)), 30.0))
+            continue
+        a, b, t = rng.uniform(50.0, 300.0), rng.uniform(30.0, 150.0), rng.uniform(0.0, math.pi)
+        box = np.array([(-a, -b), (a, -b), (a, b), (-a, b)])
+        rot = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+        polygons.append(([tuple(p) for p in (box @ rot + c).tolist()], 30.0))
+    return obstacle_field(circles=circles, polygons=polygons, dt=0.1)
+
+
+def measure_obstacles(n: int, k: int, gains: ControlGains, budget_s: float) -> dict[str, Any]:
+    lay = layout(n)
+    x, v, g = lay.positions, lay.velocities, lay.guidance
+    field = obstacle_field_for(lay, k)
+    r_max = gains.v_max**2 / gains.u_max
+    reach = max(field.influence_m, 2 * r_max + field.buffer_m) + 2 * gains.v_max * field.dt
+    near = int(np.sum(clearance(x, field) < reach))
+    inside = int(np.sum(clearance(x, field) <= 0.0))
+
+    def without() -> object:
+        return accelerations(x, v, g, gains, v_min=V_MIN)
+
+    def with_zones() -> object:
+        return accelerations(x, v, g, gains, v_min=V_MIN, obstacles=field)
+
+    without()
+    with_zones()
+    a: list[float] = []
+    b: list[float] = []
+    spent = 0.0
+    while len(a) < 3 or (spent < 2 * budget_s and len(a) < 300):
+        for fn, times in ((without, a), (with_zones, b)):
+            t0 = time.perf_counter()
+            fn()
+            dt = time.perf_counter() - t0
+            times.append(dt)
+            spent += dt
+    base, zones = 1e3 * statistics.median(a), 1e3 * statistics.median(b)
+    return {"n": n, "k": k, "near": near, "inside": inside, "base_ms": base, "zones_ms": zones}
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--counts", default="10,100,1000,5000")
     ap.add_argument("--budget-s", type=float, default=3.0, help="timing budget per variant")
+    ap.add_argument("--obstacles", type=int, default=50, help="no-fly zones (0: skip)")
+    ap.add_argument("--obstacle-counts", default="1000")
     args = ap.parse_args([] if argv is None else argv)
     gains = control_gains(load_mission(PAPER))
     worst = check_agreement(gains)
@@ -249,6 +307,20 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             f"| {r['pairs_ms']:.3f} / {r['formation_ms']:.3f} |",
             flush=True,
         )
+    if args.obstacles:
+        print()
+        print(
+            "| N | zones | vehicles within reach / inside | full step, no zones (ms) "
+            "| full step, with zones (ms) | ratio |"
+        )
+        print("|---|---|---|---|---|---|")
+        for n in [int(c) for c in args.obstacle_counts.split(",")]:
+            r = measure_obstacles(n, args.obstacles, gains, args.budget_s)
+            print(
+                f"| {n} | {r['k']} | {r['near']} / {r['inside']} | {r['base_ms']:.3f} "
+                f"| {r['zones_ms']:.3f} | {r['zones_ms'] / r['base_ms']:.2f} |",
+                flush=True,
+            )
     return rows
 
 
