@@ -19,6 +19,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gcs_alliance.cli.common import parse_origin
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M
 from gcs_alliance.errors import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -84,7 +85,7 @@ def _geodesy(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--earth-radius",
         type=float,
-        default=6_371_000.0,
+        default=EARTH_RADIUS_M,
         metavar="M",
         help="sphere radius for --geodesy flat (6371000; ArduPilot 6378100)",
     )

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy
 from gcs_alliance.core.health import HealthPolicy
 from gcs_alliance.fleet.state import FleetConfig, GeoOrigin
 from gcs_alliance.link.commands import RetryPolicy
@@ -50,8 +51,8 @@ class NetworkConfig:
     request_telemetry: bool = True
     origin: GeoOrigin | None = None
     position_source: Literal["local", "global"] | None = None
-    geodesy: Literal["wgs84", "flat"] = "wgs84"
-    earth_radius_m: float = 6_371_000.0
+    geodesy: Geodesy = "wgs84"
+    earth_radius_m: float = EARTH_RADIUS_M
     send_queue_size: int = 1024
     health_interval_s: float = 0.2
     fast_parse: bool = True
