@@ -76,15 +76,14 @@ from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet import VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link.network import Expectation
-from gcs_alliance.orchestrator.flight import (
-    ControlLoop,
+from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
+from gcs_alliance.orchestrator.latency import DurationHistogram
+from gcs_alliance.orchestrator.options import (
     FlightOptions,
     FlightStats,
-    LoopSpec,
     position_rate_hz,
     telemetry_requests,
 )
-from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
 from sitl_mock import Swarm, SwarmConfig, VehicleInit

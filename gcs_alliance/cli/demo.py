@@ -13,15 +13,9 @@ from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
 from gcs_alliance.cli.seat import run_with_seat
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.flight import (
-    FlightOptions,
-    FlightResult,
-    OnEvent,
-    OnLoop,
-    OnTick,
-    fly_mission,
-)
+from gcs_alliance.orchestrator.flight import OnLoop, fly_mission
 from gcs_alliance.orchestrator.operator import Operator
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult, OnEvent, OnTick
 from sitl_mock import Swarm, SwarmConfig
 
 PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"

@@ -12,8 +12,9 @@ from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, OnEvent, fly_mission
+from gcs_alliance.orchestrator.flight import fly_mission
 from gcs_alliance.orchestrator.operator import Operator
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult, OnEvent
 from gcs_alliance.record.plots import plot_all
 from gcs_alliance.record.run import read_run
 

@@ -11,8 +11,8 @@ from typing import TypeVar
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import UsageError
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.flight import OnEvent
 from gcs_alliance.orchestrator.operator import Operator
+from gcs_alliance.orchestrator.options import OnEvent
 from gcs_alliance.ui.seat import UiOptions, live_source, serving
 
 #: The map's port unless ``--ui-port`` says otherwise; taken already: an ephemeral one.

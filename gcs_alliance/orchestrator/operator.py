@@ -32,7 +32,7 @@ from gcs_alliance.link.network import Network
 from gcs_alliance.mission.load import parse_mission
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import mission_plan
-from gcs_alliance.orchestrator.flight import ControlLoop
+from gcs_alliance.orchestrator.control_loop import ControlLoop
 
 #: How long one command may take, every vehicle's acknowledgement included (wall seconds).
 COMMAND_TIMEOUT_S = 15.0

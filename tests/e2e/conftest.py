@@ -10,7 +10,7 @@ from typing import Any
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
 from gcs_alliance.mission import Mission, load_mission
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"

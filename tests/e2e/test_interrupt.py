@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from gcs_alliance.core.phases import Event
-from gcs_alliance.orchestrator.flight import FlightOptions, fly_mission
+from gcs_alliance.orchestrator.flight import fly_mission
+from gcs_alliance.orchestrator.options import FlightOptions
 from gcs_alliance.record.run import read_run
 from tests.e2e.conftest import SPEEDUP, paper
 

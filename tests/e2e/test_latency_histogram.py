@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs_alliance.orchestrator.flight import FlightStats
 from gcs_alliance.orchestrator.latency import DurationHistogram
+from gcs_alliance.orchestrator.options import FlightStats
 
 
 def test_percentiles_within_a_bin_of_numpys() -> None:

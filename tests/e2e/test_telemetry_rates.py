@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_alliance.orchestrator.flight import (
+from gcs_alliance.orchestrator.options import (
     POSITION_FRAMES_BUDGET,
     FlightOptions,
     position_rate_hz,

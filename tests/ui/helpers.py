@@ -10,8 +10,8 @@ from typing import Any
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
 from gcs_alliance.mission import Mission
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult
 from gcs_alliance.orchestrator.operator import Operator
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 from tests.e2e.conftest import FLIGHT_TIMEOUT_S, SPEEDUP
 
 WAIT_S = 120.0  # wall, generous for a busy 2-core machine
