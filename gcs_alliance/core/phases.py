@@ -17,251 +17,56 @@ drives this very code.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from enum import StrEnum
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from gcs_alliance.core.acppa import acppa_partition
-from gcs_alliance.core.control import Guidance
-from gcs_alliance.core.dynamics import FloatArray
-from gcs_alliance.core.formations import assign_slots, formation_offsets
-from gcs_alliance.core.iccm import elect_leader
+from gcs_alliance.core.decide import decide
+from gcs_alliance.core.escape import escape_route, track_progress
+from gcs_alliance.core.formations import assign_slots
 from gcs_alliance.core.metrics import mean_pair_formation_error
-from gcs_alliance.core.navigation import (
-    Goal,
-    GoTo,
-    Heading,
-    Hold,
-    Orbit,
-    nav_velocity,
+from gcs_alliance.core.mission_state import (
+    Alliance,
+    Decision,
+    Event,
+    FleetSnapshot,
+    FormationSpec,
+    Index,
+    MissionPlan,
+    MissionState,
+    ObjectiveSpec,
+    ObjectiveStatus,
+    Phase,
+    Stage,
+    dist,
+    elect,
+    event,
+    obj_name,
 )
-from gcs_alliance.core.obstacles import (
-    ObstacleField,
-    clearance,
-    plan_path_graded,
-    segment_clearance,
-    signed_distance,
-)
 
-
-class Phase(StrEnum):
-    """The mission as a whole."""
-
-    CRUISE = "cruise"
-    TASKING = "tasking"
-    REGROUP = "regroup"
-    FINAL = "final"
-    DONE = "done"
-    FAILED = "failed"
-
-
-class Stage(StrEnum):
-    """One alliance's stage."""
-
-    FORMATION = "formation"  # the cruise group: flies the initial formation's heading
-    TRANSIT = "transit"  # to its objective
-    TASK = "task"  # orbit or hold at the objective for the task duration
-    RETURN = "return"  # to the regroup point
-    WAIT = "wait"  # orbit the regroup point until every alliance is there
-    FINAL = "final"  # the regrouped fleet in its final formation
-
-
-class ObjectiveStatus(StrEnum):
-    PENDING = "pending"  # not yet detected
-    ACTIVE = "active"  # detected, waiting for enough PAMs
-    ASSIGNED = "assigned"  # an alliance serves it
-    DONE = "done"  # its task is complete
-
-
-@dataclass(frozen=True)
-class FormationSpec:
-    """Shape of a formation; angles in radians (see ``core.formations``)."""
-
-    shape: str
-    spacing: float
-    heading: float = 0.0
-    arm_angle: float = 3 * math.pi / 4
-    offsets: tuple[tuple[float, float], ...] | None = None
-
-    def slots(self, n: int, heading: float | None = None) -> FloatArray:
-        """(n, 2) slots in the mission frame about the formation's reference."""
-        return formation_offsets(
-            self.shape,
-            n,
-            self.spacing,
-            self.heading if heading is None else heading,
-            arm_angle=self.arm_angle,
-            offsets=self.offsets,
-        )
-
-
-@dataclass(frozen=True)
-class ObjectiveSpec:
-    name: str
-    position: tuple[float, float]
-    required: int
-    zone_radius: float
-    task_duration: float
-    detection_radius: float | None = None
-    activation_time: float | None = None
-    task_kind: str = "orbit"
-    orbit_radius: float = 300.0
-    orbit_direction: int = 1  # +1 clockwise seen from above, -1 anticlockwise
-    formation: FormationSpec = FormationSpec("line", 100.0)
-
-
-@dataclass(frozen=True)
-class MissionPlan:
-    """Everything the phase machine needs, in SI units and radians."""
-
-    sysids: tuple[int, ...]
-    objectives: tuple[ObjectiveSpec, ...]
-    cruise_heading: float
-    cruise_formation: FormationSpec
-    regroup_point: tuple[float, float]
-    regroup_radius: float
-    final_formation: FormationSpec
-    cruise_speed: float
-    v_max: float
-    d_commu: float
-    fixed_wing: tuple[bool, ...] = ()
-    settle_time: float = 60.0
-    formation_tolerance: float = 2.0
-    max_final_time: float = 600.0
-    max_time: float = 3600.0
-    sigma_1: float = 1.0
-    sigma_2: float = 1.0
-    alpha: float = 6.0
-    beta: float = 5.0
-    ants: int | None = None  # None: ACPPA's default effort for the fleet size
-    max_rounds: int = 50
-    iterations: int | None = None
-    seed: int = 0
-    altitude: float = 100.0
-    altitude_step: float = 0.0
-    fence: tuple[tuple[float, float], ...] | None = None  # inclusion polygon, [north, east]
-    # No-fly zones and the escape from local minima (docs/obstacles.md). A leader in transit
-    # or returning that gets no nearer its goal by stall_progress metres in stall_time
-    # seconds is stalled; with escape on it then flies the sub-goals of escape_route().
-    obstacles: ObstacleField | None = None
-    # off: no progress tracking at all (the paper's phase machine, state for state)
-    detect_stalls: bool = False
-    escape: bool = True
-    stall_time: float = 45.0
-    stall_progress: float = 50.0
-    escape_accept: float = 150.0  # a sub-goal within this is reached
-    escape_detour: float = 300.0  # side step of a detour when no obstacle blocks the goal
-
-
-@dataclass(frozen=True)
-class FleetSnapshot:
-    """The fleet at one instant of vehicle time.
-
-    ``sysids`` (n,), ``positions`` and ``velocities`` (n, 2) in the mission frame, ``alive``
-    (n,) False for a vehicle the ground station has declared lost.
-    """
-
-    time: float
-    sysids: NDArray[np.int64]
-    positions: FloatArray
-    velocities: FloatArray
-    alive: NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class Alliance:
-    """An alliance: its members (sysids), leader, formation slots, stage."""
-
-    id: int
-    objective: int | None
-    members: tuple[int, ...]
-    leader: int
-    offsets: tuple[tuple[float, float], ...]
-    stage: Stage
-    since: float
-    layer: int = 0
-    orbit_direction: int = 1
-    arrivals: tuple[tuple[int, float], ...] = ()
-    # Stagnation (docs/obstacles.md): the stage, the leader's best distance to its goal and
-    # when it was reached (restarted when an escape's sub-goals are flown or replanned); the
-    # last progress before the current stall (None: not stalled); the escape's sub-goals
-    # left and the clearance they were planned with.
-    progress: tuple[str, float, float] | None = None
-    stalled_at: float | None = None
-    escape: tuple[tuple[float, float], ...] = ()
-    escape_clearance: float = 0.0
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened, for the log, the display and the summary."""
-
-    time: float
-    kind: str
-    message: str
-    data: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class MissionState:
-    phase: Phase
-    started_at: float
-    alliances: tuple[Alliance, ...]
-    objectives: tuple[ObjectiveStatus, ...]
-    next_id: int = 0
-    partitions: int = 0
-    lost: frozenset[int] = frozenset()
-    waiting_reported: frozenset[int] = frozenset()
-    merged_at: float | None = None
-    settled_since: float | None = None
-    finished_at: float | None = None
-    fence_clipped: frozenset[int] = frozenset()  # sysids whose setpoint the fence clips
-
-
-@dataclass(frozen=True)
-class Decision:
-    """The phase machine's output for one snapshot."""
-
-    phase: Phase
-    guidance: Guidance
-    events: tuple[Event, ...]
-    alliance_count: int
-    alliance_ids: tuple[int, ...] = ()
-    """Stable id of each alliance, indexed like ``guidance.alliance``."""
-
-    @property
-    def finished(self) -> bool:
-        return self.phase in (Phase.DONE, Phase.FAILED)
-
-
-class _Index:
-    """sysid -> row of the snapshot."""
-
-    def __init__(self, snap: FleetSnapshot) -> None:
-        self.snap = snap
-        self.row = {int(s): i for i, s in enumerate(snap.sysids)}
-
-    def pos(self, sysids: tuple[int, ...] | list[int]) -> FloatArray:
-        return self.snap.positions[[self.row[s] for s in sysids]]
-
-
-def _dist(a: FloatArray | tuple[float, float], b: FloatArray | tuple[float, float]) -> float:
-    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
-
-
-def _elect(plan: MissionPlan, idx: _Index, members: tuple[int, ...]) -> int:
-    """ICCM (docs/algorithm.md §7) over the members' current positions; returns the leader's
-    sysid."""
-    k = elect_leader(idx.pos(members), np.array(members), plan.d_commu, plan.sigma_1, plan.sigma_2)
-    return members[k]
+__all__ = [
+    "Alliance",
+    "Decision",
+    "Event",
+    "FleetSnapshot",
+    "FormationSpec",
+    "MissionPlan",
+    "MissionState",
+    "ObjectiveSpec",
+    "ObjectiveStatus",
+    "Phase",
+    "Stage",
+    "add_objective",
+    "escape_route",
+    "start",
+    "step",
+]
 
 
 def _form(
     plan: MissionPlan,
-    idx: _Index,
+    idx: Index,
     members: tuple[int, ...],
     formation: FormationSpec,
     heading: float | None,
@@ -273,16 +78,12 @@ def _form(
     slots = slots - slots.mean(axis=0) + pos.mean(axis=0)
     assigned = assign_slots(pos, slots)
     offsets = tuple((float(slots[a, 0]), float(slots[a, 1])) for a in assigned)
-    return offsets, _elect(plan, idx, members)
-
-
-def _event(t: float, kind: str, message: str, **data: Any) -> Event:
-    return Event(t, kind, message, data)
+    return offsets, elect(plan, idx, members)
 
 
 def start(plan: MissionPlan, snap: FleetSnapshot) -> tuple[MissionState, Decision]:
     """The mission at its first snapshot: every live vehicle in one cruise formation."""
-    idx = _Index(snap)
+    idx = Index(snap)
     members = tuple(int(s) for s, ok in zip(snap.sysids, snap.alive, strict=True) if ok)
     offsets, leader = _form(plan, idx, members, plan.cruise_formation, None)
     cruise = Alliance(0, None, members, leader, offsets, Stage.FORMATION, snap.time)
@@ -294,7 +95,7 @@ def start(plan: MissionPlan, snap: FleetSnapshot) -> tuple[MissionState, Decisio
         next_id=1,
     )
     events = [
-        _event(
+        event(
             snap.time,
             "mission_started",
             f"mission started: {len(members)} UAVs in formation, leader {leader}",
@@ -309,16 +110,16 @@ def step(
     plan: MissionPlan, state: MissionState, snap: FleetSnapshot
 ) -> tuple[MissionState, Decision]:
     """Advance the mission to the snapshot's time."""
-    idx = _Index(snap)
+    idx = Index(snap)
     events: list[Event] = []
     if state.phase in (Phase.DONE, Phase.FAILED):
-        return state, _decide(plan, state, idx, ())
+        return state, decide(plan, state, idx, ())
     state = _handle_losses(plan, state, idx, events)
     return _finish_step(plan, state, idx, events, activate=True)
 
 
 def _finish_step(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event], activate: bool
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event], activate: bool
 ) -> tuple[MissionState, Decision]:
     t = idx.snap.time
     if activate:
@@ -329,7 +130,7 @@ def _finish_step(
     if state.phase not in (Phase.DONE, Phase.FAILED) and t - state.started_at > plan.max_time:
         state = replace(state, phase=Phase.FAILED, finished_at=t)
         events.append(
-            _event(
+            event(
                 t,
                 "mission_failed",
                 f"mission timed out after {plan.max_time:g} s",
@@ -339,7 +140,7 @@ def _finish_step(
     phase = _phase_of(state)
     if phase is not state.phase:
         state = replace(state, phase=phase)
-    return state, _decide(plan, state, idx, tuple(events))
+    return state, decide(plan, state, idx, tuple(events))
 
 
 def _phase_of(state: MissionState) -> Phase:
@@ -359,7 +160,7 @@ def _phase_of(state: MissionState) -> Phase:
 
 
 def _handle_losses(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     t = idx.snap.time
     alive = {int(s) for s, ok in zip(idx.snap.sysids, idx.snap.alive, strict=True) if ok}
@@ -371,7 +172,7 @@ def _handle_losses(
         return state
     lost = state.lost | newly_lost
     for s in sorted(newly_lost):
-        events.append(_event(t, "vehicle_lost", f"vehicle {s} lost", sysid=s))
+        events.append(event(t, "vehicle_lost", f"vehicle {s} lost", sysid=s))
     alliances: list[Alliance] = []
     objectives = list(state.objectives)
     for a in state.alliances:
@@ -382,12 +183,12 @@ def _handle_losses(
         b = _without(plan, idx, a, newly_lost, "leader_lost", events)
         if b is None:
             events.append(
-                _event(
+                event(
                     t,
                     "alliance_lost",
                     f"alliance {a.id} lost all its members",
                     alliance=a.id,
-                    objective=_obj_name(plan, a.objective),
+                    objective=obj_name(plan, a.objective),
                 )
             )
             k = a.objective
@@ -395,11 +196,11 @@ def _handle_losses(
                 # Nobody serves it now: open again, to be staffed like a new detection.
                 objectives[k] = ObjectiveStatus.ACTIVE
                 events.append(
-                    _event(
+                    event(
                         t,
                         "objective_reopened",
-                        f"objective {_obj_name(plan, k)} open again: its alliance was lost",
-                        objective=_obj_name(plan, k),
+                        f"objective {obj_name(plan, k)} open again: its alliance was lost",
+                        objective=obj_name(plan, k),
                     )
                 )
             continue
@@ -410,7 +211,7 @@ def _handle_losses(
 
 def _without(
     plan: MissionPlan,
-    idx: _Index,
+    idx: Index,
     a: Alliance,
     gone: set[int] | frozenset[int],
     reason: str,
@@ -427,18 +228,18 @@ def _without(
     members = tuple(a.members[i] for i in keep)
     b = replace(a, members=members, offsets=tuple(a.offsets[i] for i in keep))
     if a.leader in gone:
-        leader = _elect(plan, idx, members)
+        leader = elect(plan, idx, members)
         b = replace(b, leader=leader)
         why = f"leader {a.leader} lost, new leader" if reason == "leader_lost" else "new leader"
         events.append(
-            _event(
+            event(
                 idx.snap.time,
                 "leader_elected",
                 f"alliance {a.id}: {why} {leader}",
                 alliance=a.id,
                 leader=leader,
                 previous=a.leader,
-                objective=_obj_name(plan, a.objective),
+                objective=obj_name(plan, a.objective),
                 reason=reason,
             )
         )
@@ -446,7 +247,7 @@ def _without(
 
 
 def _repair(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     """Alliances short of their objective's requirement recruit the nearest PAMs of the cruise
     group, or report the shortfall (docs/algorithm.md §5: never silently)."""
@@ -460,7 +261,7 @@ def _repair(
             continue
         pool = _pams(tuple(alliances), need)
         target = plan.objectives[a.objective].position
-        pool.sort(key=lambda mc: (_dist(idx.pos([mc[0]])[0], target), mc[0]))
+        pool.sort(key=lambda mc: (dist(idx.pos([mc[0]])[0], target), mc[0]))
         recruits = pool[:need]
         if recruits:
             for m, c in recruits:
@@ -472,13 +273,13 @@ def _repair(
             offsets, leader = _form(plan, idx, members, spec, _heading_to(idx, members, target))
             alliances[n] = replace(a, members=members, offsets=offsets, leader=leader)
             events.append(
-                _event(
+                event(
                     t,
                     "alliance_repaired",
-                    f"alliance {a.id} ({_obj_name(plan, a.objective)}) recruited "
+                    f"alliance {a.id} ({obj_name(plan, a.objective)}) recruited "
                     f"{', '.join(str(m) for m, _ in recruits)}; leader {leader}",
                     alliance=a.id,
-                    objective=_obj_name(plan, a.objective),
+                    objective=obj_name(plan, a.objective),
                     recruited=[m for m, _ in recruits],
                     members=list(members),
                     leader=leader,
@@ -486,26 +287,22 @@ def _repair(
             )
         if need - len(recruits) > 0:
             events.append(
-                _event(
+                event(
                     t,
                     "alliance_short",
-                    f"alliance {a.id} ({_obj_name(plan, a.objective)}) is "
+                    f"alliance {a.id} ({obj_name(plan, a.objective)}) is "
                     f"{need - len(recruits)} UAV(s) short of "
                     f"{plan.objectives[a.objective].required}"
                     " and no PAM is left; it carries on",
                     alliance=a.id,
-                    objective=_obj_name(plan, a.objective),
+                    objective=obj_name(plan, a.objective),
                     missing=need - len(recruits),
                 )
             )
     return replace(state, alliances=tuple(a for a in alliances if a.members))
 
 
-def _obj_name(plan: MissionPlan, k: int | None) -> str | None:
-    return None if k is None else plan.objectives[k].name
-
-
-def _heading_to(idx: _Index, members: tuple[int, ...], target: tuple[float, float]) -> float:
+def _heading_to(idx: Index, members: tuple[int, ...], target: tuple[float, float]) -> float:
     c = idx.pos(members).mean(axis=0)
     return float(math.atan2(target[1] - c[1], target[0] - c[0]))
 
@@ -514,7 +311,7 @@ def _heading_to(idx: _Index, members: tuple[int, ...], target: tuple[float, floa
 
 
 def _activate_objectives(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     t = idx.snap.time
     status = list(state.objectives)
@@ -536,7 +333,7 @@ def _activate_objectives(
         status[k] = ObjectiveStatus.ACTIVE
         how = f"detected by vehicle {recruiter}" if recruiter is not None else "activated by time"
         events.append(
-            _event(
+            event(
                 t,
                 "objective_detected",
                 f"objective {obj.name} {how}",
@@ -571,7 +368,7 @@ def _pams(alliances: tuple[Alliance, ...], needed: int) -> list[tuple[int, int]]
 
 
 def _partition(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     """ACPPA (docs/algorithm.md §6) over the PAMs and the active objectives, ICCM in each new
     alliance (docs/algorithm.md §7). Objectives that cannot be staffed wait, reported once."""
@@ -591,7 +388,7 @@ def _partition(
     for k in sorted(waiting - state.waiting_reported):
         obj = plan.objectives[k]
         events.append(
-            _event(
+            event(
                 t,
                 "objective_waiting",
                 f"objective {obj.name} needs {obj.required} UAVs, {budget} free: waiting",
@@ -638,9 +435,9 @@ def _partition(
         alliances.append(
             Alliance(next_id, k, members, leader, offsets, Stage.TRANSIT, t, layer=layer)
         )
-        eta = max(_dist(p, obj.position) for p in idx.pos(members)) / plan.v_max
+        eta = max(dist(p, obj.position) for p in idx.pos(members)) / plan.v_max
         events.append(
-            _event(
+            event(
                 t,
                 "alliance_formed",
                 f"alliance {next_id} for {obj.name}: members {list(members)}, leader {leader}",
@@ -668,7 +465,7 @@ def _partition(
 
 
 def _advance_stages(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     t = idx.snap.time
     status = list(state.objectives)
@@ -681,16 +478,16 @@ def _advance_stages(
             obj = plan.objectives[k]
             arrived = dict(a.arrivals)
             for m, p in zip(a.members, idx.pos(a.members), strict=True):
-                if m not in arrived and _dist(p, obj.position) <= obj.zone_radius:
+                if m not in arrived and dist(p, obj.position) <= obj.zone_radius:
                     arrived[m] = t
             if len(arrived) != len(a.arrivals):
                 a = replace(a, arrivals=tuple(sorted(arrived.items())))
-            if a.stage is Stage.TRANSIT and _dist(lead_pos, obj.position) <= obj.zone_radius:
+            if a.stage is Stage.TRANSIT and dist(lead_pos, obj.position) <= obj.zone_radius:
                 # The direction is the objective's, not the sign of the leader's turn: a leader
                 # flying straight at the centre would make it a coin toss.
                 a = replace(a, stage=Stage.TASK, since=t, orbit_direction=obj.orbit_direction)
                 events.append(
-                    _event(
+                    event(
                         t,
                         "task_started",
                         f"alliance {a.id} at {obj.name}: task started",
@@ -704,7 +501,7 @@ def _advance_stages(
                 a = replace(a, stage=Stage.RETURN, since=t)
                 status[k] = ObjectiveStatus.DONE
                 events.append(
-                    _event(
+                    event(
                         t,
                         "task_done",
                         f"alliance {a.id} done at {obj.name}; regrouping",
@@ -719,20 +516,20 @@ def _advance_stages(
         elif a.stage is Stage.FORMATION and not open_objectives and a.members:
             a = replace(a, stage=Stage.RETURN, since=t)
             events.append(
-                _event(
+                event(
                     t,
                     "regroup",
                     f"alliance {a.id}: no objective left for it; regrouping",
                     alliance=a.id,
                 )
             )
-        if a.stage is Stage.RETURN and _dist(lead_pos, plan.regroup_point) <= plan.regroup_radius:
+        if a.stage is Stage.RETURN and dist(lead_pos, plan.regroup_point) <= plan.regroup_radius:
             a = replace(a, stage=Stage.WAIT, since=t, orbit_direction=1)
             events.append(
-                _event(t, "at_regroup", f"alliance {a.id} at the regroup point", alliance=a.id)
+                event(t, "at_regroup", f"alliance {a.id} at the regroup point", alliance=a.id)
             )
         if plan.detect_stalls:
-            a = _track_progress(plan, a, lead_pos, t, events)
+            a = track_progress(plan, a, lead_pos, t, events)
         alliances.append(a)
     new_alliances, objectives = tuple(alliances), tuple(status)
     if objectives == state.objectives and all(
@@ -743,7 +540,7 @@ def _advance_stages(
 
 
 def _merge_or_finish(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: list[Event]
+    plan: MissionPlan, state: MissionState, idx: Index, events: list[Event]
 ) -> MissionState:
     t = idx.snap.time
     if state.phase in (Phase.DONE, Phase.FAILED):
@@ -756,7 +553,7 @@ def _merge_or_finish(
         offsets, leader = _form(plan, idx, members, f, None)
         final = Alliance(state.next_id, None, members, leader, offsets, Stage.FINAL, t)
         events.append(
-            _event(
+            event(
                 t,
                 "regrouped",
                 f"{len(state.alliances)} alliance(s) regrouped into one: "
@@ -779,7 +576,7 @@ def _merge_or_finish(
         settled = t if settled is None else settled
         if t - settled >= plan.settle_time:
             events.append(
-                _event(
+                event(
                     t,
                     "mission_done",
                     f"final formation held within {plan.formation_tolerance:g} m for "
@@ -792,7 +589,7 @@ def _merge_or_finish(
         settled = None
     if t - state.merged_at > plan.max_final_time:
         events.append(
-            _event(
+            event(
                 t,
                 "mission_failed",
                 f"final formation did not settle within {plan.max_final_time:g} s "
@@ -803,239 +600,6 @@ def _merge_or_finish(
         )
         return replace(state, phase=Phase.FAILED, finished_at=t)
     return state if settled == state.settled_since else replace(state, settled_since=settled)
-
-
-# --- stagnation and escape (docs/obstacles.md) ---------------------------------------------
-
-
-def _goal_point(plan: MissionPlan, a: Alliance) -> tuple[float, float] | None:
-    """The point an alliance flies to in transit or on return (None in other stages)."""
-    if a.stage is Stage.TRANSIT and a.objective is not None:
-        return plan.objectives[a.objective].position
-    if a.stage is Stage.RETURN:
-        return plan.regroup_point
-    return None
-
-
-def _track_progress(
-    plan: MissionPlan, a: Alliance, lead: FloatArray, t: float, events: list[Event]
-) -> Alliance:
-    """The stagnation detector and the escape's bookkeeping for one alliance."""
-    goal = _goal_point(plan, a)
-    if goal is None:
-        if a.progress is None and not a.escape and a.stalled_at is None:
-            return a
-        return replace(a, progress=None, stalled_at=None, escape=())
-    d = _dist(lead, goal)
-    if a.progress is None or a.progress[0] != a.stage.value:
-        return replace(a, progress=(a.stage.value, d, t), stalled_at=None, escape=())
-    _, best, since = a.progress
-    if a.escape:
-        a = _advance_escape(plan, a, lead, goal, t)
-    if d < best - plan.stall_progress:
-        if a.stalled_at is not None:
-            began = a.stalled_at
-            events.append(
-                _event(
-                    t,
-                    "escaped",
-                    f"alliance {a.id}: leader {a.leader} progressing to "
-                    f"{_goal_name(plan, a)} again after {t - began:.0f} s without progress, "
-                    f"at [{lead[0]:.0f}, {lead[1]:.0f}]",
-                    alliance=a.id,
-                    objective=_obj_name(plan, a.objective),
-                    leader=a.leader,
-                    position_m=[float(lead[0]), float(lead[1])],
-                    distance_m=d,
-                    stalled_since=began,
-                    stalled_s=t - began,
-                )
-            )
-        return replace(a, progress=(a.stage.value, d, t), stalled_at=None)
-    if a.stalled_at is None and t - since >= plan.stall_time:
-        route = escape_route(plan, lead, goal) if plan.escape else None
-        near = ""
-        data: dict[str, Any] = {}
-        if plan.obstacles is not None and plan.obstacles.count:
-            c = clearance(lead[None], plan.obstacles)[0]
-            k = int(np.argmin(signed_distance(lead[None], plan.obstacles)[0][0]))
-            near = f", {c:.0f} m from no-fly zone {plan.obstacles.names[k]}"
-            data = {"obstacle": plan.obstacles.names[k], "obstacle_clearance_m": float(c)}
-        events.append(
-            _event(
-                t,
-                "stalled",
-                f"alliance {a.id}: leader {a.leader} stalled at [{lead[0]:.0f}, "
-                f"{lead[1]:.0f}], {d:.0f} m from {_goal_name(plan, a)}{near}: no "
-                f"{plan.stall_progress:g} m of progress since {since:.1f} s"
-                + (f"; escaping by {len(route[0])} sub-goal(s)" if route else ""),
-                alliance=a.id,
-                objective=_obj_name(plan, a.objective),
-                leader=a.leader,
-                position_m=[float(lead[0]), float(lead[1])],
-                distance_m=d,
-                best_distance_m=best,
-                stalled_since=since,
-                escape=[list(p) for p in route[0]] if route else None,
-                **data,
-            )
-        )
-        a = replace(a, stalled_at=since)
-        if route:
-            a = replace(a, escape=route[0], escape_clearance=route[1])
-        return a
-    if plan.escape and a.stalled_at is not None and not a.escape and t - since >= plan.stall_time:
-        # Still no progress stall_time after the sub-goals were flown: plan again from here.
-        attempt = int((t - a.stalled_at) // plan.stall_time)
-        route = escape_route(plan, lead, goal, attempt=attempt)
-        if route:
-            events.append(
-                _event(
-                    t,
-                    "escape_replanned",
-                    f"alliance {a.id}: still stalled; {len(route[0])} new sub-goal(s)",
-                    alliance=a.id,
-                    objective=_obj_name(plan, a.objective),
-                    position_m=[float(lead[0]), float(lead[1])],
-                    escape=[list(p) for p in route[0]],
-                )
-            )
-            return replace(
-                a,
-                progress=(a.stage.value, d, t),
-                escape=route[0],
-                escape_clearance=route[1],
-            )
-    return a
-
-
-def _goal_name(plan: MissionPlan, a: Alliance) -> str:
-    return (
-        "the regroup point"
-        if a.objective is None or a.stage is Stage.RETURN
-        else (plan.objectives[a.objective].name)
-    )
-
-
-def _advance_escape(
-    plan: MissionPlan, a: Alliance, lead: FloatArray, goal: tuple[float, float], t: float
-) -> Alliance:
-    """Drop the sub-goals reached (within escape_accept) or made needless (the next one, or
-    the goal after the last, is in straight view at half the planned clearance). When the
-    last goes, the stall clock restarts: a new plan only after stall_time more without
-    progress."""
-    route = list(a.escape)
-    while route:
-        nxt = route[1] if len(route) > 1 else goal
-        reached = _dist(lead, route[0]) <= plan.escape_accept
-        visible = False
-        if not reached and plan.obstacles is not None and plan.obstacles.count:
-            need = 0.5 * a.escape_clearance
-            visible = bool(
-                segment_clearance(lead[None], np.asarray(nxt)[None], plan.obstacles)[0] >= need
-            )
-        if not (reached or visible):
-            break
-        route.pop(0)
-    if len(route) == len(a.escape):
-        return a
-    if not route and a.stalled_at is not None:
-        d = _dist(lead, goal)
-        return replace(a, escape=(), progress=(a.stage.value, d, t))
-    return replace(a, escape=tuple(route))
-
-
-def escape_route(
-    plan: MissionPlan,
-    lead: FloatArray,
-    goal: tuple[float, float],
-    attempt: int = 0,
-) -> tuple[tuple[tuple[float, float], ...], float] | None:
-    """The virtual sub-goals of the escape (docs/obstacles.md) from ``lead`` to ``goal`` and
-    the clearance they keep, without the goal itself; None when there are none.
-
-    When a no-fly zone blocks the straight line, the vertices of the shortest path around the
-    zones grown by the largest clearance that has one (the influence range of the repulsion,
-    then half, then the guard's buffer): a visibility graph. When none does (the block is
-    other vehicles, as two alliances head-on), one side-step sub-goal escape_detour to the
-    right of the course and as far ahead (to the left on every other attempt, or when the
-    right is in a zone), as vessels keep to starboard."""
-    obs = plan.obstacles
-    g = np.asarray(goal, dtype=np.float64)
-    if obs is not None and obs.count:
-        straight = segment_clearance(lead[None], g[None], obs)[0]
-        if straight < obs.buffer_m:
-            c = obs.influence_m
-            found = plan_path_graded(lead, g, obs, (c, 0.5 * c, 2.0 * obs.buffer_m, obs.buffer_m))
-            if found is not None and len(found[0]) > 1:
-                return found[0][:-1], found[1]
-    course = g - lead
-    norm = float(np.hypot(*course))
-    if norm < 1e-6:
-        return None
-    e = course / norm
-    right = np.array([-e[1], e[0]])
-    sides = (1.0, -1.0) if attempt % 2 == 0 else (-1.0, 1.0)
-    step = min(plan.escape_detour, 0.5 * norm)
-    for side in sides:
-        p = lead + step * (e + side * right)
-        if (
-            obs is not None
-            and obs.count
-            and (segment_clearance(lead[None], p[None], obs)[0] < obs.buffer_m)
-        ):
-            continue
-        return ((float(p[0]), float(p[1])),), 0.0
-    return None
-
-
-# --- guidance ---------------------------------------------------------------------------
-
-
-def _goal(plan: MissionPlan, a: Alliance, fixed_wing: bool) -> Goal:
-    if a.stage is Stage.FORMATION:
-        return Heading(plan.cruise_heading)
-    if a.stage is Stage.FINAL:
-        return Heading(plan.final_formation.heading)
-    if a.escape and a.stage in (Stage.TRANSIT, Stage.RETURN):
-        return GoTo(a.escape[0])  # the escape's next sub-goal
-    if a.stage is Stage.RETURN:
-        return GoTo(plan.regroup_point)
-    if a.stage is Stage.WAIT:
-        return Orbit(plan.regroup_point, 0.5 * plan.regroup_radius, 1)
-    assert a.objective is not None
-    obj = plan.objectives[a.objective]
-    if a.stage is Stage.TRANSIT:
-        return GoTo(obj.position)
-    if obj.task_kind == "hold" and not fixed_wing:
-        return Hold(obj.position)
-    return Orbit(obj.position, obj.orbit_radius, a.orbit_direction)
-
-
-def _decide(
-    plan: MissionPlan, state: MissionState, idx: _Index, events: tuple[Event, ...]
-) -> Decision:
-    snap = idx.snap
-    n = snap.sysids.size
-    alliance = np.full(n, -1, dtype=np.intp)
-    leader = np.full(n, -1, dtype=np.intp)
-    offsets = np.zeros((n, 2))
-    nav = np.full((n, 2), np.nan)
-    altitude = np.full(n, plan.altitude)
-    fixed = dict(zip(plan.sysids, plan.fixed_wing or (True,) * len(plan.sysids), strict=True))
-    for k, a in enumerate(state.alliances):
-        rows = [idx.row[m] for m in a.members]
-        lead_row = idx.row[a.leader]
-        alliance[rows] = k
-        leader[rows] = lead_row
-        offsets[rows] = np.asarray(a.offsets)
-        altitude[rows] = plan.altitude + a.layer * plan.altitude_step
-        goal = _goal(plan, a, fixed.get(a.leader, True))
-        nav[lead_row] = nav_velocity(goal, snap.positions[lead_row], plan.cruise_speed)
-    guidance = Guidance(alliance, leader, offsets, nav, altitude)
-    count = sum(1 for a in state.alliances if a.members)
-    ids = tuple(a.id for a in state.alliances)
-    return Decision(state.phase, guidance, events, count, ids)
 
 
 def add_objective(
