@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from gcs_alliance.core.control import Guidance
 from gcs_alliance.core.dynamics import FloatArray
-from gcs_alliance.core.formations import formation_offsets
+from gcs_alliance.core.formations import assign_slots, formation_offsets
 from gcs_alliance.core.iccm import elect_leader
 from gcs_alliance.core.obstacles import (
     ObstacleField,
@@ -239,3 +239,20 @@ def event(t: float, kind: str, message: str, **data: Any) -> Event:
 
 def obj_name(plan: MissionPlan, k: int | None) -> str | None:
     return None if k is None else plan.objectives[k].name
+
+
+def form(
+    plan: MissionPlan,
+    idx: Index,
+    members: tuple[int, ...],
+    formation: FormationSpec,
+    heading: float | None,
+) -> tuple[tuple[tuple[float, float], ...], int]:
+    """Lay ``formation`` about the members' centroid, give each the nearest slot by minimum
+    total distance (so that they do not cross), and elect the leader."""
+    pos = idx.pos(members)
+    slots = formation.slots(len(members), heading)
+    slots = slots - slots.mean(axis=0) + pos.mean(axis=0)
+    assigned = assign_slots(pos, slots)
+    offsets = tuple((float(slots[a, 0]), float(slots[a, 1])) for a in assigned)
+    return offsets, elect(plan, idx, members)

@@ -24,7 +24,6 @@ import numpy as np
 from gcs_alliance.core.acppa import acppa_partition
 from gcs_alliance.core.decide import decide
 from gcs_alliance.core.escape import escape_route, track_progress
-from gcs_alliance.core.formations import assign_slots
 from gcs_alliance.core.metrics import mean_pair_formation_error
 from gcs_alliance.core.mission_state import (
     Alliance,
@@ -42,6 +41,7 @@ from gcs_alliance.core.mission_state import (
     dist,
     elect,
     event,
+    form,
     obj_name,
 )
 
@@ -64,28 +64,11 @@ __all__ = [
 ]
 
 
-def _form(
-    plan: MissionPlan,
-    idx: Index,
-    members: tuple[int, ...],
-    formation: FormationSpec,
-    heading: float | None,
-) -> tuple[tuple[tuple[float, float], ...], int]:
-    """Lay ``formation`` about the members' centroid, give each the nearest slot by minimum
-    total distance (so that they do not cross), and elect the leader."""
-    pos = idx.pos(members)
-    slots = formation.slots(len(members), heading)
-    slots = slots - slots.mean(axis=0) + pos.mean(axis=0)
-    assigned = assign_slots(pos, slots)
-    offsets = tuple((float(slots[a, 0]), float(slots[a, 1])) for a in assigned)
-    return offsets, elect(plan, idx, members)
-
-
 def start(plan: MissionPlan, snap: FleetSnapshot) -> tuple[MissionState, Decision]:
     """The mission at its first snapshot: every live vehicle in one cruise formation."""
     idx = Index(snap)
     members = tuple(int(s) for s, ok in zip(snap.sysids, snap.alive, strict=True) if ok)
-    offsets, leader = _form(plan, idx, members, plan.cruise_formation, None)
+    offsets, leader = form(plan, idx, members, plan.cruise_formation, None)
     cruise = Alliance(0, None, members, leader, offsets, Stage.FORMATION, snap.time)
     state = MissionState(
         phase=Phase.CRUISE,
@@ -270,7 +253,7 @@ def _repair(
                 alliances[c] = rest or replace(alliances[c], members=(), offsets=())
             members = a.members + tuple(m for m, _ in recruits)
             spec = plan.objectives[a.objective].formation
-            offsets, leader = _form(plan, idx, members, spec, _heading_to(idx, members, target))
+            offsets, leader = form(plan, idx, members, spec, _heading_to(idx, members, target))
             alliances[n] = replace(a, members=members, offsets=offsets, leader=leader)
             events.append(
                 event(
@@ -430,7 +413,7 @@ def _partition(
         obj = plan.objectives[k]
         members = tuple(sorted(m for m, kk in taken.items() if kk == k))
         heading = _heading_to(idx, members, obj.position)
-        offsets, leader = _form(plan, idx, members, obj.formation, heading)
+        offsets, leader = form(plan, idx, members, obj.formation, heading)
         layer += 1
         alliances.append(
             Alliance(next_id, k, members, leader, offsets, Stage.TRANSIT, t, layer=layer)
@@ -550,7 +533,7 @@ def _merge_or_finish(
     if all_done and stages == {Stage.WAIT}:
         members = tuple(sorted(m for a in state.alliances for m in a.members))
         f = plan.final_formation
-        offsets, leader = _form(plan, idx, members, f, None)
+        offsets, leader = form(plan, idx, members, f, None)
         final = Alliance(state.next_id, None, members, leader, offsets, Stage.FINAL, t)
         events.append(
             event(
