@@ -1,0 +1,150 @@
+"""Issue 10 item 6: the multirotor reference mission (configs/copters_five.yaml) flown over
+MAVLink on the mock's ArduPilot and PX4 personalities meets `simulate`'s numbers; after the
+mission, with `on_done: hold`, every vehicle still hovers armed at its altitude 40 s of
+vehicle time later."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs_alliance.mission import Mission, load_mission
+from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.record.run import RunData, read_run
+from gcs_alliance.sim.engine import simulate
+from sitl_mock import Swarm, SwarmConfig
+from tests.e2e.conftest import ROOT
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+COPTERS = ROOT / "configs" / "copters_five.yaml"
+SPEEDUP = 20.0  # ~190 s of mission + take-off + 40 s of hold: ~15 s of wall time each
+FLIGHT_TIMEOUT_S = 240.0  # wall, generous for a loaded machine
+HOLD_S = 40.0  # vehicle time after the mission completes (issue 10, acceptance)
+ALTITUDE_TOLERANCE_M = 3.0
+# Tolerances of the comparison with simulate: the events' as tests/e2e/test_paper_over_udp.py;
+# positions within that same time at cruise speed (5 m/s; the paper's 15 m is ~1.2 s at
+# 12.5 m/s; measured here: a median of 6 m, the link's lag of ~1.3 s flown at 5 m/s).
+EVENT_TIME_TOLERANCE_S = 2.0
+MEDIAN_DEVIATION_M = EVENT_TIME_TOLERANCE_S * 5.0
+MAX_DEVIATION_M = 80.0
+
+
+@dataclass
+class CopterFlight:
+    result: FlightResult
+    done_at_s: float  # the mock's sim time when the ground station finished
+    after_hold: Any  # the mock's TrueState HOLD_S later
+
+
+def copters() -> Mission:
+    return load_mission(COPTERS)
+
+
+async def _fly_and_hold(mission: Mission, out: Path, autopilot: str) -> CopterFlight:
+    """As demo's fly_on_mock, but the swarm stays up after the flight for the hold check."""
+    cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
+    async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm:
+        urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
+        options = FlightOptions(
+            urls=urls,
+            out_dir=out,
+            discover_timeout_s=20.0,
+            climb_timeout_s=60.0,
+            position_source="local",
+            geodesy="flat",
+        )
+        result = await fly_mission(mission, options)
+        done_at = swarm.sim_time
+        await swarm.wait_sim_time(done_at + HOLD_S, timeout=FLIGHT_TIMEOUT_S)
+        return CopterFlight(result, done_at, swarm.true_state())
+
+
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def flight(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    out = tmp_path_factory.mktemp(request.param) / "run"
+    return asyncio.run(_fly_and_hold(copters(), out, request.param))
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("sim") / "run"
+    summary: dict[str, Any] = simulate(copters(), out)
+    return summary
+
+
+def test_the_mission_file_is_a_multirotor_mission() -> None:
+    m = copters()
+    assert len(m.fleet) == 5 and all(v.kind == "multirotor" for v in m.fleet)
+    assert all(o.task.kind == "hold" for o in m.objectives)
+    p = m.parameters
+    assert p.v_max_mps <= 10 and p.d_wing_m <= 2
+    assert p.d_expect_m >= p.d_wing_m + p.v_max_mps**2 / p.u_max_mps2 + 2 * p.v_max_mps * p.dt_s
+    assert max(np.hypot(*o.position_m) for o in m.objectives) < 1000
+
+
+def test_simulate_completes(sim: dict[str, Any]) -> None:
+    assert sim["mission_completed"]
+    assert sim["alliance_count_sequence"] == [1, 2, 1]
+    assert sim["min_separation_m"] > copters().parameters.d_wing_m
+
+
+def test_mission_meets_simulates_numbers(flight: CopterFlight, sim: dict[str, Any]) -> None:
+    s = flight.result.summary
+    assert flight.result.completed and s["mission_completed"]
+    assert s["alliance_count_sequence"] == sim["alliance_count_sequence"] == [1, 2, 1]
+
+    def alliances(summary: dict[str, Any]) -> dict[str, tuple[list[int], int]]:
+        return {a["objective"]: (sorted(a["members"]), a["leader"]) for a in summary["alliances"]}
+
+    assert alliances(s) == alliances(sim)
+    assert s["min_separation_m"] > copters().parameters.d_wing_m
+    assert s["final_formation_error_m"] < 2.0
+
+
+def _kinds(run: RunData, kinds: tuple[str, ...]) -> list[tuple[str, Any, float]]:
+    return [(e["kind"], e.get("objective"), e["time_s"]) for e in run.events if e["kind"] in kinds]
+
+
+def test_trajectories_agree_with_simulate(flight: CopterFlight, tmp_path: Path) -> None:
+    gcs = read_run(flight.result.run_dir)
+    pos0 = np.stack([gcs.vcol("north_m")[0], gcs.vcol("east_m")[0]], axis=1)
+    vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
+    simulate(copters(), tmp_path, initial=(pos0, vel0))
+    sim = read_run(tmp_path)
+    kinds = ("alliance_formed", "task_started", "task_done", "regrouped")
+    a, b = _kinds(gcs, kinds), _kinds(sim, kinds)
+    assert [x[:2] for x in a] == [x[:2] for x in b]
+    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
+        assert abs(ta - tb) <= EVENT_TIME_TOLERANCE_S
+    rows = np.rint(gcs.time / 0.1).astype(int)
+    both = rows < sim.time.size
+    g_rows, s_rows = np.flatnonzero(both), rows[both]
+    dev = np.hypot(
+        gcs.vcol("north_m")[g_rows] - sim.vcol("north_m")[s_rows],
+        gcs.vcol("east_m")[g_rows] - sim.vcol("east_m")[s_rows],
+    )
+    assert float(np.median(dev)) < MEDIAN_DEVIATION_M
+    assert float(dev.max()) < MAX_DEVIATION_M
+
+
+def test_every_vehicle_still_hovers_armed_40_s_after_the_mission(flight: CopterFlight) -> None:
+    """The real requirement (issue 10): not "the mode is called hold" but airborne, armed, at
+    the mission's altitude, in no landing or return mode, 40 s of vehicle time later."""
+    st = flight.after_hold
+    assert st.sim_time >= flight.done_at_s + HOLD_S
+    altitude = copters().flight.altitude_m
+    for i, sysid in enumerate(st.sysids):
+        where = f"vehicle {sysid} ({st.modes[i]}) {st.sim_time - flight.done_at_s:.0f} s after"
+        assert st.alive[i] and st.armed[i] and st.airborne[i], where
+        assert abs(-st.positions[i, 2] - altitude) <= ALTITUDE_TOLERANCE_M, (
+            where,
+            -st.positions[i, 2],
+        )
+        assert not any(w in st.modes[i].upper() for w in ("LAND", "RTL", "RETURN")), where
+        assert float(np.hypot(*st.velocities[i, :2])) < 1.0, where
