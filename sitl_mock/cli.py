@@ -15,6 +15,7 @@ import math
 import signal
 import sys
 import time
+from pathlib import Path
 from typing import Any, TextIO
 
 from gcs_alliance.errors import EXIT_OK, UsageError
@@ -52,6 +53,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--duration", type=float, help="stop after this many sim seconds")
     parser.add_argument("--quiet", "-q", action="store_true", help="no live counters line")
+    real = parser.add_argument_group(
+        "real ArduPilot SITL (your own build; docs/real-sitl.md)",
+        "With --ardupilot, start one ArduPilot SITL process per fleet member of --mission "
+        "instead of the mock: arducopter or arduplane by each vehicle's kind, instance -I N "
+        "(URL tcp:127.0.0.1:5760+10N), home at its start_m, its sysid, --speedup.",
+    )
+    real.add_argument(
+        "--ardupilot",
+        metavar="PATH",
+        type=Path,
+        help="your arducopter/arduplane binary, or your ArduPilot checkout (build/sitl/bin)",
+    )
+    real.add_argument(
+        "--run-dir",
+        metavar="DIR",
+        type=Path,
+        help="with --ardupilot: each instance's working directory and log (default runs/sitl-...)",
+    )
+    real.add_argument(
+        "--instance-base", type=int, default=0, help="with --ardupilot: -I of the first vehicle"
+    )
 
 
 def parse_origin(text: str) -> tuple[float, float, float]:
@@ -165,6 +187,31 @@ async def serve(cfg: SwarmConfig, args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_OK
 
 
+async def serve_ardupilot(args: argparse.Namespace, out: TextIO) -> int:
+    """``--ardupilot PATH``: the user's own ArduPilot SITL, one process per fleet member."""
+    from gcs_alliance.mission import load_mission
+    from sitl_mock.ardupilot import plan_instances, run_instances
+
+    if not args.mission:
+        raise UsageError("--ardupilot needs --mission FILE (the fleet to start)")
+    run_dir = args.run_dir or Path("runs") / time.strftime("sitl-%Y%m%dT%H%M%SZ", time.gmtime())
+    instances = plan_instances(
+        load_mission(args.mission),
+        args.ardupilot,
+        speedup=args.speedup,
+        run_dir=run_dir,
+        instance_base=args.instance_base,
+    )
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    return await run_instances(instances, out, stop)
+
+
 def main(args: argparse.Namespace) -> int:
+    if args.ardupilot is not None:
+        return asyncio.run(serve_ardupilot(args, sys.stdout))
     cfg = config_from_args(args)
     return asyncio.run(serve(cfg, args, sys.stdout))
