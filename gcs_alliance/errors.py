@@ -13,6 +13,7 @@ Exit codes (documented in the README and in ``--help``):
 
 from __future__ import annotations
 
+import errno
 from dataclasses import dataclass
 
 EXIT_OK = 0
@@ -97,3 +98,14 @@ class FleetError(GcsAllianceError):
 
 class StudyFileError(MissionFileError):
     """A study file (``gcs-alliance study``) that cannot be read or breaks a rule."""
+
+
+def bind_failure(proto: str, host: str, port: int, exc: OSError, hint: str) -> str:
+    """One line for a socket that could not bind ``host:port``: an address already in use
+    names the port and what to do (``hint``); anything else keeps the system's words."""
+    if exc.errno == errno.EADDRINUSE:
+        return (
+            f"{proto} port {port} on {host} is already in use (another ground station, mock "
+            f"or MAVProxy?): {hint}"
+        )
+    return f"cannot bind {proto} {host}:{port}: {exc.strerror or exc}"

@@ -185,6 +185,9 @@ class Swarm:
             raise UsageError("swarm already started")
         try:
             await self._open_links()
+        except LinkError:  # a port in use, already one line naming it
+            await self._close_links()
+            raise
         except OSError as exc:
             await self._close_links()
             raise LinkError(f"cannot open the mock's ports: {exc}") from exc

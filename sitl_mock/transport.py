@@ -9,15 +9,20 @@ connected client.
 from __future__ import annotations
 
 import asyncio
+import errno
 import time
 from collections.abc import Callable
 from typing import Any
+
+from gcs_alliance.errors import LinkError, bind_failure
 
 Address = tuple[str, int]
 OnData = Callable[[bytes, Any], None]
 
 #: A TCP client whose send buffer grows beyond this is too slow and is dropped.
 TCP_HIGH_WATER = 1 << 20
+#: What to do when a port of the mock is taken (sitl_mock/cli.py's options).
+PORT_HINT = "stop what holds it or choose another --base-port (0: free ports)"
 
 
 class UdpLink(asyncio.DatagramProtocol):
@@ -64,9 +69,14 @@ class UdpLink(asyncio.DatagramProtocol):
 
 async def open_udp(host: str, port: int, on_datagram: OnData, client_timeout_s: float) -> UdpLink:
     loop = asyncio.get_running_loop()
-    _, proto = await loop.create_datagram_endpoint(
-        lambda: UdpLink(on_datagram, client_timeout_s), local_addr=(host, port)
-    )
+    try:
+        _, proto = await loop.create_datagram_endpoint(
+            lambda: UdpLink(on_datagram, client_timeout_s), local_addr=(host, port)
+        )
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise LinkError(bind_failure("UDP", host, port, exc, PORT_HINT)) from exc
+        raise
     return proto
 
 
@@ -80,7 +90,12 @@ class TcpLink:
         self.port = 0
 
     async def start(self, host: str, port: int) -> None:
-        self.server = await asyncio.start_server(self._serve, host, port)
+        try:
+            self.server = await asyncio.start_server(self._serve, host, port)
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise LinkError(bind_failure("TCP", host, port, exc, PORT_HINT)) from exc
+            raise
         self.port = int(self.server.sockets[0].getsockname()[1])
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:

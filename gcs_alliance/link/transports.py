@@ -16,13 +16,14 @@ from __future__ import annotations
 import abc
 import asyncio
 import contextlib
+import errno
 import logging
 import os
 import socket
 from collections.abc import Callable, Hashable
 from typing import Any
 
-from gcs_alliance.errors import LinkError
+from gcs_alliance.errors import LinkError, bind_failure
 from gcs_alliance.link.urls import LinkUrl
 
 log = logging.getLogger(__name__)
@@ -104,7 +105,13 @@ class UdpTransport(Transport):
                     local_addr=(local, 0),
                     allow_broadcast=self.url.broadcast,
                 )
-        except (OSError, UnicodeError) as exc:
+        except OSError as exc:
+            if listening and exc.errno == errno.EADDRINUSE:
+                raise LinkError(
+                    f"cannot open {self.url.original!r}: {_in_use('UDP', host, port, exc)}"
+                ) from exc
+            raise LinkError(f"cannot open {self.url.original!r}: {exc}") from exc
+        except UnicodeError as exc:
             raise LinkError(f"cannot open {self.url.original!r}: {exc}") from exc
         self._transport = transport
 
@@ -251,7 +258,10 @@ class TcpServerTransport(Transport):
                 factory, str(self.url.host), int(self.url.port or 0)
             )
         except OSError as exc:
-            raise LinkError(f"cannot listen on {self.url.original!r}: {exc}") from exc
+            why: object = exc
+            if exc.errno == errno.EADDRINUSE:
+                why = _in_use("TCP", str(self.url.host), int(self.url.port or 0), exc)
+            raise LinkError(f"cannot listen on {self.url.original!r}: {why}") from exc
 
     def _forget(self, peer: Peer) -> None:
         self._conns.pop(peer, None)
@@ -338,3 +348,14 @@ def make_transport(url: LinkUrl, sink: Sink) -> Transport:
     if url.kind == "tcpin":
         return TcpServerTransport(url, sink)
     return SerialTransport(url, sink)
+
+
+def _in_use(proto: str, host: str, port: int, exc: OSError) -> str:
+    """The reason a listening URL could not bind, naming the port when it is taken."""
+    return bind_failure(
+        proto,
+        host,
+        port,
+        exc,
+        "stop what holds it or put another port in the URL (0: any free port)",
+    )

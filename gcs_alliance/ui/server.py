@@ -8,6 +8,7 @@ fragment to a server, so it is in no access log; we keep uvicorn's access log of
 from __future__ import annotations
 
 import contextlib
+import errno
 import ipaddress
 import secrets
 import socket
@@ -16,7 +17,7 @@ from collections.abc import Generator
 import uvicorn
 from starlette.types import ASGIApp
 
-from gcs_alliance.errors import UsageError
+from gcs_alliance.errors import UsageError, bind_failure
 
 
 def is_loopback(host: str) -> bool:
@@ -58,6 +59,10 @@ class UiServer:
             sock.bind((self.host, self.port))
         except OSError as exc:
             sock.close()
+            if exc.errno == errno.EADDRINUSE:
+                hint = "choose another --ui-port (0: any free port) or --no-ui"
+                why = bind_failure("TCP", self.host, self.port, exc, hint)
+                raise UsageError(f"--ui-port {self.port}: {why}") from None
             raise UsageError(f"--ui-host/--ui-port {self.host}:{self.port}: {exc}") from None
         sock.listen(64)
         sock.setblocking(False)
