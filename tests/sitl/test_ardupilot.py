@@ -7,7 +7,9 @@ from __future__ import annotations
 import asyncio
 import io
 import os
+import signal
 import stat
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -166,3 +168,44 @@ def _alive(pid: int) -> bool:
             return f.read().split()[2] != "Z"
     except OSError:
         return False
+
+
+async def test_the_command_prints_the_urls_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+    """`gcs-alliance sitl --ardupilot FAKE --mission FILE` as a user runs it: the URLs on
+    stdout, then SIGINT (Ctrl-C) stops every instance and the command exits 0."""
+    binary = _exe(tmp_path / "bin" / "arducopter")
+    run_dir = tmp_path / "run"
+    argv = ["-m", "gcs_alliance", "sitl", "--ardupilot", str(binary), "--mission", str(COPTERS)]
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        *argv,
+        "--run-dir",
+        str(run_dir),
+        "--speedup",
+        "3",
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.PIPE,
+    )
+    try:
+        assert proc.stdout is not None
+        lines: list[str] = []
+        async with asyncio.timeout(120):  # a cold interpreter on a loaded machine
+            while not lines or not lines[-1].startswith("  run:"):
+                line = (await proc.stdout.readline()).decode()
+                assert line, "sitl exited before printing its URLs"
+                lines.append(line)
+        urls = [f"tcp:127.0.0.1:{5760 + 10 * i}" for i in range(5)]
+        assert lines[-1].split()[-5:] == urls
+        plan = plan_instances(load_mission(COPTERS), binary, speedup=3, run_dir=run_dir)
+        async with asyncio.timeout(30):
+            await _wait_for(lambda: all(s.log_path.read_text() for s in plan))
+        pids = _children_of_log(plan)
+        proc.send_signal(signal.SIGINT)
+        async with asyncio.timeout(60):
+            assert await proc.wait() == 0
+        for pid in pids:
+            assert not _alive(pid), pid
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
