@@ -188,15 +188,17 @@ async def run_instances(instances: Sequence[SitlInstance], out: TextIO, stop: as
             s.workdir.mkdir(parents=True, exist_ok=True)
             s.defaults_path.write_text(s.defaults_text())
             with s.log_path.open("wb") as log:
-                procs.append(
-                    await asyncio.create_subprocess_exec(
+                try:
+                    proc = await asyncio.create_subprocess_exec(
                         *s.argv(),
                         cwd=s.workdir,
                         stdin=asyncio.subprocess.DEVNULL,
                         stdout=log,
                         stderr=asyncio.subprocess.STDOUT,
                     )
-                )
+                except OSError as exc:  # e.g. a binary for another machine (ENOEXEC)
+                    raise UsageError(f"--ardupilot: cannot start {s.binary}: {exc}") from exc
+                procs.append(proc)
         print_plan(instances, out)
         # Futures of this call only, awaited or cancelled before it returns (rule 6).
         waits = [asyncio.ensure_future(p.wait()) for p in procs]

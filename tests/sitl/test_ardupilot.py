@@ -209,3 +209,11 @@ async def test_the_command_prints_the_urls_and_stops_on_ctrl_c(tmp_path: Path) -
         if proc.returncode is None:
             proc.kill()
             await proc.wait()
+
+
+async def test_a_binary_that_cannot_start_is_one_line(tmp_path: Path) -> None:
+    binary = _exe(tmp_path / "bin" / "arducopter", "\x7fELF not really\n")
+    plan = plan_instances(load_mission(COPTERS), binary, speedup=1, run_dir=tmp_path / "run")
+    with pytest.raises(UsageError, match="cannot start"):
+        async with asyncio.timeout(60):
+            await run_instances(plan, io.StringIO(), asyncio.Event())
