@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from gcs_alliance.mission import Mission, load_mission
-from gcs_alliance.orchestrator.flight import FlightOptions, FlightResult, fly_mission
+from gcs_alliance.orchestrator.flight import fly_mission
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 from gcs_alliance.record.run import RunData, read_run
 from gcs_alliance.sim.engine import simulate
 from sitl_mock import Swarm, SwarmConfig
