@@ -15,6 +15,8 @@ from gcs_alliance.mission import load_mission
 ROOT = Path(__file__).resolve().parents[2]
 BROKEN = sorted((Path(__file__).parent / "broken").glob("*.yaml"))
 CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+# study files (a base mission and the axes to sweep) are checked by tests/study/
+MISSIONS = [p for p in CONFIGS if not p.stem.startswith("study_")]
 
 
 def _expected(path: Path) -> str:
@@ -39,7 +41,7 @@ def test_broken_file_refused_with_path_and_rule(
     assert "INVALID" in out.err
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+@pytest.mark.parametrize("path", MISSIONS, ids=[p.stem for p in MISSIONS])
 def test_shipped_configs_are_valid(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["mission", "validate", str(path)]) == 0
     assert "OK" in capsys.readouterr().out

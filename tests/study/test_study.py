@@ -163,3 +163,14 @@ def test_parts_have_one_schema_when_a_batch_has_no_failure(tmp_path: Path) -> No
     table = pq.read_table(tmp_path / "rows")
     assert table.column("failure").to_pylist() == [None, "timeout"]
     assert store.keys() == {"a", "b"}
+
+
+@pytest.mark.parametrize(
+    ("name", "cells", "trials"),
+    [("study_comms.yaml", 25, 1500), ("study_comms_reduced.yaml", 15, 90)],
+)
+def test_shipped_study_files_are_valid(name: str, cells: int, trials: int) -> None:
+    """The shipped studies load: their grid (loss x latency) and trial count as documented."""
+    study = load_study(Path(__file__).resolve().parents[2] / "configs" / name)
+    assert int(np.prod([len(v) for v in study.axes.values()])) == cells
+    assert len(study.trials) == trials
