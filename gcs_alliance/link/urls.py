@@ -1,16 +1,20 @@
 """Connection URLs in pymavlink and MAVSDK syntax, parsed into one frozen :class:`LinkUrl`.
 
-Accepted forms (MAVLINK.md "Connection strings"):
+Accepted forms (docs/link-layer.md, "Connection URLs"):
 
 pymavlink (``mavutil.mavlink_connection``)
     ``udpin:H:P`` listen; ``udpout:H:P`` send first; ``udp:H:P`` and bare ``H:P`` = udpin;
     ``udpbcast:H:P`` udpout to a broadcast address; ``tcp:H:P`` client; ``tcpin:H:P`` server;
-    a serial device path (``/dev/ttyUSB0``, ``COM3``) with ``,BAUD`` or ``:BAUD``
-    (default 115200, pymavlink's default).
+    a serial device path (``/dev/ttyUSB0``, ``COM3``) with ``,BAUD`` (mavutil's form) or
+    ``:BAUD``, also written ``serial:/dev/ttyUSB0:57600`` (default 115200, pymavlink's default).
 MAVSDK
     ``udpin://H:P`` (empty host = 0.0.0.0), ``udpout://H:P``, ``tcpin://H:P``, ``tcpout://H:P``,
-    ``serial:///dev/ttyUSB0:57600`` (default baud 57600); the deprecated ``udp://`` and
-    ``tcp://`` listen when the host is empty or ``0.0.0.0`` and connect out otherwise.
+    ``serial:///dev/ttyUSB0:57600`` and ``serial_flowcontrol:///dev/ttyUSB0:57600`` (RTS/CTS;
+    default baud 57600); the deprecated ``udp://`` and ``tcp://`` listen when the host is empty
+    or ``0.0.0.0`` and connect out otherwise.
+
+A ``:`` after a device path starts a baud rate only if what follows has no ``.``, ``-`` or
+``/``: ``/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0`` is one device name.
 
 Port 0 is allowed for the listening kinds (the OS picks a free port, handy for tests).
 """
@@ -26,13 +30,18 @@ LinkKind = Literal["udpin", "udpout", "tcpout", "tcpin", "serial"]
 
 ACCEPTED_FORMS = (
     "udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, HOST:PORT, udpbcast:HOST:PORT, "
-    "tcp:HOST:PORT, tcpin:HOST:PORT, /dev/DEVICE[,BAUD] (pymavlink); udpin://HOST:PORT, "
+    "tcp:HOST:PORT, tcpin:HOST:PORT, /dev/DEVICE[,BAUD], serial:/dev/DEVICE[:BAUD] "
+    "(pymavlink); udpin://HOST:PORT, "
     "udpout://HOST:PORT, udp://[HOST]:PORT, tcpin://HOST:PORT, tcpout://HOST:PORT, "
-    "tcp://[HOST]:PORT, serial:///dev/DEVICE[:BAUD] (MAVSDK)"
+    "tcp://[HOST]:PORT, serial:///dev/DEVICE[:BAUD], serial_flowcontrol:///dev/DEVICE[:BAUD] "
+    "(MAVSDK)"
 )
 
 PYMAVLINK_DEFAULT_BAUD = 115200
 MAVSDK_DEFAULT_BAUD = 57600
+MAX_BAUD = 20_000_000
+#: The rates every serial driver and telemetry radio supports (a UART may refuse others).
+STANDARD_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1500000)
 _LISTEN_ALL = "0.0.0.0"
 _LISTENING: frozenset[str] = frozenset({"udpin", "tcpin"})
 
@@ -42,8 +51,9 @@ class LinkUrl:
     """A parsed connection URL.
 
     ``host``/``port`` are set for the network kinds, ``device``/``baud`` for ``serial``;
-    ``broadcast`` marks ``udpbcast:`` (a udpout with SO_BROADCAST); ``original`` is the text
-    the user gave.
+    ``broadcast`` marks ``udpbcast:`` (a udpout with SO_BROADCAST), ``flow_control`` a serial
+    link with RTS/CTS (MAVSDK's ``serial_flowcontrol://``); ``original`` is the text the user
+    gave.
     """
 
     kind: LinkKind
@@ -53,6 +63,7 @@ class LinkUrl:
     baud: int | None
     original: str
     broadcast: bool = False
+    flow_control: bool = False
 
     @property
     def listening(self) -> bool:
@@ -124,7 +135,9 @@ def _in_or_out(url: str, proto: str, text: str) -> LinkUrl:
 
 def _baud(url: str, text: str) -> int:
     if not text.isdigit() or int(text) <= 0:
-        raise _fail(url, f"baud rate {text!r} is not a positive integer")
+        raise _fail(url, f"baud rate {text!r} is not a positive integer (e.g. 57600, 115200)")
+    if int(text) > MAX_BAUD:
+        raise _fail(url, f"baud rate {text} is above {MAX_BAUD} (e.g. 57600, 115200)")
     return int(text)
 
 
@@ -132,16 +145,25 @@ def _looks_like_device(text: str) -> bool:
     return text.startswith("/") or (text[:3].upper() == "COM" and text[3:4].isdigit())
 
 
-def _serial(url: str, text: str, *, default_baud: int, separators: str) -> LinkUrl:
+def _baud_suffix(tail: str, sep: str) -> bool:
+    """Is ``tail`` (after the last ``sep``) meant as a baud rate? Always after ``,``; after
+    ``:`` unless it holds ``.``, ``-`` or ``/`` (then it is part of a device name, as in
+    ``/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0``)."""
+    return sep == "," or not any(c in tail for c in "./-")
+
+
+def _serial(
+    url: str, text: str, *, default_baud: int, separators: str, flow_control: bool = False
+) -> LinkUrl:
     device, baud = text, default_baud
     for sep in separators:
         head, found, tail = text.rpartition(sep)
-        if found and head and "/" not in tail:
+        if found and head and _baud_suffix(tail, sep):
             device, baud = head, _baud(url, tail)
             break
     if not _looks_like_device(device):
         raise _fail(url, f"serial device {device!r} must be a path like /dev/ttyUSB0 or COM3")
-    return LinkUrl("serial", None, None, device, baud, url)
+    return LinkUrl("serial", None, None, device, baud, url, flow_control=flow_control)
 
 
 _PYMAVLINK_PREFIX: dict[str, LinkKind] = {
@@ -173,10 +195,16 @@ def parse_url(url: str) -> LinkUrl:
             return _network(url, _MAVSDK_SCHEME[scheme], rest)
         if scheme in ("udp", "tcp"):
             return _in_or_out(url, scheme, rest)
-        if scheme == "serial":
+        if scheme in ("serial", "serial_flowcontrol"):
             if not rest:
                 raise _fail(url, "missing serial device")
-            return _serial(url, rest, default_baud=MAVSDK_DEFAULT_BAUD, separators=":")
+            return _serial(
+                url,
+                rest,
+                default_baud=MAVSDK_DEFAULT_BAUD,
+                separators=":",
+                flow_control=scheme == "serial_flowcontrol",
+            )
         raise _fail(url, f"unknown scheme {scheme + '://'!r}")
     if _looks_like_device(text):
         return _serial(url, text, default_baud=PYMAVLINK_DEFAULT_BAUD, separators=",:")
@@ -185,7 +213,9 @@ def parse_url(url: str) -> LinkUrl:
         p = prefix.lower()
         return _network(url, _PYMAVLINK_PREFIX[p], rest, broadcast=p == "udpbcast")
     if sep and prefix.lower() == "serial":
-        raise _fail(url, "use serial:///DEVICE:BAUD or a bare device path")
+        if not rest:
+            raise _fail(url, "missing serial device")
+        return _serial(url, rest, default_baud=PYMAVLINK_DEFAULT_BAUD, separators=",:")
     if sep and prefix.lower() == "mcast":
         raise _fail(url, "multicast links are not supported")
     if text.startswith("[") or ":" not in rest:

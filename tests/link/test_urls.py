@@ -70,12 +70,31 @@ def test_udpbcast_is_a_broadcasting_udpout() -> None:
         ("serial:///dev/ttyUSB0:57600", "/dev/ttyUSB0", 57600),
         ("serial:///dev/ttyUSB0", "/dev/ttyUSB0", 57600),
         ("serial://COM4:115200", "COM4", 115200),
+        ("serial:/dev/ttyUSB0:57600", "/dev/ttyUSB0", 57600),
+        ("serial:/dev/ttyUSB0,57600", "/dev/ttyUSB0", 57600),
+        ("serial:/dev/ttyUSB0", "/dev/ttyUSB0", 115200),
+        ("serial:COM3:9600", "COM3", 9600),
+        ("serial_flowcontrol:///dev/ttyACM0:921600", "/dev/ttyACM0", 921600),
+        # a ':' followed by '.', '-' or '/' is part of the device name
+        (
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0",
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0",
+            115200,
+        ),
+        (
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0:57600",
+            "/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0",
+            57600,
+        ),
     ],
 )
 def test_serial_forms(url: str, device: str, baud: int) -> None:
     u = parse_url(url)
     assert (u.kind, u.device, u.baud, u.host, u.port) == ("serial", device, baud, None, None)
     assert str(u) == f"{device},{baud}"
+    assert u.flow_control == url.startswith("serial_flowcontrol:")
+    again = parse_url(str(u))  # the canonical form reads back as the same link
+    assert (again.device, again.baud) == (device, baud)
 
 
 @pytest.mark.parametrize(
@@ -99,7 +118,11 @@ def test_serial_forms(url: str, device: str, baud: int) -> None:
         ("foo:1.2.3.4:5", "unknown link type 'foo'"),
         ("http://example.com:80", "unknown scheme 'http://'"),
         ("mcast:239.0.0.1:14550", "multicast links are not supported"),
-        ("serial:/dev/ttyUSB0", "use serial:///DEVICE:BAUD"),
+        ("serial:", "missing serial device"),
+        ("serial:ttyUSB0", "must be a path like /dev/ttyUSB0"),
+        ("/dev/ttyUSB0:fast", "baud rate 'fast' is not a positive integer"),
+        ("serial:/dev/ttyUSB0:5760O", "baud rate '5760O' is not a positive integer"),
+        ("/dev/ttyUSB0,99999999999", "baud rate 99999999999 is above 20000000"),
         ("serial://", "missing serial device"),
         ("serial://ttyUSB0:57600", "must be a path like /dev/ttyUSB0"),
         ("/dev/ttyUSB0,fast", "baud rate 'fast' is not a positive integer"),
