@@ -16,6 +16,7 @@ from __future__ import annotations
 import abc
 import asyncio
 import contextlib
+import errno
 import logging
 import os
 import socket
@@ -23,7 +24,7 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 from gcs_alliance.errors import LinkError
-from gcs_alliance.link.urls import LinkUrl
+from gcs_alliance.link.urls import PYMAVLINK_DEFAULT_BAUD, STANDARD_BAUDS, LinkUrl
 
 log = logging.getLogger(__name__)
 
@@ -284,49 +285,183 @@ class TcpServerTransport(Transport):
             self._server.close()
 
 
-class SerialTransport(Transport):
-    """A serial device through pyserial, read with ``loop.add_reader`` on its fd."""
+#: How long the serial transport buffers output the device cannot take yet, in seconds of the
+#: line's time (57600 baud: 5760 bytes); beyond that a frame is dropped (``send`` is False).
+SERIAL_OUT_BUFFER_S = 1.0
+SERIAL_OUT_BUFFER_MIN = 4096
 
-    def __init__(self, url: LinkUrl, sink: Sink) -> None:
+
+def line_bytes_per_s(baud: int) -> float:
+    """Bytes per second through a serial line at ``baud``: 8N1 is 10 bits a byte."""
+    return baud / 10.0
+
+
+def serial_open_error(url: LinkUrl, exc: BaseException) -> LinkError:
+    """A one-line :class:`LinkError` for a serial device that cannot be opened: what is wrong
+    and what to do (``exc`` is pyserial's SerialException, an OSError or a ValueError)."""
+    dev, baud = url.device, url.baud
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    if code is None:  # pyserial's "could not open port X: [Errno 2] ...": the errno is inside
+        for c in (errno.ENOENT, errno.EACCES, errno.EBUSY, errno.EAGAIN, errno.ENOTTY, errno.EIO):
+            if f"[Errno {c}]" in text or f"({c}," in text:
+                code = c
+                break
+    where = f"cannot open {url.original!r}"
+    if code == errno.ENOENT:
+        hint = ""
+        if ":" in str(dev) or "," in str(dev):
+            hint = " (a baud rate is written DEVICE,BAUD or DEVICE:BAUD with digits only)"
+        return LinkError(
+            f"{where}: no such serial device {dev}{hint}; is the radio or autopilot plugged in? "
+            "List the ports with: ls /dev/serial/by-id/ /dev/ttyUSB* /dev/ttyACM*"
+        )
+    if code == errno.EACCES:
+        return LinkError(
+            f"{where}: permission denied on {dev}; add your user to the group that owns it "
+            "(Debian/Ubuntu: sudo usermod -aG dialout $USER, then log in again)"
+        )
+    if code in (errno.EBUSY, errno.EAGAIN):
+        return LinkError(
+            f"{where}: {dev} is in use by another program (a ground station, MAVProxy, "
+            f"ModemManager, another gcs-alliance); close it first (fuser -v {dev} shows which)"
+        )
+    if code == errno.ENOTTY:
+        return LinkError(f"{where}: {dev} is not a serial device")
+    if code == errno.EINVAL or isinstance(exc, ValueError):
+        standard = ", ".join(map(str, STANDARD_BAUDS))
+        return LinkError(
+            f"{where}: the device refused baud rate {baud} ({text}); use the rate the radio or "
+            f"autopilot is set to, one of {standard}"
+        )
+    return LinkError(f"{where}: {text}")
+
+
+class SerialTransport(Transport):
+    """A serial device: opened and configured (raw, 8N1, the URL's baud, RTS/CTS if asked) by
+    pyserial, then read and written as a non-blocking fd on the event loop (``add_reader``,
+    ``add_writer``; no thread, no blocking call). Opened exclusively (a second program gets a
+    "busy" error). Output the device cannot take yet is buffered up to
+    :data:`SERIAL_OUT_BUFFER_S` of line time, then frames are dropped. A device that goes away
+    (a USB radio unplugged: EIO or end of file) is reopened every ``retry_s`` by :meth:`run`."""
+
+    def __init__(self, url: LinkUrl, sink: Sink, retry_s: float = 1.0) -> None:
         super().__init__(url, sink)
         self._port: Any = None
+        self._fd = -1
+        self._out = bytearray()
+        self._out_limit = max(
+            SERIAL_OUT_BUFFER_MIN,
+            int(SERIAL_OUT_BUFFER_S * line_bytes_per_s(url.baud or PYMAVLINK_DEFAULT_BAUD)),
+        )
+        self._lost = asyncio.Event()
+        self._retry_s = retry_s
+        self.dropped_bytes = 0
 
     async def open(self) -> None:
-        import serial  # pyserial; imported here so that network-only use never needs it
-
         try:
-            self._port = serial.Serial(
-                str(self.url.device), int(self.url.baud or 115200), timeout=0, write_timeout=1.0
+            import serial  # pyserial
+        except ImportError as exc:  # a dependency, but say so if an install lacks it
+            raise LinkError(
+                f"cannot open {self.url.original!r}: pyserial is not installed "
+                "(pip install pyserial)"
+            ) from exc
+        try:
+            port = serial.Serial(
+                str(self.url.device),
+                int(self.url.baud or PYMAVLINK_DEFAULT_BAUD),
+                timeout=0,
+                write_timeout=0,
+                rtscts=self.url.flow_control,
+                dsrdtr=False,
+                xonxoff=False,
+                exclusive=True,
             )
         except (OSError, ValueError, serial.SerialException) as exc:
-            raise LinkError(f"cannot open {self.url.original!r}: {exc}") from exc
-        asyncio.get_running_loop().add_reader(self._port.fileno(), self._on_readable)
+            raise serial_open_error(self.url, exc) from None
+        import fcntl  # POSIX only, as add_reader on a device is
+        import termios
+
+        fd = port.fileno()
+        os.set_blocking(fd, False)
+        with contextlib.suppress(OSError):  # others opening it after us get EBUSY (not root)
+            fcntl.ioctl(fd, termios.TIOCEXCL)
+        self._port, self._fd = port, fd
+        self._out.clear()
+        self._lost.clear()
+        asyncio.get_running_loop().add_reader(fd, self._on_readable)
 
     def _on_readable(self) -> None:
         try:
-            data = os.read(self._port.fileno(), 65536)
-        except OSError as exc:
-            log.warning("%s: read failed: %s", self.url.original, exc)
+            data = os.read(self._fd, 65536)
+        except BlockingIOError:
             return
-        if data:
-            self.sink(data, SINGLE_PEER)
+        except OSError as exc:
+            self._gone(str(exc))
+            return
+        if not data:
+            self._gone("end of file")
+            return
+        self.sink(data, SINGLE_PEER)
+
+    def _gone(self, why: str) -> None:
+        log.warning("%s: serial device lost (%s); reopening it", self.url.original, why)
+        self.close()
+        self._lost.set()
+
+    def _on_writable(self) -> None:
+        self._flush()
+
+    def _flush(self) -> None:
+        try:
+            n = os.write(self._fd, self._out)
+        except BlockingIOError:
+            n = 0
+        except OSError as exc:
+            self._gone(str(exc))
+            return
+        del self._out[:n]
+        loop = asyncio.get_running_loop()
+        if self._out:
+            loop.add_writer(self._fd, self._on_writable)
+        else:
+            loop.remove_writer(self._fd)
 
     def send(self, data: bytes, peer: Peer | None = None) -> bool:
         if self._port is None:
             return False
-        try:
-            self._port.write(data)
-        except Exception as exc:  # pyserial raises its own SerialException/SerialTimeoutException
-            log.warning("%s: write failed: %s", self.url.original, exc)
+        if len(self._out) + len(data) > self._out_limit:
+            self.dropped_bytes += len(data)
             return False
+        pending = bool(self._out)
+        self._out += data
+        if not pending:  # else the writer callback is already waiting for the device
+            self._flush()
         return True
 
+    async def run(self) -> None:
+        try:
+            while True:
+                await self._lost.wait()
+                while self._port is None:
+                    await asyncio.sleep(self._retry_s)
+                    with contextlib.suppress(LinkError):
+                        await self.open()
+                log.warning("%s: serial device reopened", self.url.original)
+        finally:
+            self.close()
+
     def close(self) -> None:
-        if self._port is not None:
-            with contextlib.suppress(Exception):
-                asyncio.get_running_loop().remove_reader(self._port.fileno())
-            self._port.close()
-            self._port = None
+        port, fd = self._port, self._fd
+        self._port, self._fd = None, -1
+        if port is None:
+            return
+        with contextlib.suppress(Exception):  # no running loop at interpreter exit
+            loop = asyncio.get_running_loop()
+            loop.remove_reader(fd)
+            loop.remove_writer(fd)
+        with contextlib.suppress(Exception):
+            port.close()
 
 
 def make_transport(url: LinkUrl, sink: Sink) -> Transport:
