@@ -156,6 +156,9 @@ class Link:
         self.parsers: dict[Peer, FrameParser] = {}
         self.vehicles: dict[int, Vehicle] = {}
         self.transport: Transport | None = None
+        #: what to request from each vehicle discovered here (None: the network's
+        #: ``telemetry_hz``); a slow link's own rates (``link.bandwidth.plan_link``)
+        self.telemetry_hz: tuple[tuple[str, float], ...] | None = None
         self._encoder = encoder
         self._frame_log = frame_log
         #: called as ``cb(message, link)`` after each frame is handed to the transport
@@ -1023,9 +1026,13 @@ class Network:
     async def request_telemetry(
         self, ref: VehicleRef, rates_hz: Iterable[tuple[str, float]] | None = None
     ) -> dict[str, str]:
-        """Ask for each (message, Hz) — default ``config.telemetry_hz`` — concurrently;
-        returns message -> "ACCEPTED" or the error text (never raises for a refusal)."""
-        rates = list(self.config.telemetry_hz if rates_hz is None else rates_hz)
+        """Ask for each (message, Hz) — default: the vehicle's link's ``telemetry_hz``, else
+        ``config.telemetry_hz`` — concurrently; returns message -> "ACCEPTED" or the error text
+        (never raises for a refusal)."""
+        if rates_hz is None:
+            link_rates = self._links[self.fleet.get(ref).link].telemetry_hz
+            rates_hz = self.config.telemetry_hz if link_rates is None else link_rates
+        rates = list(rates_hz)
 
         async def one(name: str, hz: float) -> str:
             try:

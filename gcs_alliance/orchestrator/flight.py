@@ -30,8 +30,10 @@ from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError, GcsAllianceError
 from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
+from gcs_alliance.link.bandwidth import LinkPlan, plan_link
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
+from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
 from gcs_alliance.mission.protocol import prepare_failsafe
@@ -168,6 +170,31 @@ def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str
     return telemetry_requests(mission.control.rate_hz, len(mission.sysids), options.position_source)
 
 
+def serial_link_plan(
+    mission: Mission, options: FlightOptions, baud: int, vehicles: int
+) -> LinkPlan:
+    """The rates for ``vehicles`` of the mission on one serial link at ``baud``: the fast
+    link's :func:`telemetry_rates`, lowered to fit the line (``link.bandwidth.plan_link``)."""
+    local = options.position_source == "local"
+    return plan_link(
+        baud,
+        vehicles,
+        mission.control.rate_hz,
+        telemetry_rates(mission, options),
+        "LOCAL_POSITION_NED" if local else "GLOBAL_POSITION_INT",
+    )
+
+
+def expected_on_link(mission: Mission, url: str, urls: tuple[str, ...]) -> int:
+    """How many of the mission's vehicles may be on the link ``url`` before any is seen: the
+    fleet members that name it (``fleet[].url``), else every member not named on another of
+    ``urls`` (the worst case; the rates are raised once the vehicles are seen)."""
+    named = sum(1 for v in mission.fleet if v.url == url)
+    if named:
+        return named
+    return max(1, sum(1 for v in mission.fleet if v.url is None or v.url not in urls))
+
+
 def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
     o = mission.origin
     return NetworkConfig(
@@ -218,13 +245,31 @@ async def _fly(
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
     # The compiled control law loads (a fresh checkout: compiles) now, not in the first tick.
     kernels.warm_up()
+    plans: dict[int, LinkPlan] = {}
     for url in options.urls:
-        await net.add_link(url)
+        parsed = parse_url(url)
+        plan = None
+        if parsed.kind == "serial" and parsed.baud:  # a slow link: rates that fit (issue 10)
+            plan = serial_link_plan(
+                mission, options, parsed.baud, expected_on_link(mission, url, options.urls)
+            )
+        link = await net.add_link(parsed)
+        if plan is not None:
+            link.telemetry_hz, plans[link.id] = plan.telemetry, plan
+            say(f"link {parsed}: {plan.describe()}")
     say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
     vehicles = await net.wait_vehicles(mission.sysids, options.discover_timeout_s)
     keys = [v.key for v in vehicles]
     for v in vehicles:
         say(f"vehicle {v.sysid}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    for link_id, plan in plans.items():
+        link = net.links[link_id]
+        seen = len(link.vehicles)
+        if seen and seen != plan.vehicles:  # fewer than feared (or more): the rates for them
+            plan = serial_link_plan(mission, options, plan.baud, seen)
+            link.telemetry_hz, plans[link_id] = plan.telemetry, plan
+            say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
+            await asyncio.gather(*(net.request_telemetry(v.key) for v in link.vehicles.values()))
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
@@ -245,7 +290,10 @@ async def _fly(
             net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
         )
         spec = LoopSpec.from_mission(mission)
-        loop = ControlLoop(net, spec, keys, writer, stats, options, on_event, on_tick)
+        caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]
+        loop = ControlLoop(
+            net, spec, keys, writer, stats, options, on_event, on_tick, setpoint_hz=caps
+        )
         last = await loop.run()
         completed = last.decision.phase.value == "done"
         action = options.end_action or mission.flight.on_done
@@ -321,6 +369,7 @@ class ControlLoop:
         options: FlightOptions,
         on_event: OnEvent | None,
         on_tick: OnTick | None,
+        setpoint_hz: list[float] | None = None,
     ) -> None:
         self.net, self.keys = net, keys
         self.writer, self.stats, self.options = writer, stats, options
@@ -355,6 +404,12 @@ class ControlLoop:
         self._last_tick_t = 0.0
         self._gap_wall_s = REFRESH_GAP_PERIODS * self.dt  # until the clock rate is measured
         self._tick_walls: collections.deque[tuple[float, float]] = collections.deque(maxlen=20)
+        # A slow link's setpoint budget (``setpoint_hz`` per row, inf: none): no vehicle gets
+        # setpoints closer than 0.75 of its period in mission time (the tick and the refresh
+        # of one sample would otherwise both send).
+        caps = np.asarray(setpoint_hz if setpoint_hz is not None else [math.inf] * len(keys))
+        self._min_gap = np.where(np.isfinite(caps), 0.75 / caps, 0.0)
+        self._capped = bool(np.any(self._min_gap > 0))
 
     def _poke(self, msg: Any, link: Any) -> None:
         self._heard = True
@@ -535,6 +590,8 @@ class ControlLoop:
         and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
+        if self._capped:
+            wanted = wanted & (t - self._sent_at >= self._min_gap - 1e-9)
         send = np.flatnonzero(wanted & (g.alliance >= 0))
         if not send.size:
             return
