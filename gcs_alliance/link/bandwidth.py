@@ -86,12 +86,16 @@ class LinkPlan:
 
     def describe(self) -> str:
         """One line for the run's startup output: what is requested and why."""
-        streams = ", ".join(f"{n} {hz:g} Hz" for n, hz in self.telemetry if hz > 0)
+        by_rate: dict[float, list[str]] = {}
+        for name, hz in self.telemetry:
+            if name != self.position and hz > 0:
+                by_rate.setdefault(hz, []).append(name)
+        slow = "; ".join(f"{', '.join(names)} {hz:g} Hz" for hz, names in by_rate.items())
         off = [n for n, hz in self.telemetry if hz <= 0]
-        line = line_bytes_per_s(self.baud)
         why = (
-            f"{self.baud} baud carries {line:.0f} B/s; {LINK_SHARE:.0%} of it, "
-            f"{self.budget_bytes_s:.0f} B/s both ways, for {self.vehicles} vehicle(s)"
+            f"{self.baud} baud carries {line_bytes_per_s(self.baud):.0f} B/s; "
+            f"{LINK_SHARE:.0%} of it, {self.budget_bytes_s:.0f} B/s both ways, for "
+            f"{self.vehicles} vehicle(s)"
         )
         if self.reduced:
             why += (
@@ -99,7 +103,8 @@ class LinkPlan:
                 f"{self.fast_position_hz:g} Hz, the other streams 1-2 Hz)"
             )
         return (
-            f"{why}: requesting {streams}; setpoints {self.setpoint_hz:g} Hz per vehicle"
+            f"{why}: requesting {self.position} {self.position_hz:g} Hz and sending setpoints "
+            f"at {self.setpoint_hz:g} Hz per vehicle; {slow}"
             + (f"; off: {', '.join(off)}" if off else "")
             + f" (~{self.down_bytes_s:.0f} B/s down, {self.up_bytes_s:.0f} B/s up)"
         )

@@ -73,7 +73,8 @@ def test_three_vehicles_lower_the_slow_streams_then_the_positions() -> None:
     text = plan.describe()
     for part in ("57600 baud", "5760 B/s", "70%", "4032 B/s", "3 vehicle(s)", f"{LPN} 13.3 Hz"):
         assert part in text
-    assert "setpoints 10 Hz per vehicle" in text and "off: VFR_HUD" in text
+    assert "setpoints at 10 Hz per vehicle" in text and "off: VFR_HUD" in text
+    assert "ATTITUDE, SYS_STATUS, BATTERY_STATUS, GPS_RAW_INT 0.5 Hz" in text
 
 
 @pytest.mark.parametrize(
