@@ -25,6 +25,7 @@ from tests.missionproto.test_mock_round_trip import stored
 pytestmark = pytest.mark.network
 
 MISSION = Path(__file__).with_name("serial_mission.yaml")
+FIVE = Path(__file__).with_name("serial_mission_five.yaml")
 SPEEDUP = 5.0
 BAUD = 57600
 LINE = line_bytes_per_s(BAUD)  # 5760 B/s
@@ -35,11 +36,13 @@ def mission() -> Mission:
 
 
 @contextlib.asynccontextmanager
-async def serial_fleet(shared: bool) -> AsyncIterator[tuple[Swarm, list[SerialBridge]]]:
-    """The mission's mock vehicles behind 57600 baud pty links: one per vehicle, or all three
-    on one link (``shared``: a multipoint radio, the mock's one shared UDP port)."""
+async def serial_fleet(
+    shared: bool, m: Mission | None = None
+) -> AsyncIterator[tuple[Swarm, list[SerialBridge]]]:
+    """The mission's mock vehicles behind 57600 baud pty links: one per vehicle, or all on
+    one link (``shared``: a multipoint radio, the mock's one shared UDP port)."""
     cfg = SwarmConfig.from_mission(
-        mission(), speedup=SPEEDUP, base_port=0, shared_port=shared, seed=3
+        m or mission(), speedup=SPEEDUP, base_port=0, shared_port=shared, seed=3
     )
     async with Swarm(cfg) as swarm, contextlib.AsyncExitStack() as stack:
         ports = list(dict.fromkeys(swarm.ports[k] for k in swarm.keys))
@@ -100,12 +103,21 @@ def _window_rate(samples: list[tuple[float, int]], span: float) -> float:
     return best
 
 
-@pytest.mark.parametrize("shared", [False, True], ids=["a-radio-each", "three-on-one-radio"])
+@pytest.mark.parametrize(
+    ("file", "shared"),
+    [
+        pytest.param(MISSION, False, id="a-radio-each"),
+        pytest.param(MISSION, True, id="three-on-one-radio"),
+        pytest.param(FIVE, True, id="five-on-one-radio", marks=pytest.mark.slow),
+    ],
+)
 async def test_run_over_57600_links(
-    shared: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    file: Path, shared: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out_dir = tmp_path / "run"
-    async with serial_fleet(shared) as (swarm, bridges):
+    m = load_mission(file)
+    n = len(m.sysids)
+    async with serial_fleet(shared, m) as (swarm, bridges):
         samples: list[tuple[float, int]] = []  # (vehicle s, bytes offered to the lines)
 
         async def sample() -> None:
@@ -121,7 +133,7 @@ async def test_run_over_57600_links(
         sampler = asyncio.get_running_loop().create_task(sample())
         try:
             code = await cli(
-                "run", "--mission", str(MISSION), *(b.url for b in bridges),
+                "run", "--mission", str(file), *(b.url for b in bridges),
                 "--position-source", "local", "--discover-timeout", "20",
                 "--out", str(out_dir), "--no-plots",
                 timeout=240.0,
@@ -136,13 +148,18 @@ async def test_run_over_57600_links(
         assert summary["mission_completed"] is True
         g = summary["gcs"]
         flight_s = summary["mission_time_s"]
-        per_vehicle_hz = g["setpoints_sent"] / 3 / flight_s
-        if shared:  # three on one radio: positions lowered to 13.3 Hz, setpoints still 10 Hz
-            assert "for 3 vehicle(s)" in text and "LOCAL_POSITION_NED 13.3 Hz" in text
-            assert "on it" not in text  # as many as feared: no second request
-        else:  # the worst case until seen, then one vehicle's rates: 20 Hz positions
-            assert text.count("1 vehicle(s) on it") == 3 and "LOCAL_POSITION_NED 20 Hz" in text
-        assert 6.0 <= per_vehicle_hz <= 10.5, per_vehicle_hz  # never above the control rate
+        per_vehicle_hz = g["setpoints_sent"] / n / flight_s
+        if not shared:  # the worst case until seen, then one vehicle's rates: 20 Hz positions
+            assert text.count("1 vehicle(s) on it") == 3
+            assert "requesting LOCAL_POSITION_NED 20 Hz and sending setpoints at 10 Hz" in text
+            assert 6.0 <= per_vehicle_hz <= 10.5, per_vehicle_hz  # at most the control rate
+        elif n == 3:  # positions lowered to 13.3 Hz, a setpoint still every control period
+            assert "for 3 vehicle(s)" in text and "on it" not in text  # no second request
+            assert "requesting LOCAL_POSITION_NED 13.3 Hz and sending setpoints at 10 Hz" in text
+            assert 6.0 <= per_vehicle_hz <= 10.5, per_vehicle_hz
+        else:  # below the control rate: one setpoint per position sample, 6.1 Hz
+            assert "requesting LOCAL_POSITION_NED 6.1 Hz and sending setpoints at 6.1 Hz" in text
+            assert 4.0 <= per_vehicle_hz <= 6.1 * 1.05, per_vehicle_hz
         # what the vehicles and the ground station put on each line fits its share
         per_link = _window_rate(samples, 10.0) / len(bridges)
         assert per_link <= LINK_SHARE * LINE * 1.05, per_link
