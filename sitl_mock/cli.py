@@ -44,6 +44,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shared-port", action="store_true", help="one UDP port for all")
     parser.add_argument("--tcp", action="store_true", help="also serve each vehicle over TCP")
     parser.add_argument(
+        "--serial",
+        type=int,
+        metavar="BAUD",
+        help="also serve each vehicle (with --shared-port: all of them) on a pseudo-terminal "
+        "at BAUD of vehicle time, like a telemetry radio (sitl_mock/serial_bridge.py)",
+    )
+    parser.add_argument(
         "--fault",
         action="append",
         default=[],
@@ -110,6 +117,34 @@ def print_urls(swarm: Swarm, out: TextIO) -> None:
     out.flush()
 
 
+async def serve_serial(
+    swarm: Swarm, baud: int, stack: contextlib.AsyncExitStack, out: TextIO
+) -> None:
+    """A pty bridged to each vehicle's UDP port (one for all with ``--shared-port``) at
+    ``baud`` of the swarm's clock; prints the serial URLs."""
+    from sitl_mock.serial_bridge import SerialBridge
+
+    if baud <= 0:
+        raise UsageError(f"--serial must be a baud rate > 0, got {baud}")
+    scale = swarm.cfg.speedup if math.isfinite(swarm.cfg.speedup) else 1000.0
+    by_port: dict[int, list[int]] = {}
+    for key in swarm.keys:
+        by_port.setdefault(swarm.ports[key], []).append(swarm.vehicle(key).sysid)
+    for port, sysids in by_port.items():
+        bridge = SerialBridge(
+            swarm.cfg.host, port, baud=baud, time_scale=scale, clock=lambda: swarm.sim_time
+        )
+        await stack.enter_async_context(bridge)
+        who = (
+            f"sysid {sysids[0]:3d}" if len(sysids) == 1 else f"sysids {', '.join(map(str, sysids))}"
+        )
+        print(
+            f"  {who}: serial {bridge.url}  mavsdk serial://{bridge.device}:{baud}",
+            file=out,
+        )
+    out.flush()
+
+
 def counters_line(swarm: Swarm, wall_elapsed: float) -> str:
     total: dict[str, int] = {}
     for v in swarm.vehicles:
@@ -137,8 +172,10 @@ async def serve(cfg: SwarmConfig, args: argparse.Namespace, out: TextIO) -> int:
             loop.add_signal_handler(sig, stop.set)
     tty = out.isatty()
     period = TTY_PERIOD_S if tty else LOG_PERIOD_S
-    async with swarm:
+    async with swarm, contextlib.AsyncExitStack() as bridges:
         print_urls(swarm, out)
+        if args.serial is not None:
+            await serve_serial(swarm, args.serial, bridges, out)
         t0 = time.monotonic()
         try:
             while not stop.is_set():

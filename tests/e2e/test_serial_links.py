@@ -8,6 +8,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import re
+import signal
+import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
 
@@ -165,3 +168,45 @@ async def test_run_over_57600_links(
         assert per_link <= LINK_SHARE * LINE * 1.05, per_link
         for b in bridges:
             assert b.down.stats.dropped_frames == 0 and b.up.stats.dropped_frames == 0
+
+
+async def _line(proc: asyncio.subprocess.Process, pattern: str) -> re.Match[str]:
+    """The first line of ``proc``'s stdout matching ``pattern`` (within 30 s)."""
+    assert proc.stdout is not None
+    async with asyncio.timeout(30):
+        while line := (await proc.stdout.readline()).decode():
+            if m := re.search(pattern, line):
+                return m
+    raise AssertionError(f"no line matching {pattern!r}")
+
+
+async def test_users_serial_links_from_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
+    """`gcs-alliance sitl --serial 57600` serves each vehicle on a pty; `python -m
+    sitl_mock.serial_bridge` makes one for any UDP vehicle; `status` reads both."""
+    mock = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "sitl_mock", "--count", "2", "--base-port", "0",
+        "--speedup", "5", "--serial", "57600", "--quiet",
+        stdout=asyncio.subprocess.PIPE,
+    )  # fmt: skip
+    bridge = None
+    try:
+        udp2 = (await _line(mock, r"sysid +2 .*pymavlink (udpout:\S+)")).group(1)
+        serial1 = (await _line(mock, r"sysid +1: serial (\S+)")).group(1)
+        assert re.fullmatch(r"/dev/pts/\d+,57600", serial1)
+        bridge = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "sitl_mock.serial_bridge", udp2, "--time-scale", "5",
+            stdout=asyncio.subprocess.PIPE,
+        )  # fmt: skip
+        serial2 = (await _line(bridge, r"url (\S+)")).group(1)
+        code = await cli("status", serial1, serial2, "--once", "--wait", "2")
+        out = capsys.readouterr()
+        assert code == 0, out.err
+        assert "0:1" in out.out and "1:2" in out.out
+    finally:
+        for proc in (bridge, mock):
+            if proc is not None and proc.returncode is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in (bridge, mock):
+            if proc is not None:
+                async with asyncio.timeout(20):
+                    assert await proc.wait() == 0
