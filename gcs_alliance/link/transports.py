@@ -24,6 +24,7 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 from gcs_alliance.errors import LinkError
+from gcs_alliance.link.bandwidth import line_bytes_per_s
 from gcs_alliance.link.urls import PYMAVLINK_DEFAULT_BAUD, STANDARD_BAUDS, LinkUrl
 
 log = logging.getLogger(__name__)
@@ -289,11 +290,6 @@ class TcpServerTransport(Transport):
 #: line's time (57600 baud: 5760 bytes); beyond that a frame is dropped (``send`` is False).
 SERIAL_OUT_BUFFER_S = 1.0
 SERIAL_OUT_BUFFER_MIN = 4096
-
-
-def line_bytes_per_s(baud: int) -> float:
-    """Bytes per second through a serial line at ``baud``: 8N1 is 10 bits a byte."""
-    return baud / 10.0
 
 
 def serial_open_error(url: LinkUrl, exc: BaseException) -> LinkError:
