@@ -60,36 +60,39 @@ def test_split_frames_cuts_whole_frames_and_skips_garbage() -> None:
 
 
 async def test_missing_device_says_what_to_do() -> None:
-    t = SerialTransport(parse_url("/dev/ttyNOSUCH0,57600"), _sink(bytearray()))
-    with pytest.raises(LinkError) as info:
-        await t.open()
-    text = str(info.value)
-    assert "no such serial device /dev/ttyNOSUCH0" in text and "plugged in" in text
-    assert "ls /dev/serial/by-id/" in text and "\n" not in text
-    assert info.value.exit_code == EXIT_BAD_INPUT
+    async with asyncio.timeout(10):
+        t = SerialTransport(parse_url("/dev/ttyNOSUCH0,57600"), _sink(bytearray()))
+        with pytest.raises(LinkError) as info:
+            await t.open()
+        text = str(info.value)
+        assert "no such serial device /dev/ttyNOSUCH0" in text and "plugged in" in text
+        assert "ls /dev/serial/by-id/" in text and "\n" not in text
+        assert info.value.exit_code == EXIT_BAD_INPUT
 
 
 async def test_a_busy_device_is_refused_and_named() -> None:
-    master, slave = os.openpty()
-    name = os.ttyname(slave)
-    first = SerialTransport(parse_url(f"{name},57600"), _sink(bytearray()))
-    second = SerialTransport(parse_url(f"serial://{name}:57600"), _sink(bytearray()))
-    try:
-        await first.open()
-        with pytest.raises(LinkError) as info:
-            await second.open()
-        assert f"{name} is in use by another program" in str(info.value)
-        assert f"fuser -v {name}" in str(info.value)
-    finally:
-        first.close()
-        os.close(master)
-        os.close(slave)
+    async with asyncio.timeout(10):
+        master, slave = os.openpty()
+        name = os.ttyname(slave)
+        first = SerialTransport(parse_url(f"{name},57600"), _sink(bytearray()))
+        second = SerialTransport(parse_url(f"serial://{name}:57600"), _sink(bytearray()))
+        try:
+            await first.open()
+            with pytest.raises(LinkError) as info:
+                await second.open()
+            assert f"{name} is in use by another program" in str(info.value)
+            assert f"fuser -v {name}" in str(info.value)
+        finally:
+            first.close()
+            os.close(master)
+            os.close(slave)
 
 
 async def test_not_a_serial_device() -> None:
-    t = SerialTransport(parse_url("/dev/null,57600"), _sink(bytearray()))
-    with pytest.raises(LinkError, match="/dev/null is not a serial device"):
-        await t.open()
+    async with asyncio.timeout(10):
+        t = SerialTransport(parse_url("/dev/null,57600"), _sink(bytearray()))
+        with pytest.raises(LinkError, match="/dev/null is not a serial device"):
+            await t.open()
 
 
 def test_permission_and_baud_errors_say_what_to_do() -> None:
@@ -112,74 +115,76 @@ def test_status_on_a_missing_device_is_exit_2_without_traceback(
 
 
 async def test_writes_never_block_and_are_bounded_while_nobody_reads() -> None:
-    master, slave = os.openpty()
-    name = os.ttyname(slave)
-    t = SerialTransport(parse_url(f"{name},57600"), _sink(bytearray()))
-    await t.open()
-    try:
-        frame = _heartbeat()
-        t0 = time.perf_counter()
-        results = [t.send(frame) for _ in range(2000)]  # 42 kB, far more than a pty holds
-        assert time.perf_counter() - t0 < 0.5  # no blocking write anywhere
-        assert results[0] and not results[-1] and t.dropped_bytes > 0
-        # once the other end reads, what was buffered flows out
-        os.set_blocking(master, False)
-        got = bytearray()
+    async with asyncio.timeout(10):
+        master, slave = os.openpty()
+        name = os.ttyname(slave)
+        t = SerialTransport(parse_url(f"{name},57600"), _sink(bytearray()))
+        await t.open()
+        try:
+            frame = _heartbeat()
+            t0 = time.perf_counter()
+            results = [t.send(frame) for _ in range(2000)]  # 42 kB, far more than a pty holds
+            assert time.perf_counter() - t0 < 0.5  # no blocking write anywhere
+            assert results[0] and not results[-1] and t.dropped_bytes > 0
+            # once the other end reads, what was buffered flows out
+            os.set_blocking(master, False)
+            got = bytearray()
 
-        def read() -> bool:
-            with contextlib.suppress(BlockingIOError):
-                got.extend(os.read(master, 65536))
-            return len(got) >= sum(results) * len(frame)
+            def read() -> bool:
+                with contextlib.suppress(BlockingIOError):
+                    got.extend(os.read(master, 65536))
+                return len(got) >= sum(results) * len(frame)
 
-        await _until(read, 10.0, "the buffered frames reach the other end")
-        assert bytes(got[: len(frame)]) == frame
-    finally:
-        t.close()
-        os.close(master)
-        os.close(slave)
+            await _until(read, 10.0, "the buffered frames reach the other end")
+            assert bytes(got[: len(frame)]) == frame
+        finally:
+            t.close()
+            os.close(master)
+            os.close(slave)
 
 
 async def test_a_device_that_goes_away_is_reopened_when_it_comes_back(tmp_path: Path) -> None:
     """A USB radio unplugged and plugged in again: its /dev/serial/by-id link points to the
     new device node; the transport reopens it by name (a symlink to one pty, then another)."""
-    link = tmp_path / "radio"
-    m1, s1 = os.openpty()
-    link.symlink_to(os.ttyname(s1))
-    got = bytearray()
-    t = SerialTransport(parse_url(f"{link},57600"), _sink(got), retry_s=0.05)
-    await t.open()
-    runner = asyncio.get_running_loop().create_task(t.run())
-    m2 = s2 = -1
-    try:
-        os.write(m1, b"before")
-        await _until(lambda: bytes(got) == b"before", 5.0, "data through the first device")
-        os.close(m1)
-        os.close(s1)  # unplugged: the transport's reads fail (EIO)
-        m1 = s1 = -1
-        await _until(lambda: t._port is None, 5.0, "the lost device is closed, not polled")
-        m2, s2 = os.openpty()
-        link.unlink()
-        link.symlink_to(os.ttyname(s2))
-        await _until(lambda: t._port is not None, 5.0, "reopened by its name")
-        os.write(m2, b"after")
-        await _until(lambda: bytes(got) == b"beforeafter", 5.0, "data through the new device")
-        assert t.send(b"up")
-        os.set_blocking(m2, False)
-        back = bytearray()
+    async with asyncio.timeout(10):
+        link = tmp_path / "radio"
+        m1, s1 = os.openpty()
+        link.symlink_to(os.ttyname(s1))
+        got = bytearray()
+        t = SerialTransport(parse_url(f"{link},57600"), _sink(got), retry_s=0.05)
+        await t.open()
+        runner = asyncio.get_running_loop().create_task(t.run())
+        m2 = s2 = -1
+        try:
+            os.write(m1, b"before")
+            await _until(lambda: bytes(got) == b"before", 5.0, "data through the first device")
+            os.close(m1)
+            os.close(s1)  # unplugged: the transport's reads fail (EIO)
+            m1 = s1 = -1
+            await _until(lambda: t._port is None, 5.0, "the lost device is closed, not polled")
+            m2, s2 = os.openpty()
+            link.unlink()
+            link.symlink_to(os.ttyname(s2))
+            await _until(lambda: t._port is not None, 5.0, "reopened by its name")
+            os.write(m2, b"after")
+            await _until(lambda: bytes(got) == b"beforeafter", 5.0, "data through the new device")
+            assert t.send(b"up")
+            os.set_blocking(m2, False)
+            back = bytearray()
 
-        def read_back() -> bool:
-            with contextlib.suppress(BlockingIOError):
-                back.extend(os.read(m2, 16))
-            return bytes(back) == b"up"
+            def read_back() -> bool:
+                with contextlib.suppress(BlockingIOError):
+                    back.extend(os.read(m2, 16))
+                return bytes(back) == b"up"
 
-        await _until(read_back, 5.0, "and back")
-    finally:
-        runner.cancel()
-        with pytest.raises(asyncio.CancelledError):
-            await runner
-        for fd in (m1, s1, m2, s2):
-            if fd >= 0:
-                os.close(fd)
+            await _until(read_back, 5.0, "and back")
+        finally:
+            runner.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await runner
+            for fd in (m1, s1, m2, s2):
+                if fd >= 0:
+                    os.close(fd)
 
 
 # --- the bridge ---------------------------------------------------------------------------
@@ -188,40 +193,41 @@ async def test_a_device_that_goes_away_is_reopened_when_it_comes_back(tmp_path: 
 async def test_bridge_relays_frames_and_clocks_them_at_the_baud_rate() -> None:
     """A UDP 'vehicle' floods the bridge; what reaches the serial side comes at 57600 baud
     (5760 B/s), the excess is dropped at the queue bound; uplink frames reach the vehicle."""
-    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    vehicle.bind(("127.0.0.1", 0))
-    vehicle.setblocking(False)
-    loop = asyncio.get_running_loop()
-    async with SerialBridge("127.0.0.1", vehicle.getsockname()[1], baud=57600) as bridge:
-        got = bytearray()
-        t = SerialTransport(parse_url(bridge.url), _sink(got))
-        await t.open()
-        try:
-            hb = _heartbeat(255)
-            assert t.send(hb)
-            async with asyncio.timeout(5):
-                data, addr = await loop.sock_recvfrom(vehicle, 1024)
-            assert data == hb  # one frame, one datagram
-            frame = _heartbeat(1)
-            stop = False
+    async with asyncio.timeout(10):
+        vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        vehicle.bind(("127.0.0.1", 0))
+        vehicle.setblocking(False)
+        loop = asyncio.get_running_loop()
+        async with SerialBridge("127.0.0.1", vehicle.getsockname()[1], baud=57600) as bridge:
+            got = bytearray()
+            t = SerialTransport(parse_url(bridge.url), _sink(got))
+            await t.open()
+            try:
+                hb = _heartbeat(255)
+                assert t.send(hb)
+                async with asyncio.timeout(5):
+                    data, addr = await loop.sock_recvfrom(vehicle, 1024)
+                assert data == hb  # one frame, one datagram
+                frame = _heartbeat(1)
+                stop = False
 
-            async def flood() -> None:  # ~2x the line: 2 x 5760 B/s in 21-byte frames
-                while not stop:
-                    for _ in range(11):
-                        vehicle.sendto(frame, addr)
-                    await asyncio.sleep(0.02)
+                async def flood() -> None:  # ~2x the line: 2 x 5760 B/s in 21-byte frames
+                    while not stop:
+                        for _ in range(11):
+                            vehicle.sendto(frame, addr)
+                        await asyncio.sleep(0.02)
 
-            flooding = loop.create_task(flood())
-            await _until(lambda: len(got) >= 1000, 5.0, "the first bytes")
-            start, t0 = len(got), time.monotonic()
-            await _until(lambda: len(got) - start >= 11520, 10.0, "2 s of line time")
-            rate = (len(got) - start) / (time.monotonic() - t0)
-            stop = True
-            await flooding
-            assert 0.85 * 5760 <= rate <= 1.05 * 5760, rate
-            assert bridge.down.stats.dropped_frames > 0
-            assert bridge.down.stats.rate() <= 5760 * 1.05
-            assert got[: len(frame)] == frame
-        finally:
-            t.close()
-    vehicle.close()
+                flooding = loop.create_task(flood())
+                await _until(lambda: len(got) >= 1000, 5.0, "the first bytes")
+                start, t0 = len(got), time.monotonic()
+                await _until(lambda: len(got) - start >= 11520, 10.0, "2 s of line time")
+                rate = (len(got) - start) / (time.monotonic() - t0)
+                stop = True
+                await flooding
+                assert 0.85 * 5760 <= rate <= 1.05 * 5760, rate
+                assert bridge.down.stats.dropped_frames > 0
+                assert bridge.down.stats.rate() <= 5760 * 1.05
+                assert got[: len(frame)] == frame
+            finally:
+                t.close()
+        vehicle.close()
