@@ -10,7 +10,9 @@ import pytest
 from gcs_alliance.orchestrator.flight import (
     POSITION_FRAMES_BUDGET,
     FlightOptions,
+    expected_on_link,
     position_rate_hz,
+    serial_link_plan,
     telemetry_rates,
 )
 from tests.e2e.conftest import paper
@@ -44,3 +46,23 @@ def test_telemetry_requests_of_the_paper_mission(tmp_path: Path) -> None:
     assert (local["LOCAL_POSITION_NED"], local["GLOBAL_POSITION_INT"]) == (20.0, 1.0)
     assert (glob["LOCAL_POSITION_NED"], glob["GLOBAL_POSITION_INT"]) == (1.0, 20.0)
     assert local["ATTITUDE"] == 2.0 and local["SYS_STATUS"] == local["BATTERY_STATUS"] == 1.0
+
+
+def test_serial_links_get_planned_rates_for_the_vehicles_they_may_carry(tmp_path: Path) -> None:
+    mission = paper()
+    options = FlightOptions((), tmp_path, position_source="global")
+    radios = ("/dev/ttyUSB0,57600", "/dev/ttyUSB1,57600")
+    # no fleet[].url: any link may carry the whole fleet until the vehicles are seen
+    assert expected_on_link(mission, radios[0], radios) == 5
+    plan = serial_link_plan(mission, options, 57600, 5)
+    assert (plan.position, plan.position_hz, plan.setpoint_hz) == ("GLOBAL_POSITION_INT", 6.1, 6.1)
+    assert serial_link_plan(mission, options, 57600, 1).position_hz == 20.0
+    # fleet[].url names the radio of each vehicle: 3 on one, 2 on the other
+    fleet = tuple(
+        v.model_copy(update={"url": radios[0] if v.sysid <= 3 else radios[1]})
+        for v in mission.fleet
+    )
+    named = mission.model_copy(update={"fleet": fleet})
+    assert [expected_on_link(named, u, radios) for u in radios] == [3, 2]
+    # a command-line URL beside named ones: the vehicles not named on another link
+    assert expected_on_link(named, "/dev/ttyUSB2,57600", (*radios, "/dev/ttyUSB2,57600")) == 1
