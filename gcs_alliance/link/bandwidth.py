@@ -72,7 +72,7 @@ class LinkPlan:
     position: str
     position_hz: float
     setpoint_hz: float
-    #: per vehicle, for ``Network.request_telemetry`` (0 Hz = turn off)
+    #: per vehicle, for ``net.commands.request_telemetry`` (0 Hz = turn off)
     telemetry: tuple[tuple[str, float], ...]
     down_bytes_s: float
     up_bytes_s: float

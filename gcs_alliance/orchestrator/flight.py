@@ -2,12 +2,12 @@
 time driving the core's phase machine and control law (:func:`control_tick`, the very code
 ``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
 
-Time is vehicle time (SPEC section 2): a tick happens when the fleet's telemetry clock
-(``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission start)
-has advanced by one control period, so the loop runs unchanged against a simulator running 5
-or 20 times faster than real time. Each vehicle's last sample is extrapolated to the tick time
-with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s`` of vehicle
-time, or whose link the network declares lost, is lost for the phase machine.
+Time is vehicle time (docs/algorithm.md section 2): a tick happens when the fleet's telemetry
+clock (``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission
+start) has advanced by one control period, so the loop runs unchanged against a simulator
+running 5 or 20 times faster than real time. Each vehicle's last sample is extrapolated to the
+tick time with its velocity. A vehicle whose telemetry is older than ``vehicle_lost_after_s``
+of vehicle time, or whose link the network declares lost, is lost for the phase machine.
 """
 
 from __future__ import annotations
@@ -26,29 +26,33 @@ import numpy as np
 
 from gcs_alliance.core import kernels
 from gcs_alliance.core.control import ControlGains
-from gcs_alliance.core.phases import Decision, Event, FleetSnapshot, MissionPlan, MissionState
+from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
+from gcs_alliance.core.phases import (
+    Decision,
+    Event,
+    FleetSnapshot,
+    MissionPlan,
+    MissionState,
+    ObjectiveSpec,
+    add_objective,
+)
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
-from gcs_alliance.errors import FleetError, GcsAllianceError
+from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
 from gcs_alliance.link.bandwidth import LinkPlan, plan_link
+from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
-from gcs_alliance.mission.protocol import prepare_failsafe
+from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
-ALTITUDE_GAIN_PER_S = 0.5  # climb-rate command per metre of altitude error
-MAX_CLIMB_MPS = 3.0
-
-
-class MissionIncomplete(GcsAllianceError):
-    """The mission ended without completing (failed, timed out, every vehicle lost)."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +122,9 @@ class FlightResult:
 
 OnEvent = Callable[[Event], None]
 OnTick = Callable[[float, Decision], None]
+#: Called with the control loop when it starts and with None when it has ended (the operator's
+#: seat attaches there: orchestrator/operator.py).
+OnLoop = Callable[["ControlLoop | None"], None]
 Say = Callable[[str], None]
 
 
@@ -218,6 +225,7 @@ async def fly_mission(
     on_event: OnEvent | None = None,
     on_tick: OnTick | None = None,
     network: Network | None = None,
+    on_loop: OnLoop | None = None,
 ) -> FlightResult:
     """Fly ``mission`` on the vehicles at ``options.urls``; returns when it is done or failed.
 
@@ -228,9 +236,9 @@ async def fly_mission(
     """
     options.out_dir.mkdir(parents=True, exist_ok=True)
     if network is not None:
-        return await _fly(network, mission, options, say, on_event, on_tick)
+        return await _fly(network, mission, options, say, on_event, on_tick, on_loop)
     async with Network(network_config(mission, options)) as net:
-        return await _fly(net, mission, options, say, on_event, on_tick)
+        return await _fly(net, mission, options, say, on_event, on_tick, on_loop)
 
 
 async def _fly(
@@ -240,6 +248,7 @@ async def _fly(
     say: Say,
     on_event: OnEvent | None,
     on_tick: OnTick | None,
+    on_loop: OnLoop | None = None,
 ) -> FlightResult:
     if not options.urls and not net.links:
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
@@ -269,7 +278,9 @@ async def _fly(
             plan = serial_link_plan(mission, options, plan.baud, seen)
             link.telemetry_hz, plans[link_id] = plan.telemetry, plan
             say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
-            await asyncio.gather(*(net.request_telemetry(v.key) for v in link.vehicles.values()))
+            await asyncio.gather(
+                *(net.commands.request_telemetry(v.key) for v in link.vehicles.values())
+            )
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
@@ -294,7 +305,16 @@ async def _fly(
         loop = ControlLoop(
             net, spec, keys, writer, stats, options, on_event, on_tick, setpoint_hz=caps
         )
-        last = await loop.run()
+        if on_loop is not None:
+            on_loop(loop)
+        try:
+            last = await loop.run()
+        finally:
+            if on_loop is not None:
+                on_loop(None)
+        if loop.stopped is not None:  # the operator commanded the vehicles already
+            say(f"mission stopped by the operator: {loop.stopped}")
+            return _finish(net, options, stats, writer, completed=False)
         completed = last.decision.phase.value == "done"
         action = options.end_action or mission.flight.on_done
         say(
@@ -306,11 +326,20 @@ async def _fly(
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                await asyncio.shield(net.set_role_mode(keys, "brake"))
+                await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
         raise
     finally:
         stats.wall_end = time.perf_counter()
         writer.close()
+    return _finish(net, options, stats, writer, completed)
+
+
+def _finish(
+    net: Network, options: FlightOptions, stats: FlightStats, writer: RunWriter, completed: bool
+) -> FlightResult:
+    """Close the record and write its summary with the ground station's own figures."""
+    stats.wall_end = stats.wall_end or time.perf_counter()
+    writer.close()
     run = read_run(options.out_dir)
     summary = summarize(run, wall_time_s=stats.wall_end - stats.wall_start)
     counters = net.counters
@@ -329,9 +358,9 @@ async def _fly(
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
     if action == "land":
-        await asyncio.gather(*(net.land(k) for k in keys), return_exceptions=True)
+        await asyncio.gather(*(net.commands.land(k) for k in keys), return_exceptions=True)
     else:
-        await net.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
+        await net.commands.set_role_mode(keys, "rtl" if action == "rtl" else "hold")
 
 
 @dataclass(frozen=True)
@@ -410,6 +439,88 @@ class ControlLoop:
         caps = np.asarray(setpoint_hz if setpoint_hz is not None else [math.inf] * len(keys))
         self._min_gap = np.where(np.isfinite(caps), 0.75 / caps, 0.0)
         self._capped = bool(np.any(self._min_gap > 0))
+        # Operator hooks (issue 12; orchestrator/operator.py calls them): a paused loop sends
+        # nothing and steps nothing, and its mission clock stops (on resume each vehicle's
+        # clock base moves on by the time paused); released rows are lost to the phase
+        # machine and get no setpoints; a stopped loop returns its last tick.
+        self.paused = False
+        self.stopped: str | None = None  # why the operator stopped the loop
+        self._resumed = asyncio.Event()
+        self._released = np.zeros(len(keys), dtype=bool)
+        self._new_objectives: list[ObjectiveSpec] = []
+        self._state: MissionState | None = None
+        self.last_snapshot: FleetSnapshot | None = None  # the last tick's (for the UI)
+        self.last_down: np.ndarray | None = None
+
+    # --- operator hooks ---------------------------------------------------------------------
+
+    def pause(self) -> None:
+        """Stop stepping and sending from now on (the caller then puts the vehicles in hold)."""
+        self.paused = True
+        self._resumed.clear()
+
+    def resume(self) -> None:
+        """Step and send again (the caller has put the vehicles back in their guided mode)."""
+        self.paused = False
+        self._resumed.set()
+
+    def stop(self, reason: str) -> None:
+        """End the loop at its next turn, not completed (an operator's abort)."""
+        self.stopped = reason
+        self.paused = False
+        self._resumed.set()
+        self._telemetry.set()
+
+    def release(self, sysid: int) -> None:
+        """Take a vehicle out of the formation: no more setpoints, lost to the phase machine
+        (which re-elects or repairs its alliance as for a lost vehicle)."""
+        self._released[self.plan.sysids.index(sysid)] = True
+
+    def add_objective(self, objective: ObjectiveSpec) -> None:
+        """A new objective, taken into the plan at the next tick (:func:`core.phases.add_objective`;
+        it raises ``ValueError`` here already if the mission is too far along)."""
+        if self._state is not None:
+            add_objective(self.plan, self._state, objective)  # validate now, apply at the tick
+        self._new_objectives.append(objective)
+
+    @property
+    def mission_state(self) -> MissionState | None:
+        return self._state
+
+    @property
+    def last_tick(self) -> Tick | None:
+        return self._last_tick
+
+    @property
+    def mission_time(self) -> float:
+        """The last tick's mission time (s; it stands still while paused)."""
+        return self._last_tick_t
+
+    @property
+    def released(self) -> np.ndarray:
+        """(n,) bool, by row of ``keys``: the vehicles taken out of the formation."""
+        return self._released
+
+    def log_event(self, event: Event) -> None:
+        """An event from outside the phase machine (an operator's command) in the run record
+        and the display, like the machine's own."""
+        self.writer.write_events([event])
+        if self.on_event is not None:
+            self.on_event(event)
+
+    async def _wait_resumed(self, base: np.ndarray) -> None:
+        """While paused: wait, then move every vehicle's clock base on by the vehicle time that
+        went by, so that the mission resumes where it stopped (the mission clock stopped)."""
+        paused_at = self._last_tick_t
+        await self._resumed.wait()
+        if self.stopped is not None:
+            return
+        arrays = self.net.fleet.snapshot(self.keys, self.net.now())
+        mission_t = arrays.vehicle_time - base
+        ok = np.isfinite(mission_t)
+        if np.any(ok):
+            base += max(0.0, float(np.median(mission_t[ok])) - paused_at - self.dt)
+            self._base = base.tolist()
 
     def _poke(self, msg: Any, link: Any) -> None:
         self._heard = True
@@ -477,6 +588,16 @@ class ControlLoop:
         next_t = 0.0
         offboard_requested = not self.px4
         while True:
+            if self.paused:
+                await self._wait_resumed(base)
+            if self.stopped is not None:
+                if self._last_tick is None:
+                    raise FleetError(f"stopped before the first tick: {self.stopped}")
+                return self._last_tick
+            if self._new_objectives and state is not None:
+                for o in self._new_objectives:
+                    self.plan, state = add_objective(self.plan, state, o)
+                self._new_objectives.clear()
             c0 = time.perf_counter()
             tick_start = net.now()
             arrays = net.fleet.snapshot(self.keys, tick_start)
@@ -496,8 +617,9 @@ class ControlLoop:
             snap, sample_t = self._snapshot_at(t, base, arrays)
             alive = snap.alive
             tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
-            state = tick.state
+            state = self._state = tick.state
             self._last_tick, self._last_tick_t = tick, t
+            self.last_snapshot, self.last_down = snap, arrays.down
             self._tick_walls.append((tick_start, t))
             (w0, t0), (w1, t1) = self._tick_walls[0], self._tick_walls[-1]
             if t1 > t0 and w1 > w0:  # vehicle seconds per wall second over the last ticks
@@ -505,15 +627,15 @@ class ControlLoop:
             send = alive
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
-            self._send(tick, t, sample_t, arrays.altitude, arrays.receive_time, send, tick_start)
+            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
                 for k in self.px4:
-                    tg.create_task(net.set_mode(k, "OFFBOARD"))
+                    tg.create_task(net.commands.set_mode(k, "OFFBOARD"))
             metrics = tick_metrics(snap, tick.decision, self.gains, tick.pairs)
             self.writer.write_events(tick.events)
-            self.writer.write_step(snap, tick.decision, metrics, altitude_m=arrays.altitude)
+            self.writer.write_step(snap, tick.decision, metrics, altitude_m=-arrays.down)
             self.stats.ticks += 1
             self.stats.mission_time_s = t
             self.stats.tick_compute_s.append(time.perf_counter() - c0)
@@ -532,12 +654,17 @@ class ControlLoop:
         """The fleet extrapolated to mission time ``t`` (each vehicle by at most one period);
         also each vehicle's own mission time."""
         mission_t = arrays.vehicle_time - base
-        ok = np.isfinite(mission_t) & arrays.alive
-        age = t - mission_t
-        alive = ok & (age <= self.options.vehicle_lost_after_s)
-        lead = np.clip(np.nan_to_num(age), 0.0, self.dt)[:, None]
-        pos = np.nan_to_num(arrays.positions) + np.nan_to_num(arrays.velocities) * lead
-        vel = np.nan_to_num(arrays.velocities)
+        pos, vel, alive = extrapolate_to(
+            t,
+            mission_t,
+            arrays.positions,
+            arrays.velocities,
+            arrays.alive,
+            self.options.vehicle_lost_after_s,
+            self.dt,
+        )
+        if self._released.any():
+            alive = alive & ~self._released
         return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
 
     async def _refresher(self, base: np.ndarray) -> None:
@@ -556,7 +683,8 @@ class ControlLoop:
             self._arrived.clear()
             last = clock()
             tick = self._last_tick
-            if tick is None or not self._pending:
+            if tick is None or not self._pending or self.paused or self.stopped is not None:
+                self._pending.clear()
                 continue
             rows = np.fromiter(self._pending, dtype=np.intp)
             self._pending.clear()
@@ -570,7 +698,7 @@ class ControlLoop:
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
             self._send(
-                fresh, t, sample_t, arrays.altitude, arrays.receive_time, send & snap.alive, start
+                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start
             )
 
     def _send(
@@ -578,16 +706,16 @@ class ControlLoop:
         tick: Tick,
         t: float,
         sample_t: np.ndarray,
-        altitude: np.ndarray,
+        down: np.ndarray,
         receive_time: np.ndarray,
         wanted: np.ndarray,
         snapshot_wall: float,
     ) -> None:
-        """Velocity v + u dt and acceleration u (SPEC section 8) to the ``wanted`` vehicles that
-        are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each vehicle's
-        own, with a climb rate that holds its alliance's altitude (no position fields:
-        ArduCopter would read a partly ignored position as a target at x = y = 0), all packed
-        and sent at once (:meth:`Network.send_setpoints`). Latency: from each used position
+        """Velocity v + u dt and acceleration u (docs/algorithm.md section 8) to the ``wanted``
+        vehicles that are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each
+        vehicle's own, with a vertical velocity that holds its alliance's altitude (no position
+        fields: ArduCopter would read a partly ignored position as a target at x = y = 0), all
+        packed and sent at once (``net.setpoints.send_batch``). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
         if self._capped:
@@ -598,16 +726,16 @@ class ControlLoop:
         # Each vehicle's own sample time (mission time) that this setpoint used.
         self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
         self._sent_at[send] = t
-        climb = np.clip(
-            ALTITUDE_GAIN_PER_S * (g.altitude_m - np.nan_to_num(altitude, nan=0.0)),
-            -MAX_CLIMB_MPS,
-            MAX_CLIMB_MPS,
+        velocity, accel = tick.velocity_setpoints[send], tick.accelerations[send]
+        values = setpoint_values(
+            send.size,
+            vx=velocity[:, 0],
+            vy=velocity[:, 1],
+            vz=vertical_velocity(g.altitude_m[send], down[send]),
+            afx=accel[:, 0],
+            afy=accel[:, 1],
         )
-        values = np.zeros((send.size, 11))
-        values[:, 3:5] = tick.velocity_setpoints[send]  # vx, vy
-        values[:, 5] = -climb[send]  # vz (down)
-        values[:, 6:8] = tick.accelerations[send]  # afx, afy
-        sent_at = self.net.send_setpoints(
+        sent_at = self.net.setpoints.send_batch(
             [self.keys[i] for i in send], values, type_mask=TYPE_MASK_VELOCITY_ACCELERATION
         )
         rx = receive_time[send]

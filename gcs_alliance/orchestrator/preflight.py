@@ -75,21 +75,21 @@ async def preflight(
         failures = await _each(
             net,
             ardupilot,
-            lambda k: net.set_mode(k, "GUIDED"),
+            lambda k: net.commands.set_mode(k, "GUIDED"),
             lambda k: net.fleet.get(k).mode == "GUIDED",
         )
         if failures:
             raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
     say(f"arming {len(keys)} vehicle(s)")
-    failures = await _each(net, keys, net.arm, lambda k: bool(net.fleet.get(k).armed))
+    failures = await _each(net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed))
     if failures:
         refused = {k for k, _ in failures}
         armed = [k for k in keys if k not in refused]
-        await _each(net, armed, lambda k: net.arm(k, arm=False))
+        await _each(net, armed, lambda k: net.commands.arm(k, arm=False))
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
     failures = await _each(
-        net, keys, lambda k: net.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+        net, keys, lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
@@ -98,7 +98,7 @@ async def preflight(
 
 def _climbing(net: Network, key: VehicleKey) -> bool:
     a = net.fleet.snapshot([key], net.now())
-    return bool(a.altitude[0] > 1.0 or a.climb_rate[0] > 0.5)
+    return bool(-a.down[0] > 1.0 or -a.down_rate[0] > 0.5)
 
 
 PREARM_CHECK = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
@@ -170,7 +170,7 @@ async def _wait_altitude(
     net: Network, keys: Sequence[VehicleKey], altitude_m: float, timeout_s: float, say: Say
 ) -> None:
     def high(k: VehicleKey) -> bool:
-        return bool(net.fleet.snapshot([k], net.now()).altitude[0] >= 0.9 * altitude_m)
+        return bool(-net.fleet.snapshot([k], net.now()).down[0] >= 0.9 * altitude_m)
 
     low = await wait_until(net, keys, high, timeout_s)
     if low:

@@ -22,6 +22,13 @@ from tests.link.fake_vehicle import FakeVehicle
 
 pytestmark = pytest.mark.network
 
+ARM, TAKEOFF, LAND, SET_MODE, SET_MESSAGE_INTERVAL = (
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_DO_SET_MODE,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+)
 QUIET = NetworkConfig(request_telemetry=False, command_timeout_s=0.1, mode_timeout_s=1.0)
 
 
@@ -46,7 +53,7 @@ async def test_discovery_of_several_sysids_on_one_link_and_fleet_arrays() -> Non
         a = net.fleet.snapshot([1, 2, 3], net.now())
         np.testing.assert_allclose(a.positions, [[10, -5], [20, -10], [30, -15]])
         np.testing.assert_allclose(a.velocities, [[12.5, 0]] * 3)
-        np.testing.assert_allclose(a.altitude, [50.0] * 3)
+        np.testing.assert_allclose(-a.down, [50.0] * 3)
         np.testing.assert_allclose(a.vehicle_time, [1.0, 2.0, 3.0])
         assert a.fresh.all() and a.alive.all() and not a.armed.any()
         assert net.counters["total"]["rx_by_type"]["LOCAL_POSITION_NED"] == 3
@@ -79,8 +86,8 @@ async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() ->
         one.heartbeat(1)
         two.heartbeat(2)
         await net.wait_vehicles([1, 2], timeout=2.0)
-        assert await net.command(1, 400, 1.0) == 0
-        assert await net.command(2, 400, 1.0) == 0
+        assert await net.commands.command(1, ARM, 1.0) == 0
+        assert await net.commands.command(2, ARM, 1.0) == 0
         assert len(one.of_type("COMMAND_LONG")) == 1 and len(two.of_type("COMMAND_LONG")) == 1
         assert len(link.parsers) == 2  # one parser per peer address
         # vehicle 1 restarts on another port: answered there after its next heartbeat
@@ -88,7 +95,7 @@ async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() ->
         seen = net.expecting("HEARTBEAT", lambda m: True, ref=1)
         moved.heartbeat(1)
         await seen.wait(2.0)
-        assert await net.command(1, 400, 0.0) == 0
+        assert await net.commands.command(1, ARM, 0.0) == 0
         assert len(moved.of_type("COMMAND_LONG")) == 1 and len(one.of_type("COMMAND_LONG")) == 1
         for f in (one, two, moved):
             f.close()
@@ -98,19 +105,19 @@ async def test_arm_mode_takeoff_and_refusal_over_udp() -> None:
     fake = await FakeVehicle.start(4)
     async with asyncio.timeout(10), Network(QUIET) as net:
         await connect(net, fake, 4)
-        await net.arm(4)
-        await net.set_mode(4, "GUIDED")
+        await net.commands.arm(4)
+        await net.commands.set_mode(4, "GUIDED")
         v = net.fleet.get(4)
         assert (v.armed, v.mode) == (True, "GUIDED")
-        assert await net.set_role_mode() == {VehicleKey(0, 4): "OK"}
+        assert await net.commands.set_role_mode() == {VehicleKey(0, 4): "OK"}
         assert v.mode == "BRAKE"
-        await net.set_mode(4, "GUIDED")
-        assert await net.takeoff(4, 25.0) == 0
+        await net.commands.set_mode(4, "GUIDED")
+        assert await net.commands.takeoff(4, 25.0) == 0
         takeoff = fake.of_type("COMMAND_LONG")[-1]
-        assert (takeoff.command, takeoff.param7) == (22, 25.0)
-        fake.results[400] = [mavlink.MAV_RESULT_DENIED]
+        assert (takeoff.command, takeoff.param7) == (TAKEOFF, 25.0)
+        fake.results[ARM] = [mavlink.MAV_RESULT_DENIED]
         with pytest.raises(CommandError) as info:
-            await net.arm(4, arm=False)
+            await net.commands.arm(4, arm=False)
         assert (
             str(info.value) == "vehicle 4: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_DENIED"
         )
@@ -121,21 +128,21 @@ async def test_px4_personality_mode_numbers() -> None:
     fake = await FakeVehicle.start(5, autopilot=mavlink.MAV_AUTOPILOT_PX4)
     async with asyncio.timeout(10), Network(QUIET) as net:
         await connect(net, fake, 5)
-        await net.set_mode(5, "OFFBOARD")
+        await net.commands.set_mode(5, "OFFBOARD")
         cmd = fake.of_type("COMMAND_LONG")[-1]
-        assert (cmd.command, cmd.param1, cmd.param2, cmd.param3) == (176, 1.0, 6.0, 0.0)
+        assert (cmd.command, cmd.param1, cmd.param2, cmd.param3) == (SET_MODE, 1.0, 6.0, 0.0)
         assert net.fleet.get(5).custom_mode == 0x00060000
-        await net.set_mode(5, "HOLD")
+        await net.commands.set_mode(5, "HOLD")
         assert net.fleet.get(5).mode == "HOLD"
-        await net.takeoff(5, 30.0)
+        await net.commands.takeoff(5, 30.0)
         assert np.isnan(fake.of_type("COMMAND_LONG")[-1].param7)  # PX4: MIS_TAKEOFF_ALT
         seen = net.expecting("GLOBAL_POSITION_INT")
         fake.send(5, mavlink.MAVLink_global_position_int_message(0, 0, 0, 488_000, 0, 0, 0, 0, 0))
         await seen.wait(2.0)
-        await net.takeoff(5, 30.0)
+        await net.commands.takeoff(5, 30.0)
         assert fake.of_type("COMMAND_LONG")[-1].param7 == 518.0  # PX4: AMSL
-        fake.results[176] = [mavlink.MAV_RESULT_DENIED]
-        assert await net.set_role_mode([5], "guided") == {
+        fake.results[SET_MODE] = [mavlink.MAV_RESULT_DENIED]
+        assert await net.commands.set_role_mode([5], "guided") == {
             VehicleKey(0, 5): "vehicle 5: MAV_CMD_DO_SET_MODE refused: MAV_RESULT_DENIED"
         }
     fake.close()
@@ -149,14 +156,15 @@ async def test_telemetry_intervals_requested_on_discovery() -> None:
     async with asyncio.timeout(10), Network(cfg) as net:
         await connect(net, fake, 1)
         cmds = await fake.wait_for("COMMAND_LONG", 3)
-        got = sorted((int(c.param1), c.param2) for c in cmds if c.command == 511)
+        got = sorted((int(c.param1), c.param2) for c in cmds if c.command == SET_MESSAGE_INTERVAL)
         assert got == [(1, 1e6), (30, 200000.0), (32, 100000.0)]
-        assert await net.request_telemetry(1, [("GPS_RAW_INT", 2.0)]) == {"GPS_RAW_INT": "ACCEPTED"}
-        fake.results[511] = [mavlink.MAV_RESULT_UNSUPPORTED]
-        assert await net.request_telemetry(1, [("HOME_POSITION", 1.0)]) == {
+        got_rates = await net.commands.request_telemetry(1, [("GPS_RAW_INT", 2.0)])
+        assert got_rates == {"GPS_RAW_INT": "ACCEPTED"}
+        fake.results[SET_MESSAGE_INTERVAL] = [mavlink.MAV_RESULT_UNSUPPORTED]
+        assert await net.commands.request_telemetry(1, [("HOME_POSITION", 1.0)]) == {
             "HOME_POSITION": "MAV_RESULT_UNSUPPORTED"
         }
-        assert net.command_stats["telemetry_requests_failed"] == 1
+        assert net.commands.stats["telemetry_requests_failed"] == 1
     fake.close()
 
 
@@ -168,12 +176,12 @@ async def test_setpoints_are_a_superseded_stream() -> None:
         sent: list[str] = []
         net.on_sent(lambda m, lk: sent.append(m.name))
         for i in range(5):  # no await in between: the writer only sees the last one
-            net.send_setpoint(1, velocity=(float(i), 0.0, 0.0), acceleration=(0.0, 0.0, 0.0))
+            net.setpoints.send(1, velocity=(float(i), 0.0, 0.0), acceleration=(0.0, 0.0, 0.0))
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
         assert (sp.vx, sp.type_mask, sp.target_system, sp.coordinate_frame) == (4.0, 0x0C07, 1, 1)
         assert link.counters.tx_dropped == 4
         assert link.counters.tx_by_type["SET_POSITION_TARGET_LOCAL_NED"] == 1
-        net.send_setpoint(1, velocity=(9.0, 0.0, 0.0))
+        net.setpoints.send(1, velocity=(9.0, 0.0, 0.0))
         sps = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", 2)
         assert sps[-1].vx == 9.0 and link.counters.tx_dropped == 4
         assert sent.count("SET_POSITION_TARGET_LOCAL_NED") == 2
@@ -221,7 +229,8 @@ async def test_expect_and_request_for_protocol_clients() -> None:
         assert reply.param_value == 3.0 and len(asked) == 2
         with pytest.raises(TimeoutError):
             await net.expect("MISSION_ACK", ref=1, timeout=0.05, send=msgs.mission_count(1, 0))
-        assert fake.of_type("MISSION_COUNT")[0].count == 0
+        (count,) = await fake.wait_for("MISSION_COUNT")  # sent, though never answered
+        assert count.count == 0
         seen: list[int] = []
         off = net.on_message("PARAM_VALUE", lambda m, link: seen.append(link.id))
         await net.request(1, msgs.param_request_read(1, "X"), "PARAM_VALUE", timeout=0.5)
@@ -288,8 +297,8 @@ async def test_same_sysid_on_two_links_needs_a_key() -> None:
         b.heartbeat(1)
         await net.wait_vehicles([VehicleKey(0, 1), VehicleKey(1, 1)], timeout=2.0)
         with pytest.raises(FleetError, match="name the link"):
-            await net.command(1, 400, 1.0)
-        assert await net.command(VehicleKey(1, 1), 400, 1.0) == 0
+            await net.commands.command(1, ARM, 1.0)
+        assert await net.commands.command(VehicleKey(1, 1), ARM, 1.0) == 0
         assert len(b.of_type("COMMAND_LONG")) == 1 and not a.of_type("COMMAND_LONG")
     a.close()
     b.close()
@@ -301,7 +310,7 @@ async def test_wait_vehicle_times_out_with_a_clear_error() -> None:
         with pytest.raises(FleetError, match=r"vehicle\(s\) 7 not seen within 0.05 s"):
             await net.wait_vehicle(7, timeout=0.05)
         with pytest.raises(FleetError, match="has not been discovered"):
-            net.send_setpoint(7, velocity=(1, 0, 0))
+            net.setpoints.send(7, velocity=(1, 0, 0))
 
 
 async def test_bad_links_raise_link_error() -> None:
@@ -330,7 +339,7 @@ async def test_run_inside_a_task_group_and_the_tlog_of_every_frame(tmp_path: Pat
         await net.started.wait()
         await connect(net, fake, 1)
         for i in range(20):
-            net.send_setpoint(1, velocity=(float(i), 0, 0))
+            net.setpoints.send(1, velocity=(float(i), 0, 0))
             await asyncio.sleep(0)
         fake.local_position(1, 0, 0, 0, 0)
         await net.expect("LOCAL_POSITION_NED", timeout=2.0)
@@ -353,7 +362,7 @@ async def test_output_queued_at_exit_still_goes_out() -> None:
     async with asyncio.timeout(10):
         async with Network(QUIET) as net:
             await connect(net, fake, 1)
-            net.send_setpoint(1, velocity=(7.0, 0.0, 0.0))  # no await: left queued at exit
+            net.setpoints.send(1, velocity=(7.0, 0.0, 0.0))  # no await: left queued at exit
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED")
     assert sp.vx == 7.0
     fake.close()
@@ -410,8 +419,8 @@ async def test_tcp_client_link() -> None:
     async with asyncio.timeout(10), Network(QUIET) as net:
         await net.add_link(f"tcp:127.0.0.1:{port}")
         await net.wait_vehicle(6, timeout=2.0)
-        assert await net.command(6, 400, 1.0) == 0
-        assert vehicles[0].commands[0].command == 400
+        assert await net.commands.command(6, ARM, 1.0) == 0
+        assert vehicles[0].commands[0].command == ARM
     server.close()
     await server.wait_closed()
 
@@ -430,7 +439,7 @@ async def test_tcp_server_link() -> None:
                 v.feed(data)
 
         pumping = asyncio.get_running_loop().create_task(pump())
-        assert await net.command(8, 400, 1.0) == 0
+        assert await net.commands.command(8, ARM, 1.0) == 0
         assert link.transport is not None and len(link.transport.peers) == 1
         writer.close()
         await writer.wait_closed()
@@ -448,8 +457,8 @@ async def test_serial_link_over_a_pty() -> None:
             await net.add_link(f"{os.ttyname(slave)},57600")
             v.heartbeat()
             await net.wait_vehicle(3, timeout=2.0)
-            assert await net.command(3, 400, 1.0) == 0
-            assert v.commands[0].command == 400
+            assert await net.commands.command(3, ARM, 1.0) == 0
+            assert v.commands[0].command == ARM
     finally:
         loop.remove_reader(master)
         os.close(master)

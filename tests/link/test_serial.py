@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
 from gcs_alliance.errors import EXIT_BAD_INPUT, LinkError
 from gcs_alliance.link.transports import SerialTransport, serial_open_error
 from gcs_alliance.link.urls import parse_url

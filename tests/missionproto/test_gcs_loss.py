@@ -16,7 +16,7 @@ import pytest
 from gcs_alliance.link import Network
 from gcs_alliance.mission import Mission
 from gcs_alliance.mission.fallback import fallback_routes
-from gcs_alliance.mission.protocol import ParamSetting, prepare_failsafe, set_param
+from gcs_alliance.missionproto.protocol import ParamSetting, prepare_failsafe, set_param
 from sitl_mock import Swarm
 
 from .conftest import connected, mock_swarm, small_mission
@@ -59,7 +59,7 @@ async def setpoint_stream(net: Network, sysids: list[int]) -> AsyncIterator[None
     async def stream() -> None:
         while True:
             for s in sysids:
-                net.send_setpoint(s, velocity=(1.0, 0.0, 0.0))
+                net.setpoints.send(s, velocity=(1.0, 0.0, 0.0))
             await asyncio.sleep(0.02)
 
     task = asyncio.get_running_loop().create_task(stream())
@@ -77,9 +77,9 @@ async def fly(net: Network, swarm: Swarm, sysids: list[int], autopilot: str) -> 
 
     async def one(s: int) -> None:
         if autopilot == "ardupilot":
-            await net.set_mode(s, "GUIDED")
-        await net.arm(s)
-        await net.takeoff(s, ALT)
+            await net.commands.set_mode(s, "GUIDED")
+        await net.commands.arm(s)
+        await net.commands.takeoff(s, ALT)
 
     async with asyncio.TaskGroup() as tg:
         for s in sysids:
@@ -88,7 +88,7 @@ async def fly(net: Network, swarm: Swarm, sysids: list[int], autopilot: str) -> 
     await wait_until(swarm, lambda: bool(np.all(-swarm.true_state().positions[rows, 2] > ALT - 2)),
                      sim_s=60)  # fmt: skip
     for s in sysids:
-        net.send_setpoint(s, velocity=(1.0, 0.5, 0.0))
+        net.setpoints.send(s, velocity=(1.0, 0.5, 0.0))
 
 
 @pytest.mark.parametrize(("autopilot", "action"), sorted(EXPECTED_MODE))
@@ -107,7 +107,7 @@ async def test_gcs_loss_switches_to_the_configured_action(autopilot: str, action
                             await set_param(net, s, ParamSetting("COM_OF_LOSS_T", 2.0))
                         await swarm.wait_sim_time(swarm.sim_time + 1.5, timeout=10)
                         for s in sysids:
-                            await net.set_mode(s, "OFFBOARD")
+                            await net.commands.set_mode(s, "OFFBOARD")
                     reports = await prepare_failsafe(net, sysids, m, geodesy="flat")
                     assert swarm.true_state().modes[0] in ("GUIDED", "OFFBOARD")
                 assert all(r.ok for r in reports.values()), reports

@@ -1,5 +1,5 @@
 """Acceptance of issue 2: `gcs-alliance simulate configs/paper_drones2022.yaml` reproduces the
-paper (SPEC section 10). One simulation, every number checked."""
+paper (docs/algorithm.md §10). One simulation, every number checked."""
 
 from __future__ import annotations
 
@@ -9,8 +9,11 @@ from typing import Any
 
 import pytest
 
-from gcs_alliance.cli import main
+from gcs_alliance.cli.main import main
+from gcs_alliance.mission.load import load_mission
 from gcs_alliance.record.plots import FIGURES
+from gcs_alliance.record.run import read_run
+from gcs_alliance.sim.engine import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"
@@ -44,7 +47,7 @@ def test_alliances_of_three_and_two_led_by_the_middle_member(summary: dict[str, 
     assert sorted(len(a["members"]) for a in summary["alliances"]) == [2, 3]
     three = by_objective["A"]
     assert len(three["members"]) == 3
-    # SPEC section 10: UAV 4 sits in the middle of the 3-member alliance and leads it.
+    # docs/algorithm.md §10: UAV 4 sits in the middle of the 3-member alliance and leads it.
     assert three["leader"] == 4
     assert len(by_objective["B"]["members"]) == 2
     assert set(three["members"]).isdisjoint(by_objective["B"]["members"])
@@ -94,3 +97,50 @@ def test_plot_redraws_a_run(run_dir: Path, capsys: pytest.CaptureFixture[str]) -
     assert main(["plot", str(run_dir)]) == 0
     assert (run_dir / "speeds.png").exists()
     assert "speeds.png" in capsys.readouterr().out
+
+
+def test_figures_read_at_a_glance(tmp_path: Path) -> None:
+    """Issue 12, item 7: start labels apart, "regroup" outside its zone, integer ticks and a
+    caption on the communications figure, every reference line in a legend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gcs_alliance.record import plots
+
+    simulate(load_mission(PAPER), tmp_path)
+    run = read_run(tmp_path)
+    figs: dict[str, Any] = {}
+    real_save = plots._save
+
+    def keep(fig: Any, path: Path, caption: str | None = None) -> Path:
+        figs[path.name] = (fig, caption)
+        fig.canvas.draw()
+        return real_save(fig, path, caption)
+
+    plots._save = keep  # type: ignore[assignment]
+    try:
+        plots.plot_all(run)
+    finally:
+        plots._save = real_save  # type: ignore[assignment]
+    fig, _ = figs["trajectories.png"]
+    ax = fig.axes[0]
+    starts = {t.get_text(): t for t in ax.texts if t.get_text().isdigit()}
+    assert sorted(starts) == ["1", "2", "3", "4", "5"]
+    from matplotlib.text import Text
+
+    boxes = [Text.get_window_extent(t) for t in starts.values()]  # the text, not its line
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    regroup = next(t for t in ax.texts if t.get_text() == "regroup")
+    rn, _ = run.meta["regroup"]["position_m"]
+    assert regroup.xy[1] >= rn + run.meta["regroup"]["radius_m"]  # at the zone's top edge
+    fig, caption = figs["communications.png"]
+    ticks = fig.axes[0].get_yticks()
+    assert all(float(t).is_integer() for t in ticks)
+    assert caption and "per control step" in caption
+    for name in ("speeds.png", "min_separation.png"):
+        ax = figs[name][0].axes[0]
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("cruise speed" in s or "D_wing" in s for s in labels)
+    plt.close("all")

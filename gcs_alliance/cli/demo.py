@@ -1,0 +1,118 @@
+"""``gcs-alliance demo``: the paper's mission flown over UDP on a mock swarm (sitl_mock)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+from gcs_alliance.cli.common import default_run_dir
+from gcs_alliance.cli.display import FlightDisplay
+from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
+from gcs_alliance.cli.seat import run_with_seat
+from gcs_alliance.mission.load import load_mission
+from gcs_alliance.mission.model import Mission
+from gcs_alliance.orchestrator.flight import (
+    FlightOptions,
+    FlightResult,
+    OnEvent,
+    OnLoop,
+    OnTick,
+    fly_mission,
+)
+from gcs_alliance.orchestrator.operator import Operator
+from sitl_mock import Swarm, SwarmConfig
+
+PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Start a mock swarm (sitl_mock) for the paper's mission, faster than real time, and fly "
+        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles; show "
+        "live progress and print where the run directory and the figures are."
+    )
+    parser.add_argument(
+        "--mission",
+        metavar="FILE",
+        type=Path,
+        default=PAPER,
+        help=f"mission YAML file (default: {PAPER.name})",
+    )
+    parser.add_argument(
+        "--speedup", type=float, default=30.0, help="simulation clock / wall clock of the mock (30)"
+    )
+    parser.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="the mock's personality (ardupilot)",
+    )
+    add_flight_arguments(parser)
+
+
+async def fly_on_mock(
+    mission: Mission,
+    out: Path,
+    *,
+    speedup: float,
+    autopilot: str,
+    options: FlightOptions | None = None,
+    setup: Callable[[Swarm], None] | None = None,
+    say: Callable[[str], None] | None = None,
+    on_event: OnEvent | None = None,
+    on_tick: OnTick | None = None,
+    on_loop: OnLoop | None = None,
+) -> tuple[FlightResult, Swarm]:
+    """Start the mock swarm of ``mission``, fly the mission on it over UDP, stop the swarm.
+
+    ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
+    with the result so that its counters can be read after."""
+    cfg = SwarmConfig.from_mission(mission, speedup=speedup, autopilot=autopilot, base_port=0)
+    async with Swarm(cfg) as swarm:
+        if setup is not None:
+            setup(swarm)
+        urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
+        if say is not None:
+            say(f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ...")
+        opts = replace(
+            options or FlightOptions(urls=(), out_dir=out),
+            urls=urls,
+            out_dir=out,
+            position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
+            geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
+        )
+        result = await fly_mission(
+            mission,
+            opts,
+            say=say or (lambda _: None),
+            on_event=on_event,
+            on_tick=on_tick,
+            on_loop=on_loop,
+        )
+    return result, swarm
+
+
+def main(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    out = args.out or default_run_dir(mission.name)
+    options = flight_options(args, out, urls=())
+    with FlightDisplay(f"demo {mission.name}", mission, quiet=args.quiet) as display:
+
+        async def fly(operator: Operator | None, on_event: OnEvent) -> FlightResult:
+            result, _ = await fly_on_mock(
+                mission,
+                out,
+                speedup=args.speedup,
+                autopilot=args.autopilot,
+                options=options,
+                say=display.say,
+                on_event=on_event,
+                on_tick=display.on_tick,
+                on_loop=None if operator is None else operator.attach,
+            )
+            return result
+
+        result = run_with_seat(mission, args, display.on_event, fly, display.run)
+    return report(result, not args.no_plots)
