@@ -62,6 +62,9 @@ class Link:
         #: sysid -> the vehicle discovered on this link (the network's routing table)
         self.vehicles: dict[int, Vehicle] = {}
         self.transport: Transport | None = None
+        #: what to request from each vehicle discovered here (None: the network's
+        #: ``telemetry_hz``); a slow link's own rates (``link.bandwidth.plan_link``)
+        self.telemetry_hz: tuple[tuple[str, float], ...] | None = None
         #: called as ``cb(message, link)`` after each frame is handed to the transport
         self.sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
         self._encoder = Encoder(*identity)

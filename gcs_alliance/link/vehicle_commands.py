@@ -295,9 +295,13 @@ class VehicleCommands:
     async def request_telemetry(
         self, ref: VehicleRef, rates_hz: Iterable[tuple[str, float]] | None = None
     ) -> dict[str, str]:
-        """Ask for each (message, Hz) — default ``config.telemetry_hz`` — concurrently;
-        returns message -> "ACCEPTED" or the error text (never raises for a refusal)."""
-        rates = list(self._net.config.telemetry_hz if rates_hz is None else rates_hz)
+        """Ask for each (message, Hz) — default: the vehicle's link's ``telemetry_hz``, else
+        ``config.telemetry_hz`` — concurrently; returns message -> "ACCEPTED" or the error text
+        (never raises for a refusal)."""
+        if rates_hz is None:
+            link_rates = self._net.link(self._net.fleet.get(ref).link).telemetry_hz
+            rates_hz = self._net.config.telemetry_hz if link_rates is None else link_rates
+        rates = list(rates_hz)
 
         async def one(name: str, hz: float) -> str:
             try:

@@ -84,6 +84,7 @@ class ControlLoop:
         options: FlightOptions,
         on_event: OnEvent | None,
         on_tick: OnTick | None,
+        setpoint_hz: list[float] | None = None,
     ) -> None:
         self.net, self.keys = net, keys
         self.writer, self.stats, self.options = writer, stats, options
@@ -118,6 +119,12 @@ class ControlLoop:
         self._last_tick_t = 0.0
         self._gap_wall_s = REFRESH_GAP_PERIODS * self.dt  # until the clock rate is measured
         self._tick_walls: collections.deque[tuple[float, float]] = collections.deque(maxlen=20)
+        # A slow link's setpoint budget (``setpoint_hz`` per row, inf: none): no vehicle gets
+        # setpoints closer than 0.75 of its period in mission time (the tick and the refresh
+        # of one sample would otherwise both send).
+        caps = np.asarray(setpoint_hz if setpoint_hz is not None else [math.inf] * len(keys))
+        self._min_gap = np.where(np.isfinite(caps), 0.75 / caps, 0.0)
+        self._capped = bool(np.any(self._min_gap > 0))
         # Operator hooks (issue 12; orchestrator/operator.py calls them): a paused loop sends
         # nothing and steps nothing, and its mission clock stops (on resume each vehicle's
         # clock base moves on by the time paused); released rows are lost to the phase
@@ -397,6 +404,8 @@ class ControlLoop:
         packed and sent at once (``net.setpoints.send_batch``). Latency: from each used position
         frame's arrival to the moment its vehicle's setpoint was handed to the socket."""
         g = tick.decision.guidance
+        if self._capped:
+            wanted = wanted & (t - self._sent_at >= self._min_gap - 1e-9)
         send = np.flatnonzero(wanted & (g.alliance >= 0))
         if not send.size:
             return

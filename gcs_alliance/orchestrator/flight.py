@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
 from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
+from gcs_alliance.link.bandwidth import LinkPlan
 from gcs_alliance.link.network import Network, NetworkConfig
+from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
@@ -32,7 +35,9 @@ from gcs_alliance.orchestrator.options import (
     OnEvent,
     OnTick,
     Say,
+    expected_on_link,
     quiet,
+    serial_link_plan,
     telemetry_rates,
 )
 from gcs_alliance.orchestrator.preflight import preflight
@@ -96,13 +101,33 @@ async def _fly(
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
     # The compiled control law loads (a fresh checkout: compiles) now, not in the first tick.
     kernels.warm_up()
+    plans: dict[int, LinkPlan] = {}
     for url in options.urls:
-        await net.add_link(url)
+        parsed = parse_url(url)
+        plan = None
+        if parsed.kind == "serial" and parsed.baud:  # a slow link: rates that fit (issue 10)
+            plan = serial_link_plan(
+                mission, options, parsed.baud, expected_on_link(mission, url, options.urls)
+            )
+        link = await net.add_link(parsed)
+        if plan is not None:
+            link.telemetry_hz, plans[link.id] = plan.telemetry, plan
+            say(f"link {parsed}: {plan.describe()}")
     say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
     vehicles = await net.wait_vehicles(mission.sysids, options.discover_timeout_s)
     keys = [v.key for v in vehicles]
     for v in vehicles:
         say(f"vehicle {v.sysid}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    for link_id, plan in plans.items():
+        link = net.links[link_id]
+        seen = len(link.vehicles)
+        if seen and seen != plan.vehicles:  # fewer than feared (or more): the rates for them
+            plan = serial_link_plan(mission, options, plan.baud, seen)
+            link.telemetry_hz, plans[link_id] = plan.telemetry, plan
+            say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
+            await asyncio.gather(
+                *(net.commands.request_telemetry(v.key) for v in link.vehicles.values())
+            )
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
@@ -123,7 +148,10 @@ async def _fly(
             net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
         )
         spec = LoopSpec.from_mission(mission)
-        loop = ControlLoop(net, spec, keys, writer, stats, options, on_event, on_tick)
+        caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]
+        loop = ControlLoop(
+            net, spec, keys, writer, stats, options, on_event, on_tick, setpoint_hz=caps
+        )
         if on_loop is not None:
             on_loop(loop)
         try:

@@ -12,6 +12,7 @@ from gcs_alliance.core.phases import (
     Decision,
     Event,
 )
+from gcs_alliance.link.bandwidth import LinkPlan, plan_link
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.latency import DurationHistogram
 
@@ -135,3 +136,28 @@ def telemetry_requests(
 def telemetry_rates(mission: Mission, options: FlightOptions) -> tuple[tuple[str, float], ...]:
     """:func:`telemetry_requests` for a mission's rate and fleet."""
     return telemetry_requests(mission.control.rate_hz, len(mission.sysids), options.position_source)
+
+
+def serial_link_plan(
+    mission: Mission, options: FlightOptions, baud: int, vehicles: int
+) -> LinkPlan:
+    """The rates for ``vehicles`` of the mission on one serial link at ``baud``: the fast
+    link's :func:`telemetry_rates`, lowered to fit the line (``link.bandwidth.plan_link``)."""
+    local = options.position_source == "local"
+    return plan_link(
+        baud,
+        vehicles,
+        mission.control.rate_hz,
+        telemetry_rates(mission, options),
+        "LOCAL_POSITION_NED" if local else "GLOBAL_POSITION_INT",
+    )
+
+
+def expected_on_link(mission: Mission, url: str, urls: tuple[str, ...]) -> int:
+    """How many of the mission's vehicles may be on the link ``url`` before any is seen: the
+    fleet members that name it (``fleet[].url``), else every member not named on another of
+    ``urls`` (the worst case; the rates are raised once the vehicles are seen)."""
+    named = sum(1 for v in mission.fleet if v.url == url)
+    if named:
+        return named
+    return max(1, sum(1 for v in mission.fleet if v.url is None or v.url not in urls))
