@@ -77,22 +77,23 @@ _SIMPLE: dict[int, tuple[Any, Any, int, tuple[int, ...], bytes]] = {
 
 
 def _decode_simple(data: bytes, spec: tuple[Any, Any, int, tuple[int, ...], bytes]) -> Any:
-    """pymavlink's ``decode`` of one unsigned MAVLink 2 frame of a simple message, without its
-    generic bookkeeping (same CRC check, zero padding, field order and attributes: the test
-    compares every attribute); None if the CRC is wrong (the caller lets pymavlink say why)."""
+    """pymavlink's ``decode`` (without a key) of one MAVLink 2 frame of a simple message,
+    without its generic bookkeeping (same CRC check, zero padding, field order and attributes:
+    the test compares every attribute); None if the CRC is wrong (pymavlink then says why)."""
     cls, unpack, size, order, extra = spec
-    crc = data[-2] | data[-1] << 8
-    if _crc16(data[1:-2] + extra) != crc:
+    end = -15 if data[2] else -2  # a signed frame: 13 signature bytes after the CRC
+    crc = data[end] | data[end + 1] << 8
+    if _crc16(data[1:end] + extra) != crc:
         return None
     mlen = data[1]
-    body = data[10:-2]
+    body = data[10:end]
     if mlen < size:
         body += bytes(size - mlen)
     t = unpack(body[:size])
     m = cls(*[t[i] for i in order])
     buf = bytearray(data)
     m._msgbuf = buf
-    m._payload = buf[6:-2]  # sic: pymavlink's slice for MAVLink 2 too
+    m._payload = buf[6:end]  # sic: pymavlink's slice for MAVLink 2 too
     m._crc = crc
     m._header = _Header(cls.id, 0, data[3], mlen, data[4], data[5], data[6])
     return m
@@ -106,7 +107,8 @@ class FrameParser:
     the parser, goes straight to pymavlink's ``decode`` (the same header, CRC and payload
     checks), skipping ``parse_buffer``'s byte-buffer bookkeeping; anything else (several
     frames, a partial frame, garbage) takes ``parse_buffer``. ``fast=False`` turns the fast
-    path off (the benchmark compares both). An unsigned MAVLink 2 frame of a message without
+    path off (the benchmark compares both). A MAVLink 2 frame (signed or not: the signature is
+    checked by the link's :class:`~gcs_alliance.link.signing.Verifier`) of a message without
     arrays or strings (every telemetry type the control loop reads) is decoded by
     :func:`_decode_simple`, pymavlink's decode without its generic steps (~2x faster; the same
     message object, attribute for attribute); a bad CRC still goes to pymavlink's ``decode``.
@@ -132,7 +134,7 @@ class FrameParser:
                 and n == data[1] + (25 if data[2] else 12)
                 and len(mav.buf) == mav.buf_index
             ) or (magic == 0xFE and n == data[1] + 8 and len(mav.buf) == mav.buf_index):
-                if magic == 0xFD and data[2] == 0:
+                if magic == 0xFD:
                     spec = _SIMPLE.get(data[7] | data[8] << 8 | data[9] << 16)
                     if spec is not None:
                         m = _decode_simple(data, spec)
@@ -237,6 +239,7 @@ def pack_setpoints(
     values: npt.ArrayLike,
     type_mask: int,
     frame: int,
+    incompat_flags: int = 0,
 ) -> list[bytes | None]:
     """MAVLink 2 frames of SET_POSITION_TARGET_LOCAL_NED for n vehicles at once, byte for byte
     what pymavlink's (unsigned, as our :class:`Encoder`) encoder makes of the same fields
@@ -248,6 +251,8 @@ def pack_setpoints(
     record array, the trailing zero bytes stripped per frame (MAVLink 2), the CRC (with the
     message's CRC extra) computed per frame. A frame pymavlink would refuse to pack (a finite
     value too large for a float32) is ``None``; fields out of their integer range: ValueError.
+    ``incompat_flags`` 1 marks the frames signed (the CRC covers the flag;
+    :meth:`gcs_alliance.link.signing.Signer.sign_flagged` appends the signature).
     """
     vals = np.asarray(values, dtype=np.float64)
     n = vals.shape[0]
@@ -282,6 +287,7 @@ def pack_setpoints(
     rows = np.zeros((n, _HEADER + size), dtype=np.uint8)
     rows[:, 0] = 0xFD
     rows[:, 1] = plen
+    rows[:, 2] = incompat_flags
     rows[:, 4] = ints["seq"]
     rows[:, 5], rows[:, 6] = src
     rows[:, 7] = _SPT.id & 0xFF
@@ -310,13 +316,18 @@ class LinkCounters:
     superseded stream samples (setpoints, heartbeats) replaced before they were sent;
     ``tx_errors`` frames the transport could not send (peer gone, socket error);
     ``rx_unrouted`` frames from systems not discovered by a heartbeat; ``handler_errors``
-    subscriber callbacks that raised. ``rx_frames`` (well-formed frames received) is the sum
-    of ``rx_by_type``, so the hot path counts each frame once.
+    subscriber callbacks that raised; with signing on, ``rx_unsigned`` frames refused for
+    carrying no signature, ``rx_bad_signature`` for a wrong one, ``rx_replayed`` for an old
+    timestamp (none of them counted in ``rx_by_type``). ``rx_frames`` (well-formed frames
+    received) is the sum of ``rx_by_type``, so the hot path counts each frame once.
     """
 
     rx_bytes: int = 0
     rx_malformed: int = 0
     rx_unrouted: int = 0
+    rx_unsigned: int = 0
+    rx_bad_signature: int = 0
+    rx_replayed: int = 0
     rx_by_type: dict[str, int] = field(default_factory=dict)
     tx_bytes: int = 0
     tx_frames: int = 0
@@ -335,6 +346,9 @@ class LinkCounters:
             "rx_frames": self.rx_frames,
             "rx_malformed": self.rx_malformed,
             "rx_unrouted": self.rx_unrouted,
+            "rx_unsigned": self.rx_unsigned,
+            "rx_bad_signature": self.rx_bad_signature,
+            "rx_replayed": self.rx_replayed,
             "rx_by_type": dict(self.rx_by_type),
             "tx_bytes": self.tx_bytes,
             "tx_frames": self.tx_frames,
@@ -353,6 +367,9 @@ def merge_counters(parts: Iterable[LinkCounters]) -> dict[str, Any]:
             "rx_bytes",
             "rx_malformed",
             "rx_unrouted",
+            "rx_unsigned",
+            "rx_bad_signature",
+            "rx_replayed",
             "tx_bytes",
             "tx_frames",
             "tx_dropped",

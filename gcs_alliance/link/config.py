@@ -14,6 +14,7 @@ from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy
 from gcs_alliance.core.health import HealthPolicy
 from gcs_alliance.fleet.state import FleetConfig, GeoOrigin
 from gcs_alliance.link.commands import RetryPolicy
+from gcs_alliance.link.signing import SigningKey
 
 DEFAULT_TELEMETRY_HZ: tuple[tuple[str, float], ...] = (
     ("LOCAL_POSITION_NED", 10.0),
@@ -34,7 +35,8 @@ class NetworkConfig:
     ``request_telemetry``). ``origin``/``position_source`` set the mission frame of the fleet
     (see :mod:`gcs_alliance.fleet.state`). ``send_queue_size`` bounds each link's command queue.
     ``fast_parse`` enables the one-frame-datagram fast path of
-    :class:`~gcs_alliance.link.codec.FrameParser`.
+    :class:`~gcs_alliance.link.codec.FrameParser`. ``signing_key``: MAVLink 2 signing on
+    every link (docs/signing.md); None: off.
     """
 
     gcs_sysid: int = 255
@@ -56,6 +58,7 @@ class NetworkConfig:
     send_queue_size: int = 1024
     health_interval_s: float = 0.2
     fast_parse: bool = True
+    signing_key: SigningKey | None = None
 
     def __post_init__(self) -> None:
         if not (1 <= self.gcs_sysid <= 255 and 0 <= self.gcs_compid <= 255):

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 from gcs_alliance.link.codec import Encoder, FrameParser, LinkCounters, MAVLinkMessage
 from gcs_alliance.link.messages import OutMessage
+from gcs_alliance.link.signing import BAD_SIGNATURE, OK, UNSIGNED, Signer, SigningKey, Verifier
 from gcs_alliance.link.transports import Peer, Transport
 from gcs_alliance.link.urls import LinkUrl
 
@@ -40,7 +41,9 @@ class Link:
     ``identity`` is the (sysid, compid) our frames are sent as; ``queue_size`` bounds the
     command queue; ``frame_log`` (the tlog's ``write``) gets every frame written by
     :meth:`write_now`; ``on_pending(link)`` tells the network's writer that the link has
-    output; ``fast_parse`` is :class:`FrameParser`'s one-frame-datagram fast path.
+    output; ``fast_parse`` is :class:`FrameParser`'s one-frame-datagram fast path;
+    ``signing_key``: sign every frame sent and refuse every frame received that is not signed
+    with it (:meth:`accept`; docs/signing.md).
     """
 
     def __init__(
@@ -53,6 +56,7 @@ class Link:
         frame_log: Callable[[bytes], None] | None,
         on_pending: Callable[[Link], None],
         fast_parse: bool = True,
+        signing_key: SigningKey | None = None,
     ) -> None:
         self.id = link_id
         self.url = url
@@ -70,6 +74,13 @@ class Link:
         self._queue: asyncio.Queue[tuple[OutMessage, Peer | None]] = asyncio.Queue(queue_size)
         self._streams: dict[Hashable, tuple[OutMessage, Peer | None]] = {}
         self._on_pending = on_pending
+        #: with a signing key: signs every frame sent (this link's id, its own timestamps)
+        self.signer: Signer | None = None
+        #: with a signing key: refuses every frame not signed with it (CONTRIBUTING.md rule 20)
+        self.verifier: Verifier | None = None
+        if signing_key is not None:
+            self.signer = Signer(signing_key, link_id)
+            self.verifier = Verifier(signing_key)
 
     def __repr__(self) -> str:
         return f"Link({self.id}, {str(self.url)!r})"
@@ -103,6 +114,25 @@ class Link:
             parser = self.parsers[peer] = FrameParser(self._fast_parse)
         self.counters.rx_bytes += len(data)
         return parser.parse(data)
+
+    def accept(self, buf: bytes | bytearray) -> bool:
+        """With signing on, whether a received frame (``message._msgbuf``) is signed with our
+        key and not replayed; a refusal is counted (``rx_unsigned``, ``rx_bad_signature``,
+        ``rx_replayed``). Always True with signing off."""
+        verifier = self.verifier
+        if verifier is None:
+            return True
+        verdict = verifier.check(buf)
+        if verdict == OK:
+            return True
+        c = self.counters
+        if verdict == UNSIGNED:
+            c.rx_unsigned += 1
+        elif verdict == BAD_SIGNATURE:
+            c.rx_bad_signature += 1
+        else:
+            c.rx_replayed += 1
+        return False
 
     # --- outbound ---------------------------------------------------------------------------
 
@@ -140,6 +170,8 @@ class Link:
             self.counters.tx_errors += 1
             log.error("link %d: cannot encode %s: %s", self.id, message.name, exc)
             return False
+        if self.signer is not None:
+            frame = self.signer.sign(frame)
         if not self.send_frame(frame, peer, message.name):
             return False
         if self._frame_log is not None:

@@ -218,6 +218,7 @@ class Network:
             frame_log=None if tlog is None else tlog.write,
             on_pending=self._mark_pending,
             fast_parse=cfg.fast_parse,
+            signing_key=cfg.signing_key,
         )
         link.sent_callbacks.extend(self._sent_callbacks)
         await link.open(self._transport_factory(parsed, partial(self._ingest, link)))
@@ -239,10 +240,13 @@ class Network:
         dispatch = self._dispatch
         tlog = self._tlog
         columns = self.fleet.table.updaters  # the types the fleet keeps in its arrays
+        signed = link.verifier is not None
         for m in batch:
             t = m._type
             if t == BAD_DATA_TYPE:
                 c.rx_malformed += 1
+                continue
+            if signed and not link.accept(m._msgbuf):  # refused and counted (rule 20)
                 continue
             by_type[t] = by_type.get(t, 0) + 1
             if tlog is not None:

@@ -82,7 +82,8 @@ class Setpoints:
         yaw, yaw_rate, the fields ``type_mask`` does not ignore in the units of
         :func:`~gcs_alliance.link.messages.set_position_target_local_ned`.
 
-        Each frame takes its link's next sequence number, is counted (``tx_frames``,
+        With signing on, each frame is signed by its link's signer. Each frame takes its link's
+        next sequence number, is counted (``tx_frames``,
         ``tx_by_type``) and logged to the tlog (one write for the batch), and supersedes a
         setpoint for the same vehicle still queued by :meth:`send` (counted in
         ``tx_dropped``). The ``on_sent`` callbacks are not called: the caller knows what it
@@ -100,10 +101,16 @@ class Setpoints:
             targets[i] = v.sysid
             comps[i] = v.compid
         cfg = net.config
+        signing = cfg.signing_key is not None
         frames = pack_setpoints(
             seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, net.time_boot_ms(),
-            values, type_mask, frame,
+            values, type_mask, frame, 1 if signing else 0,
         )  # fmt: skip
+        if signing:  # each frame signed by its link's signer (its link id, its timestamps)
+            for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
+                signer = links[v.link].signer
+                if fr is not None and signer is not None:
+                    frames[i] = signer.sign_flagged(fr)
         sent = np.full(n, np.nan)
         clock = net.now
         logged: list[bytes | bytearray] = []
