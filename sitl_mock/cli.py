@@ -20,6 +20,7 @@ from typing import Any, TextIO
 from gcs_alliance.errors import EXIT_OK, UsageError
 from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import parse_fault_spec
+from sitl_mock.signing import load_key_file
 from sitl_mock.swarm import Swarm
 
 TTY_PERIOD_S = 0.5
@@ -50,6 +51,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="[SYSID:]NAME=VALUE,...",
         help="inject faults, e.g. 'loss=0.1,latency_s=0.05' or '2:die_at=60' (repeatable)",
     )
+    parser.add_argument(
+        "--signing-key-file",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign every frame, refuse "
+        "unsigned ones (docs/signing.md)",
+    )
     parser.add_argument("--duration", type=float, help="stop after this many sim seconds")
     parser.add_argument("--quiet", "-q", action="store_true", help="no live counters line")
 
@@ -78,6 +85,11 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
     }
     if args.origin:
         common["origin"] = parse_origin(args.origin)
+    if args.signing_key_file:
+        try:
+            common["signing_key"] = load_key_file(args.signing_key_file)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     if args.mission:
         from gcs_alliance.mission import load_mission
 

@@ -81,6 +81,9 @@ class SwarmConfig:
     tcp: bool = False
     host: str = "127.0.0.1"
     client_timeout_s: float = 10.0
+    #: MAVLink 2 signing key (32 bytes): every vehicle signs its frames and refuses unsigned
+    #: ones (sitl_mock/signing.py); never shown in a repr
+    signing_key: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.autopilot not in ("ardupilot", "px4"):
@@ -104,6 +107,8 @@ class SwarmConfig:
         if self.base_port and not self.shared_port and self.base_port + len(inits) - 1 > 65535:
             raise UsageError("base_port + count - 1 exceeds 65535")
         lat, lon, _alt = self.origin
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise UsageError("a signing key is 32 bytes")
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             raise UsageError(f"origin out of range: {self.origin}")
 

@@ -56,7 +56,7 @@ COUNTER_NAMES = (
     "setpoints_ignored_mode", "setpoint_timeouts", "params_set", "params_unknown",
     "handler_errors", "mission_faults_fired", "mission_uploads_abandoned",
     "mission_items_unexpected", "mission_items_reached", "gcs_failsafes", "fence_breaches",
-    "crashes", "died",
+    "crashes", "died", "rx_unsigned", "rx_bad_signature", "rx_replayed",
 )  # fmt: skip
 _MSGID_LPN = 32
 _MSGID_ATT = 30
@@ -324,6 +324,8 @@ class Swarm:
     def _emitter(self, i: int) -> Any:
         def emit(frame: bytes) -> None:
             v = self.vehicles[i]
+            if v.signing is not None:
+                frame = v.signing.sign(frame)
             c = v.counters
             f = v.faults
             if v.dead:

@@ -40,6 +40,7 @@ from sitl_mock.geo import FlatEarth
 from sitl_mock.params import PARAM_TABLES, ParamStore
 from sitl_mock.personality import Behaviour, Mode, Personality
 from sitl_mock.physics import Ctrl, FleetState
+from sitl_mock.signing import VehicleSigning, from_setup
 from sitl_mock.streams import StreamTable
 
 if TYPE_CHECKING:
@@ -95,6 +96,10 @@ class Vehicle:
         self._emit = emit
         self.rng = rng
         self.encoder = Encoder(init.sysid, 1)
+        #: MAVLink 2 signing (sitl_mock/signing.py): sign what we send, refuse what is not signed
+        self.signing: VehicleSigning | None = (
+            None if ctx.cfg.signing_key is None else VehicleSigning(ctx.cfg.signing_key)
+        )
         self.counters: Counter[str] = Counter()
         self.faults = FaultConfig()
         self.mode: Mode = self.p.default_mode
@@ -184,6 +189,12 @@ class Vehicle:
     def send_frame(self, frame: bytes) -> None:
         self._emit(frame)
 
+    def setup_signing(self, msg: Any) -> None:
+        """SETUP_SIGNING: the key (and initial timestamp) from now on; all zero: off. Once a
+        key is set, only a signed SETUP_SIGNING gets here (handle refuses the others)."""
+        self.signing = from_setup(msg)
+        self.statustext("Signing " + ("on" if self.signing is not None else "off"))
+
     def statustext(self, text: str, severity: int = MAV_SEVERITY_WARNING) -> None:
         self.statustexts.append(text)
         del self.statustexts[:-20]
@@ -223,6 +234,12 @@ class Vehicle:
         """Dispatch one decoded message (CONTRIBUTING.md rule 10: a table, ignored types are
         no-ops, handler errors are counted)."""
         name = msg.get_type()
+        sig = self.signing
+        if sig is not None:
+            refused = sig.verdict(msg)
+            if refused is not None:  # ignored, as ArduPilot ignores it; counted
+                self.counters[refused] += 1
+                return
         handler = _HANDLERS.get(name)
         if handler is None:
             self.counters["rx_ignored"] += 1
@@ -414,6 +431,7 @@ _HANDLERS: dict[str, Callable[[Vehicle, Any], None]] = {
     "TIMESYNC": telemetry.on_timesync,
     "REQUEST_DATA_STREAM": telemetry.on_request_data_stream,
     "FILE_TRANSFER_PROTOCOL": commands.on_ftp,
+    "SETUP_SIGNING": lambda v, msg: v.setup_signing(msg),
     **{name: mission_exec.on_mission for name in _MISSION_MESSAGES},
 }
 

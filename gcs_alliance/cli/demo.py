@@ -68,8 +68,12 @@ async def fly_on_mock(
     """Start the mock swarm of ``mission``, fly the mission on it over UDP, stop the swarm.
 
     ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
-    with the result so that its counters can be read after."""
-    cfg = SwarmConfig.from_mission(mission, speedup=speedup, autopilot=autopilot, base_port=0)
+    with the result so that its counters can be read after. With ``options.signing_key`` the
+    mock gets the same key: both ends sign and refuse unsigned frames."""
+    key = None if options is None or options.signing_key is None else options.signing_key.secret
+    cfg = SwarmConfig.from_mission(
+        mission, speedup=speedup, autopilot=autopilot, base_port=0, signing_key=key
+    )
     async with Swarm(cfg) as swarm:
         if setup is not None:
             setup(swarm)

@@ -9,6 +9,7 @@ from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
 from gcs_alliance.cli.seat import add_ui_arguments, run_with_seat
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
+from gcs_alliance.link.signing import KEY_ENV, load_key
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
@@ -49,6 +50,13 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="send every vehicle's setpoint at the control tick, not as soon as its own "
         "position arrives (docs/ground-station.md)",
+    )
+    parser.add_argument(
+        "--signing-key-file",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign every frame, refuse "
+        f"unsigned ones; without it the key comes from ${KEY_ENV} if set (docs/signing.md)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
@@ -136,6 +144,7 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
         send_on_arrival=not args.send_at_tick,
+        signing_key=load_key(args.signing_key_file),
         **extra,  # type: ignore[arg-type]
     )
 

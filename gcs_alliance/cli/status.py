@@ -16,6 +16,7 @@ import argparse
 import asyncio
 import math
 import sys
+from pathlib import Path
 from typing import TextIO
 
 from rich.console import Console
@@ -26,6 +27,7 @@ from gcs_alliance.cli.common import parse_origin
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
 from gcs_alliance.fleet.state import Vehicle
 from gcs_alliance.link import Network, NetworkConfig, parse_url
+from gcs_alliance.link.signing import KEY_ENV, load_key
 
 STATUS_TELEMETRY_HZ = (
     ("LOCAL_POSITION_NED", 4.0),
@@ -72,6 +74,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--no-request", action="store_true", help="do not ask the vehicles for telemetry rates"
+    )
+    parser.add_argument(
+        "--signing-key-file",
+        type=Path,
+        metavar="FILE",
+        help=f"MAVLink 2 signing key (else ${KEY_ENV} if set): sign, refuse unsigned frames",
     )
 
 
@@ -136,6 +144,12 @@ def status_table(net: Network) -> Table:
     now = net.now()
     for v in sorted(net.fleet, key=lambda v: v.key):
         table.add_row(*vehicle_row(net, v, now))
+    if net.config.signing_key is not None:
+        t = net.counters["total"]
+        table.caption = (
+            f"signing on: refused {t['rx_unsigned']} unsigned, {t['rx_bad_signature']} badly "
+            f"signed, {t['rx_replayed']} replayed frame(s)"
+        )
     return table
 
 
@@ -149,6 +163,7 @@ async def run_status(args: argparse.Namespace, out: TextIO) -> int:
         origin=parse_origin(args.origin),
         telemetry_hz=STATUS_TELEMETRY_HZ,
         request_telemetry=not args.no_request,
+        signing_key=load_key(args.signing_key_file),
     )
     console = Console(file=out, width=140 if not out.isatty() else None)
     async with Network(cfg) as net:

@@ -42,6 +42,7 @@ from gcs_alliance.fleet.state import FleetArrays, GeoOrigin, VehicleKey
 from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network, NetworkConfig
+from gcs_alliance.link.signing import SigningKey
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
 from gcs_alliance.missionproto.protocol import prepare_failsafe
@@ -76,6 +77,8 @@ class FlightOptions:
     #: steps once per period. False: every vehicle's setpoint at the tick, on samples up to a
     #: telemetry period old.
     send_on_arrival: bool = True
+    #: MAVLink 2 signing on every link (docs/signing.md); None: off
+    signing_key: SigningKey | None = None
 
 
 @dataclass
@@ -187,6 +190,7 @@ def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
         origin=GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m),
         position_source=options.position_source,
         geodesy=options.geodesy,
+        signing_key=options.signing_key,
     )
 
 
@@ -300,6 +304,10 @@ def _finish(
         "rx_malformed": int(counters["total"]["rx_malformed"]),
         "tx_frames": int(counters["total"]["tx_frames"]),
         "tx_dropped": int(counters["total"]["tx_dropped"]),
+        "signing": options.signing_key is not None,
+        "rx_unsigned": int(counters["total"]["rx_unsigned"]),
+        "rx_bad_signature": int(counters["total"]["rx_bad_signature"]),
+        "rx_replayed": int(counters["total"]["rx_replayed"]),
         "commands": counters["commands"],
     }
     write_summary(run, summary)

@@ -1,0 +1,101 @@
+"""The mock with a signing key, over loopback UDP: its frames are signed (checked by pymavlink),
+unsigned and badly signed commands and setpoints are refused and counted, SETUP_SIGNING sets
+the key."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.signing import VehicleSigning, load_key_file, timestamp_at
+from tests.sitl.conftest import Client, connect, until
+
+pytestmark = pytest.mark.network
+
+KEY = bytes(range(32))
+ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+
+
+def signed_by(client: Client, key: bytes) -> None:
+    """The client signs with pymavlink from now on, and checks what it receives."""
+    client.mav.signing.secret_key = key
+    client.mav.signing.sign_outgoing = True
+    client.mav.signing.link_id = 1
+    client.mav.signing.timestamp = timestamp_at(time.time())
+    client.parser.signing.secret_key = key
+
+
+def arm(mav: Any) -> bytes:
+    return bytes(mavlink.MAVLink_command_long_message(1, 1, ARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav))
+
+
+def test_the_mocks_signature_is_pymavlinks() -> None:
+    s = VehicleSigning(KEY, link_id=0, wall=lambda: 1_765_000_000.0)
+    plain = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 4, 3)
+    ours = s.sign(bytes(hb.pack(plain)))
+    ref = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    ref.signing.secret_key, ref.signing.sign_outgoing = KEY, True
+    ref.signing.timestamp = s.timestamp
+    assert ours == bytes(hb.pack(ref))
+
+
+def test_key_file_hex_or_raw_and_errors_never_show_it(tmp_path: Any) -> None:
+    (tmp_path / "raw").write_bytes(KEY)
+    (tmp_path / "hex").write_text(KEY.hex() + "\n")
+    assert load_key_file(str(tmp_path / "raw")) == KEY == load_key_file(str(tmp_path / "hex"))
+    (tmp_path / "bad").write_text(KEY.hex()[:-2])
+    with pytest.raises(ValueError) as e:
+        load_key_file(str(tmp_path / "bad"))
+    assert KEY.hex()[:20] not in str(e.value)
+    assert KEY.hex() not in repr(SwarmConfig(signing_key=KEY))
+
+
+async def test_with_a_key_unsigned_commands_are_refused_and_signed_ones_obeyed() -> None:
+    cfg = SwarmConfig(count=1, speedup=20.0, signing_key=KEY)
+    async with Swarm(cfg) as swarm:
+        client = await connect(swarm, 1)  # its unsigned HEARTBEAT is refused; ours are signed
+        await until(swarm, lambda: swarm.vehicle(1).ready)
+        signed_by(client, KEY)
+        hb = await client.wait("HEARTBEAT")
+        assert client.parser.signing.goodsig_count >= 1 and hb._signed
+        unsigned = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        wrong = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        wrong.signing.secret_key = bytes(32 * [7])
+        wrong.signing.sign_outgoing = True
+        wrong.signing.timestamp = timestamp_at(time.time())
+        setpoint = mavlink.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0x0DC7, 0, 0, 0, 5.0, 0, 0, 0, 0, 0, 0, 0
+        )
+        for _ in range(3):
+            client.send_raw(arm(unsigned))
+            client.send_raw(arm(wrong))
+            client.send_raw(bytes(setpoint.pack(unsigned)))
+        c = swarm.counters
+        await until(swarm, lambda: c(1)["rx_unsigned"] >= 7 and c(1)["rx_bad_signature"] >= 3)
+        assert not swarm.vehicle(1).armed
+        assert c(1)["commands"] == 0 and c(1)["setpoints_accepted"] == 0
+        client.send(mavlink.MAVLink_set_mode_message(1, 1, 4))  # GUIDED, signed
+        assert await client.command(ARM, 1, target=1) == mavlink.MAV_RESULT_ACCEPTED
+        assert swarm.vehicle(1).armed
+        assert client.parser.signing.badsig_count == 0
+        client.close()
+
+
+async def test_setup_signing_sets_the_key_and_then_unsigned_frames_are_refused() -> None:
+    async with Swarm(SwarmConfig(count=1, speedup=20.0)) as swarm:
+        client = await connect(swarm, 1)
+        assert swarm.vehicle(1).signing is None
+        client.send(
+            mavlink.MAVLink_setup_signing_message(1, 1, list(KEY), timestamp_at(time.time()))
+        )
+        await until(swarm, lambda: swarm.vehicle(1).signing is not None)
+        client.heartbeat()  # unsigned now
+        await until(swarm, lambda: swarm.counters(1)["rx_unsigned"] >= 1)
+        signed_by(client, KEY)
+        await client.wait("HEARTBEAT", lambda m: m._signed)
+        client.close()
