@@ -8,7 +8,9 @@ The same datagrams (one MAVLink frame each, as a mock or an autopilot sends them
    per type, routing by sysid to the vehicle, the record of the last message of its type with
    the receive time (the fleet state), the dispatch table;
 3. ours with the fast path off (every datagram through ``parse_buffer``, like the bare loop);
-4. ours with the ``.tlog`` writer on (every frame also written to a file).
+4. ours with the ``.tlog`` writer on (every frame also written to a file);
+5. ours with MAVLink 2 signing on (the same telemetry signed by pymavlink with the key: every
+   frame's signature and timestamp checked, docs/signing.md).
 
 Rates are frames per second of one core; each variant runs ``--repeats`` times, interleaved;
 the table gives the best run of each (the least disturbed) and the median over the repeats of
@@ -38,6 +40,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.link import Network, NetworkConfig
+from gcs_alliance.link.signing import SigningKey, timestamp_at
 from gcs_alliance.link.transports import SINGLE_PEER, Peer, Sink, Transport
 from gcs_alliance.link.urls import LinkUrl
 
@@ -46,9 +49,17 @@ _MIX = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION
         "ATTITUDE", "HEARTBEAT", "SYS_STATUS")  # fmt: skip
 
 
-def telemetry(vehicles: int, frames: int) -> list[bytes]:
-    """``frames`` datagrams of one frame each from ``vehicles`` sysids, round-robin."""
+KEY = SigningKey(bytes(range(32)))
+
+
+def telemetry(vehicles: int, frames: int, signed: bool = False) -> list[bytes]:
+    """``frames`` datagrams of one frame each from ``vehicles`` sysids, round-robin; signed
+    with :data:`KEY` by pymavlink if ``signed``."""
     mavs = [mavlink.MAVLink(None, srcSystem=s, srcComponent=1) for s in range(1, vehicles + 1)]
+    if signed:
+        for mav in mavs:
+            mav.signing.secret_key, mav.signing.sign_outgoing = KEY.secret, True
+            mav.signing.timestamp = timestamp_at(time.time())
     out: list[bytes] = []
     t = 0
     while len(out) < frames:
@@ -94,7 +105,11 @@ class _NullTransport(Transport):
 
 
 async def _ours(
-    datagrams: list[bytes], vehicles: int, tlog: Path | None, fast: bool = True
+    datagrams: list[bytes],
+    vehicles: int,
+    tlog: Path | None,
+    fast: bool = True,
+    key: SigningKey | None = None,
 ) -> tuple[float, Network]:
     sinks: list[Sink] = []
 
@@ -102,7 +117,7 @@ async def _ours(
         sinks.append(sink)
         return _NullTransport(url, sink)
 
-    cfg = NetworkConfig(request_telemetry=False, tlog_path=tlog, fast_parse=fast)
+    cfg = NetworkConfig(request_telemetry=False, tlog_path=tlog, fast_parse=fast, signing_key=key)
     async with Network(cfg, transport_factory=factory) as net:
         await net.add_link("udpin:127.0.0.1:0")
         sink = sinks[0]
@@ -184,7 +199,9 @@ def bare_pack(vehicles: int, rounds: int) -> float:
     return time.perf_counter() - t0
 
 
-async def _ours_send(vehicles: int, rounds: int, batch: bool = False) -> float:
+async def _ours_send(
+    vehicles: int, rounds: int, batch: bool = False, key: SigningKey | None = None
+) -> float:
     """Ours: ``setpoints.send`` (pure builder + superseded-stream offer) for every vehicle, then
     the writer encodes and hands each to the (null) transport, ``rounds`` times; ``batch``: the
     control loop's ``setpoints.send_batch`` (one numpy pack of the round, sent at once)."""
@@ -194,9 +211,10 @@ async def _ours_send(vehicles: int, rounds: int, batch: bool = False) -> float:
         sinks.append(sink)
         return _NullTransport(url, sink)
 
-    async with Network(NetworkConfig(request_telemetry=False), transport_factory=factory) as net:
+    cfg = NetworkConfig(request_telemetry=False, signing_key=key)
+    async with Network(cfg, transport_factory=factory) as net:
         link = await net.add_link("udpout:127.0.0.1:9")
-        for d in telemetry(vehicles, vehicles * len(_MIX)):
+        for d in telemetry(vehicles, vehicles * len(_MIX), signed=key is not None):
             sinks[0](d, SINGLE_PEER)
         keys = [v.key for v in net.fleet]
         await asyncio.sleep(0)
@@ -234,8 +252,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--socket-s", type=float, default=3.0)
     args = ap.parse_args([] if argv is None else argv)
     datagrams = telemetry(args.vehicles, args.frames)
+    signed = telemetry(args.vehicles, args.frames, signed=True)
     n = len(datagrams)
-    names = ("bare", "ours", "ours-nofast", "ours+tlog")
+    names = ("bare", "ours", "ours-nofast", "ours+tlog", "ours+signing")
     times: dict[str, list[float]] = {k: [] for k in names}
     net: Network | None = None
     with tempfile.TemporaryDirectory() as tmp:
@@ -247,6 +266,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             times["ours-nofast"].append(elapsed)
             elapsed, _ = asyncio.run(_ours(datagrams, args.vehicles, Path(tmp) / f"{r}.tlog"))
             times["ours+tlog"].append(elapsed)
+            elapsed, snet = asyncio.run(_ours(signed, args.vehicles, None, key=KEY))
+            assert snet.counters["total"]["rx_frames"] >= n, snet.counters["total"]
+            times["ours+signing"].append(elapsed)
     assert net is not None
     rates = {k: n / min(v) for k, v in times.items()}
     ratio = {
@@ -264,6 +286,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ("ours", "ours: datagram -> parse (fast path) -> fleet state"),
         ("ours-nofast", "ours, fast path off (every datagram through `parse_buffer`)"),
         ("ours+tlog", "ours + tlog writer (every frame to a file)"),
+        ("ours+signing", "ours, signing on (every frame's signature checked)"),
     ):
         print(f"| {label} | {rates[k]:,.0f} | {rates[k] / rates['bare']:.2f} / {ratio[k]:.2f} |")
     print(f"Fleet.snapshot of {args.vehicles} vehicles: {snap * 1e3:.3f} ms")
@@ -274,12 +297,23 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     batch_t = min(asyncio.run(_ours_send(args.vehicles, rounds, batch=True)) for _ in range(3))
     rates["send-bare"], rates["send-ours"] = sends / pack_t, sends / send_t
     rates["send-batch"] = sends / batch_t
+    ssend_t = min(asyncio.run(_ours_send(args.vehicles, rounds, key=KEY)) for _ in range(3))
+    sbatch_t = min(
+        asyncio.run(_ours_send(args.vehicles, rounds, batch=True, key=KEY)) for _ in range(3)
+    )
+    rates["send-ours-signed"], rates["send-batch-signed"] = sends / ssend_t, sends / sbatch_t
     print(f"send path, {sends} setpoints (best of 3):")
     print(f"| pymavlink build + pack | {sends / pack_t:,.0f}/s | 1.00 |")
     print(f"| ours: setpoints.send -> writer -> transport | {sends / send_t:,.0f}/s | "
           f"{pack_t / send_t:.2f} |")  # fmt: skip
     print(f"| ours, batch: setpoints.send_batch (control loop) | {sends / batch_t:,.0f}/s | "
           f"{pack_t / batch_t:.2f} |")  # fmt: skip
+    print(f"| ours, signed: setpoints.send -> writer -> transport | {sends / ssend_t:,.0f}/s | "
+          f"{pack_t / ssend_t:.2f} |")  # fmt: skip
+    print(f"| ours, signed batch: setpoints.send_batch | {sends / sbatch_t:,.0f}/s | "
+          f"{pack_t / sbatch_t:.2f} |")  # fmt: skip
+    print(f"per setpoint, batch: {batch_t / sends * 1e6:.2f} us unsigned, "
+          f"{sbatch_t / sends * 1e6:.2f} us signed")  # fmt: skip
     if args.socket_s > 0:
         bare = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=False))
         ours = asyncio.run(_socket_rate(datagrams[:20_000], args.socket_s, ours=True))

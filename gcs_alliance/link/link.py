@@ -34,6 +34,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+#: the message that carries a signing key in clear: never written to the tlog (rule 20)
+SETUP_SIGNING = "SETUP_SIGNING"
+
 
 class Link:
     """One connection: transport, parsers, vehicles routed on it, counters and send queues.
@@ -174,8 +177,8 @@ class Link:
             frame = self.signer.sign(frame)
         if not self.send_frame(frame, peer, message.name):
             return False
-        if self._frame_log is not None:
-            self._frame_log(frame)
+        if self._frame_log is not None and message.name != SETUP_SIGNING:
+            self._frame_log(frame)  # (SETUP_SIGNING carries the key: never in the tlog)
         for cb in self.sent_callbacks:
             try:
                 cb(message, self)

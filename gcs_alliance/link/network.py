@@ -249,7 +249,7 @@ class Network:
             if signed and not link.accept(m._msgbuf):  # refused and counted (rule 20)
                 continue
             by_type[t] = by_type.get(t, 0) + 1
-            if tlog is not None:
+            if tlog is not None and t != "SETUP_SIGNING":  # it carries a key (rule 20)
                 tlog.write(m._msgbuf)
             hdr = m._header
             v = vehicles.get(hdr.srcSystem)

@@ -4,6 +4,7 @@ the key."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import Any
 
@@ -99,3 +100,25 @@ async def test_setup_signing_sets_the_key_and_then_unsigned_frames_are_refused()
         signed_by(client, KEY)
         await client.wait("HEARTBEAT", lambda m: m._signed)
         client.close()
+
+
+async def test_gcs_alliance_signing_setup_provisions_the_mock(
+    tmp_path: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import argparse
+
+    from gcs_alliance.cli.signing import run_setup
+
+    keyfile = tmp_path / "key"
+    keyfile.write_text(KEY.hex())
+    async with Swarm(SwarmConfig(count=2, speedup=20.0, shared_port=False)) as swarm:
+        urls = [swarm.urls(k)["pymavlink"] for k in swarm.keys]
+        args = argparse.Namespace(
+            urls=urls, signing_key_file=keyfile, wait=1.5, gcs_sysid=255, gcs_compid=190
+        )
+        async with asyncio.timeout(30):
+            code = await run_setup(args)
+        assert code == 0
+        assert all(swarm.vehicle(k).signing is not None for k in swarm.keys)
+    out = capsys.readouterr()
+    assert "answer signed" in out.out and KEY.hex() not in out.out + out.err
