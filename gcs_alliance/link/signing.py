@@ -144,12 +144,13 @@ class Signer:
     wall clock (``wall``, Unix seconds) and rises by at least 1 per frame (never back, even if
     the wall clock does)."""
 
-    __slots__ = ("_key", "_link_id", "_ts", "_wall")
+    __slots__ = ("_keyed", "_link_id", "_ts", "_wall")
 
     def __init__(
         self, key: SigningKey, link_id: int, wall: Callable[[], float] = time.time
     ) -> None:
-        self._key = key.secret
+        # SHA-256 with the key already fed: a copy per frame is cheaper than key + frame
+        self._keyed = _sha256(key.secret)
         self._link_id = bytes([link_id & 0xFF])
         self._wall = wall
         self._ts = 0
@@ -170,7 +171,9 @@ class Signer:
     def sign_flagged(self, frame: bytes | bytearray) -> bytes:
         """A frame packed with the signed flag already set (its CRC covers it), signed."""
         head = bytes(frame) + self._link_id + self.next_timestamp().to_bytes(6, "little")
-        return head + _sha256(self._key + head).digest()[:6]
+        h = self._keyed.copy()
+        h.update(head)
+        return head + h.digest()[:6]
 
     def sign(self, frame: bytes | bytearray) -> bytes:
         """An unsigned MAVLink 2 frame (as pymavlink packs it without signing), signed: the
@@ -192,7 +195,7 @@ class Verifier:
     newer than the last one, so a replayed frame is always refused.
     """
 
-    __slots__ = ("_key", "_streams", "_wall", "new_stream_window", "window")
+    __slots__ = ("_keyed", "_streams", "_wall", "new_stream_window", "window")
 
     def __init__(
         self,
@@ -202,7 +205,7 @@ class Verifier:
         window: int = 0,
         new_stream_window: int = NEW_STREAM_WINDOW,
     ) -> None:
-        self._key = key.secret
+        self._keyed = _sha256(key.secret)
         self._wall = wall
         self.window = window
         self.new_stream_window = new_stream_window
@@ -213,7 +216,9 @@ class Verifier:
         """The verdict on one whole frame (``message._msgbuf``)."""
         if buf[0] != 0xFD or not buf[2] & IFLAG_SIGNED or len(buf) < 12 + SIGNATURE_LEN:
             return UNSIGNED
-        if _sha256(self._key + bytes(buf[:-6])).digest()[:6] != buf[-6:]:
+        h = self._keyed.copy()
+        h.update(memoryview(buf)[:-6])
+        if h.digest()[:6] != buf[-6:]:
             return BAD_SIGNATURE
         ts = int.from_bytes(buf[-12:-6], "little")
         stream = (buf[-13], buf[5], buf[6])
