@@ -122,3 +122,25 @@ async def test_gcs_alliance_signing_setup_provisions_the_mock(
         assert all(swarm.vehicle(k).signing is not None for k in swarm.keys)
     out = capsys.readouterr()
     assert "answer signed" in out.out and KEY.hex() not in out.out + out.err
+
+
+async def test_status_with_the_key_sees_a_signed_mock_and_shows_the_refusals(
+    tmp_path: Any,
+) -> None:
+    import io
+
+    from gcs_alliance.cli.main import build_parser
+    from gcs_alliance.cli.status import run_status
+
+    keyfile = tmp_path / "key"
+    keyfile.write_bytes(KEY)
+    async with Swarm(SwarmConfig(count=1, speedup=20.0, signing_key=KEY)) as swarm:
+        url = swarm.urls(1)["pymavlink"]
+        argv = ["status", url, "--once", "--wait", "1.5", "--signing-key-file", str(keyfile)]
+        out = io.StringIO()
+        async with asyncio.timeout(30):
+            code = await run_status(build_parser("status").parse_args(argv), out)
+    assert code == 0
+    text = out.getvalue()
+    assert "1 vehicle(s)" in text and "signing on: refused 0 unsigned" in text
+    assert KEY.hex() not in text
