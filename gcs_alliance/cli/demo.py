@@ -9,7 +9,7 @@ from pathlib import Path
 
 from gcs_alliance.cli.common import default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
-from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
+from gcs_alliance.cli.run import add_flight_arguments, flight_options, report, signing_key
 from gcs_alliance.cli.seat import run_with_seat
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
@@ -101,7 +101,7 @@ async def fly_on_mock(
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
-    options = flight_options(args, out, urls=())
+    options = flight_options(args, out, urls=(), signing_key=signing_key(args, mission))
     with FlightDisplay(f"demo {mission.name}", mission, quiet=args.quiet) as display:
 
         async def fly(operator: Operator | None, on_event: OnEvent) -> FlightResult:

@@ -9,7 +9,7 @@ from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
 from gcs_alliance.cli.seat import add_ui_arguments, run_with_seat
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
-from gcs_alliance.link.signing import KEY_ENV, load_key
+from gcs_alliance.link.signing import KEY_ENV, SigningKey, load_key
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
@@ -133,6 +133,18 @@ def report(result: FlightResult, plots: bool) -> int:
     return EXIT_OK if result.completed else EXIT_FAILED
 
 
+def signing_key(args: argparse.Namespace, mission: Mission) -> SigningKey | None:
+    """The mission's signing key: ``--signing-key-file``, else the mission file's ``signing``
+    (its ``key_file`` relative to the mission file, or its ``key_env``), else
+    ``$GCS_ALLIANCE_SIGNING_KEY``, else None (signing off). A key named but missing: exit 2."""
+    if args.signing_key_file is not None or mission.signing is None:
+        return load_key(args.signing_key_file)
+    ref = mission.signing
+    if ref.key_file is not None:
+        return load_key(Path(args.mission).parent / ref.key_file)
+    return load_key(env=ref.key_env)
+
+
 def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> FlightOptions:
     """The options of ``add_flight_arguments`` (and ``extra``) as :class:`FlightOptions`."""
     return FlightOptions(
@@ -144,7 +156,6 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
         send_on_arrival=not args.send_at_tick,
-        signing_key=load_key(args.signing_key_file),
         **extra,  # type: ignore[arg-type]
     )
 
@@ -164,6 +175,7 @@ def main(args: argparse.Namespace) -> int:
         urls=urls,
         position_source=args.position_source,
         discover_timeout_s=args.discover_timeout,
+        signing_key=signing_key(args, mission),
     )
     with FlightDisplay(mission.name, mission, quiet=args.quiet) as display:
 

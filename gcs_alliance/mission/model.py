@@ -294,6 +294,20 @@ class Failsafe(_Model):
     timeout_s: float = Field(default=5.0, ge=2.0, le=120.0, description="no GCS for this long")
 
 
+class Signing(_Model):
+    """Where the mission's MAVLink 2 signing key is (docs/signing.md): a key file (relative to
+    the mission file) or an environment variable, exactly one; never the key itself."""
+
+    key_file: str | None = Field(default=None, min_length=1, description="32 raw bytes or hex")
+    key_env: str | None = Field(default=None, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Signing:
+        if (self.key_file is None) == (self.key_env is None):
+            raise ValueError("give exactly one of key_file and key_env")
+        return self
+
+
 class Mission(_Model):
     """A whole mission file."""
 
@@ -320,6 +334,7 @@ class Mission(_Model):
     failsafe: Failsafe | None = None
     obstacles: tuple[Obstacle, ...] = Field(default=(), description="no-fly zones")
     avoidance: Avoidance = Avoidance()
+    signing: Signing | None = None
 
     @field_validator("obstacles")
     @classmethod

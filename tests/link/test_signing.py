@@ -198,3 +198,42 @@ async def test_signed_link_over_udp_refuses_unsigned_and_badly_signed_frames() -
         totals = net.counters["total"]
         assert totals["rx_unsigned"] == 5 and totals["rx_bad_signature"] == 5
     fake.close()
+
+
+def test_the_mission_file_names_the_key_by_file_or_env_never_the_key(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import argparse
+
+    from gcs_alliance.cli.run import signing_key
+    from gcs_alliance.errors import MissionFileError
+    from gcs_alliance.mission import load_mission
+
+    paper = (Path(__file__).parents[2] / "configs" / "paper_drones2022.yaml").read_text()
+    (tmp_path / "keys").mkdir()
+    (tmp_path / "keys" / "m.key").write_bytes(KEY.secret)
+
+    def mission(section: str) -> tuple[Any, argparse.Namespace]:
+        path = tmp_path / "m.yaml"
+        path.write_text(paper + "\n" + section)
+        return load_mission(path), argparse.Namespace(mission=str(path), signing_key_file=None)
+
+    monkeypatch.delenv(KEY_ENV, raising=False)
+    m, args = mission("signing:\n  key_file: keys/m.key\n")
+    assert signing_key(args, m) == KEY  # relative to the mission file
+    monkeypatch.setenv("MISSION_KEY", OTHER.secret.hex())
+    m, args = mission("signing:\n  key_env: MISSION_KEY\n")
+    assert signing_key(args, m) == OTHER
+    args.signing_key_file = tmp_path / "keys" / "m.key"
+    assert signing_key(args, m) == KEY  # the command line wins
+    m, args = mission("")
+    assert signing_key(args, m) is None
+    monkeypatch.delenv("MISSION_KEY")
+    m, args = mission("signing:\n  key_env: MISSION_KEY\n")
+    with pytest.raises(UsageError, match="MISSION_KEY is not set"):
+        signing_key(args, m)
+    with pytest.raises(MissionFileError):
+        mission("signing:\n  key_file: a\n  key_env: B\n")
+    with pytest.raises(MissionFileError) as e:
+        mission(f"signing:\n  key: {KEY.secret.hex()}\n")
+    assert KEY.secret.hex() not in str(e.value)  # a key pasted in the file is not echoed
