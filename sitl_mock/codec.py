@@ -85,14 +85,16 @@ _PLAIN: dict[int, tuple[Any, Any, int, tuple[int, ...], bytes]] = {
 
 
 def _decode_plain(data: bytes, spec: tuple[Any, Any, int, tuple[int, ...], bytes]) -> Any:
-    """One unsigned MAVLink 2 frame of a message without arrays or strings, decoded as
+    """One MAVLink 2 frame (unsigned, or signed: the signature is the vehicle's to check,
+    sitl_mock/signing.py) of a message without arrays or strings, decoded as
     pymavlink's ``decode`` does it (CRC with the extra byte, zero padding, field order, the
     same attributes; tested) without its generic steps; None if the CRC is wrong."""
     cls, unpack, size, order, extra = spec
-    crc = data[-2] | data[-1] << 8
-    if crc16(data[1:-2] + extra) != crc:
+    end = -15 if data[2] else -2  # signed: the 13 signature bytes follow the CRC
+    crc = data[end] | data[end + 1] << 8
+    if crc16(data[1:end] + extra) != crc:
         return None
-    body = data[10:-2]
+    body = data[10:end]
     if len(body) < size:
         body += bytes(size - len(body))
     t = unpack(body[:size])
@@ -100,7 +102,7 @@ def _decode_plain(data: bytes, spec: tuple[Any, Any, int, tuple[int, ...], bytes
     buf = bytearray(data)
     m._signed = False
     m._msgbuf = buf
-    m._payload = buf[6:-2]  # pymavlink's slice, for MAVLink 2 too
+    m._payload = buf[6:end]  # pymavlink's slice, for MAVLink 2 too
     m._crc = crc
     m._header = mavlink.MAVLink_header(cls.id, 0, data[3], data[1], data[4], data[5], data[6])
     return m
@@ -140,7 +142,7 @@ class FrameParser:
         c["rx_bytes"] += len(data)
         n = len(data)
         if n > 8 and (
-            (data[0] == 0xFD and data[2] == 0 and n == data[1] + 12)  # unsigned MAVLink 2
+            (data[0] == 0xFD and data[2] < 2 and n == data[1] + (25 if data[2] else 12))
             or (data[0] == 0xFE and n == data[1] + 8)  # MAVLink 1
         ):
             # One whole frame, the usual datagram: pymavlink's decode (header, CRC, payload

@@ -144,3 +144,22 @@ async def test_status_with_the_key_sees_a_signed_mock_and_shows_the_refusals(
     text = out.getvalue()
     assert "1 vehicle(s)" in text and "signing on: refused 0 unsigned" in text
     assert KEY.hex() not in text
+
+
+def test_the_mocks_fast_path_decodes_a_signed_frame_as_parse_buffer() -> None:
+    from collections import Counter
+
+    from sitl_mock.codec import FrameParser
+
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav.signing.secret_key, mav.signing.sign_outgoing = KEY, True
+    mav.signing.timestamp = timestamp_at(time.time())
+    sp = mavlink.MAVLink_set_position_target_local_ned_message(
+        7, 1, 1, 1, 0x0DC7, 0, 0, 0, 5.0, 1.0, 0, 0, 0, 0, 0, 0
+    )
+    frame = bytes(sp.pack(mav))
+    fast = FrameParser(Counter()).feed_datagram(frame)[0]
+    slow = FrameParser(Counter())._parse(frame)[0]
+    assert fast.to_dict() == slow.to_dict() and fast._msgbuf == slow._msgbuf
+    assert fast._payload == slow._payload and fast._crc == slow._crc
+    assert VehicleSigning(KEY).verdict(fast) is None
