@@ -9,7 +9,7 @@ from pathlib import Path
 
 from gcs_alliance.cli.common import default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
-from gcs_alliance.cli.run import add_flight_arguments, flight_options, report
+from gcs_alliance.cli.run import add_flight_arguments, flight_options, report, signing_key
 from gcs_alliance.cli.seat import run_with_seat
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
@@ -62,8 +62,12 @@ async def fly_on_mock(
     """Start the mock swarm of ``mission``, fly the mission on it over UDP, stop the swarm.
 
     ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
-    with the result so that its counters can be read after."""
-    cfg = SwarmConfig.from_mission(mission, speedup=speedup, autopilot=autopilot, base_port=0)
+    with the result so that its counters can be read after. With ``options.signing_key`` the
+    mock gets the same key: both ends sign and refuse unsigned frames."""
+    key = None if options is None or options.signing_key is None else options.signing_key.secret
+    cfg = SwarmConfig.from_mission(
+        mission, speedup=speedup, autopilot=autopilot, base_port=0, signing_key=key
+    )
     async with Swarm(cfg) as swarm:
         if setup is not None:
             setup(swarm)
@@ -91,7 +95,7 @@ async def fly_on_mock(
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
-    options = flight_options(args, out, urls=())
+    options = flight_options(args, out, urls=(), signing_key=signing_key(args, mission))
     with FlightDisplay(f"demo {mission.name}", mission, quiet=args.quiet) as display:
 
         async def fly(operator: Operator | None, on_event: OnEvent) -> FlightResult:

@@ -61,6 +61,7 @@ def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
         origin=GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m),
         position_source=options.position_source,
         geodesy=options.geodesy,
+        signing_key=options.signing_key,
     )
 
 
@@ -197,6 +198,10 @@ def _finish(
         "rx_malformed": int(counters["total"]["rx_malformed"]),
         "tx_frames": int(counters["total"]["tx_frames"]),
         "tx_dropped": int(counters["total"]["tx_dropped"]),
+        "signing": options.signing_key is not None,
+        "rx_unsigned": int(counters["total"]["rx_unsigned"]),
+        "rx_bad_signature": int(counters["total"]["rx_bad_signature"]),
+        "rx_replayed": int(counters["total"]["rx_replayed"]),
         "commands": counters["commands"],
     }
     write_summary(run, summary)

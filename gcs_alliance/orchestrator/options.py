@@ -13,6 +13,7 @@ from gcs_alliance.core.phases import (
     Event,
 )
 from gcs_alliance.link.bandwidth import LinkPlan, plan_link
+from gcs_alliance.link.signing import SigningKey
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.latency import DurationHistogram
 
@@ -42,6 +43,8 @@ class FlightOptions:
     #: steps once per period. False: every vehicle's setpoint at the tick, on samples up to a
     #: telemetry period old.
     send_on_arrival: bool = True
+    #: MAVLink 2 signing on every link (docs/signing.md); None: off
+    signing_key: SigningKey | None = None
 
 
 @dataclass
