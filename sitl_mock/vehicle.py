@@ -157,6 +157,11 @@ class Vehicle:
             "fence_enable": 0.0,
             "fence_alt_max": 100.0 if self.p.name == "ardupilot" else 0.0,
             "fence_action": 1.0,
+            # ArduCopter SITL's defaults (docs/mavlink.md); PX4: GF_MAX_HOR_DIST 0 = no circle
+            "fence_type": 7.0,
+            "fence_radius": 150.0 if self.p.name == "ardupilot" else 0.0,
+            "fence_margin": 2.0,
+            "avoid_enable": 3.0,
             "battery_capacity": 5000.0,
             "v_min": float(s.v_min[i]),
             "v_max": cfg.v_max,

@@ -116,6 +116,12 @@ def configure(sub: Any) -> None:
         action="store_true",
         help="also set the GCS-failsafe and fence parameters (as 'gcs-alliance run' does)",
     )
+    up.add_argument(
+        "--keep-partial",
+        action="store_true",
+        help="after a refused or failed upload, leave what the vehicle then holds (ArduPilot: "
+        "the items before the failure) instead of clearing it",
+    )
     _common(up)
     _geodesy(up)
     up.set_defaults(_action=_upload_main)
@@ -274,8 +280,11 @@ async def _upload(
                     earth_radius_m=args.earth_radius,
                     on_progress=on_progress,
                     strict=False,
+                    keep_partial=args.keep_partial,
                 )
-            return await upload_fleet(net, plans, policy, on_progress)
+            return await upload_fleet(
+                net, plans, policy, on_progress, keep_partial=args.keep_partial
+            )
 
 
 def _print_reports(reports: dict[int, UploadReport], verb: str) -> None:

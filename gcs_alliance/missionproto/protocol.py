@@ -200,6 +200,38 @@ class UploadReport:
     ignored: int = 0
     duration_s: float = 0.0
     params: dict[str, float] = field(default_factory=dict)
+    #: after a failed upload: items of the failed type the vehicle then held (downloaded;
+    #: None if it did not say), and whether we cleared them (MISSION_CLEAR_ALL)
+    held: int | None = None
+    cleared: bool = False
+
+
+async def after_failed_upload(
+    net: Network, ref: VehicleRef, mission_type: int, policy: Policy, *, keep_partial: bool
+) -> tuple[int | None, bool, str]:
+    """What a vehicle holds after a refused or failed upload, and by default clear it.
+
+    ArduPilot empties the mission type when MISSION_COUNT arrives and writes each item as it
+    comes, so a refused item leaves the items before it (a truncated route); PX4 and sitl_mock
+    keep the old mission until an upload completes (docs/missions-on-vehicles.md). Returns
+    (items held as downloaded, or None if the download failed; cleared; a sentence to append
+    to the error)."""
+    name = mission_type_name(mission_type)
+    try:
+        held: int | None = len(await download(net, ref, mission_type, policy))
+    except MissionProtocolError as exc:
+        held, said = None, f"what it holds is unknown ({exc.reason})"
+    else:
+        said = f"it holds {held} {name} item(s)"
+    if keep_partial:
+        return held, False, f"{said}; kept (--keep-partial)"
+    if held == 0:
+        return held, False, said
+    try:
+        await clear(net, ref, (mission_type,), policy)
+    except MissionProtocolError as exc:
+        return held, False, f"{said}; clearing it failed: {exc.reason}"
+    return held, True, f"{said}; cleared"
 
 
 async def _upload_vehicle(
@@ -208,6 +240,7 @@ async def _upload_vehicle(
     plan: Mapping[int, Sequence[Item]],
     policy: Policy,
     on_progress: ProgressCallback | None,
+    keep_partial: bool = False,
 ) -> UploadReport:
     t0 = time.monotonic()
     v = net.fleet.find(ref)
@@ -228,10 +261,13 @@ async def _upload_vehicle(
         resends += tx.resends
         ignored += sum(n for _, n in tx.ignored)
         if not tx.ok:
+            held, cleared, said = await after_failed_upload(
+                net, v.key, mtype, policy, keep_partial=keep_partial
+            )
             return UploadReport(
                 v.key, v.sysid, False,
-                f"{mission_type_name(mtype)} upload failed: {tx.error}",
-                done, resends, ignored, time.monotonic() - t0,
+                f"{mission_type_name(mtype)} upload failed: {tx.error}; {said}",
+                done, resends, ignored, time.monotonic() - t0, held=held, cleared=cleared,
             )  # fmt: skip
         done[mission_type_name(mtype)] = len(items)
     return UploadReport(v.key, v.sysid, True, "", done, resends, ignored, time.monotonic() - t0)
@@ -242,15 +278,21 @@ async def upload_fleet(
     plans: Mapping[VehicleRef, Mapping[int, Sequence[Item]]],
     policy: Policy | None = None,
     on_progress: ProgressCallback | None = None,
+    *,
+    keep_partial: bool = False,
 ) -> dict[int, UploadReport]:
     """Upload to every vehicle at once: ``plans`` maps a vehicle to {mission_type: items}.
-    Returns a report per vehicle, keyed by sysid; a failed vehicle does not stop the others."""
+    Returns a report per vehicle, keyed by sysid; a failed vehicle does not stop the others.
+    After a failed upload the vehicle's items of that type are downloaded (``held``) and,
+    unless ``keep_partial``, cleared (:func:`after_failed_upload`)."""
     policy = policy or Policy()
     tasks: dict[int, asyncio.Task[UploadReport]] = {}
     async with asyncio.TaskGroup() as tg:
         for ref, plan in plans.items():
             sysid = ref.sysid if isinstance(ref, VehicleKey) else int(ref)
-            tasks[sysid] = tg.create_task(_upload_vehicle(net, ref, plan, policy, on_progress))
+            tasks[sysid] = tg.create_task(
+                _upload_vehicle(net, ref, plan, policy, on_progress, keep_partial)
+            )
     return {s: t.result() for s, t in tasks.items()}
 
 
@@ -265,6 +307,12 @@ FAILSAFE_ACTIONS: dict[str, tuple[int, int]] = {
     "land": (5, 3),
     "hold": (7, 1),
 }
+
+
+#: ArduPilot FENCE_TYPE bits (1 max altitude, 2 circle about home, 4 polygon, 8 min altitude)
+#: and FENCE_ACTION 1 (RTL, or LAND if it cannot).
+FENCE_TYPE_ALT_MAX, FENCE_TYPE_CIRCLE, FENCE_TYPE_POLYGON = 1, 2, 4
+FENCE_ACTION_RTL = 1
 
 
 @dataclass(frozen=True)
@@ -289,13 +337,24 @@ def failsafe_params(mission: Mission, autopilot: int) -> tuple[ParamSetting, ...
             out += [ParamSetting("FS_GCS_ENABLE", ap_action, True),
                     ParamSetting("FS_GCS_TIMEOUT", fs.timeout_s)]  # fmt: skip
     g = mission.geofence
-    if g is not None:
+    zones = bool(mission.obstacles)
+    if g is not None or zones:
         if px4:
-            out += [ParamSetting("GF_ACTION", 3, True),  # 3 = Return
-                    ParamSetting("GF_MAX_VER_DIST", g.max_altitude_m)]  # fmt: skip
+            # GF_ACTION 3 = Return; the uploaded fence items are enforced whenever GF_ACTION is
+            # not 0. GF_MAX_HOR_DIST 0: no circle about home; GF_MAX_VER_DIST 0: no ceiling.
+            out += [ParamSetting("GF_ACTION", 3, True),
+                    ParamSetting("GF_MAX_HOR_DIST", 0.0),
+                    ParamSetting("GF_MAX_VER_DIST", g.max_altitude_m if g else 0.0)]  # fmt: skip
         else:
-            out += [ParamSetting("FENCE_ENABLE", 1, True),
-                    ParamSetting("FENCE_ALT_MAX", g.max_altitude_m)]  # fmt: skip
+            # FENCE_TYPE: 1 max altitude + 4 polygon (inclusion and exclusion polygons and
+            # circles from the fence items); never 2, the circle of FENCE_RADIUS about home
+            # (ArduCopter's default 7). FENCE_ENABLE last, so no other type is ever enabled.
+            fence_type = (FENCE_TYPE_ALT_MAX if g else 0) | FENCE_TYPE_POLYGON
+            out += [ParamSetting("FENCE_TYPE", fence_type, True),
+                    ParamSetting("FENCE_ACTION", FENCE_ACTION_RTL, True)]  # fmt: skip
+            if g is not None:
+                out.append(ParamSetting("FENCE_ALT_MAX", g.max_altitude_m))
+            out.append(ParamSetting("FENCE_ENABLE", 1, True))
     return tuple(out)
 
 
@@ -355,6 +414,48 @@ async def set_param(
     return got
 
 
+async def read_param(
+    net: Network, ref: VehicleRef, name: str, *, integer: bool = False, policy: Policy | None = None
+) -> float:
+    """PARAM_REQUEST_READ by name (resent per ``policy``): the value the vehicle holds, decoded
+    its way (PX4 integers bytewise); MissionProtocolError if no PARAM_VALUE came."""
+    policy = policy or Policy()
+    v = net.fleet.get(ref)
+    bytewise = v.autopilot == MAV_AUTOPILOT_PX4
+    try:
+        m = await net.request(
+            v.key,
+            msgs.param_request_read(v.sysid, name, target_component=v.compid),
+            "PARAM_VALUE",
+            lambda m: _param_id(m.param_id) == name,
+            timeout=policy.timeout_s,
+            attempts=policy.retries + 1,
+        )
+    except TimeoutError:
+        raise MissionProtocolError(
+            v.sysid,
+            "failsafe set-up",
+            f"no PARAM_VALUE for {name} after {policy.retries + 1} x {policy.timeout_s:g} s "
+            "of PARAM_REQUEST_READ",
+        ) from None
+    return _param_value(float(m.param_value), integer, bytewise)
+
+
+async def read_back(
+    net: Network, ref: VehicleRef, setting: ParamSetting, policy: Policy | None = None
+) -> float:
+    """Read ``setting`` back (:func:`read_param`) and check it; MissionProtocolError naming
+    the parameter, what was set and what the vehicle holds if they differ."""
+    got = await read_param(net, ref, setting.name, integer=setting.integer, policy=policy)
+    if not math.isclose(got, setting.value, rel_tol=1e-6, abs_tol=1e-4):
+        raise MissionProtocolError(
+            net.fleet.get(ref).sysid,
+            "failsafe set-up",
+            f"{setting.name} reads back {got:g} after it was set to {setting.value:g}",
+        )
+    return got
+
+
 async def _params_vehicle(
     net: Network, report: UploadReport, settings: Sequence[ParamSetting], policy: Policy
 ) -> UploadReport:
@@ -364,6 +465,8 @@ async def _params_vehicle(
     try:
         for s in settings:
             values[s.name] = await set_param(net, report.key, s, policy)
+        for s in settings:  # every one read back once all are set: nothing changed another
+            values[s.name] = await read_back(net, report.key, s, policy)
     except MissionProtocolError as exc:
         return UploadReport(
             report.key, report.sysid, False, exc.reason, report.items, report.resends,
@@ -408,18 +511,21 @@ async def prepare_failsafe(
     earth_radius_m: float = EARTH_RADIUS_M,
     on_progress: ProgressCallback | None = None,
     strict: bool = True,
+    keep_partial: bool = False,
 ) -> dict[int, UploadReport]:
     """Upload every vehicle's fallback route (and fence, rally points), then set its failsafe
     and fence parameters (:func:`failsafe_params`; PARAM_SET, waiting for each echo).
 
-    Returns a report per sysid (``params``: the values now in force). ``strict``: raise a
-    FleetError naming every vehicle that is not ready (the orchestrator then must not take
-    off). The vehicles must have been discovered (``net.wait_vehicles``) first.
+    Every parameter is then read back (PARAM_REQUEST_READ) and compared: a mismatch fails
+    the vehicle. A failed upload is cleared from the vehicle unless ``keep_partial``
+    (:func:`upload_fleet`). Returns a report per sysid (``params``: the values read back).
+    ``strict``: raise a FleetError naming every vehicle that is not ready (the orchestrator
+    then must not take off). The vehicles must have been discovered (``net.wait_vehicles``) first.
     """
     policy = policy or Policy()
     sysids = list(sysids)
     plans = fallback_plans(net, sysids, mission, geodesy=geodesy, earth_radius_m=earth_radius_m)
-    reports = await upload_fleet(net, plans, policy, on_progress)
+    reports = await upload_fleet(net, plans, policy, on_progress, keep_partial=keep_partial)
     async with asyncio.TaskGroup() as tg:
         tasks = {
             s: tg.create_task(

@@ -191,3 +191,26 @@ async def test_fleet_report_names_the_failed_vehicle_only() -> None:
             "MISSION upload failed: vehicle refused item 1: MAV_MISSION_ERROR" in reports[4].error
         )
         assert reports[4].items == {}
+
+
+@pytest.mark.parametrize("keep_partial", [False, True])
+async def test_after_a_refused_upload_the_report_says_what_the_vehicle_holds(
+    keep_partial: bool,
+) -> None:
+    """sitl_mock keeps the old mission on a failed upload (as PX4); ArduPilot would hold the
+    items before the refused one. Either way the report says how many it holds and, unless
+    keep_partial, the ground station clears them."""
+    m = small_mission()
+    async with mock_swarm(m) as swarm, connected(swarm) as net, asyncio.timeout(30):
+        old = waypoints(4)
+        await upload(net, 4, old, policy=FAST)
+        swarm.faults(4).set(mission_fault="nack_item", mission_fault_seq=1)
+        plans = fallback_plans(net, m.sysids, m, geodesy="flat")
+        reports = await upload_fleet(net, plans, FAST, keep_partial=keep_partial)
+        r = reports[4]
+        assert not r.ok and r.held == 4 and r.cleared is not keep_partial
+        said = "kept (--keep-partial)" if keep_partial else "cleared"
+        assert r.error.endswith(f"it holds 4 MISSION item(s); {said}")
+        swarm.faults(4).clear()
+        assert len(stored(swarm, 4, 0)) == (4 if keep_partial else 0)
+        assert all(reports[s].ok and reports[s].held is None for s in m.sysids if s != 4)
