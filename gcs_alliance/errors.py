@@ -70,14 +70,26 @@ class CommandError(GcsAllianceError):
     """A vehicle refused a command or did not answer it.
 
     ``sysid`` names the vehicle, ``command`` the MAV_CMD name, ``result`` the MAV_RESULT name
-    (or ``"TIMEOUT"``).
+    (or ``"TIMEOUT"``: no answer, ``detail`` says after how many tries), ``reason`` the
+    vehicle's own words (the STATUSTEXT it sent beside the refusal, "" if none). One line:
+    ``vehicle 2: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_FAILED: "PreArm: Battery
+    below minimum"`` or ``vehicle 2: MAV_CMD_NAV_LAND: no answer (no COMMAND_ACK after 4
+    tries)``.
     """
 
-    def __init__(self, sysid: int, command: str, result: str, detail: str = "") -> None:
+    def __init__(
+        self, sysid: int, command: str, result: str, detail: str = "", reason: str = ""
+    ) -> None:
         self.sysid = sysid
         self.command = command
         self.result = result
-        msg = f"vehicle {sysid}: {command} refused: {result}"
+        self.reason = reason
+        if result == "TIMEOUT":
+            msg = f"vehicle {sysid}: {command}: no answer"
+        else:
+            msg = f"vehicle {sysid}: {command} refused: {result}"
+        if reason:
+            msg += f": {reason!r}" if '"' in reason else f': "{reason}"'
         super().__init__(f"{msg} ({detail})" if detail else msg)
 
 

@@ -130,7 +130,7 @@ def cmd_arm(v: Vehicle, p: list[float], frame: int) -> int:
         if v.mode.behaviour in (Behaviour.RTL, Behaviour.LAND) and not force:
             return v.refuse(f"Arm: Mode {v.mode.name} not armable")
         if v.battery_fraction() <= 0.0:
-            return v.refuse("PreArm: Battery empty")
+            return v.refuse("PreArm: Battery below minimum")
         v.armed = True
         v.statustext("Arming motors", mavlink.MAV_SEVERITY_INFO)
         if v.mode.behaviour == Behaviour.AUTO:

@@ -210,6 +210,8 @@ def apply_setpoint(v: Vehicle, msg: Any) -> None:
         s.ctrl[i] = _VELOCITY
     if v.p.name == "px4" or not use_pos_xy:
         v.ctx.sp_deadline[i] = v.ctx.now() + v.params.values["setpoint_timeout"]
+    else:  # ArduCopter: a position target has no timeout, nor does it leave one pending
+        v.ctx.sp_deadline[i] = math.inf
 
 
 def on_timeout(v: Vehicle) -> None:

@@ -45,9 +45,14 @@ ModeRole = Literal["guided", "hold", "brake", "land", "rtl", "mission"]
 
 #: The mode that plays each role, per autopilot (the orchestrator's vocabulary): ``guided``
 #: accepts setpoints; ``hold`` stays put; ``brake`` stops as fast as it can, then holds.
+#: ArduPilot's ``hold`` is GUIDED plus a position-only target at the vehicle's position and
+#: altitude (``VehicleCommands.set_role_mode`` sends it): LOITER, ALT_HOLD and POSHOLD read the
+#: pilot's throttle, and with no RC an ArduCopter descends in them at 2.5 m/s, lands and
+#: disarms (docs/mavlink.md). Position targets have no guided timeout. PX4's is AUTO.LOITER.
+#: Modes that need a pilot's sticks are never a role's mode (:data:`NEEDS_PILOT`).
 ROLE_MODES: dict[int, dict[ModeRole, str]] = {
     MAV_AUTOPILOT_ARDUPILOTMEGA: {
-        "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE", "land": "LAND", "rtl": "RTL",
+        "guided": "GUIDED", "hold": "GUIDED", "brake": "BRAKE", "land": "LAND", "rtl": "RTL",
         "mission": "AUTO",
     },
     MAV_AUTOPILOT_PX4: {
@@ -55,6 +60,13 @@ ROLE_MODES: dict[int, dict[ModeRole, str]] = {
         "mission": "MISSION",
     },
 }  # fmt: skip
+
+
+#: ArduCopter modes that read the pilot's throttle: not a hold without RC.
+NEEDS_PILOT: frozenset[str] = frozenset({"LOITER", "ALT_HOLD", "POSHOLD", "STABILIZE", "ACRO"})
+
+#: Roles whose ArduPilot mode is GUIDED with a position-hold target sent after the switch.
+HOLD_TARGET_ROLES: frozenset[str] = frozenset({"hold"})
 
 
 def role_mode(autopilot: int, role: ModeRole) -> str:

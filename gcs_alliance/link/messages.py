@@ -23,6 +23,7 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
 MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 # SET_POSITION_TARGET_LOCAL_NED type_mask bits: a set bit means "ignore this field".
@@ -343,6 +344,41 @@ def set_position_target_local_ned(
             ("afz", float(az)),
             ("yaw", 0.0 if yaw is None else float(yaw)),
             ("yaw_rate", 0.0 if yaw_rate is None else float(yaw_rate)),
+        ),
+    )
+
+
+def set_position_target_global_int(
+    target_system: int,
+    *,
+    time_boot_ms: int,
+    lat_int: int,
+    lon_int: int,
+    alt_m: float,
+    frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    target_component: int = MAV_COMP_ID_AUTOPILOT1,
+) -> OutMessage:
+    """A position-only SET_POSITION_TARGET_GLOBAL_INT (degE7, ``alt_m`` in ``frame``: default
+    above home)."""
+    return OutMessage(
+        "SET_POSITION_TARGET_GLOBAL_INT",
+        (
+            ("time_boot_ms", int(time_boot_ms) & 0xFFFFFFFF),
+            ("target_system", target_system),
+            ("target_component", target_component),
+            ("coordinate_frame", frame),
+            ("type_mask", TYPE_MASK_POSITION),
+            ("lat_int", int(lat_int)),
+            ("lon_int", int(lon_int)),
+            ("alt", float(alt_m)),
+            ("vx", 0.0),
+            ("vy", 0.0),
+            ("vz", 0.0),
+            ("afx", 0.0),
+            ("afy", 0.0),
+            ("afz", 0.0),
+            ("yaw", 0.0),
+            ("yaw_rate", 0.0),
         ),
     )
 

@@ -21,7 +21,9 @@ Everything here goes through the network's public API: ``fleet``, ``config``, ``
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+from collections import deque
 from collections.abc import Collection, Iterable
 from typing import TYPE_CHECKING
 
@@ -30,6 +32,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs_alliance.core.health import LinkHealth
 from gcs_alliance.errors import CommandError
 from gcs_alliance.fleet.modes import (
+    HOLD_TARGET_ROLES,
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_PX4,
     MAV_MODE_FLAG_SAFETY_ARMED,
     ModeRole,
@@ -59,6 +63,11 @@ log = logging.getLogger(__name__)
 #: (link id, sysid, compid, command): what a COMMAND_ACK is matched by
 AckKey = tuple[int, int, int, int]
 ONLY_ACCEPTED: tuple[int, ...] = (MAV_RESULT_ACCEPTED,)
+#: A refusal's reason: the vehicle's STATUSTEXTs (severity up to WARNING) from this long before
+#: the refusing COMMAND_ACK to this long after it (s; ArduPilot sends "PreArm: ..." / "Arm: ..."
+#: within ~30 ms of the ACK, docs/mavlink.md). Only a refusal waits, and only until one came.
+REASON_BEFORE_S, REASON_AFTER_S = 0.3, 0.5
+MAV_SEVERITY_WARNING = 4
 
 
 class VehicleCommands:
@@ -78,7 +87,11 @@ class VehicleCommands:
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
             "telemetry_requests_failed": 0,
         }  # fmt: skip
+        #: (link id, sysid) -> recent (time, text) of its STATUSTEXTs, and a wake-up for each
+        self._texts: dict[tuple[int, int], deque[tuple[float, str]]] = {}
+        self._text_seen: dict[tuple[int, int], asyncio.Event] = {}
         net.on_message("COMMAND_ACK", self._on_ack)
+        net.on_message("STATUSTEXT", self._on_statustext)
         net.on_vehicle(self._on_vehicle)
 
     # --- the retry cycle --------------------------------------------------------------------
@@ -162,12 +175,17 @@ class VehicleCommands:
         name = command_name(command)
         if state.phase is CommandPhase.TIMED_OUT:
             stats["timeouts"] += 1
-            attempts = state.attempt
-            raise CommandError(v.sysid, name, "TIMEOUT", f"no COMMAND_ACK after {attempts} sends")
+            tries = f"{state.attempt} tr{'y' if state.attempt == 1 else 'ies'}"
+            if state.in_progress_acks:
+                detail = f"IN_PROGRESS, then no final COMMAND_ACK after {tries}"
+            else:
+                detail = f"no COMMAND_ACK after {tries}"
+            raise CommandError(v.sysid, name, "TIMEOUT", detail)
         assert state.result is not None
         if state.result not in accept:
             stats["refused"] += 1
-            raise CommandError(v.sysid, name, result_name(state.result))
+            reason = await self._reason(v, net.now())
+            raise CommandError(v.sysid, name, result_name(state.result), reason=reason)
         stats["accepted"] += 1
         return state.result
 
@@ -182,6 +200,38 @@ class VehicleCommands:
         if inbox.full():
             inbox.get_nowait()
         inbox.put_nowait(int(m.result))
+
+    def _on_statustext(self, m: MAVLinkMessage, link: Link) -> None:
+        if int(m.severity) > MAV_SEVERITY_WARNING:
+            return
+        raw = m.text
+        text = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
+        key = (link.id, m._header.srcSystem)
+        self._texts.setdefault(key, deque(maxlen=16)).append((self._net.now(), text.strip("\x00 ")))
+        seen = self._text_seen.pop(key, None)
+        if seen is not None:
+            seen.set()
+
+    async def _reason(self, v: Vehicle, t_ack: float) -> str:
+        """The vehicle's STATUSTEXTs from REASON_BEFORE_S before the refusing ack; if none came,
+        the first within REASON_AFTER_S after it (waited for, wall time). "" if none."""
+        key = (v.link, v.sysid)
+
+        def texts() -> list[str]:
+            recent = self._texts.get(key, ())
+            found = [t for when, t in recent if when >= t_ack - REASON_BEFORE_S and t]
+            return list(dict.fromkeys(found))
+
+        found = texts()
+        if not found:
+            seen = self._text_seen.setdefault(key, asyncio.Event())
+            try:
+                async with asyncio.timeout(REASON_AFTER_S):
+                    await seen.wait()
+            except TimeoutError:
+                return ""
+            found = texts()
+        return "; ".join(found)
 
     # --- vehicle actions --------------------------------------------------------------------
 
@@ -264,8 +314,10 @@ class VehicleCommands:
         self, refs: Iterable[VehicleRef] | None = None, role: ModeRole = "brake"
     ) -> dict[VehicleKey, str]:
         """Put vehicles (default: every one not LOST) in the mode playing ``role`` for their
-        autopilot (``brake``: ArduCopter BRAKE, PX4 HOLD), concurrently. Never raises: returns
-        vehicle -> "OK" or the error text (for the Ctrl-C / fatal-error path)."""
+        autopilot (``brake``: ArduCopter BRAKE, PX4 HOLD; ``hold``: ArduPilot GUIDED plus a
+        position-hold target, :meth:`hold_position`; PX4 HOLD = AUTO.LOITER), concurrently.
+        Never raises: returns vehicle -> "OK" or the error text (for the Ctrl-C / fatal-error
+        path)."""
         fleet, now = self._net.fleet, self._net.now()
         if refs is None:
             targets = [v for v in fleet if v.health(now) is not LinkHealth.LOST]
@@ -273,14 +325,64 @@ class VehicleCommands:
             targets = [fleet.get(r) for r in refs]
 
         async def one(v: Vehicle) -> str:
+            target = role in HOLD_TARGET_ROLES and v.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+            mode = role_mode(v.autopilot, role)
             try:
-                await self.set_mode(v.key, role_mode(v.autopilot, role))
+                # the target is where the vehicle is now: sent at once if it is already guided
+                # (it stops now, not after the mode's ack), and again once the mode is shown
+                hold = None
+                if target:  # no position yet: GUIDED alone (it brakes and holds, docs)
+                    with contextlib.suppress(ValueError):
+                        hold = self.hold_message(v.key)
+                if hold is not None and v.mode == mode:
+                    await self._net.send(v.key, hold)
+                await self.set_mode(v.key, mode)
+                if hold is not None:
+                    await self.hold_position(v.key, message=hold)
             except (CommandError, ValueError) as exc:
                 return str(exc)
             return "OK"
 
         results = await asyncio.gather(*(one(v) for v in targets))
         return {v.key: r for v, r in zip(targets, results, strict=True)}
+
+    async def hold_position(
+        self, ref: VehicleRef, *, message: OutMessage | None = None, repeats: int = 3
+    ) -> None:
+        """Send a position-hold target (:meth:`hold_message`, or ``message``) ``repeats`` times
+        0.1 s apart in case one is lost. In GUIDED, ArduCopter flies there and stays: a
+        position target has no guided timeout (docs/mavlink.md)."""
+        hold = self.hold_message(ref) if message is None else message
+        for i in range(repeats):
+            if i:
+                await asyncio.sleep(0.1)
+            await self._net.send(ref, hold)
+
+    def hold_message(self, ref: VehicleRef) -> OutMessage:
+        """A position-only SET_POSITION_TARGET_LOCAL_NED (mask 0x0DF8) at the vehicle's last
+        LOCAL_POSITION_NED (its own frame: position and altitude); without one, the same as
+        SET_POSITION_TARGET_GLOBAL_INT at its last GLOBAL_POSITION_INT (relative altitude).
+        ValueError if it reported neither."""
+        net = self._net
+        v = net.fleet.get(ref)
+        lp, gp = v.message("LOCAL_POSITION_NED"), v.message("GLOBAL_POSITION_INT")
+        if lp is not None:
+            return msgs.set_position_target_local_ned(
+                v.sysid,
+                time_boot_ms=net.time_boot_ms(),
+                position=(float(lp.x), float(lp.y), float(lp.z)),
+                target_component=v.compid,
+            )
+        if gp is not None:
+            return msgs.set_position_target_global_int(
+                v.sysid,
+                time_boot_ms=net.time_boot_ms(),
+                lat_int=int(gp.lat),
+                lon_int=int(gp.lon),
+                alt_m=gp.relative_alt / 1000.0,
+                target_component=v.compid,
+            )
+        raise ValueError(f"vehicle {v.sysid}: no position reported, cannot hold it there")
 
     # --- telemetry rates --------------------------------------------------------------------
 

@@ -8,10 +8,9 @@ executes them: it is the one module of the operator's side that talks to the lin
 changes and LAND through :class:`Network`); a user interface only serializes what
 :meth:`Operator.view` returns and posts commands to :meth:`Operator.execute`.
 
-"Hold" is the network's ``hold`` role as it is today (``fleet/modes.py``: ArduCopter LOITER,
-PX4 HOLD). LOITER is not a safe hold for a copter without an RC link (it descends with the
-throttle stick at zero); what ``hold`` means is being fixed in the link layer, and this module
-will follow it unchanged.
+"Hold" (pause, a vehicle's hold) is the network's ``hold`` role (``fleet/modes.py``):
+ArduPilot GUIDED with a position-hold target at the vehicle's position and altitude, PX4
+AUTO.LOITER; never LOITER, which an ArduCopter without RC flies down to the ground.
 """
 
 from __future__ import annotations

@@ -65,10 +65,11 @@ def test_loss_and_latency_mission_completes_with_separation(tmp_path: Path) -> N
 
 def test_vehicle_that_refuses_to_arm_stops_the_preflight(tmp_path: Path) -> None:
     def empty_battery(swarm: Any) -> None:
-        swarm.faults(3).set(battery_drain_per_s=1.0)  # flat in 1 s: "PreArm: Battery empty"
+        swarm.faults(3).set(battery_drain_per_s=1.0)  # flat in 1 s: "PreArm: Battery below minimum"
 
     with pytest.raises(PreflightError) as info:
         asyncio.run(fly_on_swarm(paper(), tmp_path, setup=empty_battery))
     message = str(info.value)
     assert "vehicle 3" in message and "MAV_CMD_COMPONENT_ARM_DISARM" in message
     assert "MAV_RESULT_FAILED" in message and "none took off" in message
+    assert '"PreArm: Battery below minimum"' in message  # the vehicle's own reason

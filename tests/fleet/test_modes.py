@@ -83,10 +83,12 @@ def test_unknown_names_and_autopilots() -> None:
 
 
 def test_role_modes_exist_in_the_tables() -> None:
-    from gcs_alliance.fleet.modes import ROLE_MODES, role_mode
+    from gcs_alliance.fleet.modes import NEEDS_PILOT, ROLE_MODES, role_mode
 
     assert role_mode(APM, "guided") == "GUIDED" and role_mode(PX4, "guided") == "OFFBOARD"
     assert role_mode(APM, "brake") == "BRAKE" and role_mode(PX4, "hold") == "HOLD"
+    assert role_mode(APM, "hold") == "GUIDED"  # with a position-hold target, never LOITER
+    assert not set(ROLE_MODES[APM].values()) & NEEDS_PILOT  # no role needs a pilot's sticks
     for autopilot, roles in ROLE_MODES.items():
         for name in roles.values():
             mode_request(autopilot, QUAD, name)  # each is a real, settable mode

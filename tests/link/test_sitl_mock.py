@@ -160,7 +160,10 @@ async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> Non
                 "MAV_CMD_NAV_TAKEOFF",
                 expected,
             )
-            assert str(info.value) == f"vehicle 3: MAV_CMD_NAV_TAKEOFF refused: {expected}"
+            assert info.value.reason == "Takeoff: not armed"  # the vehicle's STATUSTEXT
+            assert str(info.value) == (
+                f'vehicle 3: MAV_CMD_NAV_TAKEOFF refused: {expected}: "Takeoff: not armed"'
+            )
             assert not net.fleet.get(3).armed
         finally:
             await net.__aexit__(None, None, None)
@@ -244,3 +247,53 @@ async def test_shared_port_several_sysids_on_one_link_and_tcp() -> None:
             tcp = await net.add_link(swarm.urls(2)["pymavlink_tcp"])
             v = await net.wait_vehicle(VehicleKey(tcp.id, 2), timeout=5.0)
             assert await net.commands.set_message_interval(v.key, "ATTITUDE", 2.0) == 0
+
+
+async def test_hold_keeps_position_and_altitude_armed_for_40_vehicle_seconds(swarm: Swarm) -> None:
+    """The "hold" role after guided flight at 5 m/s: ArduPilot GUIDED with a position-hold
+    target (no guided timeout), PX4 AUTO.LOITER; 40 s of vehicle time later the vehicle is in
+    that mode, armed, where it stopped and at its altitude."""
+    px4 = swarm.cfg.autopilot == "px4"
+    async with asyncio.timeout(60):
+        net = await connected(swarm, NetworkConfig())
+        try:
+            await swarm.wait_sim_time(1.5, timeout=5.0)
+            if not px4:
+                await net.commands.set_mode(2, "GUIDED")
+            await net.commands.arm(2)
+            await net.commands.takeoff(2, 20.0)
+            await net.expect("LOCAL_POSITION_NED", lambda m: m.z < -19.0, ref=2, timeout=10.0)
+            stream = asyncio.get_running_loop().create_task(_stream(swarm, net, 2, (5.0, 0.0, 0.0)))
+            try:
+                if px4:
+                    await _until(swarm, swarm.vehicle(2).offboard_signal)
+                    await net.commands.set_mode(2, "OFFBOARD")
+                await net.expect(
+                    "LOCAL_POSITION_NED", lambda m: abs(m.vx - 5.0) < 0.3, ref=2, timeout=10.0
+                )
+            finally:
+                stream.cancel()
+            at_hold = np.array(net.fleet.get(2).state_ned()[:3])  # type: ignore[index]
+            assert await net.commands.set_role_mode([2], "hold") == {net.fleet.get(2).key: "OK"}
+            v = net.fleet.get(2)
+            assert v.mode == ("HOLD" if px4 else "GUIDED")
+            await swarm.wait_sim_time(swarm.sim_time + 10.0, timeout=30.0)  # stopped
+            settled = swarm.true_state().positions[1].copy()
+            assert np.linalg.norm(settled[:2] - at_hold[:2]) < 15.0  # its stopping distance
+            if not px4:  # flown back to the position target, where it was when told to hold
+                sp = swarm.vehicle(2).last_setpoint
+                assert sp is not None and sp.type_mask == 0x0DF8
+                assert np.linalg.norm(settled - (sp.x, sp.y, sp.z)) < 1.0
+                assert np.linalg.norm(settled[:2] - at_hold[:2]) < 4.0
+            t_end = swarm.sim_time + 40.0
+            worst = 0.0
+            while swarm.sim_time < t_end:
+                await swarm.wait_sim_time(min(t_end, swarm.sim_time + 1.0), timeout=20.0)
+                here = swarm.true_state().positions[1]
+                worst = max(worst, float(np.linalg.norm(here - settled)))
+            assert worst < 2.0, f"drifted {worst:.1f} m while holding"
+            assert -swarm.true_state().positions[1][2] == pytest.approx(20.0, abs=2.0)
+            assert v.armed and v.mode == ("HOLD" if px4 else "GUIDED")
+            assert swarm.vehicle(2).armed
+        finally:
+            await net.__aexit__(None, None, None)

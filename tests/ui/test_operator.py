@@ -50,7 +50,10 @@ async def test_pause_resume_and_a_live_objective(tmp_path: Path) -> None:
         await seat.wait_for(lambda: seat.count("alliance_formed") >= 2)
         out = await op.execute(parse_command({"kind": "pause"}))
         assert out.ok, out
-        assert set(seat.modes().values()) == {"LOITER"}  # the hold role, as the network has it
+        # the hold role: GUIDED with a position-hold target (never LOITER, which descends)
+        assert set(seat.modes().values()) == {"GUIDED"}
+        held = [seat.swarm.vehicle(k).last_setpoint for k in seat.swarm.keys]
+        assert all(sp is not None and sp.type_mask == 0x0DF8 for sp in held)
         paused_t = op.loop.mission_time
         sim_t = seat.swarm.sim_time
         await seat.swarm.wait_sim_time(sim_t + 5.0, timeout=60.0)
