@@ -207,7 +207,8 @@ class VehicleCommands:
         raw = m.text
         text = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
         key = (link.id, m._header.srcSystem)
-        self._texts.setdefault(key, deque(maxlen=16)).append((self._net.now(), text.strip("\x00 ")))
+        one_line = " ".join(text.strip("\x00").split())  # the CLI prints a refusal in one line
+        self._texts.setdefault(key, deque(maxlen=16)).append((self._net.now(), one_line))
         seen = self._text_seen.pop(key, None)
         if seen is not None:
             seen.set()

@@ -295,3 +295,24 @@ async def test_set_mode_not_reached_and_unknown(rig: RigT) -> None:
     with pytest.raises(CommandError) as info:
         await net.commands.set_mode(3, "WARP")
     assert info.value.result == "UNKNOWN_MODE" and "GUIDED" in str(info.value)
+
+
+async def test_refusal_names_the_vehicles_reason_sent_just_after_the_ack(rig: RigT) -> None:
+    """ArduPilot's "PreArm: ..." may come a little after the refusing COMMAND_ACK: the reason
+    waits for it (at most 0.5 s); an older STATUSTEXT (> 0.3 s before) is not the reason."""
+    net, veh, _ = rig
+    veh.transport.inject(veh.frame(mavlink.MAVLink_statustext_message(2, b"PreArm: stale", 0, 0)))
+    await asyncio.sleep(0.35)  # the network's (monotonic) clock: > 0.3 s old at the refusal
+    veh.script[ARM] = [mavlink.MAV_RESULT_FAILED]
+    task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+    await asyncio.sleep(0.05)  # the ack came and the refusal waits for a reason
+    assert not task.done()
+    text = b"PreArm: Battery below\nminimum"
+    veh.transport.inject(veh.frame(mavlink.MAVLink_statustext_message(2, text, 0, 0)))
+    with pytest.raises(CommandError) as info:
+        await task
+    assert info.value.reason == "PreArm: Battery below minimum"
+    assert str(info.value) == (
+        "vehicle 3: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_FAILED: "
+        '"PreArm: Battery below minimum"'
+    )
