@@ -198,7 +198,7 @@ async def test_command_timeout_names_vehicle_and_command(rig: RigT) -> None:
     e = info.value
     assert (e.sysid, e.command, e.result) == (3, "MAV_CMD_NAV_LAND", "TIMEOUT")
     assert len(veh.commands) == 3
-    assert "vehicle 3: MAV_CMD_NAV_LAND refused: TIMEOUT" in str(e)
+    assert str(e) == "vehicle 3: MAV_CMD_NAV_LAND: no answer (no COMMAND_ACK after 3 tries)"
 
 
 async def test_refusal_raises_with_the_mav_result(rig: RigT) -> None:
@@ -235,7 +235,9 @@ async def test_in_progress_without_final_ack_times_out(rig: RigT) -> None:
     task = asyncio.create_task(net.commands.command(3, TAKEOFF))
     await clock.waiting(IN_PROGRESS_WAIT)
     clock.advance(IN_PROGRESS_WAIT)
-    with pytest.raises(CommandError, match="TIMEOUT"):
+    with pytest.raises(
+        CommandError, match=r"no answer \(IN_PROGRESS, then no final COMMAND_ACK after 1 try\)"
+    ):
         await task
     assert len(veh.commands) == 1
 
@@ -293,3 +295,24 @@ async def test_set_mode_not_reached_and_unknown(rig: RigT) -> None:
     with pytest.raises(CommandError) as info:
         await net.commands.set_mode(3, "WARP")
     assert info.value.result == "UNKNOWN_MODE" and "GUIDED" in str(info.value)
+
+
+async def test_refusal_names_the_vehicles_reason_sent_just_after_the_ack(rig: RigT) -> None:
+    """ArduPilot's "PreArm: ..." may come a little after the refusing COMMAND_ACK: the reason
+    waits for it (at most 0.5 s); an older STATUSTEXT (> 0.3 s before) is not the reason."""
+    net, veh, _ = rig
+    veh.transport.inject(veh.frame(mavlink.MAVLink_statustext_message(2, b"PreArm: stale", 0, 0)))
+    await asyncio.sleep(0.35)  # the network's (monotonic) clock: > 0.3 s old at the refusal
+    veh.script[ARM] = [mavlink.MAV_RESULT_FAILED]
+    task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+    await asyncio.sleep(0.05)  # the ack came and the refusal waits for a reason
+    assert not task.done()
+    text = b"PreArm: Battery below\nminimum"
+    veh.transport.inject(veh.frame(mavlink.MAVLink_statustext_message(2, text, 0, 0)))
+    with pytest.raises(CommandError) as info:
+        await task
+    assert info.value.reason == "PreArm: Battery below minimum"
+    assert str(info.value) == (
+        "vehicle 3: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_FAILED: "
+        '"PreArm: Battery below minimum"'
+    )
