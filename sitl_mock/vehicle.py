@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import commands, failsafes, mission_exec, params, setpoints, telemetry
 from sitl_mock import missions as ms
+from sitl_mock.ap_missions import ArduPilotMissionServer
 from sitl_mock.codec import Encoder
 from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
@@ -122,11 +123,20 @@ class Vehicle:
             bytewise=self.p.name == "px4",
         )
         self.apply_params()
-        self.mission = ms.MissionServer(
-            fault=lambda: self.faults.mission_fault,
-            on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
-            first_current=self.p.mission_starts_at,
-        )
+        self.mission: ms.MissionServer
+        if self.p.name == "ardupilot":
+            self.mission = ArduPilotMissionServer(
+                fault=lambda: self.faults.mission_fault,
+                on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
+                home=self.home_item,
+                clock=ctx.now,
+            )
+        else:
+            self.mission = ms.MissionServer(
+                fault=lambda: self.faults.mission_fault,
+                on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
+                first_current=self.p.mission_starts_at,
+            )
         self.last_setpoint: Any = None  # last accepted SET_POSITION_TARGET_* (for the echo)
         self.last_setpoint_t = -math.inf  # sim time of the last setpoint seen in any mode
         self.mission_running = False
@@ -176,6 +186,15 @@ class Vehicle:
         s.v_max[i] = v["v_max"]
         s.u_max[i] = v["u_max"]
         self.ctx.wp_radius[i] = v["wp_radius"]
+
+    def home_item(self) -> ms.MissionItem:
+        """Home as ArduPilot lists it as mission item 0 (frame 0, altitude AMSL)."""
+        lat, lon, alt = self.home_global
+        return ms.MissionItem(
+            seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT,
+            current=0, autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+            x=round(lat * 1e7), y=round(lon * 1e7), z=float(alt), mission_type=0,
+        )  # fmt: skip
 
     # -- output -----------------------------------------------------------------------------
     def send(self, msg: Any) -> None:

@@ -4,12 +4,16 @@ Network connected to every vehicle, all on loopback with ephemeral ports."""
 from __future__ import annotations
 
 import contextlib
-from collections.abc import AsyncIterator
+import dataclasses
+from collections.abc import AsyncIterator, Sequence
 from pathlib import Path
 
 from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.mission import Mission, load_mission
+from gcs_alliance.mission.items import Item
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.ap_missions import normalised
+from sitl_mock.missions import MissionItem
 
 HERE = Path(__file__).parent
 SMALL = HERE / "small_mission.yaml"
@@ -38,3 +42,18 @@ async def connected(swarm: Swarm, **config: object) -> AsyncIterator[Network]:
             await net.add_link(swarm.urls(key)["pymavlink"])
         await net.wait_vehicles(list(swarm.keys), timeout=5.0)
         yield net
+
+
+def held_by(swarm: Swarm, sysid: int, mission_type: int, items: Sequence[Item]) -> tuple[Item, ...]:
+    """What vehicle ``sysid`` holds after ``items`` were uploaded: as sent on PX4; on ArduPilot
+    the mission list has the vehicle's home as item 0 and items normalised as ArduCopter stores
+    them (docs/mavlink.md, Scenario 1)."""
+    v = swarm.vehicle(sysid)
+    if v.p.name != "ardupilot" or mission_type != 0 or not items:
+        return tuple(items)
+    mine = [v.home_item(), *(normalised(ms_item(it)) for it in items[1:])]
+    return tuple(Item(**dataclasses.asdict(it)) for it in mine)
+
+
+def ms_item(it: Item) -> MissionItem:
+    return MissionItem(**dataclasses.asdict(it))

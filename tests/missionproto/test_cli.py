@@ -15,7 +15,7 @@ from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
 from gcs_alliance.missionproto.protocol import same_items
 from sitl_mock import Swarm
 
-from .conftest import SMALL, mock_swarm, small_mission
+from .conftest import SMALL, held_by, mock_swarm, small_mission
 from .test_mock_round_trip import stored
 
 pytestmark = pytest.mark.network
@@ -59,7 +59,10 @@ async def test_upload_download_clear(tmp_path: Path, capsys: pytest.CaptureFixtu
         for s in m.sysids:
             want = vehicle_items(m, routes[s], home_item=True, geodesy="flat")
             for mtype, items in want.items():
-                assert same_items(stored(swarm, s, mtype), items), (s, mtype)
+                assert same_items(stored(swarm, s, mtype), held_by(swarm, s, mtype, items)), (
+                    s,
+                    mtype,
+                )
             params = swarm.vehicle(s).params.values
             assert params["gcs_failsafe"] == 2 and params["gcs_timeout"] == 3
             assert params["fence_enable"] == 1 and params["fence_alt_max"] == 150
@@ -92,7 +95,8 @@ async def test_missing_vehicle_named(capsys: pytest.CaptureFixture[str]) -> None
         code = await cli("mission", "upload", str(SMALL), *urls(swarm, [1, 2, 3, 4]), "--wait", "1")
         assert code == 1
         assert "vehicle(s) 5 not seen within 1 s" in capsys.readouterr().err
-        assert all(stored(swarm, s, 0) == () for s in swarm.keys)
+        # nothing uploaded: each lists its home alone, as a fresh ArduCopter does
+        assert all(len(stored(swarm, s, 0)) == 1 for s in swarm.keys)
 
 
 async def test_refusing_vehicle_fails_the_command(capsys: pytest.CaptureFixture[str]) -> None:

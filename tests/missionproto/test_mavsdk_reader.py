@@ -10,7 +10,7 @@ import pytest
 from gcs_alliance.mission.items import Item
 from gcs_alliance.missionproto.protocol import fallback_plans, same_items, upload_fleet
 
-from .conftest import connected, mock_swarm, small_mission
+from .conftest import connected, held_by, mock_swarm, small_mission
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
@@ -53,6 +53,6 @@ async def test_mavsdk_mission_raw_agrees(autopilot: str) -> None:
                     mission = from_mavsdk(await mr.download_mission(), 0)
                     fence = from_mavsdk(await mr.download_geofence(), 1)
                     rally = from_mavsdk(await mr.download_rallypoints(), 2)
-            assert same_items(mission, plans[s][0])
+            assert same_items(mission, held_by(swarm, s, 0, plans[s][0]))
             assert same_items(fence, plans[s][1])
             assert same_items(rally, plans[s][2])

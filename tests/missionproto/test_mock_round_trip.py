@@ -1,5 +1,7 @@
 """The mission-protocol client against sitl_mock over loopback UDP: round trips for the whole
-fleet, packet loss, and every mission-protocol fault the mock can produce."""
+fleet, packet loss, and every mission-protocol fault the mock can produce. Loss and faults run
+on the PX4 personality, whose server stores a mission only once it is complete; ArduPilot writes
+items as they arrive (tests/sitl/test_ardupilot_missions.py)."""
 
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from gcs_alliance.missionproto.protocol import (
 )
 from gcs_alliance.missionproto.transaction import Policy
 
-from .conftest import connected, mock_swarm, small_mission
+from .conftest import connected, held_by, mock_swarm, small_mission
 
 pytestmark = pytest.mark.network
 
@@ -80,8 +82,9 @@ async def test_fleet_round_trip_field_for_field(autopilot: str) -> None:
             tasks = {s: tg.create_task(download_all(s)) for s in m.sysids}
         for s in m.sysids:
             for mtype, items in plans[s].items():
-                assert same_items(tasks[s].result()[mtype], items), (s, mtype)
-                assert same_items(stored(swarm, s, mtype), items)
+                want = held_by(swarm, s, mtype, items)
+                assert same_items(tasks[s].result()[mtype], want), (s, mtype)
+                assert same_items(stored(swarm, s, mtype), want)
         # ArduPilot keeps item 0 for home; the route starts with the take-off after it
         first = plans[1][0][1 if autopilot == "ardupilot" else 0]
         assert first.command == 22 and first.frame == FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -102,7 +105,7 @@ async def test_lossy_link_100_items_identical_or_clear_failure() -> None:
     """20 % loss each way: the 100-item mission arrives identical, or the upload fails after
     its retry budget with a clear error; the vehicle never holds a half-written mission."""
     items = waypoints(100)
-    async with mock_swarm(speedup=5.0) as swarm, connected(swarm) as net:
+    async with mock_swarm(speedup=5.0, autopilot="px4") as swarm, connected(swarm) as net:
         swarm.faults(3).set(loss=0.2)
         policy = Policy(timeout_s=0.15, retries=5)
         outcome: str
@@ -129,7 +132,7 @@ async def test_lossy_link_100_items_identical_or_clear_failure() -> None:
 
 async def test_budget_too_small_under_loss_fails_clearly_never_half_written() -> None:
     items = waypoints(100)
-    async with mock_swarm(speedup=5.0) as swarm, connected(swarm) as net:
+    async with mock_swarm(speedup=5.0, autopilot="px4") as swarm, connected(swarm) as net:
         swarm.faults(4).set(loss=0.5)
         with pytest.raises(MissionProtocolError) as info:
             async with asyncio.timeout(30):
@@ -158,7 +161,7 @@ async def test_mission_fault_has_a_clear_outcome(
     fault: str, seq: int, count: int, expected: str | None
 ) -> None:
     items = waypoints(5)
-    async with mock_swarm() as swarm, connected(swarm) as net:
+    async with mock_swarm(autopilot="px4") as swarm, connected(swarm) as net:
         swarm.faults(2).set(mission_fault=fault, mission_fault_seq=seq, mission_fault_count=count)
         async with asyncio.timeout(20):
             if expected is None:

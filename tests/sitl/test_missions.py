@@ -34,9 +34,14 @@ def route(
     return out
 
 
+def is_request(m: mavlink.MAVLink_message) -> bool:
+    """MISSION_REQUEST_INT (PX4) or MISSION_REQUEST (ArduPilot asks with id 40)."""
+    return m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST")
+
+
 async def upload(c: Client, items: list[mavlink.MAVLink_message], mtype: int = 0) -> int:
     """Answer the vehicle's requests until its MISSION_ACK; returns the ack type."""
-    fut = c.expect("MISSION_REQUEST_INT")
+    fut = c.expect("", is_request)
     ack = c.expect("MISSION_ACK")
     c.send(mavlink.MAVLink_mission_count_message(2, 1, len(items), mtype))
     while True:
@@ -47,7 +52,7 @@ async def upload(c: Client, items: list[mavlink.MAVLink_message], mtype: int = 0
         if ack in done:
             return int(ack.result().type)
         req = fut.result()
-        fut = c.expect("MISSION_REQUEST_INT")
+        fut = c.expect("", is_request)
         c.send(items[req.seq])
 
 
@@ -85,13 +90,18 @@ FIELDS = (
 )
 
 
-async def test_upload_download_clear_set_current(swarm: Swarm, client: Client) -> None:
+async def test_upload_download_clear_set_current(
+    swarm: Swarm, client: Client, autopilot: str
+) -> None:
     items = route(swarm, [(0, 0), (50, 20), (50, 80), (0, 80)])
     assert await upload(client, items) == 0
     back = await download(client)
-    assert [[getattr(m, f) for f in FIELDS] for m in back] == [
-        [getattr(m, f) for f in FIELDS] for m in items
-    ]
+    got = [[getattr(m, f) for f in FIELDS] for m in back]
+    sent = [[getattr(m, f) for f in FIELDS] for m in items]
+    if autopilot == "ardupilot":  # item 0 is the vehicle's home, frame 6 comes back as 3
+        assert back[0].frame == 0 and back[0].z == pytest.approx(swarm.vehicle(2).home_global[2])
+        got, sent = got[1:], [[*s[:1], 3, *s[2:]] for s in sent[1:]]
+    assert got == sent
     fence = [item(k, 473970000 + k * 10000, 85450000, 0.0, command=5001, mtype=1) for k in range(3)]
     assert await upload(client, fence, mtype=1) == 0
     assert len(await download(client, mtype=1)) == 3
@@ -131,7 +141,7 @@ async def test_mission_faults(swarm: Swarm, client: Client, fault: str, check: s
     fut_ack = client.expect("MISSION_ACK")
     client.send(mavlink.MAVLink_mission_count_message(2, 1, 3, 0))
     for _ in range(6):
-        fut_req = client.expect("MISSION_REQUEST_INT")
+        fut_req = client.expect("", is_request)
         async with asyncio.timeout(5):
             done, _ = await asyncio.wait({fut_req, fut_ack}, return_when=asyncio.FIRST_COMPLETED)
         if fut_ack in done:
@@ -152,9 +162,7 @@ async def test_mission_faults(swarm: Swarm, client: Client, fault: str, check: s
         assert acks == [(0, 0)] and reqs == [0, 1]  # accepted before item 2 was asked for
     elif check == "type":
         assert swarm.counters(2)["mission_faults_fired"] == 1
-        req_types = [
-            m.mission_type for m in client.received if m.get_type() == "MISSION_REQUEST_INT"
-        ]
+        req_types = [m.mission_type for m in client.received if is_request(m)]
         assert 1 in req_types
     elif check == "dup":
         assert len(all_acks) == 2 and all(a.type == 0 for a in all_acks)
