@@ -104,6 +104,14 @@ def on_set_mode(v: Vehicle, msg: Any) -> None:
             msg.get_srcComponent()))  # fmt: skip
 
 
+def on_rc_override(v: Vehicle, msg: Any) -> None:
+    """RC_CHANNELS_OVERRIDE: sticks at the channels' values; the mock only notes that the pilot
+    is there (sticks centred: a pilot mode holds instead of descending)."""
+    if any(getattr(msg, f"chan{k}_raw") not in (0, 65535) for k in range(1, 5)):
+        v.rc_override_t = v.ctx.now()
+        v.pilot_update(v.rc_override_t)
+
+
 def on_ftp(v: Vehicle, msg: Any) -> None:
     """MAVFTP is not served: NAK every request (error FileNotFound) so clients fall back."""
     payload = list(msg.payload)
@@ -120,17 +128,35 @@ def on_ftp(v: Vehicle, msg: Any) -> None:
 
 
 # -- arming, takeoff, modes ---------------------------------------------------------------------
+#: STATUSTEXTs (severity 2) beside the COMMAND_ACK FAILED of an arming before pre-arm passed
+_AP_TOO_EARLY = (
+    "Arm: Accels inconsistent",
+    "Arm: EKF attitude is bad",
+    "Arm: AHRS: not using configured AHRS type",
+)
+
+
 def cmd_arm(v: Vehicle, p: list[float], frame: int) -> int:
     force = p[1] == FORCE_MAGIC
     if p[0] == 1.0:
         if v.armed:
             return ACCEPTED
+        ap = v.p.name == "ardupilot"
+        crit = mavlink.MAV_SEVERITY_CRITICAL if ap else mavlink.MAV_SEVERITY_WARNING
         if not v.ready and not force:
+            if ap:  # what ArduCopter 4.7 SITL said when armed too early (Scenario 0)
+                for text in _AP_TOO_EARLY[:-1]:
+                    v.statustext(text, crit)
+                return v.refuse(_AP_TOO_EARLY[-1], crit)
             return v.refuse("PreArm: Need Position Estimate")
         if v.mode.behaviour in (Behaviour.RTL, Behaviour.LAND) and not force:
-            return v.refuse(f"Arm: Mode {v.mode.name} not armable")
+            return v.refuse(
+                "Arm: Mode not armable" if ap else f"Arm: Mode {v.mode.name} not armable", crit
+            )
         if v.battery_fraction() <= 0.0:
-            return v.refuse("PreArm: Battery empty")
+            return v.refuse(
+                "PreArm: Battery below minimum" if ap else "PreArm: Battery empty", crit
+            )
         v.armed = True
         v.statustext("Arming motors", mavlink.MAV_SEVERITY_INFO)
         if v.mode.behaviour == Behaviour.AUTO:

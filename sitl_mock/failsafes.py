@@ -2,11 +2,15 @@
 
 - **GCS loss** (off by default): once a GCS HEARTBEAT (type GCS) was seen, no message from that
   GCS for FS_GCS_TIMEOUT / COM_DL_LOSS_T sim seconds switches to the mode the action parameter
-  names (:func:`gcs_failsafe_mode`); any message counts as contact, and contact regained for a
-  second re-arms it.
+  names (:func:`gcs_failsafe_mode`). PX4: any message counts as contact, and contact regained
+  for a second re-arms it. ArduPilot (as recorded): only HEARTBEAT from MAV_GCS_SYSID counts;
+  STATUSTEXT "GCS Failsafe", system_status CRITICAL while it lasts, "GCS Failsafe Cleared" at
+  the first heartbeat back, the mode staying RTL.
 - **Fence**: with FENCE_ENABLE (PX4: GF_ACTION) set, leaving the uploaded fence (inclusion and
   exclusion polygons and circles) or climbing above FENCE_ALT_MAX triggers the fence action,
-  once.
+  once (PX4). ArduPilot as recorded: FENCE_TYPE picks max alt (1), the FENCE_RADIUS circle about
+  home (2) and the uploaded polygons and circles (4); "<kind> fence breached" + "Manual recovery
+  started", and the breach clears back inside (no avoidance stop short of the boundary).
 - **Battery**: an empty battery forces LAND.
 """
 
@@ -26,6 +30,8 @@ if TYPE_CHECKING:
 
 MAV_TYPE_GCS: Final[int] = mavlink.MAV_TYPE_GCS
 MAV_SEVERITY_CRITICAL: Final[int] = mavlink.MAV_SEVERITY_CRITICAL
+MAV_SEVERITY_WARNING: Final[int] = mavlink.MAV_SEVERITY_WARNING
+MAV_SEVERITY_NOTICE: Final[int] = mavlink.MAV_SEVERITY_NOTICE
 _POLYGON_INCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
 _POLYGON_EXCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
 _CIRCLE_INCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
@@ -34,13 +40,27 @@ _CIRCLE_EXCLUSION: Final[int] = mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
 
 # -- GCS contact --------------------------------------------------------------------------------
 def on_heartbeat(v: Vehicle, msg: Any) -> None:
-    if msg.type == MAV_TYPE_GCS:
-        v.gcs_peers.add((msg.get_srcSystem(), msg.get_srcComponent()))
-        v.gcs_last_contact = v.ctx.now()
+    if msg.type != MAV_TYPE_GCS:
+        return
+    if v.p.name == "ardupilot" and msg.get_srcSystem() != int(v.params.values["gcs_sysid"]):
+        return  # ArduPilot hears only MAV_GCS_SYSID
+    v.gcs_peers.add((msg.get_srcSystem(), msg.get_srcComponent()))
+    v.gcs_last_contact = v.ctx.now()
+    if v.p.name == "ardupilot" and v.failsafe == "gcs":
+        v.failsafe = ""  # the mode stays what the failsafe chose
+        v.statustext("GCS Failsafe Cleared", MAV_SEVERITY_WARNING)
 
 
 def note_contact(v: Vehicle, msg: Any) -> None:
-    """Any message from a known GCS is contact."""
+    """PX4: any message from a known GCS is contact. ArduPilot: only its HEARTBEAT (and RC
+    override) from MAV_GCS_SYSID reset the failsafe timer (recorded: PARAM_REQUEST_READ at 2 Hz
+    did not)."""
+    if v.p.name == "ardupilot":
+        if msg.get_type() in ("RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL") and (
+            msg.get_srcSystem() == int(v.params.values["gcs_sysid"]) and v.gcs_peers
+        ):
+            v.gcs_last_contact = v.ctx.now()
+        return
     peer = (msg.get_srcSystem(), msg.get_srcComponent())
     if peer in v.gcs_peers:
         v.gcs_last_contact = v.ctx.now()
@@ -67,7 +87,10 @@ def _check_gcs_failsafe(v: Vehicle, now: float) -> None:
     v.failsafe = "gcs"
     v.counters["gcs_failsafes"] += 1
     mode = gcs_failsafe_mode(v, action)
-    v.statustext(f"GCS Failsafe: {mode.name}", MAV_SEVERITY_CRITICAL)
+    if v.p.name == "ardupilot":
+        v.statustext("GCS Failsafe", MAV_SEVERITY_WARNING)
+    else:
+        v.statustext(f"GCS Failsafe: {mode.name}", MAV_SEVERITY_CRITICAL)
     if mode.behaviour == Behaviour.AUTO and len(v.mission.missions[0]) > v.p.mission_starts_at:
         v.set_mode(mode)
     elif mode.behaviour == Behaviour.AUTO:
@@ -90,6 +113,9 @@ def gcs_failsafe_mode(v: Vehicle, action: int) -> Mode:
 
 
 def _check_fence(v: Vehicle) -> None:
+    if v.p.name == "ardupilot":
+        _check_ardupilot_fence(v)
+        return
     values = v.params.values
     if not values["fence_enable"] or v.fence_breached:
         return
@@ -112,6 +138,57 @@ def _check_fence(v: Vehicle) -> None:
         mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(action, p.rtl_mode)
     v.statustext("Fence breached", MAV_SEVERITY_CRITICAL)
     if mode is not None:
+        v.set_mode(mode)
+
+
+#: FENCE_TYPE bits and what ArduCopter says on a breach (severity 5, then "Manual recovery
+#: started"); FENCE_STATUS breach_type: 2 max alt, 3 boundary
+FENCE_ALT_MAX_BIT, FENCE_CIRCLE_BIT, FENCE_POLYGON_BIT = 1, 2, 4
+_BREACH_TEXT = {
+    FENCE_ALT_MAX_BIT: "Max Alt fence breached",
+    FENCE_CIRCLE_BIT: "Circle fence breached",
+    FENCE_POLYGON_BIT: "Polygon fence breached",
+}
+
+
+def ardupilot_fence_breaches(v: Vehicle) -> int:
+    """The FENCE_TYPE bits breached now (0: inside every enabled fence)."""
+    values = v.params.values
+    kinds = int(values["fence_type"])
+    s = v.ctx.state
+    n, e, d = (float(x) for x in s.pos[v.index])
+    out = 0
+    if kinds & FENCE_ALT_MAX_BIT and -d > values["fence_alt_max"]:
+        out |= FENCE_ALT_MAX_BIT
+    hn, he, _ = v.home_ned
+    if kinds & FENCE_CIRCLE_BIT and math.hypot(n - hn, e - he) > values["fence_radius"]:
+        out |= FENCE_CIRCLE_BIT
+    if kinds & FENCE_POLYGON_BIT and not inside_fence(v.mission.missions[1], v.ctx.geo, n, e):
+        out |= FENCE_POLYGON_BIT
+    return out
+
+
+def _check_ardupilot_fence(v: Vehicle) -> None:
+    """ArduCopter (Scenario 4): a new breach says which fence, then switches to FENCE_ACTION's
+    mode; back inside every fence the breach clears, so a later one fires again."""
+    values = v.params.values
+    breaches = ardupilot_fence_breaches(v) if values["fence_enable"] else 0
+    if not breaches:
+        v.fence_breached = False
+        return
+    v.fence_breach_type = 2 if breaches == FENCE_ALT_MAX_BIT else 3
+    if v.fence_breached:
+        return
+    v.fence_breached = True
+    v.fence_breach_count += 1
+    v.counters["fence_breaches"] += 1
+    for bit, text in _BREACH_TEXT.items():
+        if breaches & bit:
+            v.statustext(text, MAV_SEVERITY_NOTICE)
+    action = int(values["fence_action"])  # 0 report only, 2 LAND, 4 BRAKE, else RTL
+    mode = {0: None, 2: v.p.land_mode, 4: CopterMode.BRAKE}.get(action, v.p.rtl_mode)
+    if mode is not None:
+        v.statustext("Manual recovery started", MAV_SEVERITY_NOTICE)
         v.set_mode(mode)
 
 

@@ -40,7 +40,9 @@ class ParamSpec:
 
 
 _AP: tuple[ParamSpec, ...] = (
-    ParamSpec("SYSID_THISMAV", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    # ArduCopter 4.7 names (SYSID_THISMAV / SYSID_MYGCS no longer exist)
+    ParamSpec("MAV_SYSID", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    ParamSpec("MAV_GCS_SYSID", "gcs_sysid", integer=True, lo=1, hi=255),
     ParamSpec("PILOT_TKOFF_ALT", "takeoff_alt", 100.0, lo=0, hi=1_000_000),
     ParamSpec("GUID_TIMEOUT", "setpoint_timeout", lo=0.1, hi=5.0),
     ParamSpec("WPNAV_SPEED", "cruise_speed", 100.0, lo=10, hi=10_000),
@@ -53,6 +55,10 @@ _AP: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_ENABLE", "fence_enable", integer=True, lo=0, hi=1),
     ParamSpec("FENCE_ALT_MAX", "fence_alt_max", lo=10, hi=1000),
     ParamSpec("FENCE_ACTION", "fence_action", integer=True, lo=0, hi=7),
+    ParamSpec("FENCE_TYPE", "fence_type", integer=True, lo=0, hi=15),
+    ParamSpec("FENCE_RADIUS", "fence_radius", lo=30, hi=10_000),
+    ParamSpec("FENCE_MARGIN", "fence_margin", lo=1, hi=10),
+    ParamSpec("AVOID_ENABLE", "avoid_enable", integer=True, lo=0, hi=7),
     ParamSpec("BATT_CAPACITY", "battery_capacity", lo=0, hi=1_000_000),
     ParamSpec("SIM_V_MIN", "v_min", lo=0, hi=100),
     ParamSpec("SIM_V_MAX", "v_max", lo=0.1, hi=200),

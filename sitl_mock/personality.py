@@ -28,6 +28,9 @@ class Behaviour(StrEnum):
     """What the vehicle's flight code does in a mode."""
 
     HOLD = "hold"  # hold position (manual modes too: the mock has no sticks)
+    # ArduCopter's pilot modes with SITL's RC (throttle at minimum): descend at PILOT_SPEED_UP,
+    # land, disarm after DISARM_DELAY; an RC override at mid stick holds
+    PILOT = "pilot"
     GUIDED = "guided"  # follow SET_POSITION_TARGET_* setpoints (GUIDED / OFFBOARD)
     AUTO = "auto"  # fly the uploaded mission
     RTL = "rtl"
@@ -77,13 +80,14 @@ class CopterMode(Mode):
     """ArduCopter's modes (the ones the mock flies), numbered as pymavlink's COPTER_MODE_*."""
 
     STABILIZE = mavlink.COPTER_MODE_STABILIZE, B.HOLD, False
-    ALT_HOLD = mavlink.COPTER_MODE_ALT_HOLD, B.HOLD, False
+    ALT_HOLD = mavlink.COPTER_MODE_ALT_HOLD, B.PILOT, False
     AUTO = mavlink.COPTER_MODE_AUTO, B.AUTO
     GUIDED = mavlink.COPTER_MODE_GUIDED, B.GUIDED
-    LOITER = mavlink.COPTER_MODE_LOITER, B.HOLD
+    LOITER = mavlink.COPTER_MODE_LOITER, B.PILOT
     RTL = mavlink.COPTER_MODE_RTL, B.RTL
     LAND = mavlink.COPTER_MODE_LAND, B.LAND, False
     BRAKE = mavlink.COPTER_MODE_BRAKE, B.HOLD
+    POSHOLD = mavlink.COPTER_MODE_POSHOLD, B.PILOT
 
 
 class Px4Mode(Mode):
@@ -197,7 +201,7 @@ ARDUCOPTER = Personality(
     ),
     rejects_force_bit=True,
     takeoff_param7_is_amsl=False,
-    acks_set_mode_message=True,
+    acks_set_mode_message=False,
 )
 
 PX4 = Personality(

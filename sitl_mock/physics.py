@@ -101,6 +101,7 @@ class FleetState:
         self.flying_fw = np.zeros(n, dtype=bool)
         self.use_acc_ff = np.zeros(n, dtype=bool)
         self.use_vz = np.zeros(n, dtype=bool)
+        self.pilot_down = np.zeros(n)  # > 0: HOLD descends at this speed (no-RC pilot modes)
 
     @property
     def airborne(self) -> BoolArray:
@@ -222,6 +223,7 @@ def desired_climb(s: FleetState) -> FloatArray:
     vz = np.clip(K_ALT * (s.hold_z - s.pos[:, 2]), -s.climb_rate, s.descent_rate)
     vz = np.where(s.use_vz & (s.ctrl == Ctrl.VELOCITY), s.target_vel[:, 2], vz)
     vz = np.where(s.ctrl == Ctrl.LAND, s.descent_rate, vz)
+    vz = np.where((s.ctrl == Ctrl.HOLD) & (s.pilot_down > 0), s.pilot_down, vz)
     return np.where(s.ctrl == Ctrl.GROUND, 0.0, vz)
 
 
@@ -272,7 +274,8 @@ def step(s: FleetState, dt: float) -> StepEvents:
         & (s.pos[:, 2] <= s.hold_z + TAKEOFF_TOLERANCE_M)
         & (~s.fixed_wing | s.flying_fw)
     )
-    touched_down = np.flatnonzero((s.ctrl == Ctrl.LAND) & (s.pos[:, 2] >= -1e-3) & (vz_new >= 0))
+    descending = (s.ctrl == Ctrl.LAND) | ((s.ctrl == Ctrl.HOLD) & (s.pilot_down > 0))
+    touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (vz_new >= 0))
     return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
 
 

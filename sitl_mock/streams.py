@@ -38,6 +38,7 @@ STREAMS: tuple[Stream, ...] = (
     Stream("POSITION_TARGET_LOCAL_NED", 85, 2.0),
     Stream("POSITION_TARGET_GLOBAL_INT", 87, 2.0),
     Stream("BATTERY_STATUS", 147, 1.0),
+    Stream("FENCE_STATUS", 162, 0.0),  # ArduPilot, while FENCE_ENABLE is set
     Stream("HOME_POSITION", 242, 0.2),
     Stream("EXTENDED_SYS_STATE", 245, 1.0),
 )

@@ -75,8 +75,8 @@ def heartbeat(v: Vehicle) -> Any:
     if b in (Behaviour.GUIDED, Behaviour.AUTO, Behaviour.RTL):
         base |= _FLAG_GUIDED | _FLAG_STABILIZE | _FLAG_AUTO * (b == Behaviour.AUTO)
     status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
-    if v.battery_fraction() < 0.1 and armed:
-        status = M.MAV_STATE_CRITICAL
+    if (v.battery_fraction() < 0.1 and armed) or v.failsafe:
+        status = M.MAV_STATE_CRITICAL  # ArduPilot: while any failsafe is active
     return M.MAVLink_heartbeat_message(
         v.p.mav_type(v.init.kind), v.p.autopilot, base, v.mode.custom_mode, status, MAVLINK_VERSION
     )
@@ -224,6 +224,19 @@ def position_target(v: Vehicle, want_global: bool) -> Any:
     )  # fmt: skip
 
 
+def fence_status(v: Vehicle) -> Any:
+    """ArduPilot: only while FENCE_ENABLE is set (none at all otherwise, even when asked)."""
+    if v.p.name != "ardupilot" or not v.params.values["fence_enable"]:
+        return None
+    return M.MAVLink_fence_status_message(
+        int(v.fence_breached),
+        v.fence_breach_count,
+        v.fence_breach_type * (v.fence_breach_count > 0),
+        0,
+        1,
+    )
+
+
 def autopilot_version(v: Vehicle) -> Any:
     px4 = v.p.name == "px4"
     caps = CAPABILITIES | (CAP_PARAM_ENCODE_BYTEWISE if px4 else CAP_PARAM_ENCODE_C_CAST)
@@ -253,6 +266,7 @@ BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
     M.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status,
     M.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
+    M.MAVLINK_MSG_ID_FENCE_STATUS: fence_status,
 }
 
 

@@ -49,6 +49,12 @@ if TYPE_CHECKING:
 ACCEPTED: Final[int] = mavlink.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED: Final[int] = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 MAV_SEVERITY_WARNING: Final[int] = mavlink.MAV_SEVERITY_WARNING
+MAV_SEVERITY_INFO: Final[int] = mavlink.MAV_SEVERITY_INFO
+#: ArduCopter's pilot modes without RC (docs/mavlink.md, Scenario 3): PILOT_SPEED_UP (m/s; used
+#: for the descent since PILOT_SPEED_DN is 0), RC_OVERRIDE_TIME and DISARM_DELAY (s).
+PILOT_SPEED_UP: Final[float] = 2.5
+RC_OVERRIDE_TIME_S: Final[float] = 3.0
+DISARM_DELAY_S: Final[float] = 10.0
 
 _GROUND = int(Ctrl.GROUND)
 
@@ -146,7 +152,12 @@ class Vehicle:
         self.gcs_last_contact = -math.inf
         self.failsafe = ""  # "gcs" while the GCS failsafe has fired and contact is not back
         self.fence_breached = False
+        self.fence_breach_count = 0
+        self.fence_breach_type = 0  # FENCE_STATUS breach_type of the last breach
         self.statustexts: list[str] = []
+        self.rc_override_t = -math.inf  # sim time of the last RC_CHANNELS_OVERRIDE
+        self.disarm_at = math.inf  # landed in a pilot mode: DISARM_DELAY runs out then
+        self._mode_heartbeat_due = False
 
     # -- parameters -------------------------------------------------------------------------
     def _initial_params(self) -> dict[str, float]:
@@ -155,6 +166,7 @@ class Vehicle:
         i = self.index
         return {
             "sysid": float(self.sysid),
+            "gcs_sysid": 255.0,
             "takeoff_alt": 10.0 if self.p.name == "ardupilot" else 2.5,
             "setpoint_timeout": self.p.setpoint_timeout_s,
             "cruise_speed": float(s.cruise[i]),
@@ -167,6 +179,10 @@ class Vehicle:
             "fence_enable": 0.0,
             "fence_alt_max": 100.0 if self.p.name == "ardupilot" else 0.0,
             "fence_action": 1.0,
+            "fence_type": 7.0,  # ArduPilot: 1 max alt + 2 circle + 4 polygon
+            "fence_radius": 150.0,  # SITL's default (firmware 300)
+            "fence_margin": 2.0,
+            "avoid_enable": 3.0,
             "battery_capacity": 5000.0,
             "v_min": float(s.v_min[i]),
             "v_max": cfg.v_max,
@@ -208,9 +224,9 @@ class Vehicle:
         del self.statustexts[:-20]
         self.send(mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
 
-    def refuse(self, why: str) -> int:
+    def refuse(self, why: str, severity: int = MAV_SEVERITY_WARNING) -> int:
         """Say why in a STATUSTEXT; the personality's MAV_RESULT for a refused command."""
-        self.statustext(why)
+        self.statustext(why, severity)
         return self.p.refusal
 
     # -- state queries ----------------------------------------------------------------------
@@ -259,6 +275,13 @@ class Vehicle:
             handler(self, msg)
         except Exception:  # a handler bug must not stop the link (CONTRIBUTING.md rule 10)
             self.counters["handler_errors"] += 1
+        self.send_mode_heartbeat()
+
+    def send_mode_heartbeat(self) -> None:
+        """ArduPilot sends a HEARTBEAT at once on every mode change (after the COMMAND_ACK)."""
+        if self._mode_heartbeat_due:
+            self._mode_heartbeat_due = False
+            self.send(telemetry.heartbeat(self))
 
     # -- modes ------------------------------------------------------------------------------
     def change_mode(self, mode: Mode) -> int:
@@ -283,6 +306,8 @@ class Vehicle:
         """Enter ``mode`` and set the flight targets its behaviour needs (no checks)."""
         self.mode = mode
         i = self.index
+        self._mode_heartbeat_due = self.p.name == "ardupilot"
+        self.ctx.state.pilot_down[i] = 0.0
         self.mission_running = False
         self.ctx.wp_active[i] = False
         self.rtl_phase = ""
@@ -295,8 +320,9 @@ class Vehicle:
             if b == Behaviour.TAKEOFF and self.armed:
                 self.start_takeoff(self.params.values["takeoff_alt"])
             return
-        if b == Behaviour.HOLD:
+        if b in (Behaviour.HOLD, Behaviour.PILOT):
             self.hold_here()
+            self.pilot_update(self.ctx.now())
         elif b == Behaviour.GUIDED:
             if self.p.leaves_guided_on_timeout and self.last_setpoint is not None:
                 setpoints.apply_setpoint(self, self.last_setpoint)
@@ -328,6 +354,18 @@ class Vehicle:
         else:
             s.hold_xy[i] = s.pos[i, :2]
 
+    def pilot_update(self, now: float) -> None:
+        """A pilot mode in the air: hold while an RC override is fresh (RC_OVERRIDE_TIME),
+        else descend at PILOT_SPEED_UP (SITL's throttle stick is at minimum)."""
+        s = self.ctx.state
+        i = self.index
+        if self.mode.behaviour != Behaviour.PILOT or int(s.ctrl[i]) != Ctrl.HOLD:
+            return
+        want = 0.0 if now - self.rc_override_t <= RC_OVERRIDE_TIME_S else PILOT_SPEED_UP
+        if want == 0.0 and s.pilot_down[i] > 0.0:
+            s.hold_z[i] = s.pos[i, 2]  # stop here
+        s.pilot_down[i] = want
+
     def goto(self, n: float, e: float, d: float, watch: bool = False) -> None:
         """Fly to (n, e, d); ``watch``: report the arrival (:meth:`on_target_reached`)."""
         s = self.ctx.state
@@ -341,6 +379,7 @@ class Vehicle:
     def start_takeoff(self, alt_m: float) -> None:
         s = self.ctx.state
         i = self.index
+        self.disarm_at = math.inf
         s.ctrl[i] = Ctrl.TAKEOFF
         s.hold_xy[i] = s.pos[i, :2]
         s.hold_z[i] = -alt_m
@@ -382,6 +421,15 @@ class Vehicle:
             self.hold_here()
 
     def on_touchdown(self) -> None:
+        s = self.ctx.state
+        i = self.index
+        if s.pilot_down[i] > 0.0:  # a pilot mode came down: motors on until DISARM_DELAY
+            self.statustext(f"SIM Hit ground at {s.pilot_down[i]:.2f} m/s", MAV_SEVERITY_INFO)
+            s.pilot_down[i] = 0.0
+            s.ctrl[i] = Ctrl.GROUND
+            s.vel[i] = 0.0
+            self.disarm_at = self.ctx.now() + DISARM_DELAY_S
+            return
         in_mission = self.mission_running
         self.statustext("Landed, disarming", mavlink.MAV_SEVERITY_INFO)
         self.disarm()
@@ -403,6 +451,12 @@ class Vehicle:
             self.send(out)
         if self.armed and self.airborne:
             failsafes.check(self, now)
+        self.pilot_update(now)
+        if self.armed and not self.airborne and now >= self.disarm_at:
+            self.disarm_at = math.inf
+            self.statustext("Disarming motors", MAV_SEVERITY_INFO)
+            self.disarm()
+        self.send_mode_heartbeat()
 
     # -- telemetry --------------------------------------------------------------------------
     def build(self, msgid: int, force: bool = False) -> Any:
@@ -425,6 +479,7 @@ _HANDLERS: dict[str, Callable[[Vehicle, Any], None]] = {
     "COMMAND_LONG": commands.on_command_long,
     "COMMAND_INT": commands.on_command_int,
     "SET_MODE": commands.on_set_mode,
+    "RC_CHANNELS_OVERRIDE": commands.on_rc_override,
     "SET_POSITION_TARGET_LOCAL_NED": setpoints.on_set_position_target_local_ned,
     "SET_POSITION_TARGET_GLOBAL_INT": setpoints.on_set_position_target_global_int,
     "PARAM_REQUEST_LIST": params.on_param_request_list,

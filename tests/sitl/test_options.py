@@ -129,8 +129,11 @@ async def test_gcs_failsafe(action: int, mode: str) -> None:
             await take_off(swarm, c, "ardupilot", 10.0)
             await stream_setpoints(swarm, c, 2.0, vx=1.0, vy=0.0)
             timeout_s = 5.0
+            # only a HEARTBEAT resets ArduCopter's GCS-failsafe timer: the last one goes out
+            # after last_sent and is handled before the PARAM_SETs after it are echoed
+            last_sent = swarm.sim_time
+            c.heartbeat()
             for name, value in (("FS_GCS_ENABLE", float(action)), ("FS_GCS_TIMEOUT", timeout_s)):
-                last_sent = swarm.sim_time  # the GCS's last message goes out after this
                 await c.request(
                     mavlink.MAVLink_param_set_message(2, 1, name.encode(), value, 6),
                     "PARAM_VALUE",
@@ -184,10 +187,10 @@ async def test_command_int_set_mode_message_and_reposition() -> None:
         c = await connect(swarm, 2)
         try:
             await swarm.wait_sim_time(1.5, timeout=5)
-            ack = c.expect("COMMAND_ACK", lambda m: m.command == 11)
-            c.send(mavlink.MAVLink_set_mode_message(2, 1, 4))  # legacy SET_MODE -> GUIDED
-            async with asyncio.timeout(5):
-                assert (await ack).result == ACCEPTED
+            # legacy SET_MODE -> GUIDED: no COMMAND_ACK on ArduPilot, the mode-change HEARTBEAT
+            await c.request(
+                mavlink.MAVLink_set_mode_message(2, 1, 4), "HEARTBEAT", lambda m: m.custom_mode == 4
+            )
             assert swarm.vehicle(2).mode.name == "GUIDED"
             await take_off(swarm, c, "ardupilot", 10.0)
             lat, lon, _ = swarm._ctx.geo.point_to_global(40.0, 20.0, 0.0)

@@ -184,7 +184,7 @@ async def test_params(swarm: Swarm, client: Client, autopilot: str) -> None:
     )
     assert read.param_value == pytest.approx(value)
     assert swarm.state.cruise[1] == pytest.approx(8.0)
-    sysid_name = "SYSID_THISMAV" if autopilot == "ardupilot" else "MAV_SYS_ID"
+    sysid_name = "MAV_SYSID" if autopilot == "ardupilot" else "MAV_SYS_ID"
     ro = await client.request(
         mavlink.MAVLink_param_request_read_message(2, 1, sysid_name.encode(), -1),
         "PARAM_VALUE",
@@ -207,8 +207,12 @@ async def test_refusals_before_ready(autopilot: str) -> None:
                 await set_mode(c, autopilot, "LOITER" if autopilot == "ardupilot" else "POSCTL")
                 == refusal
             )
-            text = await c.seen("STATUSTEXT", lambda m: m.text.startswith("PreArm"))
-            assert text.text == "PreArm: Need Position Estimate"
+            if autopilot == "ardupilot":  # as ArduCopter 4.7 SITL said (sev 2, "Arm:")
+                text = await c.seen("STATUSTEXT", lambda m: m.text.startswith("Arm: EKF"))
+                assert text.text == "Arm: EKF attitude is bad" and text.severity == 2
+            else:
+                text = await c.seen("STATUSTEXT", lambda m: m.text.startswith("PreArm"))
+                assert text.text == "PreArm: Need Position Estimate"
             assert not swarm.true_state().armed[1]
             gps = await c.wait("GPS_RAW_INT", timeout=10)
             assert gps.fix_type == 1  # no fix
