@@ -198,7 +198,7 @@ async def test_fence_breach_rtl_and_clear(
     v = swarm.vehicle(2)
     for name, want in (("FENCE_TYPE", 7), ("FENCE_RADIUS", 150), ("AVOID_ENABLE", 3)):
         read = mavlink.MAVLink_param_request_read_message(2, 1, name.encode(), -1)
-        got = await client.request(read, "PARAM_VALUE", lambda m, n=name: m.param_id == n)
+        got = await client.request(read, "PARAM_VALUE", lambda m, n=name: bool(m.param_id == n))  # type: ignore[misc]
         assert got.param_value == want, name
     await hover_at_30(swarm, client)
     await client.request(
