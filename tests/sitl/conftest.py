@@ -70,6 +70,15 @@ class Client(asyncio.DatagramProtocol):
         async with asyncio.timeout(timeout):
             return await fut
 
+    async def request_raw(
+        self, data: bytes, name: str, pred: Predicate = lambda m: True, timeout: float = 5.0
+    ) -> Any:
+        """Send a ready-made frame (a recorded one) and wait for the answer."""
+        fut = self.expect(name, pred)
+        self.send_raw(data)
+        async with asyncio.timeout(timeout):
+            return await fut
+
     async def wait(self, name: str, pred: Predicate = lambda m: True, timeout: float = 5.0) -> Any:
         fut = self.expect(name, pred)
         async with asyncio.timeout(timeout):

@@ -218,3 +218,37 @@ async def test_fixed_fallback_upload_accepted(ardupilot: tuple[Swarm, Client]) -
     assert ack.result().type == mavlink.MAV_MISSION_ACCEPTED
     assert asked == list(range(len(items)))
     assert len(swarm.vehicle(1).mission.missions[0]) == len(items)
+
+
+#: Parameters ArduCopter answered that the mock does not model (it stays silent on them).
+NOT_MODELLED = frozenset(
+    {
+        "FENCE_ALT_MIN", "FENCE_AUTOENABLE", "FENCE_OPTIONS", "FENCE_TOTAL", "AVOID_MARGIN",
+        "AVOID_BEHAVE", "AVOID_BACKUP_SPD", "FS_OPTIONS", "MAV_OPTIONS", "MAV1_POSITION",
+    }
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("scenario", ["fence", "gcs_loss"])
+async def test_parameter_replay(ardupilot: tuple[Swarm, Client], scenario: str) -> None:
+    """Scenarios 4 and 5: the recorded PARAM_REQUEST_READs and PARAM_SETs (the ones the mock
+    models), in order: each PARAM_VALUE has ArduCopter's value."""
+    _, client = ardupilot
+
+    def sent(m: Any) -> bool:
+        t = m.get_type()
+        return t in ("PARAM_REQUEST_READ", "PARAM_SET") and m.param_id not in NOT_MODELLED
+
+    def answer(m: Any) -> bool:
+        return m.get_type() == "PARAM_VALUE"
+
+    ex = exchanges(read_tlog(scenario), sent, answer)
+    assert len(ex) >= 5
+    for frame, answers in ex:
+        name = frame.msg.param_id
+        want = [a for a in answers if a.param_id == name]
+        assert want, name
+        got = await client.request_raw(
+            frame.raw, "PARAM_VALUE", lambda m, n=name: bool(m.param_id == n)
+        )  # type: ignore[misc]
+        assert f32(got.param_value) == f32(want[0].param_value), name
