@@ -229,6 +229,10 @@ NOT_MODELLED = frozenset(
 )  # fmt: skip
 
 
+def named(name: str) -> Callable[[Any], bool]:
+    return lambda m: bool(m.param_id == name)
+
+
 @pytest.mark.parametrize("scenario", ["fence", "gcs_loss"])
 async def test_parameter_replay(ardupilot: tuple[Swarm, Client], scenario: str) -> None:
     """Scenarios 4 and 5: the recorded PARAM_REQUEST_READs and PARAM_SETs (the ones the mock
@@ -248,7 +252,5 @@ async def test_parameter_replay(ardupilot: tuple[Swarm, Client], scenario: str) 
         name = frame.msg.param_id
         want = [a for a in answers if a.param_id == name]
         assert want, name
-        got = await client.request_raw(
-            frame.raw, "PARAM_VALUE", lambda m, n=name: bool(m.param_id == n)
-        )  # type: ignore[misc]
+        got = await client.request_raw(frame.raw, "PARAM_VALUE", named(name))
         assert f32(got.param_value) == f32(want[0].param_value), name
