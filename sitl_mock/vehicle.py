@@ -55,6 +55,7 @@ MAV_SEVERITY_INFO: Final[int] = mavlink.MAV_SEVERITY_INFO
 PILOT_SPEED_UP: Final[float] = 2.5
 RC_OVERRIDE_TIME_S: Final[float] = 3.0
 DISARM_DELAY_S: Final[float] = 10.0
+PILOT_START_S: Final[float] = 1.0  # the descent started ~1 s after the switch
 
 _GROUND = int(Ctrl.GROUND)
 
@@ -155,6 +156,7 @@ class Vehicle:
         self.fence_breach_count = 0
         self.fence_breach_type = 0  # FENCE_STATUS breach_type of the last breach
         self.statustexts: list[str] = []
+        self.mode_since = 0.0  # sim time of the last mode change
         self.rc_override_t = -math.inf  # sim time of the last RC_CHANNELS_OVERRIDE
         self.disarm_at = math.inf  # landed in a pilot mode: DISARM_DELAY runs out then
         self._mode_heartbeat_due = False
@@ -307,6 +309,7 @@ class Vehicle:
         self.mode = mode
         i = self.index
         self._mode_heartbeat_due = self.p.name == "ardupilot"
+        self.mode_since = self.ctx.now()
         self.ctx.state.pilot_down[i] = 0.0
         self.mission_running = False
         self.ctx.wp_active[i] = False
@@ -356,12 +359,14 @@ class Vehicle:
 
     def pilot_update(self, now: float) -> None:
         """A pilot mode in the air: hold while an RC override is fresh (RC_OVERRIDE_TIME),
-        else descend at PILOT_SPEED_UP (SITL's throttle stick is at minimum)."""
+        else descend at PILOT_SPEED_UP (SITL's throttle stick is at minimum), from
+        PILOT_START_S after the mode change as recorded."""
         s = self.ctx.state
         i = self.index
         if self.mode.behaviour != Behaviour.PILOT or int(s.ctrl[i]) != Ctrl.HOLD:
             return
-        want = 0.0 if now - self.rc_override_t <= RC_OVERRIDE_TIME_S else PILOT_SPEED_UP
+        pilot = now - self.rc_override_t <= RC_OVERRIDE_TIME_S
+        want = 0.0 if pilot or now - self.mode_since < PILOT_START_S else PILOT_SPEED_UP
         if want == 0.0 and s.pilot_down[i] > 0.0:
             s.hold_z[i] = s.pos[i, 2]  # stop here
         s.pilot_down[i] = want

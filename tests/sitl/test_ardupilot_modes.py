@@ -54,7 +54,7 @@ async def test_pilot_mode_descends_lands_and_disarms(
     await client.request(set_mode_message(mode), "HEARTBEAT", lambda m: m.custom_mode == mode)
     t0 = swarm.sim_time
     t_touch = await until(swarm, lambda: alt(swarm) <= 0.0, timeout=30)
-    assert 30 / 2.5 - 0.5 <= t_touch - t0 <= 30 / 2.5 + 1.5  # recorded 12.9 s (1 s to start)
+    assert 1 + 30 / 2.5 - 0.5 <= t_touch - t0 <= 1 + 30 / 2.5 + 0.5  # recorded 12.9 s
     assert armed(swarm)
     t_disarm = await until(swarm, lambda: not armed(swarm), timeout=30)
     assert 10.0 - 0.3 <= t_disarm - t_touch <= 10.0 + 0.5  # DISARM_DELAY; recorded ~10 s

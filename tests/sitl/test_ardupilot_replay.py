@@ -254,3 +254,79 @@ async def test_parameter_replay(ardupilot: tuple[Swarm, Client], scenario: str) 
         assert want, name
         got = await client.request_raw(frame.raw, "PARAM_VALUE", named(name))
         assert f32(got.param_value) == f32(want[0].param_value), name
+
+
+def vehicle_times(frames: Sequence[Frame]) -> list[float]:
+    """Each frame's vehicle time (s): the last time_boot_ms the vehicle had sent by then."""
+    t = 0.0
+    out = []
+    for f in frames:
+        ms = getattr(f.msg, "time_boot_ms", None)
+        if not f.from_gcs and ms is not None:
+            t = ms / 1000.0
+        out.append(t)
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["guided_flight", "loiter_no_rc"])
+async def test_command_and_mode_replay(scenario: str) -> None:
+    """Scenarios 2 and 3: the recorded COMMAND_LONGs (but SET_MESSAGE_INTERVAL), SET_MODEs,
+    setpoints and RC overrides, each sent at its recorded vehicle time to a mock that passes
+    pre-arm at 42 s as ArduCopter did: the same COMMAND_ACK results in order (arming too early
+    FAILED, NAV_TAKEOFF disarmed or outside GUIDED FAILED, none for SET_MODE), and after every
+    accepted mode change a HEARTBEAT in that mode."""
+    frames = read_tlog(scenario)
+    times = vehicle_times(frames)
+
+    def sent(m: Any) -> bool:
+        t = m.get_type()
+        if t in ("SET_MODE", "SET_POSITION_TARGET_LOCAL_NED", "RC_CHANNELS_OVERRIDE"):
+            return True
+        return t == "COMMAND_LONG" and m.command != 511
+
+    ex = exchanges(frames, sent, lambda m: m.get_type() == "COMMAND_ACK")
+    when = {id(f): t for f, t in zip(frames, times, strict=True)}
+    cfg = SwarmConfig(
+        count=1, speedup=SPEEDUP, autopilot="ardupilot", origin=HOME, base_port=0,
+        ready_after_s=42.0,
+    )  # fmt: skip
+    async with Swarm(cfg) as swarm:
+        client = await connect(swarm, 1)
+        try:
+            got: list[tuple[int, int]] = []
+            for frame, answers in ex:
+                await swarm.wait_sim_time(when[id(frame)], timeout=30)
+                msg = frame.msg
+                if msg.get_type() in ("SET_POSITION_TARGET_LOCAL_NED", "RC_CHANNELS_OVERRIDE"):
+                    client.send_raw(frame.raw)
+                    continue
+                client.heartbeat()
+                mode = None
+                if msg.get_type() == "SET_MODE":
+                    mode = msg.custom_mode
+                elif msg.command == 176:
+                    mode = int(msg.param2)
+                acks = [a for a in answers if a.command == getattr(msg, "command", -1)]
+                hb = client.expect("HEARTBEAT", lambda m, c=mode: m.custom_mode == c)  # type: ignore[misc]
+                if acks:
+                    ack = await client.request_raw(
+                        frame.raw, "COMMAND_ACK", command_is(msg.command)
+                    )
+                    got.append((ack.command, ack.result))
+                else:
+                    client.send_raw(frame.raw)
+                if mode is not None and (not acks or acks[0].result == 0):
+                    async with asyncio.timeout(5):
+                        await hb
+            await client.flush(swarm)
+            recorded = [(a.command, a.result) for _, answers in ex for a in answers]
+            assert got == recorded
+            assert not [
+                m for m in client.received if m.get_type() == "COMMAND_ACK" and m.command == 11
+            ]
+        finally:
+            client.close()
+
+
+def command_is(command: int) -> Callable[[Any], bool]:
+    return lambda m: bool(m.command == command)
