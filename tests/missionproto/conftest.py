@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 from collections.abc import AsyncIterator, Sequence
 from pathlib import Path
 
@@ -36,6 +37,11 @@ async def mock_swarm(
 
 @contextlib.asynccontextmanager
 async def connected(swarm: Swarm, **config: object) -> AsyncIterator[Network]:
+    # our HEARTBEAT once per second of vehicle time, as the ArduCopter recordings' ground
+    # station sent it: ArduPilot's GCS-failsafe timer counts heartbeats only (docs/mavlink.md)
+    config.setdefault(
+        "heartbeat_hz", swarm.cfg.speedup if math.isfinite(swarm.cfg.speedup) else 50.0
+    )
     cfg = NetworkConfig(request_telemetry=False, **config)  # type: ignore[arg-type]
     async with Network(cfg) as net:
         for key in swarm.keys:
