@@ -40,7 +40,9 @@ class ParamSpec:
 
 
 _AP: tuple[ParamSpec, ...] = (
-    ParamSpec("SYSID_THISMAV", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    # ArduCopter 4.7 names (SYSID_THISMAV / SYSID_MYGCS no longer exist)
+    ParamSpec("MAV_SYSID", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    ParamSpec("MAV_GCS_SYSID", "gcs_sysid", integer=True, lo=1, hi=255),
     ParamSpec("PILOT_TKOFF_ALT", "takeoff_alt", 100.0, lo=0, hi=1_000_000),
     ParamSpec("GUID_TIMEOUT", "setpoint_timeout", lo=0.1, hi=5.0),
     ParamSpec("WPNAV_SPEED", "cruise_speed", 100.0, lo=10, hi=10_000),

@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import commands, failsafes, mission_exec, params, setpoints, telemetry
 from sitl_mock import missions as ms
+from sitl_mock.ap_missions import ArduPilotMissionServer
 from sitl_mock.codec import Encoder
 from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
@@ -49,6 +50,13 @@ if TYPE_CHECKING:
 ACCEPTED: Final[int] = mavlink.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED: Final[int] = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 MAV_SEVERITY_WARNING: Final[int] = mavlink.MAV_SEVERITY_WARNING
+MAV_SEVERITY_INFO: Final[int] = mavlink.MAV_SEVERITY_INFO
+#: ArduCopter's pilot modes without RC (docs/mavlink.md, Scenario 3): PILOT_SPEED_UP (m/s; used
+#: for the descent since PILOT_SPEED_DN is 0), RC_OVERRIDE_TIME and DISARM_DELAY (s).
+PILOT_SPEED_UP: Final[float] = 2.5
+RC_OVERRIDE_TIME_S: Final[float] = 3.0
+DISARM_DELAY_S: Final[float] = 10.0
+PILOT_START_S: Final[float] = 1.0  # the descent started ~1 s after the switch
 
 _GROUND = int(Ctrl.GROUND)
 
@@ -127,11 +135,20 @@ class Vehicle:
             bytewise=self.p.name == "px4",
         )
         self.apply_params()
-        self.mission = ms.MissionServer(
-            fault=lambda: self.faults.mission_fault,
-            on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
-            first_current=self.p.mission_starts_at,
-        )
+        self.mission: ms.MissionServer
+        if self.p.name == "ardupilot":
+            self.mission = ArduPilotMissionServer(
+                fault=lambda: self.faults.mission_fault,
+                on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
+                home=self.home_item,
+                clock=ctx.now,
+            )
+        else:
+            self.mission = ms.MissionServer(
+                fault=lambda: self.faults.mission_fault,
+                on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
+                first_current=self.p.mission_starts_at,
+            )
         self.last_setpoint: Any = None  # last accepted SET_POSITION_TARGET_* (for the echo)
         self.last_setpoint_t = -math.inf  # sim time of the last setpoint seen in any mode
         self.mission_running = False
@@ -141,7 +158,13 @@ class Vehicle:
         self.gcs_last_contact = -math.inf
         self.failsafe = ""  # "gcs" while the GCS failsafe has fired and contact is not back
         self.fence_breached = False
+        self.fence_breach_count = 0
+        self.fence_breach_type = 0  # FENCE_STATUS breach_type of the last breach
         self.statustexts: list[str] = []
+        self.mode_since = 0.0  # sim time of the last mode change
+        self.rc_override_t = -math.inf  # sim time of the last RC_CHANNELS_OVERRIDE
+        self.disarm_at = math.inf  # landed in a pilot mode: DISARM_DELAY runs out then
+        self._mode_heartbeat_due = False
 
     # -- parameters -------------------------------------------------------------------------
     def _initial_params(self) -> dict[str, float]:
@@ -150,6 +173,7 @@ class Vehicle:
         i = self.index
         return {
             "sysid": float(self.sysid),
+            "gcs_sysid": 255.0,
             "takeoff_alt": 10.0 if self.p.name == "ardupilot" else 2.5,
             "setpoint_timeout": self.p.setpoint_timeout_s,
             "cruise_speed": float(s.cruise[i]),
@@ -187,6 +211,15 @@ class Vehicle:
         s.u_max[i] = v["u_max"]
         self.ctx.wp_radius[i] = v["wp_radius"]
 
+    def home_item(self) -> ms.MissionItem:
+        """Home as ArduPilot lists it as mission item 0 (frame 0, altitude AMSL)."""
+        lat, lon, alt = self.home_global
+        return ms.MissionItem(
+            seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT,
+            current=0, autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+            x=round(lat * 1e7), y=round(lon * 1e7), z=float(alt), mission_type=0,
+        )  # fmt: skip
+
     # -- output -----------------------------------------------------------------------------
     def send(self, msg: Any) -> None:
         self._emit(self.encoder.pack(msg))
@@ -205,9 +238,9 @@ class Vehicle:
         del self.statustexts[:-20]
         self.send(mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
 
-    def refuse(self, why: str) -> int:
+    def refuse(self, why: str, severity: int = MAV_SEVERITY_WARNING) -> int:
         """Say why in a STATUSTEXT; the personality's MAV_RESULT for a refused command."""
-        self.statustext(why)
+        self.statustext(why, severity)
         return self.p.refusal
 
     # -- state queries ----------------------------------------------------------------------
@@ -262,6 +295,13 @@ class Vehicle:
             handler(self, msg)
         except Exception:  # a handler bug must not stop the link (CONTRIBUTING.md rule 10)
             self.counters["handler_errors"] += 1
+        self.send_mode_heartbeat()
+
+    def send_mode_heartbeat(self) -> None:
+        """ArduPilot sends a HEARTBEAT at once on every mode change (after the COMMAND_ACK)."""
+        if self._mode_heartbeat_due:
+            self._mode_heartbeat_due = False
+            self.send(telemetry.heartbeat(self))
 
     # -- modes ------------------------------------------------------------------------------
     def change_mode(self, mode: Mode) -> int:
@@ -286,6 +326,9 @@ class Vehicle:
         """Enter ``mode`` and set the flight targets its behaviour needs (no checks)."""
         self.mode = mode
         i = self.index
+        self._mode_heartbeat_due = self.p.name == "ardupilot"
+        self.mode_since = self.ctx.now()
+        self.ctx.state.pilot_down[i] = 0.0
         self.mission_running = False
         self.ctx.wp_active[i] = False
         self.rtl_phase = ""
@@ -298,8 +341,9 @@ class Vehicle:
             if b == Behaviour.TAKEOFF and self.armed:
                 self.start_takeoff(self.params.values["takeoff_alt"])
             return
-        if b == Behaviour.HOLD:
+        if b in (Behaviour.HOLD, Behaviour.PILOT):
             self.hold_here()
+            self.pilot_update(self.ctx.now())
         elif b == Behaviour.GUIDED:
             if self.p.leaves_guided_on_timeout and self.last_setpoint is not None:
                 setpoints.apply_setpoint(self, self.last_setpoint)
@@ -331,6 +375,20 @@ class Vehicle:
         else:
             s.hold_xy[i] = s.pos[i, :2]
 
+    def pilot_update(self, now: float) -> None:
+        """A pilot mode in the air: hold while an RC override is fresh (RC_OVERRIDE_TIME),
+        else descend at PILOT_SPEED_UP (SITL's throttle stick is at minimum), from
+        PILOT_START_S after the mode change as recorded."""
+        s = self.ctx.state
+        i = self.index
+        if self.mode.behaviour != Behaviour.PILOT or int(s.ctrl[i]) != Ctrl.HOLD:
+            return
+        pilot = now - self.rc_override_t <= RC_OVERRIDE_TIME_S
+        want = 0.0 if pilot or now - self.mode_since < PILOT_START_S else PILOT_SPEED_UP
+        if want == 0.0 and s.pilot_down[i] > 0.0:
+            s.hold_z[i] = s.pos[i, 2]  # stop here
+        s.pilot_down[i] = want
+
     def goto(self, n: float, e: float, d: float, watch: bool = False) -> None:
         """Fly to (n, e, d); ``watch``: report the arrival (:meth:`on_target_reached`)."""
         s = self.ctx.state
@@ -344,6 +402,7 @@ class Vehicle:
     def start_takeoff(self, alt_m: float) -> None:
         s = self.ctx.state
         i = self.index
+        self.disarm_at = math.inf
         s.ctrl[i] = Ctrl.TAKEOFF
         s.hold_xy[i] = s.pos[i, :2]
         s.hold_z[i] = -alt_m
@@ -385,6 +444,15 @@ class Vehicle:
             self.hold_here()
 
     def on_touchdown(self) -> None:
+        s = self.ctx.state
+        i = self.index
+        if s.pilot_down[i] > 0.0:  # a pilot mode came down: motors on until DISARM_DELAY
+            self.statustext(f"SIM Hit ground at {s.pilot_down[i]:.2f} m/s", MAV_SEVERITY_INFO)
+            s.pilot_down[i] = 0.0
+            s.ctrl[i] = Ctrl.GROUND
+            s.vel[i] = 0.0
+            self.disarm_at = self.ctx.now() + DISARM_DELAY_S
+            return
         in_mission = self.mission_running
         self.statustext("Landed, disarming", mavlink.MAV_SEVERITY_INFO)
         self.disarm()
@@ -406,6 +474,12 @@ class Vehicle:
             self.send(out)
         if self.armed and self.airborne:
             failsafes.check(self, now)
+        self.pilot_update(now)
+        if self.armed and not self.airborne and now >= self.disarm_at:
+            self.disarm_at = math.inf
+            self.statustext("Disarming motors", MAV_SEVERITY_INFO)
+            self.disarm()
+        self.send_mode_heartbeat()
 
     # -- telemetry --------------------------------------------------------------------------
     def build(self, msgid: int, force: bool = False) -> Any:
@@ -428,6 +502,7 @@ _HANDLERS: dict[str, Callable[[Vehicle, Any], None]] = {
     "COMMAND_LONG": commands.on_command_long,
     "COMMAND_INT": commands.on_command_int,
     "SET_MODE": commands.on_set_mode,
+    "RC_CHANNELS_OVERRIDE": commands.on_rc_override,
     "SET_POSITION_TARGET_LOCAL_NED": setpoints.on_set_position_target_local_ned,
     "SET_POSITION_TARGET_GLOBAL_INT": setpoints.on_set_position_target_global_int,
     "PARAM_REQUEST_LIST": params.on_param_request_list,

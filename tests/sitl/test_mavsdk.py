@@ -132,7 +132,7 @@ async def test_mavsdk_flight(autopilot: str) -> None:
             async with asyncio.timeout(30):
                 await mr.upload_mission(items)
                 back = await mr.download_mission()
-            assert [vars(a) for a in back] == [vars(b) for b in items]
+            assert [vars(a) for a in back] == _held(swarm, items)
 
             async with asyncio.timeout(10):
                 await act.land()
@@ -181,5 +181,17 @@ async def test_mavsdk_mission_round_trip_under_loss() -> None:
                         if attempt == 2:
                             raise
                 back = await mr.download_mission()
-            assert [vars(a) for a in back] == [vars(b) for b in items]
+            assert [vars(a) for a in back] == _held(swarm, items)
             assert swarm.counters(2)["dropped_by_fault"] > 0
+
+
+def _held(swarm: Swarm, items: list[MissionItem]) -> list[dict[str, object]]:
+    """What vehicle 2 keeps of an uploaded mission, as ArduCopter (home as item 0, items
+    normalised) or PX4 (as sent) keep it."""
+    import dataclasses
+
+    from gcs_alliance.mission.items import Item
+    from tests.missionproto.conftest import held_by
+
+    kept = held_by(swarm, 2, 0, [Item(**vars(it)) for it in items])
+    return [dataclasses.asdict(it) for it in kept]
