@@ -65,13 +65,37 @@ def control_tick(
 
     ``state`` None starts the mission. ``dt`` is the control period (s); ``v_min`` the speed
     floor, scalar or (n,). Vehicles that are lost (``snap.alive`` False) get zero acceleration
-    and their current velocity.
+    and their current velocity. A row with a non-finite position or velocity is treated as
+    lost (:func:`finite_snapshot`), and every output is finite.
     """
+    snap = finite_snapshot(snap)
     if state is None:
         state, decision = start(plan, snap)
     else:
         state, decision = step(plan, state, snap)
     return _control(plan, gains, state, decision, snap, dt, v_min)
+
+
+# Where a row with a non-finite position is put (far from everyone, each its own spot, so that
+# it is in nobody's neighbour pairs): metres north.
+_FAR_M = 1e9
+_FAR_STEP_M = 1e6
+
+
+def finite_snapshot(snap: FleetSnapshot) -> FleetSnapshot:
+    """``snap`` with every row whose position or velocity is not finite treated as not alive:
+    placed far from every other vehicle, at rest (no NaN or inf reaches the phase machine or
+    the control law, whatever the ground station's sanity check let through). The same object
+    when every row is finite."""
+    ok = np.isfinite(snap.positions).all(axis=1) & np.isfinite(snap.velocities).all(axis=1)
+    if ok.all():
+        return snap
+    bad = np.flatnonzero(~ok)
+    pos, vel = snap.positions.copy(), snap.velocities.copy()
+    pos[bad, 0] = _FAR_M + _FAR_STEP_M * np.arange(bad.size)
+    pos[bad, 1] = 0.0
+    vel[bad] = 0.0
+    return FleetSnapshot(snap.time, snap.sysids, pos, vel, snap.alive & ok)
 
 
 def control_refresh(
@@ -98,6 +122,7 @@ def control_refresh(
     acceleration sums its own pairs only, docs/algorithm.md §8, so theirs come out exactly as from
     the whole fleet); every other row keeps ``tick``'s accelerations and setpoints.
     """
+    snap = finite_snapshot(snap)
     pairs = tick.pairs
     if rows is not None:
         due = np.zeros(snap.positions.shape[0], dtype=bool)
@@ -133,6 +158,11 @@ def _control(
     fence_events: tuple[Event, ...] = ()
     if plan.fence is not None:
         state, u, v_sp, fence_events = _clip_to_fence(plan, gains, state, snap, u, v_sp, dt)
+    bad = ~(np.isfinite(u).all(axis=1) & np.isfinite(v_sp).all(axis=1))
+    if bad.any():  # never a non-finite setpoint: such a row holds its (finite) velocity
+        u, v_sp = u.copy(), v_sp.copy()
+        u[bad] = 0.0
+        v_sp[bad] = snap.velocities[bad]
     return Tick(state, decision, u, v_sp, pairs, fence_events)
 
 

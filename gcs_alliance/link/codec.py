@@ -228,6 +228,18 @@ def setpoint_values(n: int, **columns: npt.ArrayLike) -> npt.NDArray[np.float64]
     return out
 
 
+# type_mask bit of each column of ``values`` (x, y, z, vx, vy, vz, afx, afy, afz, yaw,
+# yaw_rate; bit 9 is the force flag)
+_SETPOINT_BITS = np.array([1 << b for b in (0, 1, 2, 3, 4, 5, 6, 7, 8, 10, 11)])
+
+
+def setpoint_finite(values: npt.ArrayLike, type_mask: int) -> npt.NDArray[np.bool_]:
+    """(n,) True where every field of ``values`` (n, 11) that ``type_mask`` uses is finite."""
+    vals = np.asarray(values, dtype=np.float64)
+    used = (_SETPOINT_BITS & type_mask) == 0
+    return np.asarray(np.isfinite(vals[:, used]).all(axis=1))
+
+
 def pack_setpoints(
     seq: npt.ArrayLike,
     src: tuple[int, int],
@@ -247,7 +259,9 @@ def pack_setpoints(
     yaw, yaw_rate (packed as float32, as pymavlink does). The payloads are built as one numpy
     record array, the trailing zero bytes stripped per frame (MAVLink 2), the CRC (with the
     message's CRC extra) computed per frame. A frame pymavlink would refuse to pack (a finite
-    value too large for a float32) is ``None``; fields out of their integer range: ValueError.
+    value too large for a float32) is ``None``, and so is one with a non-finite value in a field
+    the mask does not ignore (NaN and inf never reach a vehicle; :func:`setpoint_finite`);
+    fields out of their integer range: ValueError.
     """
     vals = np.asarray(values, dtype=np.float64)
     n = vals.shape[0]
@@ -267,6 +281,7 @@ def pack_setpoints(
     with np.errstate(over="ignore"):
         f32 = vals.astype(np.float32)
     overflow = np.any(np.isinf(f32) & np.isfinite(vals), axis=1)
+    overflow |= ~setpoint_finite(vals, type_mask)
     for j, name in enumerate(SETPOINT_FLOATS):
         payload[name] = f32[:, j]
     payload["type_mask"] = type_mask
@@ -309,25 +324,39 @@ class LinkCounters:
     ``rx_by_type``/``tx_by_type`` count frames per message name; ``tx_dropped`` counts
     superseded stream samples (setpoints, heartbeats) replaced before they were sent;
     ``tx_errors`` frames the transport could not send (peer gone, socket error);
+    ``tx_refused`` setpoints not sent because a used field was NaN or inf;
     ``rx_unrouted`` frames from systems not discovered by a heartbeat; ``handler_errors``
     subscriber callbacks that raised. ``rx_frames`` (well-formed frames received) is the sum
-    of ``rx_by_type``, so the hot path counts each frame once.
+    of ``rx_by_type`` and ``rx_unknown`` (frames of ids not in the dialect, one counter for all
+    of them: the table stays bounded), so the hot path counts each frame once.
+    ``rx_impostor``: frames for a vehicle from an address other than the one that proved to
+    be it (dropped; also per source in ``Network.impostors``); ``rx_rejected``: position or
+    attitude frames dropped by the sanity or clock check (per vehicle on ``vehicle.guard``);
+    ``rx_peers`` parsers made (one per source address), ``rx_peers_evicted`` dropped because
+    the link had ``MAX_PARSERS``, ``rx_peers_expired`` dropped idle.
     """
 
     rx_bytes: int = 0
     rx_malformed: int = 0
     rx_unrouted: int = 0
+    rx_unknown: int = 0
+    rx_impostor: int = 0
+    rx_rejected: int = 0
+    rx_peers: int = 0
+    rx_peers_evicted: int = 0
+    rx_peers_expired: int = 0
     rx_by_type: dict[str, int] = field(default_factory=dict)
     tx_bytes: int = 0
     tx_frames: int = 0
     tx_dropped: int = 0
     tx_errors: int = 0
+    tx_refused: int = 0
     tx_by_type: dict[str, int] = field(default_factory=dict)
     handler_errors: int = 0
 
     @property
     def rx_frames(self) -> int:
-        return sum(self.rx_by_type.values())
+        return sum(self.rx_by_type.values()) + self.rx_unknown
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -335,11 +364,18 @@ class LinkCounters:
             "rx_frames": self.rx_frames,
             "rx_malformed": self.rx_malformed,
             "rx_unrouted": self.rx_unrouted,
+            "rx_unknown": self.rx_unknown,
+            "rx_impostor": self.rx_impostor,
+            "rx_rejected": self.rx_rejected,
+            "rx_peers": self.rx_peers,
+            "rx_peers_evicted": self.rx_peers_evicted,
+            "rx_peers_expired": self.rx_peers_expired,
             "rx_by_type": dict(self.rx_by_type),
             "tx_bytes": self.tx_bytes,
             "tx_frames": self.tx_frames,
             "tx_dropped": self.tx_dropped,
             "tx_errors": self.tx_errors,
+            "tx_refused": self.tx_refused,
             "tx_by_type": dict(self.tx_by_type),
             "handler_errors": self.handler_errors,
         }
@@ -353,10 +389,17 @@ def merge_counters(parts: Iterable[LinkCounters]) -> dict[str, Any]:
             "rx_bytes",
             "rx_malformed",
             "rx_unrouted",
+            "rx_unknown",
+            "rx_impostor",
+            "rx_rejected",
+            "rx_peers",
+            "rx_peers_evicted",
+            "rx_peers_expired",
             "tx_bytes",
             "tx_frames",
             "tx_dropped",
             "tx_errors",
+            "tx_refused",
             "handler_errors",
         ):
             setattr(total, name, getattr(total, name) + getattr(c, name))

@@ -10,6 +10,7 @@ link's transport at once, superseding a setpoint still queued for the same vehic
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -18,7 +19,7 @@ import numpy.typing as npt
 
 from gcs_alliance.fleet.state import VehicleRef
 from gcs_alliance.link import messages as msgs
-from gcs_alliance.link.codec import pack_setpoints
+from gcs_alliance.link.codec import pack_setpoints, setpoint_finite
 
 if TYPE_CHECKING:
     from gcs_alliance.link.network import Network
@@ -65,6 +66,11 @@ class Setpoints:
             frame=frame,
             target_component=v.compid,
         )
+        given = [*(position or ()), *(velocity or ()), *(acceleration or ())]
+        given += [x for x in (z, yaw, yaw_rate) if x is not None]
+        if not all(math.isfinite(x) for x in given):  # NaN and inf never reach a vehicle
+            net.link(v.link).counters.tx_refused += 1
+            return
         net.link(v.link).offer((v.sysid, STREAM), message, v.peer)
 
     def send_batch(
@@ -88,7 +94,8 @@ class Setpoints:
         ``tx_dropped``). The ``on_sent`` callbacks are not called: the caller knows what it
         sent and when. Returns (n,) the time (``net.now()``) each frame was handed to its
         transport, NaN for one that was not: a frame that cannot be encoded (a value too large
-        for a float32) or sent, counted in ``tx_errors``.
+        for a float32) or sent, counted in ``tx_errors``; one with a NaN or inf in a field the
+        mask uses, counted in ``tx_refused``.
         """
         net = self._net
         get, links = net.fleet.get, net.links
@@ -100,6 +107,7 @@ class Setpoints:
             targets[i] = v.sysid
             comps[i] = v.compid
         cfg = net.config
+        finite = setpoint_finite(values, type_mask)
         frames = pack_setpoints(
             seq, (cfg.gcs_sysid, cfg.gcs_compid), targets, comps, net.time_boot_ms(),
             values, type_mask, frame,
@@ -108,6 +116,9 @@ class Setpoints:
         clock = net.now
         logged: list[bytes | bytearray] = []
         for i, (v, fr) in enumerate(zip(vehicles, frames, strict=True)):
+            if not finite[i]:  # NaN or inf in a used field: never sent (counted)
+                links[v.link].counters.tx_refused += 1
+                continue
             ok = links[v.link].send_frame(fr, v.peer, SETPOINT, (v.sysid, STREAM))
             if ok and fr is not None:  # (a None frame is never sent)
                 sent[i] = clock()

@@ -13,7 +13,13 @@ from pymavlink import mavutil
 from gcs_alliance.fleet import VehicleKey, VehicleRef
 from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link import messages as m
-from gcs_alliance.link.codec import SETPOINT_FLOATS, Encoder, decode_all, pack_setpoints
+from gcs_alliance.link.codec import (
+    SETPOINT_FLOATS,
+    Encoder,
+    decode_all,
+    pack_setpoints,
+    setpoint_finite,
+)
 from tests.link.fake_vehicle import FakeVehicle
 from tests.link.test_loopback import connect
 
@@ -64,7 +70,11 @@ def test_batch_frames_are_pymavlinks_byte_for_byte(frame: int) -> None:
         seq = np.array([ours.take_seq() for _ in range(n)])
         got = pack_setpoints(seq, (255, 190), targets, comps, t_ms, values, mask, frame)
         want = _pymavlink_frames(theirs, targets, comps, values, t_ms, mask, frame)
-        assert got == want
+        # a NaN or inf in a used field is refused (None), where pymavlink would pack it
+        finite = setpoint_finite(values, mask)
+        assert not finite[6]
+        refused = [w if ok else None for w, ok in zip(want, finite, strict=True)]
+        assert got == refused
         assert ours.seq == theirs.seq
     short = [len(f) for f in got if f is not None and len(f) < 65]
     assert bool(short) == (frame == 0)  # trailing zeros stripped only when frame is 0
