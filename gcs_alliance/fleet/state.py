@@ -79,6 +79,15 @@ class FleetConfig:
     health: HealthPolicy = field(default_factory=HealthPolicy)
     geodesy: Geodesy = "wgs84"
     earth_radius_m: float = EARTH_RADIUS_M
+    #: telemetry sanity (docs/link-layer.md "Sanity"): a position frame farther than this from
+    #: the origin (m, horizontal), deeper/higher than ``max_altitude_m``, or faster than
+    #: ``max_speed_m_s`` is dropped and counted, never written into the fleet's columns
+    max_range_m: float = 100_000.0
+    max_altitude_m: float = 20_000.0
+    max_speed_m_s: float = 300.0
+    #: vehicle clocks (docs/link-layer.md "Vehicle clocks"): a time_boot_ms more than
+    #: max(clock_bound_s, 5 periods) off what the receive time predicts is an outlier or a reboot
+    clock_bound_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.position_source == "global" and self.origin is None:
@@ -118,6 +127,7 @@ class Vehicle:
         "_config",
         "compid",
         "discovered_at",
+        "guard",
         "key",
         "last",
         "link",
@@ -156,17 +166,21 @@ class Vehicle:
         self.seq = -1
         #: the fleet's columns and this vehicle's row in them (row 0 of a private table if the
         #: vehicle was made outside a fleet)
-        self.table = FleetTable(config.position_message) if table is None else table
+        self.table = FleetTable(config.position_message, config=config) if table is None else table
         self.row = row
+        #: this vehicle's clock tracker and bad-data counters (written by the fleet's columns)
+        self.guard: VehicleGuard = self.table.guard(row)
 
-    def record(self, msg_type: str, msg: Message, now: float) -> None:
+    def record(self, msg_type: str, msg: Message, now: float) -> bool:
         """Keep ``msg`` as the last of its type, and in the fleet's columns if it is one of
-        theirs (the link layer inlines this on its hot path)."""
+        theirs (the link layer inlines this on its hot path). A column message that fails the
+        sanity or clock check is dropped (counted on ``guard``) and not kept: False."""
+        update = self.table.updaters.get(msg_type)
+        if update is not None and not update(self.row, msg, now):
+            return False
         self.last[msg_type] = msg
         self.rx[msg_type] = now
-        update = self.table.updaters.get(msg_type)
-        if update is not None:
-            update(self.row, msg, now)
+        return True
 
     def count_seq(self, seq: int) -> None:
         """Account one frame with sequence number ``seq`` (the link layer inlines this): a
@@ -285,6 +299,109 @@ class Vehicle:
         return f"Vehicle(link={self.link}, sysid={self.sysid}, compid={self.compid})"
 
 
+class VehicleGuard:
+    """One vehicle's telemetry guard: its clock tracked against our receive time, and what was
+    dropped (docs/link-layer.md "Vehicle clocks" and "Sanity").
+
+    The vehicle clock (the position message's ``time_boot_ms``, s) advances at the vehicle's
+    rate against our monotonic clock (1 for a real vehicle, the speedup for the mock), measured
+    over windows of at least 2 s of receive time. A frame is on the track if its time is no more
+    than ``bound`` behind the last accepted one and no more than ``bound`` plus ``drx`` times
+    ``max(4 rate, 20)`` ahead of it (frames queued while we were descheduled only lag, so the
+    forward side may be generous and the check still catches a 4e9 ms jump); ``bound`` is
+    ``max(bound_s, 5 periods)``. Off the track, a frame is
+
+    - a **reboot** if its time is back within ``bound`` of 0, or if the next frame is
+      consistent with it (back or forward, a fresh clock): the track is re-based there,
+      ``reboots`` counted, ``reboot_rx`` / ``reboot_vehicle_time`` stamped (the life cycle and
+      the control loop read them; the first frame of the new clock was dropped);
+    - else an **outlier**: dropped, counted in ``clock_outliers``, not written anywhere.
+
+    ``bad_data`` counts frames dropped by the sanity check (non-finite or impossible values),
+    ``last_bad_rx`` when the last one came.
+    """
+
+    __slots__ = ("bad_data", "bound_s", "cand_rx", "cand_vt", "clock_outliers", "last_bad_rx",
+                 "last_rx", "last_vt", "period", "rate", "reboot_rx", "reboot_vehicle_time",
+                 "reboots", "ref_rx", "ref_vt")  # fmt: skip
+
+    def __init__(self, bound_s: float = 2.0) -> None:
+        nan = math.nan
+        self.bound_s = bound_s
+        self.bad_data = 0
+        self.clock_outliers = 0
+        self.reboots = 0
+        self.last_bad_rx = nan
+        self.reboot_rx = nan
+        self.reboot_vehicle_time = nan
+        self.last_vt = nan  # the last accepted frame's vehicle time (s) and receive time
+        self.last_rx = nan
+        self.ref_vt = nan  # the start of the rate's current window
+        self.ref_rx = nan
+        self.rate = nan  # vehicle s per receive s, NaN until measured
+        self.period = 0.0  # vehicle s between accepted frames (moving average)
+        self.cand_vt = nan  # an off-track frame that may be the start of a new clock
+        self.cand_rx = nan
+
+    @property
+    def bound(self) -> float:
+        return max(self.bound_s, 5.0 * self.period)
+
+    def check(self, vt: float, now: float) -> bool:
+        """Accept (True) or drop (False) a frame stamped ``vt`` (vehicle s) received at
+        ``now`` (monotonic s); see the class docstring."""
+        last = self.last_vt
+        if last != last:  # the first frame: the track starts here
+            self._rebase(vt, now)
+            return True
+        bound = max(self.bound_s, 5.0 * self.period)
+        rate = self.rate
+        fwd = 100.0 if rate != rate else max(4.0 * rate, 20.0)
+        drx = now - self.last_rx
+        if last - bound <= vt <= last + fwd * (drx if drx > 0.0 else 0.0) + bound:
+            dvt = vt - last
+            if dvt > 0.0:
+                self.period += 0.1 * (dvt - self.period)
+                self.last_vt = vt
+            self.last_rx = now
+            span = now - self.ref_rx
+            if span >= 2.0:
+                self.rate = (vt - self.ref_vt) / span
+                self.ref_vt, self.ref_rx = vt, now
+            self.cand_vt = math.nan
+            return True
+        cand = self.cand_vt
+        if (0.0 <= vt <= bound and vt < last) or (
+            cand == cand and cand - bound <= vt <= cand + fwd * max(0.0, now - self.cand_rx) + bound
+        ):
+            self._rebase(vt, now)
+            self.reboots += 1
+            self.reboot_rx = now
+            self.reboot_vehicle_time = vt
+            return True
+        self.cand_vt, self.cand_rx = vt, now
+        self.clock_outliers += 1
+        return False
+
+    def _rebase(self, vt: float, now: float) -> None:
+        self.last_vt = self.ref_vt = vt
+        self.last_rx = self.ref_rx = now
+        self.cand_vt = math.nan
+
+    def bad(self, now: float) -> bool:
+        """Count a frame dropped by the sanity check; always False (the frame is dropped)."""
+        self.bad_data += 1
+        self.last_bad_rx = now
+        return False
+
+    def counts(self) -> dict[str, int]:
+        return {
+            "bad_data": self.bad_data,
+            "clock_outliers": self.clock_outliers,
+            "reboots": self.reboots,
+        }
+
+
 class FleetTable:
     """The fleet's per-tick state as preallocated columns, one row per vehicle, written as the
     messages arrive (row 0 is nobody's: always NaN / False, the row of an unknown vehicle).
@@ -294,13 +411,26 @@ class FleetTable:
     ``vehicle_time`` its ``time_boot_ms`` / 1000; ``pos_rx`` / ``hb_rx`` the receive times of
     the last position message / HEARTBEAT (NaN: never); ``armed`` from the last HEARTBEAT;
     ``yaw`` from the last ATTITUDE (rad). ``updaters`` maps a message type to the function that
-    writes it, ``update(row, msg, now)``: the link layer calls it for those types only.
+    writes it, ``update(row, msg, now) -> bool``: the link layer calls it for those types only;
+    False: the frame failed the sanity or clock check of the row's :class:`VehicleGuard`
+    (``guards[row]``), was counted there and written nowhere.
     """
 
-    __slots__ = ("armed", "capacity", "hb_rx", "pos", "pos_rx", "rows", "updaters",
-                 "vehicle_time", "yaw")  # fmt: skip
+    __slots__ = ("_limits", "armed", "capacity", "config", "guards", "hb_rx", "pos", "pos_rx",
+                 "rows", "updaters", "vehicle_time", "yaw")  # fmt: skip
 
-    def __init__(self, position_message: str, capacity: int = 64) -> None:
+    def __init__(
+        self, position_message: str, capacity: int = 64, config: FleetConfig | None = None
+    ) -> None:
+        self.config = cfg = config or FleetConfig()
+        self.guards: list[VehicleGuard] = [VehicleGuard(cfg.clock_bound_s)]  # row 0: nobody's
+        o = cfg.origin or GeoOrigin(0.0, 0.0, 0.0)
+        # (range m, altitude m, speed m/s) squared where compared squared, and the global
+        # frame's: origin in degE7, m per degE7 north and east, origin altitude
+        r, a, v = cfg.max_range_m, cfg.max_altitude_m, cfg.max_speed_m_s
+        m_per_e7 = 1e-7 * math.pi / 180.0 * EARTH_RADIUS_M
+        self._limits = (r, r * r, a, v * v, o.lat_deg * 1e7, o.lon_deg * 1e7, m_per_e7,
+                        m_per_e7 * math.cos(math.radians(o.lat_deg)), o.alt_m)  # fmt: skip
         self.rows = 1  # row 0: nobody
         self.capacity = 0
         nan = math.nan
@@ -313,7 +443,7 @@ class FleetTable:
         self._grow(max(capacity, 2))
         glob = position_message == "GLOBAL_POSITION_INT"
         on_position = self._on_global if glob else self._on_local
-        self.updaters: dict[str, Callable[[int, Message, float], None]] = {
+        self.updaters: dict[str, Callable[[int, Message, float], bool]] = {
             position_message: on_position,
             "HEARTBEAT": self._on_heartbeat,
             "ATTITUDE": self._on_attitude,
@@ -341,24 +471,64 @@ class FleetTable:
             self._grow(2 * self.capacity)
         row = self.rows
         self.rows += 1
+        self.guards.append(VehicleGuard(self.config.clock_bound_s))
         return row
 
-    def _on_local(self, row: int, m: Message, now: float) -> None:
-        self.pos[row] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
-        self.vehicle_time[row] = m.time_boot_ms / 1000.0
-        self.pos_rx[row] = now
+    def guard(self, row: int) -> VehicleGuard:
+        return self.guards[row] if row < len(self.guards) else VehicleGuard()
 
-    def _on_global(self, row: int, m: Message, now: float) -> None:
-        self.pos[row] = (m.lat, m.lon, m.alt, m.vx, m.vy, m.vz)
-        self.vehicle_time[row] = m.time_boot_ms / 1000.0
+    # The comparisons are written so that NaN fails them (``not (x <= r)``), and inf too.
+    def _on_local(self, row: int, m: Message, now: float) -> bool:
+        x, y, z, vx, vy, vz = m.x, m.y, m.z, m.vx, m.vy, m.vz
+        lim = self._limits
+        g = self.guards[row]
+        if not (
+            x * x + y * y <= lim[1]
+            and -lim[2] <= z <= lim[2]
+            and vx * vx + vy * vy + vz * vz <= lim[3]
+        ):
+            return g.bad(now)
+        vt = m.time_boot_ms / 1000.0
+        if not g.check(vt, now):
+            return False
+        self.pos[row] = (x, y, z, vx, vy, vz)
+        self.vehicle_time[row] = vt
         self.pos_rx[row] = now
+        return True
 
-    def _on_heartbeat(self, row: int, m: Message, now: float) -> None:
+    def _on_global(self, row: int, m: Message, now: float) -> bool:
+        lat, lon, alt, vx, vy, vz = m.lat, m.lon, m.alt, m.vx, m.vy, m.vz
+        lim = self._limits
+        g = self.guards[row]
+        dn = (lat - lim[4]) * lim[6]
+        de = (lon - lim[5]) * lim[7]
+        if not (
+            -900_000_000 <= lat <= 900_000_000
+            and -1_800_000_000 <= lon <= 1_800_000_000
+            and dn * dn + de * de <= lim[1]
+            and abs(alt * 1e-3 - lim[8]) <= lim[2]
+            and (vx * vx + vy * vy + vz * vz) * 1e-4 <= lim[3]
+        ):
+            return g.bad(now)
+        vt = m.time_boot_ms / 1000.0
+        if not g.check(vt, now):
+            return False
+        self.pos[row] = (lat, lon, alt, vx, vy, vz)
+        self.vehicle_time[row] = vt
+        self.pos_rx[row] = now
+        return True
+
+    def _on_heartbeat(self, row: int, m: Message, now: float) -> bool:
         self.hb_rx[row] = now
         self.armed[row] = bool(m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+        return True
 
-    def _on_attitude(self, row: int, m: Message, now: float) -> None:
-        self.yaw[row] = m.yaw
+    def _on_attitude(self, row: int, m: Message, now: float) -> bool:
+        yaw = m.yaw
+        if not (-7.0 <= yaw <= 7.0):  # rad; NaN and inf fail
+            return self.guards[row].bad(now)
+        self.yaw[row] = yaw
+        return True
 
 
 @dataclass(frozen=True)
@@ -393,7 +563,7 @@ class Fleet:
         self.config = config or FleetConfig()
         self._vehicles: dict[VehicleKey, Vehicle] = {}
         self._by_sysid: dict[int, list[Vehicle]] = {}
-        self.table = FleetTable(self.config.position_message)
+        self.table = FleetTable(self.config.position_message, config=self.config)
         # snapshot's last refs -> (keys, rows): a control loop asks for the same refs each tick
         self._rows_cache: tuple[tuple[VehicleRef, ...], tuple[VehicleKey | None, ...], Any] | None
         self._rows_cache = None

@@ -25,8 +25,11 @@ from typing import TYPE_CHECKING
 
 from gcs_alliance.link.codec import Encoder, FrameParser, LinkCounters, MAVLinkMessage
 from gcs_alliance.link.messages import OutMessage
-from gcs_alliance.link.transports import Peer, Transport
+from gcs_alliance.link.transports import MAX_PEERS, Peer, Transport
 from gcs_alliance.link.urls import LinkUrl
+
+#: at most this many parsers per link (one per source address; docs/link-layer.md "Bounds")
+MAX_PARSERS = MAX_PEERS
 
 if TYPE_CHECKING:
     from gcs_alliance.fleet.state import Vehicle
@@ -59,6 +62,7 @@ class Link:
         self.counters = LinkCounters()
         #: one parser per peer (a listening UDP link has one per address)
         self.parsers: dict[Peer, FrameParser] = {}
+        self._seen: dict[Peer, None] = {}  # sources heard since the last expire_peers
         #: sysid -> the vehicle discovered on this link (the network's routing table)
         self.vehicles: dict[int, Vehicle] = {}
         self.transport: Transport | None = None
@@ -99,10 +103,33 @@ class Link:
         """The messages of one datagram from ``peer`` (``BAD_DATA`` ones included; None or
         empty if it held no whole frame); counts ``rx_bytes``."""
         parser = self.parsers.get(peer)
-        if parser is None:
-            parser = self.parsers[peer] = FrameParser(self._fast_parse)
         self.counters.rx_bytes += len(data)
+        if parser is None:
+            parsers = self.parsers
+            if len(parsers) >= MAX_PARSERS:  # bounded: forget the oldest source's parser
+                del parsers[next(iter(parsers))]
+                self.counters.rx_peers_evicted += 1
+            parser = parsers[peer] = FrameParser(self._fast_parse)
+            self.counters.rx_peers += 1
+        self._seen[peer] = None
         return parser.parse(data)
+
+    def transport_prove(self, peer: Peer) -> None:
+        """``peer`` sent a HEARTBEAT: a listening link answers it from now on."""
+        if self.transport is not None:
+            self.transport.prove(peer)
+
+    def expire_peers(self) -> list[Peer]:
+        """Drop the parsers of the sources that sent nothing since the last call (the network
+        calls this every ``peer_idle_s``); returns them (the transport forgets them too)."""
+        idle = [p for p in self.parsers if p not in self._seen]
+        for p in idle:
+            del self.parsers[p]
+            if self.transport is not None:
+                self.transport.forget(p)
+        self._seen.clear()
+        self.counters.rx_peers_expired += len(idle)
+        return idle
 
     # --- outbound ---------------------------------------------------------------------------
 

@@ -25,14 +25,16 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 from gcs_alliance.core.health import HealthChange, HealthTracker, LinkHealth
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.state import Fleet, Vehicle, VehicleRef
+from gcs_alliance.fleet.state import Fleet, Vehicle, VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
@@ -47,7 +49,7 @@ from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.setpoints import Setpoints
 from gcs_alliance.link.tlog import TlogWriter
-from gcs_alliance.link.transports import Peer, Sink, Transport, make_transport
+from gcs_alliance.link.transports import SINGLE_PEER, Peer, Sink, Transport, make_transport
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from gcs_alliance.link.vehicle_commands import VehicleCommands
 
@@ -55,6 +57,23 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
+#: impostor sources remembered (beyond: counted in ``impostors_overflow`` only)
+MAX_IMPOSTOR_SOURCES = 1024
+IMPOSTOR_LOG_S = 10.0
+#: a source that sent nothing for this long loses its parser (and its answers, on udpin)
+PEER_IDLE_S = 30.0
+_UNKNOWN: Any = object()  # the dispatch table's "not in the dialect"
+
+
+@dataclass(frozen=True)
+class ImpostorEvent:
+    """The first frame from ``peer`` claiming to be the vehicle ``key`` (rule 20)."""
+
+    key: VehicleKey
+    peer: Peer
+    msg_type: str
+    time: float
+
 
 MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
 TransportFactory = Callable[[LinkUrl, Sink], Transport]
@@ -99,6 +118,13 @@ class Network:
         self._pending: dict[Link, None] = {}
         self._wake_writer = asyncio.Event()
         self._health = HealthTracker()
+        #: (vehicle, source) -> frames refused as impostor; the first of each is an event
+        self.impostors: dict[tuple[VehicleKey, Peer], int] = {}
+        self.impostors_overflow = 0
+        self.rebinds = 0  # vehicles lost at their address and proven again at another
+        self.impostor_events: list[ImpostorEvent] = []
+        self._impostor_callbacks: list[Callable[[ImpostorEvent], None]] = []
+        self._impostor_logged: dict[VehicleKey, float] = {}
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
         }
@@ -244,6 +270,13 @@ class Network:
             if t == BAD_DATA_TYPE:
                 c.rx_malformed += 1
                 continue
+            d = dispatch.get(t, _UNKNOWN)
+            if d is _UNKNOWN:  # not in the dialect: one counter for every such id (bounded)
+                c.rx_unknown += 1
+                if c.rx_unknown == 1:
+                    log.info("link %d: message %s is not in the dialect (ignored, counted in "
+                             "rx_unknown)", link.id, t)  # fmt: skip
+                continue
             by_type[t] = by_type.get(t, 0) + 1
             if tlog is not None:
                 tlog.write(m._msgbuf)
@@ -254,21 +287,23 @@ class Network:
                     v = self._discover(link, m, peer, now)
                 if v is None:
                     c.rx_unrouted += 1
+            elif peer != v.peer and not self._rebind(link, v, m, peer, now):
+                continue  # rule 20: only from the address that proved to be the vehicle
             elif hdr.srcComponent == v.compid:
-                v.last[t] = m  # Vehicle.record, inlined
+                update = columns.get(t)  # Vehicle.record, inlined
+                if update is not None and not update(v.row, m, now):
+                    c.rx_rejected += 1  # failed the sanity or clock check: kept nowhere
+                    continue
+                v.last[t] = m
                 v.rx[t] = now
-                update = columns.get(t)
-                if update is not None:
-                    update(v.row, m, now)
                 seq = hdr.seq  # link quality: Vehicle.count_seq, inlined
                 gap = (seq - v.seq - 1) & 0xFF
                 if gap < 128 and v.seq >= 0:
                     v.rx_lost += gap
                 v.seq = seq
                 v.rx_count += 1
-            d = dispatch.get(t, self._not_in_dialect)
             if d is not None:
-                d(link, v, m, peer)
+                d(link, v, m, peer)  # type: ignore[operator]
 
     def _rebuild_dispatch(self, msg_type: str) -> None:
         """The dispatch table's entry for a type: None (record only, the common case) or one
@@ -295,14 +330,69 @@ class Network:
 
         self._dispatch[msg_type] = dispatch
 
-    def _not_in_dialect(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
-        t = m._type
-        log.info("link %d: message %s is not in the dialect (ignored)", link.id, t)
-        self._rebuild_dispatch(t)  # logged once: from now on record only (or its subscribers)
+    def _rebind(self, link: Link, v: Vehicle, m: MAVLinkMessage, peer: Peer, now: float) -> bool:
+        """A frame for ``v`` from another address: on a listening link, a HEARTBEAT of its
+        autopilot once ``v`` is lost at its proven address (no heartbeat from there for
+        ``lost_after_s``: a vehicle that restarted on another port) re-binds it there (True,
+        counted in ``rebinds``); anything else is an impostor (False)."""
+        if (
+            link.url.listening
+            and m._type == "HEARTBEAT"
+            and m._header.srcComponent == v.compid
+            and now - v.rx.get("HEARTBEAT", -math.inf) >= self.config.lost_after_s
+        ):
+            log.warning("link %d: vehicle %d was lost at %s; bound to %s now", link.id,
+                        v.sysid, _peer_text(v.peer), _peer_text(peer))  # fmt: skip
+            v.peer = peer
+            link.transport_prove(peer)
+            self.rebinds += 1
+            return True
+        self._impostor(link, v, m, peer)
+        return False
+
+    def _impostor(self, link: Link, v: Vehicle, m: MAVLinkMessage, peer: Peer) -> None:
+        """A frame claiming to be ``v`` from another address than the one that proved to be
+        it (rule 20): dropped, counted (per link, per vehicle and source), an event once per
+        source, and a log line at most every :data:`IMPOSTOR_LOG_S` per vehicle."""
+        link.counters.rx_impostor += 1
+        key = (v.key, peer)
+        n = self.impostors.get(key)
+        if n is None:
+            if len(self.impostors) >= MAX_IMPOSTOR_SOURCES:
+                self.impostors_overflow += 1
+                return
+            self.impostors[key] = 1
+            event = ImpostorEvent(v.key, peer, m._type, self._clock())
+            self.impostor_events.append(event)
+            for cb in self._impostor_callbacks:
+                try:
+                    cb(event)
+                except Exception:
+                    link.counters.handler_errors += 1
+                    log.exception("impostor callback failed")
+        else:
+            self.impostors[key] = n + 1
+        now = self._clock()
+        if now - self._impostor_logged.get(v.key, -math.inf) >= IMPOSTOR_LOG_S:
+            self._impostor_logged[v.key] = now
+            log.warning(
+                "link %d: %s for vehicle %d from %s, not from its proven address: dropped "
+                "(%d impostor frames on this link)",
+                link.id, m._type, v.sysid, peer, link.counters.rx_impostor,
+            )  # fmt: skip
+
+    def on_impostor(self, callback: Callable[[ImpostorEvent], None]) -> None:
+        """Call ``callback(event)`` the first time a source sends frames for a vehicle that is
+        not its own (``ImpostorEvent(key, peer, msg_type, time)``)."""
+        self._impostor_callbacks.append(callback)
 
     def _discover(self, link: Link, hb: MAVLinkMessage, peer: Peer, now: float) -> Vehicle | None:
         if hb.type == MAV_TYPE_GCS or hb.autopilot == MAV_AUTOPILOT_INVALID:
             return None  # another ground station, or a component that is not an autopilot
+        if not link.url.listening and peer != SINGLE_PEER:
+            link.counters.rx_impostor += 1  # not the address we send to (udpout)
+            return None
+        link.transport_prove(peer)
         hdr = hb._header
         v = self.fleet.add(link.id, hdr.srcSystem, hdr.srcComponent, peer, now)
         link.vehicles[v.sysid] = v
@@ -322,8 +412,11 @@ class Network:
         return v
 
     def _on_heartbeat(self, link: Link, v: Vehicle | None, m: MAVLinkMessage, peer: Peer) -> None:
-        if v is not None and m._header.srcComponent == v.compid:
-            v.peer = peer  # a vehicle that moved to another address is answered there
+        # Rule 20: a vehicle stays bound to the address that proved it (a forged heartbeat
+        # from elsewhere is an impostor and never reaches here for a known vehicle); a
+        # listening link answers a source only once it sent a HEARTBEAT.
+        if v is None:
+            link.transport_prove(peer)
 
     # --- subscriptions and request/response -------------------------------------------------
 
@@ -476,9 +569,14 @@ class Network:
                 link.offer("HEARTBEAT", hb)
 
     async def _watch_health(self) -> None:
+        next_expiry = self._clock() + PEER_IDLE_S
         while True:
             await asyncio.sleep(self.config.health_interval_s)
             now = self._clock()
+            if now >= next_expiry:  # bounded: the sources silent for PEER_IDLE_S are dropped
+                next_expiry = now + PEER_IDLE_S
+                for link in self._links:
+                    link.expire_peers()
             for v in self.fleet:
                 change = self._health.update(v.key, v.health(now))
                 if change is None:
@@ -504,7 +602,21 @@ class Network:
             "commands": dict(self.commands.stats),
             "vehicles": len(self.fleet),
             "tlog_records": 0 if self._tlog is None else self._tlog.records,
+            # per vehicle: frames dropped by the sanity check, clock outliers, reboots
+            "guard": {f"{v.link}:{v.sysid}": v.guard.counts() for v in self.fleet},
+            "impostors": {
+                f"{k.link}:{k.sysid} from {_peer_text(p)}": n
+                for (k, p), n in self.impostors.items()
+            },
+            "impostor_sources_overflow": self.impostors_overflow,
+            "rebinds": self.rebinds,
         }
+
+
+def _peer_text(peer: Peer) -> str:
+    if isinstance(peer, tuple) and len(peer) >= 2:
+        return f"{peer[0]}:{peer[1]}"
+    return str(peer)
 
 
 # NetworkConfig and Expectation live in their own modules; importable from here as before.

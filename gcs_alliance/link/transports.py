@@ -16,6 +16,7 @@ from __future__ import annotations
 import abc
 import asyncio
 import contextlib
+import ipaddress
 import logging
 import os
 import socket
@@ -30,6 +31,8 @@ log = logging.getLogger(__name__)
 Peer = Hashable
 Sink = Callable[[bytes, Peer], None]
 SINGLE_PEER: Peer = "peer"
+#: at most this many udpin sources are answered (and parsed, docs/link-layer.md "Bounds")
+MAX_PEERS = 64
 
 
 class Transport(abc.ABC):
@@ -52,6 +55,12 @@ class Transport(abc.ABC):
     @property
     def peers(self) -> list[Peer]:
         return [SINGLE_PEER]
+
+    def prove(self, peer: Peer) -> None:  # noqa: B027 - only udpin answers proven sources
+        """``peer`` sent a HEARTBEAT (a listening UDP link answers it from now on)."""
+
+    def forget(self, peer: Peer) -> None:  # noqa: B027
+        """``peer`` went idle (a listening UDP link stops answering it)."""
 
     @property
     def local_address(self) -> tuple[str, int] | None:
@@ -82,7 +91,8 @@ class UdpTransport(Transport):
         super().__init__(url, sink)
         self._transport: asyncio.DatagramTransport | None = None
         self._remote: tuple[str, int] | None = None
-        self._peers: dict[Peer, None] = {}
+        self._replied = False
+        self._peers: dict[Peer, None] = {}  # udpin: the proven sources we answer
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -98,7 +108,13 @@ class UdpTransport(Transport):
                 infos = await loop.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
                 family, _, _, _, addr = infos[0]
                 self._remote = (str(addr[0]), int(addr[1]))
-                local = "::" if family == socket.AF_INET6 else "0.0.0.0"
+                # Rule 20: a loopback peer is answered from loopback, never from every
+                # interface (0.0.0.0 would take datagrams from the whole network).
+                loopback = ipaddress.ip_address(self._remote[0].split("%")[0]).is_loopback
+                if family == socket.AF_INET6:
+                    local = "::1" if loopback else "::"
+                else:
+                    local = "127.0.0.1" if loopback else "0.0.0.0"
                 transport, _ = await loop.create_datagram_endpoint(
                     lambda: _Datagrams(on_datagram),
                     local_addr=(local, 0),
@@ -109,15 +125,31 @@ class UdpTransport(Transport):
         self._transport = transport
 
     def _on_listen(self, data: bytes, addr: Any) -> None:
-        peer = (addr[0], addr[1])
-        if peer not in self._peers:
-            self._peers[peer] = None
-        self.sink(data, peer)
+        self.sink(data, (addr[0], addr[1]))
 
     def _on_reply(self, data: bytes, addr: Any) -> None:
-        if self.url.broadcast and self._remote is not None and addr[:2] != self._remote:
+        remote = self._remote
+        if remote is not None and (addr[0], addr[1]) != remote:
+            if not self.url.broadcast or self._replied:
+                # not the peer we send to: its own address, so the network can refuse it
+                self.sink(data, (addr[0], addr[1]))
+                return
             self._remote = (addr[0], addr[1])
+        self._replied = True
         self.sink(data, SINGLE_PEER)
+
+    def prove(self, peer: Peer) -> None:
+        """A udpin source proved to speak MAVLink (it sent a HEARTBEAT): answer it from now on
+        (``peers``, and a ``send`` to every peer). At most :data:`MAX_PEERS` are answered: the
+        oldest proven one is forgotten when more come."""
+        if self.url.kind != "udpin" or peer in self._peers:
+            return
+        if len(self._peers) >= MAX_PEERS:
+            del self._peers[next(iter(self._peers))]
+        self._peers[peer] = None
+
+    def forget(self, peer: Peer) -> None:
+        self._peers.pop(peer, None)
 
     @property
     def peers(self) -> list[Peer]:

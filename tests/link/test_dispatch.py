@@ -42,9 +42,11 @@ async def test_unknown_types_logged_once_gcs_heartbeats_ignored_components_separ
         made[0].inject(mavlink.MAVLink_heartbeat_message(30, 8, 0, 0, 4, 3).pack(cam))
         made[0].inject(mavlink.MAVLink_attitude_message(0, 0, 0, 1.0, 0, 0, 0).pack(cam))
         c = net.links[0].counters
-        assert c.rx_by_type["UNKNOWN_60000"] == 3
-        # the other GCS, and the 3 unknown frames (pymavlink gives them no header: sysid 0)
-        assert c.rx_unrouted == 4
+        # ids not in the dialect: one counter for all of them, no entry per id (bounded)
+        assert c.rx_unknown == 3
+        assert "UNKNOWN_60000" not in c.rx_by_type
+        assert c.rx_frames == sum(c.rx_by_type.values()) + 3
+        assert c.rx_unrouted == 1  # the other GCS
         assert len(net.fleet) == 1
         v = net.fleet.get(2)
         assert v.message("ATTITUDE") is None  # the camera's frames are not the autopilot's

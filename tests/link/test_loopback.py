@@ -76,7 +76,7 @@ async def test_our_heartbeat_identity_and_rate_is_every_link() -> None:
     fake_b.close()
 
 
-async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() -> None:
+async def test_listening_link_answers_each_peer_and_refuses_a_moved_vehicle() -> None:
     async with asyncio.timeout(10), Network(QUIET) as net:
         link = await net.add_link("udpin:127.0.0.1:0")
         assert link.local_address is not None
@@ -90,13 +90,16 @@ async def test_listening_link_answers_each_peer_and_follows_a_moved_vehicle() ->
         assert await net.commands.command(2, ARM, 1.0) == 0
         assert len(one.of_type("COMMAND_LONG")) == 1 and len(two.of_type("COMMAND_LONG")) == 1
         assert len(link.parsers) == 2  # one parser per peer address
-        # vehicle 1 restarts on another port: answered there after its next heartbeat
+        # a heartbeat for vehicle 1 from another port while vehicle 1 is alive: an impostor
+        # (rule 20), counted; commands still go to the real vehicle
         moved = await FakeVehicle.start(1, gcs_addr=gcs)
-        seen = net.expecting("HEARTBEAT", lambda m: True, ref=1)
         moved.heartbeat(1)
-        await seen.wait(2.0)
+        async with asyncio.timeout(2.0):
+            while link.counters.rx_impostor < 1:
+                await asyncio.sleep(0.01)
         assert await net.commands.command(1, ARM, 0.0) == 0
-        assert len(moved.of_type("COMMAND_LONG")) == 1 and len(one.of_type("COMMAND_LONG")) == 1
+        assert len(moved.of_type("COMMAND_LONG")) == 0 and len(one.of_type("COMMAND_LONG")) == 2
+        assert len(net.impostor_events) == 1 and net.impostor_events[0].key.sysid == 1
         for f in (one, two, moved):
             f.close()
 
