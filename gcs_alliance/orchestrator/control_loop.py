@@ -48,6 +48,10 @@ from gcs_alliance.orchestrator.options import (
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
 from gcs_alliance.record.run import RunWriter
 
+#: a sample more than this many periods past the last tick does not drive the refresh clock,
+#: and a served time this far in a sample's future is forgotten (one bogus time never stalls)
+CLOCK_HORIZON_PERIODS = 50
+
 
 @dataclass(frozen=True)
 class LoopSpec:
@@ -114,6 +118,9 @@ class ControlLoop:
         self._pending: set[int] = set()
         self._arrived = asyncio.Event()
         self._newest_t = -math.inf
+        # each vehicle's clock guard (fleet/state.py): a reboot re-bases its mission clock
+        self._guards = [net.fleet.get(k).guard for k in keys]
+        self._reboots = [g.reboots for g in self._guards]
         self._last_tick: Tick | None = None
         self._last_tick_t = 0.0
         self._gap_wall_s = REFRESH_GAP_PERIODS * self.dt  # until the clock rate is measured
@@ -208,7 +215,18 @@ class ControlLoop:
         if row is None or not self._base:
             return
         t = msg.time_boot_ms * 1e-3 - self._base[row]
-        if self.on_arrival and t - self._served_t[row] >= 0.75 * self.dt - 1e-9:
+        # One bogus time must not poison the loop's clocks (the fleet's clock guard drops such
+        # frames before they get here; this is the second line): a sample far ahead of the
+        # loop is not used for the refresh clock, and a served time in the sample's future
+        # (left by one) is forgotten.
+        horizon = CLOCK_HORIZON_PERIODS * self.dt
+        if self._served_t[row] > t + horizon:
+            self._served_t[row] = -math.inf
+        if (
+            self.on_arrival
+            and t <= self._last_tick_t + horizon
+            and t - self._served_t[row] >= 0.75 * self.dt - 1e-9
+        ):
             self._pending.add(row)
             self._newest_t = max(self._newest_t, t)
             self._arrived.set()
@@ -280,6 +298,7 @@ class ControlLoop:
             c0 = time.perf_counter()
             tick_start = net.now()
             arrays = net.fleet.snapshot(self.keys, tick_start)
+            self._rebase_rebooted(base, arrays)
             mission_t = arrays.vehicle_time - base
             ok = np.isfinite(mission_t) & arrays.alive
             if not np.any(ok):
@@ -304,6 +323,8 @@ class ControlLoop:
             if t1 > t0 and w1 > w0:  # vehicle seconds per wall second over the last ticks
                 self._gap_wall_s = REFRESH_GAP_PERIODS * dt * (w1 - w0) / (t1 - t0)
             send = alive
+            # a sent-at time ahead of this tick (left by a bogus refresh clock) is forgotten
+            np.minimum(self._sent_at, t, out=self._sent_at)
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
             self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
@@ -326,6 +347,43 @@ class ControlLoop:
             if tick.decision.finished:
                 return tick
             next_t += dt
+
+    def _rebase_rebooted(self, base: np.ndarray, arrays: FleetArrays) -> None:
+        """A vehicle whose clock guard saw a reboot (its ``time_boot_ms`` started again) gets a
+        new clock base: its new clock at the re-based instant minus the mission time then (the
+        median of the others), so its mission time goes on; its served and sent times are
+        forgotten. The event is logged; what the vehicle's life cycle makes of a reboot is the
+        life cycle's."""
+        guards, seen = self._guards, self._reboots
+        rebooted = [i for i, g in enumerate(guards) if g.reboots != seen[i]]
+        if not rebooted:
+            return
+        for i in rebooted:
+            seen[i] = guards[i].reboots
+        others = np.ones(len(base), dtype=bool)
+        others[rebooted] = False
+        mission_t = arrays.vehicle_time - base
+        ok = others & np.isfinite(mission_t) & arrays.alive
+        now_t = float(np.median(mission_t[ok])) if np.any(ok) else self._last_tick_t
+        for i in rebooted:
+            g = guards[i]
+            # the reboot's own instant: the new clock then, at the mission time then
+            vt = g.reboot_vehicle_time
+            rate = g.rate if math.isfinite(g.rate) and g.rate > 0 else 1.0
+            at_t = now_t - rate * max(0.0, self.net.now() - g.reboot_rx)
+            base[i] = vt - at_t if math.isfinite(vt) else arrays.vehicle_time[i] - now_t
+            self._served_t[i] = -math.inf
+            self._sent_at[i] = -math.inf
+            self.log_event(
+                Event(
+                    now_t,
+                    "vehicle_clock_rebased",
+                    f"vehicle {int(self.sysids[i])}: clock restarted (reboot); mission clock "
+                    "re-based",
+                    {"sysid": int(self.sysids[i]), "reboots": g.reboots},
+                )
+            )
+        self._base = base.tolist()
 
     def _snapshot_at(
         self, t: float, base: np.ndarray, arrays: FleetArrays
@@ -369,7 +427,10 @@ class ControlLoop:
             self._pending.clear()
             start = net.now()
             arrays = net.fleet.snapshot(self.keys, start)
-            t = round(max(self._newest_t, self._last_tick_t), 9)
+            # The newest due sample's mission time, never more than two periods past the last
+            # tick (a bogus time cannot carry the loop's clocks away), and used once.
+            newest, self._newest_t = self._newest_t, -math.inf
+            t = round(min(max(newest, self._last_tick_t), self._last_tick_t + 2 * self.dt), 9)
             snap, sample_t = self._snapshot_at(t, base, arrays)
             fresh = control_refresh(
                 self.plan, self.gains, tick, snap, self.dt, self.v_min, rows=rows
