@@ -103,10 +103,25 @@ def vehicle_row(net: Network, v: Vehicle, now: float) -> list[str]:
     )
     age = now - v.rx.get("HEARTBEAT", -math.inf)
     elapsed = max(now - v.discovered_at, 1e-9)
+    g = v.guard
+    health = v.health(now).value
+    pos_rx = v.rx.get(net.fleet.config.position_message, -math.inf)
+    if g.last_bad_rx > pos_rx or (g.last_bad_rx == g.last_bad_rx and health != "ok"):
+        health = "bad data"  # its latest position frames were dropped by the sanity check
     quality = (
-        f"{v.health(now).value} · {v.rx_count / elapsed:4.0f}/s · loss {100 * v.loss:4.1f}% "
+        f"{health} · {v.rx_count / elapsed:4.0f}/s · loss {100 * v.loss:4.1f}% "
         f"· hb {_fmt(age, '.1f', ' s')}"
     )
+    impostor = sum(n for (k, _), n in net.impostors.items() if k == v.key)
+    counts = (
+        ("bad", g.bad_data),
+        ("clock", g.clock_outliers),
+        ("reboots", g.reboots),
+        ("impostor", impostor),
+    )
+    dropped = [f"{label} {n}" for label, n in counts if n]
+    if dropped:
+        quality += " · " + ", ".join(dropped)
     return [
         f"{v.link}:{v.sysid}",
         v.autopilot_name,

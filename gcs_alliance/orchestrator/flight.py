@@ -170,6 +170,22 @@ def _finish(
         "tx_frames": int(counters["total"]["tx_frames"]),
         "tx_dropped": int(counters["total"]["tx_dropped"]),
         "commands": counters["commands"],
+        # what the guards dropped (docs/link-layer.md "Identity", "Sanity", "Bounds")
+        "dropped": {
+            k: int(counters["total"][k])
+            for k in (
+                "rx_unknown",
+                "rx_impostor",
+                "rx_rejected",
+                "rx_unrouted",
+                "rx_peers_evicted",
+                "rx_peers_expired",
+                "tx_refused",
+                "tx_errors",
+            )
+        },
+        "vehicles_guard": counters["guard"],
+        "impostors": counters["impostors"],
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
