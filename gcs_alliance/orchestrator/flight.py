@@ -203,6 +203,22 @@ def _finish(
         "rx_bad_signature": int(counters["total"]["rx_bad_signature"]),
         "rx_replayed": int(counters["total"]["rx_replayed"]),
         "commands": counters["commands"],
+        # what the guards dropped (docs/link-layer.md "Identity", "Sanity", "Bounds")
+        "dropped": {
+            k: int(counters["total"][k])
+            for k in (
+                "rx_unknown",
+                "rx_impostor",
+                "rx_rejected",
+                "rx_unrouted",
+                "rx_peers_evicted",
+                "rx_peers_expired",
+                "tx_refused",
+                "tx_errors",
+            )
+        },
+        "vehicles_guard": counters["guard"],
+        "impostors": counters["impostors"],
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
