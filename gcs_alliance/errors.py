@@ -78,7 +78,10 @@ class CommandError(GcsAllianceError):
         self.sysid = sysid
         self.command = command
         self.result = result
-        msg = f"vehicle {sysid}: {command} refused: {result}"
+        if result == "TIMEOUT":  # not a refusal: nothing came back
+            msg = f"vehicle {sysid}: {command}: no answer"
+        else:
+            msg = f"vehicle {sysid}: {command} refused: {result}"
         super().__init__(f"{msg} ({detail})" if detail else msg)
 
 

@@ -198,7 +198,7 @@ async def test_command_timeout_names_vehicle_and_command(rig: RigT) -> None:
     e = info.value
     assert (e.sysid, e.command, e.result) == (3, "MAV_CMD_NAV_LAND", "TIMEOUT")
     assert len(veh.commands) == 3
-    assert "vehicle 3: MAV_CMD_NAV_LAND refused: TIMEOUT" in str(e)
+    assert "vehicle 3: MAV_CMD_NAV_LAND: no answer" in str(e)
 
 
 async def test_refusal_raises_with_the_mav_result(rig: RigT) -> None:
@@ -235,7 +235,7 @@ async def test_in_progress_without_final_ack_times_out(rig: RigT) -> None:
     task = asyncio.create_task(net.commands.command(3, TAKEOFF))
     await clock.waiting(IN_PROGRESS_WAIT)
     clock.advance(IN_PROGRESS_WAIT)
-    with pytest.raises(CommandError, match="TIMEOUT"):
+    with pytest.raises(CommandError, match="no answer"):
         await task
     assert len(veh.commands) == 1
 
