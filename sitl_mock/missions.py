@@ -27,6 +27,8 @@ from typing import Any, Final
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs_alliance.mission.items import Item
+
 RESEND_S = 0.5
 MAX_RESENDS = 10
 CAPACITY = 724  # items per mission type, as a small ArduPilot board
@@ -80,23 +82,8 @@ class MissionFault:
     count: int = -1
 
 
-@dataclass(frozen=True)
-class MissionItem:
-    """One stored item, as MISSION_ITEM_INT carries it."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int
+# One stored item, as MISSION_ITEM_INT carries it: the mission file model's own type.
+MissionItem = Item
 
 
 def item_from_message(msg: Any) -> MissionItem:
