@@ -23,6 +23,7 @@ from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
 from gcs_alliance.missionproto.protocol import same_items
 from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.serial_bridge import SerialBridge
+from tests.missionproto.conftest import held_by
 from tests.missionproto.test_mock_round_trip import stored
 
 pytestmark = pytest.mark.network
@@ -96,7 +97,8 @@ async def test_mission_upload_over_serial_links(capsys: pytest.CaptureFixture[st
                 for mtype, items in vehicle_items(
                     m, routes[s], home_item=True, geodesy="flat"
                 ).items():
-                    assert same_items(stored(swarm, s, mtype), items), (s, mtype)
+                    kept = held_by(swarm, s, mtype, items)  # as ArduCopter keeps them
+                    assert same_items(stored(swarm, s, mtype), kept), (s, mtype)
 
 
 def _window_rate(samples: list[tuple[float, int]], span: float) -> float:

@@ -54,7 +54,8 @@ async def test_pilot_mode_descends_lands_and_disarms(
     await client.request(set_mode_message(mode), "HEARTBEAT", lambda m: m.custom_mode == mode)
     t0 = swarm.sim_time
     t_touch = await until(swarm, lambda: alt(swarm) <= 0.0, timeout=30)
-    assert 1 + 30 / 2.5 - 0.5 <= t_touch - t0 <= 1 + 30 / 2.5 + 0.5  # recorded 12.9 s
+    # recorded 12.9 s; +1 s: the condition is seen at the end of the physics step batch
+    assert 1 + 30 / 2.5 - 0.5 <= t_touch - t0 <= 1 + 30 / 2.5 + 1.0
     assert armed(swarm)
     t_disarm = await until(swarm, lambda: not armed(swarm), timeout=30)
     assert 10.0 - 0.3 <= t_disarm - t_touch <= 10.0 + 0.5  # DISARM_DELAY; recorded ~10 s
@@ -214,7 +215,8 @@ async def test_fence_breach_rtl_and_clear(
     pos = swarm.true_state().positions[1]
     if breach_type == 3:
         hn, he, _ = v.home_ned
-        assert 150.0 <= math.hypot(float(pos[0]) - hn, float(pos[1]) - he) <= 152.0
+        # seen at most a couple of physics steps past the boundary at ~5 m/s
+        assert 150.0 <= math.hypot(float(pos[0]) - hn, float(pos[1]) - he) <= 154.0
     else:
         assert 40.0 <= -float(pos[2]) <= 41.0
     await client.wait("HEARTBEAT", lambda m: m.custom_mode == 6)

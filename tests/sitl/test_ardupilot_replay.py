@@ -156,7 +156,11 @@ async def test_mission_param4_replay(ardupilot: tuple[Swarm, Client]) -> None:
         i for i, (_, a) in enumerate(ex) if [x.get_type() for x in a].count("MISSION_REQUEST") == 8
     )
     start = sent_at[k]
-    cancel = next(t for t, m in got if t >= start and m.get_type() == "MISSION_ACK")
+    cancel = next(
+        t
+        for t, m in got
+        if t >= start and m.get_type() == "MISSION_ACK" and m.type == 15  # OPERATION_CANCELLED
+    )
     repeats = [m for t, m in got if start <= t <= cancel and m.get_type() == "MISSION_REQUEST"]
     assert cancel - start >= 8.0 - 0.25  # one slow tick (0.2 s) of margin
     assert [m.seq for m in repeats[-8:]] == [1] * 8

@@ -127,7 +127,9 @@ async def test_the_map_shows_the_flight_and_its_controls_act(tmp_path: Path) -> 
                 assert sum("alliance" in e and "for" in e for e in seen["events"]) == 2
                 msg = await asyncio.to_thread(_command, driver, "btn-pause", "paused")
                 assert "5 vehicle(s) hold" in msg
-                assert set(seat.modes().values()) == {"LOITER"}  # the network's hold role
+                assert set(seat.modes().values()) == {
+                    "GUIDED"
+                }  # hold: GUIDED with a position target
                 msg = await asyncio.to_thread(_command, driver, "btn-abort-rtl", "abort")
                 assert set(seat.modes().values()) == {"RTL"}
                 async with asyncio.timeout(60):
