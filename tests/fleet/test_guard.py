@@ -9,7 +9,8 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.fleet import Fleet
-from gcs_alliance.fleet.state import FleetConfig, GeoOrigin, VehicleGuard
+from gcs_alliance.fleet.guard import VehicleGuard
+from gcs_alliance.fleet.state import FleetConfig, GeoOrigin
 
 
 def _feed(
