@@ -25,10 +25,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import time
 from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
-from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -45,6 +43,7 @@ from gcs_alliance.link.codec import (
 from gcs_alliance.link.commands import Timer
 from gcs_alliance.link.config import DEFAULT_TELEMETRY_HZ, NetworkConfig
 from gcs_alliance.link.expectation import Expectation, Predicate
+from gcs_alliance.link.identity import Identity, ImpostorEvent, peer_text
 from gcs_alliance.link.link import Link
 from gcs_alliance.link.messages import OutMessage
 from gcs_alliance.link.setpoints import Setpoints
@@ -57,22 +56,9 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
-#: impostor sources remembered (beyond: counted in ``impostors_overflow`` only)
-MAX_IMPOSTOR_SOURCES = 1024
-IMPOSTOR_LOG_S = 10.0
 #: a source that sent nothing for this long loses its parser (and its answers, on udpin)
 PEER_IDLE_S = 30.0
 _UNKNOWN: Any = object()  # the dispatch table's "not in the dialect"
-
-
-@dataclass(frozen=True)
-class ImpostorEvent:
-    """The first frame from ``peer`` claiming to be the vehicle ``key`` (rule 20)."""
-
-    key: VehicleKey
-    peer: Peer
-    msg_type: str
-    time: float
 
 
 MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
@@ -118,13 +104,8 @@ class Network:
         self._pending: dict[Link, None] = {}
         self._wake_writer = asyncio.Event()
         self._health = HealthTracker()
-        #: (vehicle, source) -> frames refused as impostor; the first of each is an event
-        self.impostors: dict[tuple[VehicleKey, Peer], int] = {}
-        self.impostors_overflow = 0
-        self.rebinds = 0  # vehicles lost at their address and proven again at another
-        self.impostor_events: list[ImpostorEvent] = []
-        self._impostor_callbacks: list[Callable[[ImpostorEvent], None]] = []
-        self._impostor_logged: dict[VehicleKey, float] = {}
+        #: who proved to be which vehicle, and the impostors (link/identity.py)
+        self.identity = Identity(self._clock)
         self._handlers: dict[str, Handler] = {
             "HEARTBEAT": self._on_heartbeat,
         }
@@ -335,60 +316,30 @@ class Network:
         self._dispatch[msg_type] = dispatch
 
     def _rebind(self, link: Link, v: Vehicle, m: MAVLinkMessage, peer: Peer, now: float) -> bool:
-        """A frame for ``v`` from another address: on a listening link, a HEARTBEAT of its
-        autopilot once ``v`` is lost at its proven address (no heartbeat from there for
-        ``lost_after_s``: a vehicle that restarted on another port) re-binds it there (True,
-        counted in ``rebinds``); anything else is an impostor (False)."""
-        if (
-            link.url.listening
-            and m._type == "HEARTBEAT"
-            and m._header.srcComponent == v.compid
-            and now - v.rx.get("HEARTBEAT", -math.inf) >= self.config.lost_after_s
-        ):
-            log.warning("link %d: vehicle %d was lost at %s; bound to %s now", link.id,
-                        v.sysid, _peer_text(v.peer), _peer_text(peer))  # fmt: skip
-            v.peer = peer
-            link.transport_prove(peer)
-            self.rebinds += 1
-            return True
-        self._impostor(link, v, m, peer)
-        return False
-
-    def _impostor(self, link: Link, v: Vehicle, m: MAVLinkMessage, peer: Peer) -> None:
-        """A frame claiming to be ``v`` from another address than the one that proved to be
-        it (rule 20): dropped, counted (per link, per vehicle and source), an event once per
-        source, and a log line at most every :data:`IMPOSTOR_LOG_S` per vehicle."""
-        link.counters.rx_impostor += 1
-        key = (v.key, peer)
-        n = self.impostors.get(key)
-        if n is None:
-            if len(self.impostors) >= MAX_IMPOSTOR_SOURCES:
-                self.impostors_overflow += 1
-                return
-            self.impostors[key] = 1
-            event = ImpostorEvent(v.key, peer, m._type, self._clock())
-            self.impostor_events.append(event)
-            for cb in self._impostor_callbacks:
-                try:
-                    cb(event)
-                except Exception:
-                    link.counters.handler_errors += 1
-                    log.exception("impostor callback failed")
-        else:
-            self.impostors[key] = n + 1
-        now = self._clock()
-        if now - self._impostor_logged.get(v.key, -math.inf) >= IMPOSTOR_LOG_S:
-            self._impostor_logged[v.key] = now
-            log.warning(
-                "link %d: %s for vehicle %d from %s, not from its proven address: dropped "
-                "(%d impostor frames on this link)",
-                link.id, m._type, v.sysid, peer, link.counters.rx_impostor,
-            )  # fmt: skip
+        """A frame for ``v`` from another address: re-bound or an impostor
+        (:meth:`Identity.rebind`)."""
+        return self.identity.rebind(link, v, m, peer, now, self.config.lost_after_s)
 
     def on_impostor(self, callback: Callable[[ImpostorEvent], None]) -> None:
         """Call ``callback(event)`` the first time a source sends frames for a vehicle that is
         not its own (``ImpostorEvent(key, peer, msg_type, time)``)."""
-        self._impostor_callbacks.append(callback)
+        self.identity.callbacks.append(callback)
+
+    @property
+    def impostors(self) -> dict[tuple[VehicleKey, Peer], int]:
+        return self.identity.impostors
+
+    @property
+    def impostor_events(self) -> list[ImpostorEvent]:
+        return self.identity.events
+
+    @property
+    def rebinds(self) -> int:
+        return self.identity.rebinds
+
+    @property
+    def impostors_overflow(self) -> int:
+        return self.identity.overflow
 
     def _discover(self, link: Link, hb: MAVLinkMessage, peer: Peer, now: float) -> Vehicle | None:
         if hb.type == MAV_TYPE_GCS or hb.autopilot == MAV_AUTOPILOT_INVALID:
@@ -609,18 +560,11 @@ class Network:
             # per vehicle: frames dropped by the sanity check, clock outliers, reboots
             "guard": {f"{v.link}:{v.sysid}": v.guard.counts() for v in self.fleet},
             "impostors": {
-                f"{k.link}:{k.sysid} from {_peer_text(p)}": n
-                for (k, p), n in self.impostors.items()
+                f"{k.link}:{k.sysid} from {peer_text(p)}": n for (k, p), n in self.impostors.items()
             },
             "impostor_sources_overflow": self.impostors_overflow,
             "rebinds": self.rebinds,
         }
-
-
-def _peer_text(peer: Peer) -> str:
-    if isinstance(peer, tuple) and len(peer) >= 2:
-        return f"{peer[0]}:{peer[1]}"
-    return str(peer)
 
 
 # NetworkConfig and Expectation live in their own modules; importable from here as before.
