@@ -26,6 +26,7 @@ def test_u_trap_over_udp(tmp_path: Path) -> None:
         for v in swarm.vehicles:  # the mock's breach check on, the altitude ceiling off
             v.params.values["fence_enable"] = 1.0
             v.params.values["fence_alt_max"] = 0.0
+            v.params.values["fence_type"] = 4.0  # the polygon fences only (no home circle)
 
     result, _ = asyncio.run(fly_on_swarm(mission, tmp_path / "run", setup=setup))
     s = result.summary
