@@ -9,9 +9,7 @@ the shortfall; timeout -> failed.
 
 :func:`start` and :func:`step` take a :class:`FleetSnapshot` (the fleet's state at one instant
 of vehicle time, docs/algorithm.md §2) and return the new :class:`MissionState` and a
-:class:`Decision` (the guidance for the control law and the events). Nothing here knows whether
-the snapshot came from the in-process simulator or from MAVLink telemetry: the ground station
-drives this very code.
+:class:`Decision` (guidance and events); simulator and ground station drive this very code.
 """
 
 from __future__ import annotations
