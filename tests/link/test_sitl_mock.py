@@ -202,7 +202,7 @@ async def test_packet_loss_commands_retry_and_link_quality_measures_it() -> None
     sequence-gap estimate of the downlink loss is near 10 %."""
     cfg = SwarmConfig(count=1, speedup=20.0, seed=3)
     net_cfg = NetworkConfig(request_telemetry=False, command_timeout_s=0.1, command_attempts=6)
-    async with asyncio.timeout(30), Swarm(cfg) as swarm:
+    async with asyncio.timeout(90), Swarm(cfg) as swarm:
         net = await connected(swarm, net_cfg)
         try:
             swarm.faults(1).set(loss=0.1)

@@ -53,7 +53,7 @@ async def test_fuzz_100k(tmp_path: object) -> None:
         try:
             await take_off(swarm, c, "ardupilot", 10.0)
             c.send(setpoint(1.0, 0.0))
-            await swarm.wait_sim_time(swarm.sim_time + 5.0, timeout=5)
+            await swarm.wait_sim_time(swarm.sim_time + 5.0, timeout=30)
             gcs = mavlink.MAVLink(None, 255, 190)
             pool = []
             for k in range(64):

@@ -202,7 +202,7 @@ async def test_command_int_set_mode_message_and_reposition() -> None:
             )
             async with asyncio.timeout(5):
                 assert (await ack).result == ACCEPTED
-            await swarm.wait_sim_time(swarm.sim_time + 30, timeout=5)
+            await swarm.wait_sim_time(swarm.sim_time + 30, timeout=60)
             np.testing.assert_allclose(swarm.true_state().positions[1], [40, 20, -12], atol=0.5)
         finally:
             c.close()

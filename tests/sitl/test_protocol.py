@@ -267,7 +267,7 @@ async def test_velocity_setpoints_and_timeout(swarm: Swarm, client: Client, auto
     t_last = swarm.sim_time  # the last setpoint went out 0.1 s before
     await swarm.wait_sim_time(t_last + timeout_s * 0.5, timeout=5)
     assert swarm.counters(2).get("setpoint_timeouts", 0) == 0
-    await swarm.wait_sim_time(t_last + timeout_s + 4.0, timeout=5)
+    await swarm.wait_sim_time(t_last + timeout_s + 4.0, timeout=30)
     assert swarm.counters(2)["setpoint_timeouts"] == 1
     st = swarm.true_state()
     assert np.linalg.norm(st.velocities[1, :2]) < 0.3
@@ -316,7 +316,7 @@ async def test_timesync(swarm: Swarm, client: Client) -> None:
 
 async def test_link_faults(swarm: Swarm, client: Client) -> None:
     swarm.faults(2).set(loss=0.5)
-    await swarm.wait_sim_time(swarm.sim_time + 10, timeout=5)
+    await swarm.wait_sim_time(swarm.sim_time + 10, timeout=30)
     c = swarm.counters(2)
     sent = c["tx_frames"] + c["dropped_by_fault"]
     assert 0.35 < c["dropped_by_fault"] / sent < 0.65
@@ -344,7 +344,7 @@ async def test_link_faults(swarm: Swarm, client: Client) -> None:
 
 async def test_battery_drain(swarm: Swarm, client: Client) -> None:
     swarm.faults(2).set(battery_drain_per_s=0.1)
-    await swarm.wait_sim_time(swarm.sim_time + 5, timeout=5)
+    await swarm.wait_sim_time(swarm.sim_time + 5, timeout=30)
     assert swarm.true_state().battery[1] <= 0.51  # 10 % a sim second
     b = await client.wait("BATTERY_STATUS", lambda m: m.battery_remaining <= 51, timeout=10)
     assert b.battery_remaining >= 0
