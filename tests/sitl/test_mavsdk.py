@@ -1,8 +1,10 @@
 """MAVSDK 4.x (the real client, its C library in-process) against vehicle 2 of a 3-vehicle mock.
 
 MAVSDK's own timers are wall-clock (3 s heartbeat timeout, 20 Hz offboard stream, 0.5 s
-retries), so these tests run the mock at speedup 5: the PX4 offboard timeout of 0.5 sim s is
-then 0.1 wall s, still twice MAVSDK's 50 ms setpoint period.
+retries), so these tests run the mock at speedup 5. The setpoint timeout (PX4 COM_OF_LOSS_T
+0.5 sim s = 0.1 wall s, ArduCopter GUID_TIMEOUT 3 s) is raised through MAVSDK's param plugin
+before offboard: on a loaded machine MAVSDK's wall-clock stream stalls for longer than 0.1 s
+while the sim clock runs on, and the vehicle would leave OFFBOARD mid-measurement.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from mavsdk.asyncio.plugins.offboard import (  # noqa: E402
     OffboardAsync,
     VelocityNedYaw,
 )
+from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 pytestmark = [pytest.mark.network, pytest.mark.mavsdk, pytest.mark.slow]
@@ -86,6 +89,10 @@ async def test_mavsdk_flight(autopilot: str) -> None:
                 await act.takeoff()
             await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 9.4, 30)
 
+            timeout_param = "COM_OF_LOSS_T" if autopilot == "px4" else "GUID_TIMEOUT"
+            async with asyncio.timeout(30):
+                await ParamAsync(system).set_param_float(timeout_param, 5.0)  # sim s
+            assert swarm.vehicle(2).params.values["setpoint_timeout"] == 5.0
             async with asyncio.timeout(10):
                 await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
                 await off.start()
