@@ -30,7 +30,10 @@ from sitl_mock.codec import crc16
 from .conftest import connect
 from .test_protocol import ACCEPTED, setpoint, take_off
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+# 100,000 datagrams are CPU-bound work: beside two CPU-bound processes on two cores (and a
+# shared machine's other jobs) it ran past the suite's 300 s default; it counts datagrams, not
+# time, so it may take as long as it needs.
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 TOTAL = 100_000
 BATCH = 100
