@@ -84,6 +84,7 @@ class CommandError(GcsAllianceError):
         self.sysid = sysid
         self.command = command
         self.result = result
+        self.detail = detail
         self.reason = reason
         if result == "TIMEOUT":
             msg = f"vehicle {sysid}: {command}: no answer"

@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("gcs_alliance.cli.run", "fly a mission on a fleet over MAVLink"),
     "demo": ("gcs_alliance.cli.demo", "fly the paper's mission on a mock swarm"),
     "status": ("gcs_alliance.cli.status", "live table of the vehicles at some URLs"),
+    "fleet": ("gcs_alliance.cli.fleet", "hold, land, rtl, arm, disarm or mode NAME every vehicle"),
     "signing": ("gcs_alliance.cli.signing", "provision a MAVLink 2 signing key (SETUP_SIGNING)"),
     "sitl": ("sitl_mock.cli", "run a MAVLink point-mass swarm (mock SITL)"),
 }

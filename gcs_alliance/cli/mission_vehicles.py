@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from gcs_alliance.cli.common import parse_origin
+from gcs_alliance.cli.common import add_discovery_arguments, discover, parse_origin
 from gcs_alliance.core.geodesy import EARTH_RADIUS_M
 from gcs_alliance.errors import (
     EXIT_BAD_INPUT,
@@ -56,15 +56,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         "--timeout", type=float, default=0.5, metavar="S", help="per-message timeout (0.5 s)"
     )
     p.add_argument("--retries", type=int, default=5, metavar="N", help="resends of a message (5)")
-    p.add_argument(
-        "--wait",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="how long to wait for the vehicles' heartbeats (10 s)",
-    )
-    p.add_argument("--gcs-sysid", type=int, default=255, help="our MAVLink system id (255)")
-    p.add_argument("--gcs-compid", type=int, default=190, help="our component id (190)")
+    add_discovery_arguments(p)
 
 
 def _vehicles(p: argparse.ArgumentParser) -> None:
@@ -181,23 +173,16 @@ def _urls(given: Sequence[str]) -> list[str]:
 
 
 async def _discover(net: Network, sysids: Sequence[int] | None, wait: float) -> list[Vehicle]:
-    """The named vehicles (FleetError naming the missing ones), or every vehicle seen: the
-    first within ``wait``, then the others' 1 Hz heartbeats for 1.5 s more."""
-    if sysids:
-        return await net.wait_vehicles(list(sysids), timeout=wait)
-    first: asyncio.Future[Vehicle] = asyncio.get_running_loop().create_future()
-    net.on_vehicle(lambda v: None if first.done() else first.set_result(v))
-    if not len(net.fleet):
-        try:
-            async with asyncio.timeout(wait):
-                await first
-        except TimeoutError:
-            where = ", ".join(str(link.url) for link in net.links)
-            raise FleetError(
-                f"no vehicle seen within {wait:g} s (no heartbeat on {where})"
-            ) from None
-    await asyncio.sleep(1.5)  # the other vehicles' heartbeats (1 Hz); not a readiness wait
-    return sorted(net.fleet, key=lambda v: (v.sysid, v.link))
+    """The named vehicles (FleetError naming the missing ones), or every vehicle seen
+    (:func:`~gcs_alliance.cli.common.discover`)."""
+    found, missing = await discover(net, sysids, wait)
+    if missing:
+        where = ", ".join(str(link.url) for link in net.links)
+        raise FleetError(
+            f"vehicle(s) {', '.join(map(str, missing))} not seen within {wait:g} s "
+            f"(no heartbeat on {where})"
+        )
+    return found
 
 
 # --- upload ------------------------------------------------------------------------------

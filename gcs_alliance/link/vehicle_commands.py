@@ -326,26 +326,34 @@ class VehicleCommands:
             targets = [fleet.get(r) for r in refs]
 
         async def one(v: Vehicle) -> str:
-            target = role in HOLD_TARGET_ROLES and v.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
-            mode = role_mode(v.autopilot, role)
             try:
-                # the target is where the vehicle is now: sent at once if it is already guided
-                # (it stops now, not after the mode's ack), and again once the mode is shown
-                hold = None
-                if target:  # no position yet: GUIDED alone (it brakes and holds, docs)
-                    with contextlib.suppress(ValueError):
-                        hold = self.hold_message(v.key)
-                if hold is not None and v.mode == mode:
-                    await self._net.send(v.key, hold)
-                await self.set_mode(v.key, mode)
-                if hold is not None:
-                    await self.hold_position(v.key, message=hold)
+                await self.enter_role(v.key, role)
             except (CommandError, ValueError) as exc:
                 return str(exc)
             return "OK"
 
         results = await asyncio.gather(*(one(v) for v in targets))
         return {v.key: r for v, r in zip(targets, results, strict=True)}
+
+    async def enter_role(self, ref: VehicleRef, role: ModeRole) -> str:
+        """Put one vehicle in the mode playing ``role`` (see :meth:`set_role_mode`) and wait
+        until its heartbeat shows it; returns the mode's name. CommandError if it is refused,
+        not answered or not reached; ValueError if its autopilot has no mode for the role."""
+        v = self._net.fleet.get(ref)
+        target = role in HOLD_TARGET_ROLES and v.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+        mode = role_mode(v.autopilot, role)
+        # the target is where the vehicle is now: sent at once if it is already guided (it
+        # stops now, not after the mode's ack), and again once the mode is shown
+        hold = None
+        if target:  # no position yet: GUIDED alone (it brakes and holds, docs)
+            with contextlib.suppress(ValueError):
+                hold = self.hold_message(v.key)
+        if hold is not None and v.mode == mode:
+            await self._net.send(v.key, hold)
+        await self.set_mode(v.key, mode)
+        if hold is not None:
+            await self.hold_position(v.key, message=hold)
+        return mode
 
     async def hold_position(
         self, ref: VehicleRef, *, message: OutMessage | None = None, repeats: int = 3

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.modes import role_mode
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
 from gcs_alliance.link.bandwidth import LinkPlan
 from gcs_alliance.link.network import Network, NetworkConfig
@@ -172,9 +173,12 @@ async def _fly(
         await _end(net, keys, action if completed else "hold")
     except BaseException:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
+        results: dict[VehicleKey, str] = {}
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
+                results = await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
+        for line in stop_report(net, keys, results, options.urls):
+            say(line)
         raise
     finally:
         stats.wall_end = time.perf_counter()
@@ -222,6 +226,30 @@ def _finish(
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
+
+
+def stop_report(
+    net: Network, keys: list[VehicleKey], results: dict[VehicleKey, str], urls: tuple[str, ...]
+) -> list[str]:
+    """What the stop (Ctrl-C, a fatal error) commanded each vehicle, and the command that
+    brings them back once the ground station has exited (``gcs-alliance fleet``)."""
+    lines = []
+    for k in keys:
+        v = net.fleet.get(k)
+        try:
+            mode = role_mode(v.autopilot, "brake")
+        except ValueError:
+            mode = "brake"
+        outcome = results.get(k, "no answer before the ground station stopped")
+        if outcome == "OK":
+            outcome = f"now {v.mode}, {'armed' if v.armed else 'disarmed'}"
+        lines.append(f"stopped: vehicle {v.sysid}: commanded {mode}, {outcome}")
+    where = " ".join(urls) or " ".join(str(link.url) for link in net.links)
+    lines.append(
+        f"the vehicles stay where they stopped; next: gcs-alliance fleet rtl {where} "
+        "(or fleet land | hold | mode NAME, with --sysid N for one vehicle)"
+    )
+    return lines
 
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:

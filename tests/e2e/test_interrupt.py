@@ -23,6 +23,8 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
 
     mission = paper()
 
+    said: list[str] = []
+
     async def scenario() -> tuple[tuple[str, ...], float]:
         cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
         async with asyncio.timeout(120), Swarm(cfg) as swarm:
@@ -34,7 +36,9 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
 
             urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
             options = FlightOptions(urls=urls, out_dir=tmp_path, position_source="local")
-            flight = asyncio.ensure_future(fly_mission(mission, options, on_event=on_event))
+            flight = asyncio.ensure_future(
+                fly_mission(mission, options, on_event=on_event, say=said.append)
+            )
             waiter = asyncio.ensure_future(started.wait())
             await asyncio.wait({flight, waiter}, return_when=asyncio.FIRST_COMPLETED)
             assert started.is_set(), flight.exception() if flight.done() else "not started"
@@ -47,6 +51,11 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
 
     modes, _ = asyncio.run(scenario())
     assert modes == (brake,) * 5
+    # Issue 12: what the stop commanded each vehicle, and the command to use next.
+    stopped = [line for line in said if line.startswith("stopped:")]
+    assert stopped == [f"stopped: vehicle {s}: commanded {brake}, now {brake}, armed" for s in
+                       mission.sysids], said  # fmt: skip
+    assert "next: gcs-alliance fleet rtl udpout:127.0.0.1:" in said[-1], said
     # The run directory of the interrupted flight is readable: every step so far was flushed.
     run = read_run(tmp_path)
     assert run.time.size > 50
