@@ -8,7 +8,7 @@ from pathlib import Path
 from gcs_alliance.cli.common import add_out_argument, default_run_dir
 from gcs_alliance.cli.display import FlightDisplay
 from gcs_alliance.cli.seat import add_ui_arguments, run_with_seat
-from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
+from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, LinkError, UsageError
 from gcs_alliance.link.signing import KEY_ENV, SigningKey, load_key
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
@@ -58,6 +58,16 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign every frame, refuse "
         f"unsigned ones; without it the key comes from ${KEY_ENV} if set (docs/signing.md)",
+    )
+    parser.add_argument(
+        "--forward",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="relay every vehicle's frames to another ground station and its frames back, "
+        "unchanged (signed ones stay signed), as mavlink-router does: QGroundControl "
+        "udpout:127.0.0.1:14550, or udpin:127.0.0.1:14551 for MAVProxy's "
+        "--master=udpout:127.0.0.1:14551 (repeatable; docs/ground-station.md)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip drawing the figures")
     parser.add_argument("--quiet", action="store_true", help="no live progress")
@@ -157,8 +167,19 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
         send_on_arrival=not args.send_at_tick,
+        forward=forward_urls(args.forward),
         **extra,  # type: ignore[arg-type]
     )
+
+
+def forward_urls(given: list[str]) -> tuple[str, ...]:
+    """The ``--forward`` URLs, each once, every one checked before any link is opened."""
+    for u in given:
+        try:
+            parse_url(u)
+        except LinkError as exc:
+            raise LinkError(f"--forward: {exc}") from None
+    return tuple(dict.fromkeys(given))
 
 
 def main(args: argparse.Namespace) -> int:

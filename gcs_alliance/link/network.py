@@ -62,6 +62,7 @@ _UNKNOWN: Any = object()  # the dispatch table's "not in the dialect"
 
 
 MessageCallback = Callable[[MAVLinkMessage, "Link"], None]
+RelayCallback = Callable[["Link", Vehicle, MAVLinkMessage], None]
 TransportFactory = Callable[[LinkUrl, Sink], Transport]
 Handler = Callable[["Link", Vehicle | None, MAVLinkMessage, Peer], None]
 Clock = Callable[[], float]
@@ -101,6 +102,8 @@ class Network:
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
+        #: called with every frame accepted from a vehicle (the relay, link/forward.py)
+        self._relay: RelayCallback | None = None
         self._pending: dict[Link, None] = {}
         self._wake_writer = asyncio.Event()
         self._health = HealthTracker()
@@ -248,6 +251,7 @@ class Network:
         tlog = self._tlog
         columns = self.fleet.table.updaters  # the types the fleet keeps in its arrays
         signed = link.verifier is not None
+        relay = self._relay
         for m in batch:
             t = m._type
             if t == BAD_DATA_TYPE:
@@ -287,6 +291,8 @@ class Network:
                     v.rx_lost += gap
                 v.seq = seq
                 v.rx_count += 1
+            if relay is not None and v is not None:
+                relay(link, v, m)
             if d is not None:
                 d(link, v, m, peer)  # type: ignore[operator]
 
@@ -402,6 +408,13 @@ class Network:
         self._sent_callbacks.append(callback)
         for link in self._links:
             link.sent_callbacks.append(callback)
+
+    def relay_frames(self, callback: RelayCallback | None) -> None:
+        """Call ``callback(link, vehicle, message)`` with every frame accepted from a vehicle:
+        signed with our key if signing is on, from the address that proved to be the vehicle,
+        past the sanity check (any component of the vehicle); None stops it. One relay at a
+        time (the forwarder, :mod:`gcs_alliance.link.forward`)."""
+        self._relay = callback
 
     def on_health_change(self, callback: Callable[[HealthChange], None]) -> None:
         """Call ``callback(change)`` on every health transition (checked every

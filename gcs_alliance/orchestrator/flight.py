@@ -23,6 +23,7 @@ from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.modes import role_mode
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
 from gcs_alliance.link.bandwidth import LinkPlan
+from gcs_alliance.link.forward import Forwarder
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
@@ -115,6 +116,15 @@ async def _fly(
         if plan is not None:
             link.telemetry_hz, plans[link.id] = plan.telemetry, plan
             say(f"link {parsed}: {plan.describe()}")
+    if options.forward:
+        forwarder = Forwarder(net)
+        for url in options.forward:
+            fwd = await forwarder.add(url)
+            here = fwd.local_address
+            say(
+                f"forwarding every vehicle's frames to {url} and its frames back"
+                + (f" (from {here[0]}:{here[1]})" if here is not None else "")
+            )
     say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
     vehicles = await net.wait_vehicles(mission.sysids, options.discover_timeout_s)
     keys = [v.key for v in vehicles]

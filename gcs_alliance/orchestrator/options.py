@@ -45,6 +45,9 @@ class FlightOptions:
     send_on_arrival: bool = True
     #: MAVLink 2 signing on every link (docs/signing.md); None: off
     signing_key: SigningKey | None = None
+    #: other ground stations every vehicle's traffic is relayed to, and theirs back
+    #: (``link/forward.py``; ``run --forward URL``)
+    forward: tuple[str, ...] = ()
 
 
 @dataclass

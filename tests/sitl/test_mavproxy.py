@@ -24,6 +24,24 @@ def mavproxy_exe() -> str:
     return found
 
 
+async def start_mavproxy(tmp_path: Path, master: str, *options: str) -> asyncio.subprocess.Process:
+    """MAVProxy on ``master``, driven through its stdin, its output on stdout; its state and
+    tlog in ``tmp_path``."""
+    return await asyncio.create_subprocess_exec(
+        sys.executable,
+        mavproxy_exe(),
+        f"--master={master}",
+        *options,
+        f"--state-basedir={tmp_path}",
+        f"--logfile={tmp_path / 'mav.tlog'}",
+        stdin=asyncio.subprocess.PIPE,
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.STDOUT,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
 async def read_until(stream: asyncio.StreamReader, pattern: str, log: list[str]) -> re.Match[str]:
     rx = re.compile(pattern)
     while True:
@@ -40,19 +58,7 @@ async def read_until(stream: asyncio.StreamReader, pattern: str, log: list[str])
 async def test_mavproxy_sees_vehicle_params_and_switches_mode(tmp_path: Path) -> None:
     async with Swarm(SwarmConfig(count=3, speedup=2.0, autopilot="ardupilot")) as swarm:
         port = swarm.ports[2]
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            mavproxy_exe(),
-            f"--master=udpout:127.0.0.1:{port}",
-            "--target-system=2",
-            f"--state-basedir={tmp_path}",
-            f"--logfile={tmp_path / 'mav.tlog'}",
-            stdin=asyncio.subprocess.PIPE,
-            stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.STDOUT,
-            cwd=tmp_path,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
+        proc = await start_mavproxy(tmp_path, f"udpout:127.0.0.1:{port}", "--target-system=2")
         assert proc.stdin is not None and proc.stdout is not None
         log: list[str] = []
         try:
