@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import io
+import itertools
 
 import pytest
 from rich.console import Console
@@ -53,3 +54,36 @@ async def test_without_a_terminal_a_line_when_nothing_else_was_printed(
         async with asyncio.timeout(0.5):
             await d.run()  # prints once, then waits its next 1000 s
     assert out.getvalue().count("phase 1/6 preflight") == 1
+
+
+async def test_without_a_terminal_a_line_every_period_and_never_more_often(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The timer goes on printing, one line per period of silence: counted in lines and in
+    the display's own clock (a sleep never ends early, however busy the machine)."""
+    monkeypatch.setattr(display_module, "PLAIN_EVERY_S", 0.2)
+    d, out = _plain()
+    stamps: list[float] = []
+    plain = d._plain
+
+    def stamped() -> None:
+        plain()
+        stamps.append(d._printed_at)
+
+    monkeypatch.setattr(d, "_plain", stamped)
+    task = asyncio.ensure_future(d.run())
+    try:
+        async with asyncio.timeout(60):
+            while len(stamps) < 4:
+                await asyncio.sleep(0.05)
+            d.say("preflight: arming")  # a line of its own restarts the period
+            said_at = d._printed_at
+            n = len(stamps)
+            while len(stamps) < n + 1:
+                await asyncio.sleep(0.05)
+    finally:
+        task.cancel()
+    gaps = [b - a for a, b in itertools.pairwise(stamps)]
+    assert min(gaps[:3]) >= 0.2, gaps
+    assert stamps[n] - said_at >= 0.2
+    assert out.getvalue().count("phase 1/6 preflight") == len(stamps)

@@ -55,6 +55,26 @@ def test_missing_vehicles_are_named(tmp_path: Path) -> None:
     assert "Traceback" not in p.stderr
 
 
+def test_without_a_terminal_run_prints_progress_within_10_s_of_silence(tmp_path: Path) -> None:
+    """Issue 12, item 6: stderr is a pipe here; the ground station waits 12 s for vehicles that
+    never come, and the progress timer (10 s of wall time without a line) prints the phase
+    line before the wait ends (both are timers of one event loop: their order holds under
+    load)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        p = _gcs(
+            "run", "--mission", str(PAPER), f"udpout:127.0.0.1:{port}",
+            "--discover-timeout", "12", "--out", str(tmp_path), "--no-ui", "--no-plots",
+        )  # fmt: skip
+    assert p.returncode == 1, p.stderr
+    lines = p.stderr.splitlines()
+    waiting = next(i for i, x in enumerate(lines) if "waiting for vehicles" in x)
+    progress = [i for i, x in enumerate(lines) if "phase 1/6 preflight" in x]
+    failed = next(i for i, x in enumerate(lines) if "not seen" in x)
+    assert progress and waiting < progress[0] < failed, p.stderr
+
+
 @pytest.fixture
 def mock_with_flat_battery() -> Iterator[list[str]]:
     proc = subprocess.Popen(
