@@ -52,7 +52,6 @@ import math
 import multiprocessing as mp
 import pstats
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -143,6 +142,58 @@ def mock_process(n: int, spacing_m: float, lean: bool, conn: Connection) -> None
             conn.send(totals)
 
     asyncio.run(serve())
+
+
+def stream_client(url: str, conn: Connection) -> None:
+    """The page's side, in its own process as a browser would be: read the live stream (SSE)
+    and decode every frame (``json.loads``, as the page's ``JSON.parse``); between "start" and
+    "stop" from the pipe, keep each frame's arrival (monotonic s), its vehicle time and size;
+    send those figures back at "stop"."""
+    import json
+
+    import httpx
+
+    arrivals: list[float] = []
+    times: list[float] = []
+    sizes: list[int] = []
+    decode_s: list[float] = []
+    vehicles = 0
+    measuring = False
+    with httpx.stream("GET", url, timeout=None) as r:
+        for line in r.iter_lines():
+            if not line.startswith("data: "):
+                continue
+            now = time.monotonic()
+            t0 = time.perf_counter()
+            frame = json.loads(line[6:])
+            dt = time.perf_counter() - t0
+            if conn.poll():
+                cmd = conn.recv()
+                if cmd == "stop":
+                    break
+                measuring = True
+            if not measuring:
+                continue
+            state = frame.get("state", {})
+            arrivals.append(now)
+            times.append(float(state.get("time_s", math.nan)))
+            sizes.append(len(line))
+            decode_s.append(dt)
+            vehicles = len(state.get("vehicles", {}).get("sysid", ()))
+    wall = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else math.nan
+    gaps = np.diff(arrivals) if len(arrivals) > 1 else np.array([math.nan])
+    conn.send(
+        {
+            "frames": len(arrivals),
+            "frames_per_s": (len(arrivals) - 1) / wall,
+            "gap_p50_ms": 1e3 * float(np.median(gaps)),
+            "gap_max_ms": 1e3 * float(np.max(gaps)),
+            "vehicle_s_per_wall_s": (times[-1] - times[0]) / wall if len(times) > 1 else math.nan,
+            "frame_kb": statistics.median(sizes) / 1e3 if sizes else math.nan,
+            "decode_ms": 1e3 * statistics.median(decode_s) if decode_s else math.nan,
+            "vehicles": vehicles,
+        }
+    )
 
 
 def mission_plan(n: int, altitude_m: float) -> MissionPlan:
@@ -261,11 +312,12 @@ async def gcs(
         loop = ControlLoop(net, spec, keys, writer, st, options, None, None)
         task = asyncio.create_task(loop.run())
         ui = contextlib.AsyncExitStack()
-        client: subprocess.Popen[bytes] | None = None
+        client: Any = None
+        client_conn: Connection | None = None
         publisher = None
         if args.ui:
-            # The web map served in this event loop, a client (curl, another process, as a
-            # browser would be) reading its live stream for the whole window.
+            # The web map served in this event loop, a client (another process, as a browser
+            # would be) reading and decoding its live stream for the whole window.
             from gcs_alliance.orchestrator.operator import Operator
             from gcs_alliance.ui.app import UiSource
             from gcs_alliance.ui.live import Publisher
@@ -278,15 +330,23 @@ async def gcs(
             server = await ui.enter_async_context(
                 serving(source, UiOptions(port=0), announce=lambda _: None)
             )
-            client = subprocess.Popen(
-                ["curl", "-sN", server.url + "api/stream", "-o", str(tmp / "stream.txt")]
+            ctx = mp.get_context("spawn")
+            client_conn, child = ctx.Pipe()
+            client = ctx.Process(
+                target=stream_client, args=(server.url + "api/stream", child), daemon=True
             )
+            client.start()
+            async with asyncio.timeout(120):  # a spawned process imports for a while
+                while publisher.clients == 0:
+                    await asyncio.sleep(0.1)
         await asyncio.sleep(args.warmup)
         if task.done():
             writer.close()
             await task  # the loop's error
         marks = (st.latency.copy(), st.frame_age.copy(), st.processing.copy())
         frames0 = 0 if publisher is None else publisher.frames
+        if client_conn is not None:
+            client_conn.send("start")
         tick0, skip0, mt0 = len(st.tick_compute_s), st.skipped_ticks, st.mission_time_s
         cpu_me0, cpu_mock0, wall0 = _cpu(me), _cpu(mock), time.perf_counter()
         machine0 = psutil.cpu_times()
@@ -299,9 +359,17 @@ async def gcs(
             profiler.disable()
         wall = time.perf_counter() - wall0
         ui_hz = None if publisher is None else (publisher.frames - frames0) / wall
-        if client is not None:
-            client.terminate()
-            client.wait(timeout=10)
+        page: dict[str, Any] | None = None
+        if client is not None and client_conn is not None:
+            client_conn.send("stop")  # read after its next frame (0.2 s)
+            for _ in range(100):
+                if client_conn.poll(0):
+                    page = client_conn.recv()
+                    break
+                await asyncio.sleep(0.1)
+            client.join(timeout=10)
+            if client.is_alive():
+                client.kill()
         await ui.aclose()
         cpu_me, cpu_mock = _cpu(me) - cpu_me0, _cpu(mock) - cpu_mock0
         machine1 = psutil.cpu_times()
@@ -326,9 +394,7 @@ async def gcs(
         armed = sum(bool(net.fleet.get(k).armed) for k in keys)
         out: dict[str, Any] = {
             "ui_frames_per_s": ui_hz,
-            "ui_frames_received": None
-            if client is None
-            else (tmp / "stream.txt").read_text().count("data: "),
+            "page": page,
             "n": n,
             "position_hz": position_hz,
             "discovered_s": discovered_s,
@@ -424,7 +490,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument(
         "--ui",
         action="store_true",
-        help="serve the web map with a client (curl) reading its live stream (issue 12)",
+        help="serve the web map with a client (its own process) reading and decoding its live "
+        "stream (issue 12)",
     )
     args = ap.parse_args([] if argv is None else argv)
     # One warning per vehicle whose message-interval request timed out would flood the table.
@@ -474,9 +541,16 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             flush=True,
         )
         if r.get("ui_frames_per_s") is not None:
+            pg = r["page"] or {}
             print(
-                f"    web map: {r['ui_frames_per_s']:.2f} frames/s published, "
-                f"{r['ui_frames_received']} received by the client over the run",
+                f"    web map: {r['ui_frames_per_s']:.2f} frames/s published; the client "
+                f"received {pg.get('frames_per_s', math.nan):.2f} frames/s "
+                f"({pg.get('frames', 0)} in the window, gap p50 "
+                f"{pg.get('gap_p50_ms', math.nan):.0f} / max {pg.get('gap_max_ms', math.nan):.0f}"
+                f" ms), {pg.get('vehicle_s_per_wall_s', math.nan):.3f} vehicle s per wall s in "
+                f"the frames, {pg.get('vehicles', 0)} vehicles, "
+                f"{pg.get('frame_kb', math.nan):.0f} kB a frame, decoded in "
+                f"{pg.get('decode_ms', math.nan):.1f} ms",
                 flush=True,
             )
         if "mock" in r:

@@ -82,13 +82,14 @@ class FlightDisplay:
         self.progress.stop()
 
     def say(self, text: str) -> None:
-        self.progress.console.print(f"[cyan]gcs[/cyan] {text}")
+        # soft_wrap: a line is never cut at the console's width (a command must stay copyable)
+        self.progress.console.print(f"[cyan]gcs[/cyan] {text}", soft_wrap=True)
         self._printed_at = self._clock()
 
     def on_event(self, e: Event) -> None:
         if e.kind == "task_done":
             self.done_objectives += 1
-        self.progress.console.print(f"[dim]{e.time:8.1f} s[/dim] {e.message}")
+        self.progress.console.print(f"[dim]{e.time:8.1f} s[/dim] {e.message}", soft_wrap=True)
 
     def line(self) -> str:
         """The plain progress line."""

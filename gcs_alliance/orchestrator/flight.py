@@ -255,10 +255,8 @@ def stop_report(
             outcome = f"now {v.mode}, {'armed' if v.armed else 'disarmed'}"
         lines.append(f"stopped: vehicle {v.sysid}: commanded {mode}, {outcome}")
     where = " ".join(urls) or " ".join(str(link.url) for link in net.links)
-    lines.append(
-        f"the vehicles stay where they stopped; next: gcs-alliance fleet rtl {where} "
-        "(or fleet land | hold | mode NAME, with --sysid N for one vehicle)"
-    )
+    lines.append(f"the vehicles stay where they stopped; next: gcs-alliance fleet rtl {where}")
+    lines.append("(or fleet land | hold | mode NAME with the same URLs, --sysid N for one vehicle)")
     return lines
 
 

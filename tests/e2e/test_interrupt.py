@@ -55,7 +55,7 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
     stopped = [line for line in said if line.startswith("stopped:")]
     assert stopped == [f"stopped: vehicle {s}: commanded {brake}, now {brake}, armed" for s in
                        mission.sysids], said  # fmt: skip
-    assert "next: gcs-alliance fleet rtl udpout:127.0.0.1:" in said[-1], said
+    assert any("next: gcs-alliance fleet rtl udpout:127.0.0.1:" in x for x in said[-2:]), said
     # The run directory of the interrupted flight is readable: every step so far was flushed.
     run = read_run(tmp_path)
     assert run.time.size > 50

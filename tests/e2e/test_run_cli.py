@@ -4,7 +4,9 @@ the URLs it prints."""
 
 from __future__ import annotations
 
+import asyncio
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -14,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests.e2e.conftest import PAPER
+from tests.sitl.test_mavproxy import read_until
 
 pytestmark = [pytest.mark.network]
 
@@ -128,3 +131,56 @@ def test_refused_arming_is_named_and_nothing_flies(
     assert "vehicle 3: MAV_CMD_COMPONENT_ARM_DISARM refused: MAV_RESULT_FAILED" in p.stderr
     assert "none took off" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+async def test_ctrl_c_says_what_each_vehicle_was_commanded_and_fleet_brings_them_home(
+    tmp_path: Path,
+) -> None:
+    """Issue 12: SIGINT to `run` mid-mission (stderr a pipe): every vehicle brakes, the run
+    prints one line per vehicle and the `fleet` command to use next, exits 130; that command,
+    run as printed, puts every vehicle in RTL (exit 0, five accepted)."""
+    py = (sys.executable, "-m")
+    mock = await asyncio.create_subprocess_exec(
+        *py, "sitl_mock", "--mission", str(PAPER), "--base-port", "0", "--speedup", "20",
+        "--quiet", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.DEVNULL,
+    )  # fmt: skip
+    gcs = None
+    log: list[str] = []
+    try:
+        async with asyncio.timeout(240):
+            assert mock.stdout is not None
+            urls: list[str] = []
+            while len(urls) < 5:
+                urls += re.findall(
+                    r"pymavlink (udpout:\S+)", (await mock.stdout.readline()).decode()
+                )
+            gcs = await asyncio.create_subprocess_exec(
+                *py, "gcs_alliance", "run", "--mission", str(PAPER), *urls,
+                "--position-source", "local", "--out", str(tmp_path), "--no-ui", "--no-plots",
+                stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
+            )  # fmt: skip
+            assert gcs.stderr is not None
+            await read_until(gcs.stderr, r"phase 2/6 cruise", log)  # the mission is flying
+            gcs.send_signal(signal.SIGINT)
+            _, rest = await gcs.communicate()
+            err = "".join(log) + rest.decode(errors="replace")
+            assert gcs.returncode == 130, err
+            for s in range(1, 6):
+                assert f"stopped: vehicle {s}: commanded BRAKE, now BRAKE, armed" in err, err
+            m = re.search(r"next: gcs-alliance fleet rtl ((?:udpout:\S+ ?){5})", err)
+            assert m, err
+            assert "gcs-alliance: interrupted" in err and "Traceback" not in err
+            fleet = await asyncio.create_subprocess_exec(
+                *py, "gcs_alliance", "fleet", "rtl", *m.group(1).split(),
+                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+            )  # fmt: skip
+            out, ferr = await fleet.communicate()
+            text = out.decode() + ferr.decode()
+            assert fleet.returncode == 0, text
+            assert "5 of 5 vehicle(s) accepted" in text
+            assert text.count("MAV_RESULT_ACCEPTED") == 5
+    finally:
+        for p in (gcs, mock):
+            if p is not None and p.returncode is None:
+                p.kill()
+                await p.wait()

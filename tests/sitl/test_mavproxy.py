@@ -47,7 +47,7 @@ async def read_until(stream: asyncio.StreamReader, pattern: str, log: list[str])
     while True:
         raw = await stream.readline()
         if not raw:
-            raise AssertionError(f"MAVProxy exited before {pattern!r}; output:\n" + "".join(log))
+            raise AssertionError(f"the process exited before {pattern!r}; output:\n" + "".join(log))
         line = raw.decode(errors="replace")
         log.append(line)
         m = rx.search(line)
