@@ -46,10 +46,13 @@ def urls(swarm: Swarm) -> list[str]:
 
 
 @asynccontextmanager
-async def flying(count: int = 3, target_north: float | None = None) -> AsyncIterator[Swarm]:
-    """A mock ArduCopter swarm in the air at ALT m in GUIDED (taken off by a ground station
-    that has then gone), flying north towards ``target_north`` if given."""
-    cfg = SwarmConfig(count=count, speedup=SPEEDUP, autopilot="ardupilot")
+async def flying(
+    count: int = 3, target_north: float | None = None, autopilot: str = "ardupilot"
+) -> AsyncIterator[Swarm]:
+    """A mock ArduCopter (or PX4) swarm in the air at ALT m (ArduPilot in GUIDED, PX4 after
+    its AUTO.TAKEOFF; taken off by a ground station that has then gone), ArduPilot flying north
+    towards ``target_north`` if given."""
+    cfg = SwarmConfig(count=count, speedup=SPEEDUP, autopilot=autopilot)  # type: ignore[arg-type]
     async with Swarm(cfg) as swarm:
         async with Network(NetworkConfig(request_telemetry=True)) as net:
             for u in urls(swarm):
@@ -142,6 +145,29 @@ async def test_fleet_hold_stops_and_holds_every_vehicle() -> None:
         st = swarm.true_state()
         assert st.modes == ("GUIDED",) * 3 and np.all(st.armed)
         assert np.all(np.abs(-st.positions[:, 2] - ALT) < 2.0)
+
+
+async def test_fleet_hold_then_land_on_px4() -> None:
+    """PX4: hold is AUTO.LOITER (HOLD) where the vehicle is; land is NAV_LAND, then it
+    disarms on the ground."""
+    async with asyncio.timeout(WALL_S), flying(count=2, autopilot="px4") as swarm:
+        await until(
+            swarm, lambda s: bool(np.all(-s.true_state().positions[:, 2] > ALT - 1.0)), 60.0,
+            "not at altitude",
+        )  # fmt: skip
+        code, out = await fleet("hold", *urls(swarm))
+        assert code == 0, out
+        assert sum("HOLD" in r and "MAV_RESULT_ACCEPTED" in r for r in rows(out)) == 2
+        await until(swarm, lambda s: bool(np.all(speeds(s) < 0.2)), 30.0, "not stopped")
+        settled = swarm.true_state().positions.copy()
+        await swarm.wait_sim_time(swarm.sim_time + 30.0, timeout=60.0)
+        st = swarm.true_state()
+        drift = np.linalg.norm(st.positions - settled, axis=1)
+        assert st.modes == ("HOLD",) * 2 and drift.max() < 2.0, (st.modes, drift)
+        code, out = await fleet("land", *urls(swarm))
+        assert code == 0, out
+        await until(swarm, lambda s: not np.any(s.true_state().armed), 60.0, "not disarmed")
+        assert np.all(-swarm.true_state().positions[:, 2] < 0.3)
 
 
 async def test_fleet_disarm_in_flight_is_refused_with_the_vehicles_reason() -> None:
