@@ -86,6 +86,19 @@ async def until(swarm: Swarm, cond: object, sim_s: float, what: str) -> float:
     return swarm.sim_time - t0
 
 
+async def until_still(swarm: Swarm, sim_s: float, still_s: float = 5.0) -> None:
+    """Until every vehicle has moved under 0.2 m/s for ``still_s`` sim seconds in a row (a
+    braking vehicle that overshoots its hold point is momentarily at 0 m/s as it turns back)."""
+    since = [swarm.sim_time]
+
+    def still(s: Swarm) -> bool:
+        if not np.all(speeds(s) < 0.2):
+            since[0] = s.sim_time
+        return s.sim_time - since[0] >= still_s
+
+    await until(swarm, still, sim_s, f"not still for {still_s} s")
+
+
 def rows(text: str) -> list[str]:
     return [line for line in text.splitlines() if "│" in line]  # the header has ┃
 
@@ -132,7 +145,7 @@ async def test_fleet_hold_stops_and_holds_every_vehicle() -> None:
         code, out = await fleet("hold", *urls(swarm), *(f"--sysid={k}" for k in swarm.keys))
         assert code == 0, out
         assert sum("GUIDED" in r and "MAV_RESULT_ACCEPTED" in r for r in rows(out)) == 3
-        await until(swarm, lambda s: bool(np.all(speeds(s) < 0.2)), 30.0, "not stopped")
+        await until_still(swarm, 60.0)
         settled = swarm.true_state().positions.copy()
         assert np.all(settled[:, 0] < 1000.0), "flew on to the target"
         worst = np.zeros(3)
@@ -158,7 +171,7 @@ async def test_fleet_hold_then_land_on_px4() -> None:
         code, out = await fleet("hold", *urls(swarm))
         assert code == 0, out
         assert sum("HOLD" in r and "MAV_RESULT_ACCEPTED" in r for r in rows(out)) == 2
-        await until(swarm, lambda s: bool(np.all(speeds(s) < 0.2)), 30.0, "not stopped")
+        await until_still(swarm, 60.0)
         settled = swarm.true_state().positions.copy()
         await swarm.wait_sim_time(swarm.sim_time + 30.0, timeout=60.0)
         st = swarm.true_state()
