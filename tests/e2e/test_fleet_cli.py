@@ -11,6 +11,7 @@ import subprocess
 import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -256,3 +257,19 @@ async def test_fleet_with_no_vehicle_exits_1_naming_the_link() -> None:
         fake.close()
     assert "no vehicle seen within 0.5 s" in str(info.value)
     assert getattr(info.value, "exit_code", None) == 1
+
+
+async def test_fleet_on_signed_vehicles_needs_the_key(tmp_path: Path) -> None:
+    """A signing mock refuses our unsigned command ("no answer", exit 1); with
+    ``--signing-key-file`` the same command is signed and accepted (exit 0)."""
+    secret = bytes(range(32))
+    key_file = tmp_path / "fleet.key"
+    key_file.write_bytes(secret)
+    cfg = SwarmConfig(count=2, speedup=SPEEDUP, signing_key=secret)
+    async with asyncio.timeout(WALL_S), Swarm(cfg) as swarm:
+        code, out = await fleet("mode", "GUIDED", *urls(swarm))
+        assert code == 1 and sum("no answer" in r for r in rows(out)) == 2, out
+        assert swarm.true_state().modes == ("STABILIZE",) * 2
+        code, out = await fleet("mode", "GUIDED", *urls(swarm), "--signing-key-file", str(key_file))
+        assert code == 0 and "2 of 2 vehicle(s) accepted" in out, out
+        assert swarm.true_state().modes == ("GUIDED",) * 2
