@@ -234,7 +234,10 @@ async def command_fleet(args: argparse.Namespace, net: Network) -> list[Outcome]
             sent = await act(v)
         except CommandError as exc:
             result = "no answer" if exc.result == "TIMEOUT" else exc.result
-            return row(exc.command, result, exc.reason or exc.detail)
+            reason = exc.reason or exc.detail
+            if result == "no answer" and net.config.signing_key is None and _signs(v):
+                reason += "; the vehicle signs its frames: give --signing-key-file"
+            return row(exc.command, result, reason)
         except ValueError as exc:  # no mode for the role on this autopilot
             return row(title, "NOT_SENT", str(exc))
         return row(sent, ACCEPTED)
@@ -245,6 +248,13 @@ async def command_fleet(args: argparse.Namespace, net: Network) -> list[Outcome]
             Outcome(s, f"?:{s}", "-", title, "not seen", f"no heartbeat within {args.wait:g} s")
         )
     return sorted(outcomes, key=lambda o: o.sysid)
+
+
+def _signs(v: Vehicle) -> bool:
+    """Whether the vehicle's last heartbeat was a signed MAVLink 2 frame (a vehicle that signs
+    refuses unsigned commands)."""
+    buf = getattr(v.message("HEARTBEAT"), "_msgbuf", b"")
+    return len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & 0x01)
 
 
 def _armed(v: Vehicle) -> str:

@@ -269,6 +269,7 @@ async def test_fleet_on_signed_vehicles_needs_the_key(tmp_path: Path) -> None:
     async with asyncio.timeout(WALL_S), Swarm(cfg) as swarm:
         code, out = await fleet("mode", "GUIDED", *urls(swarm))
         assert code == 1 and sum("no answer" in r for r in rows(out)) == 2, out
+        assert out.count("the vehicle signs its frames") == 2, out
         assert swarm.true_state().modes == ("STABILIZE",) * 2
         code, out = await fleet("mode", "GUIDED", *urls(swarm), "--signing-key-file", str(key_file))
         assert code == 0 and "2 of 2 vehicle(s) accepted" in out, out
