@@ -38,6 +38,7 @@ from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, CommandError, UsageError
 from gcs_alliance.fleet.modes import (
     ARDUCOPTER_MODES,
     ARDUPLANE_MODES,
+    NEEDS_PILOT,
     PX4_MODES,
     ModeRole,
 )
@@ -76,7 +77,7 @@ leaves the vehicles braking in the air); a run's own controls are on its web map
 examples:
   gcs-alliance fleet rtl udpout:127.0.0.1:14540 udpout:127.0.0.1:14541
   gcs-alliance fleet land udpin:0.0.0.0:14550 --sysid 3
-  gcs-alliance fleet mode LOITER /dev/ttyUSB0,57600
+  gcs-alliance fleet mode AUTO /dev/ttyUSB0,57600   # fly the uploaded fallback route
 
 exit status: 0 every vehicle accepted, 1 one refused, did not answer or was not seen,
 2 a bad URL or argument (nothing sent)."""
@@ -117,7 +118,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         if name == "mode":
-            p.add_argument("mode_name", metavar="NAME", help="mode name (GUIDED, LOITER, HOLD...)")
+            p.add_argument("mode_name", metavar="NAME", help="mode name (GUIDED, AUTO, HOLD...)")
         _add_common(p)
         if name in ("arm", "disarm"):
             p.add_argument(
@@ -166,6 +167,13 @@ def _check(args: argparse.Namespace) -> None:
                 f"{', '.join(sorted(set(PX4_MODES.values())))}"
             )
         args.mode_name = name
+        if name in NEEDS_PILOT:
+            print(
+                f"gcs-alliance: note: {name} reads the pilot's sticks: an ArduCopter without RC "
+                "does not hover in it (in LOITER, ALT_HOLD, POSHOLD it descends and lands); "
+                "for a hover use 'fleet hold'",
+                file=sys.stderr,
+            )
 
 
 def _action(
