@@ -77,7 +77,7 @@ leaves the vehicles braking in the air); a run's own controls are on its web map
 examples:
   gcs-alliance fleet rtl udpout:127.0.0.1:14540 udpout:127.0.0.1:14541
   gcs-alliance fleet land udpin:0.0.0.0:14550 --sysid 3
-  gcs-alliance fleet mode AUTO /dev/ttyUSB0,57600   # fly the uploaded fallback route
+  gcs-alliance fleet mode AUTO /dev/ttyUSB0,57600   # the mission it holds (fallback route)
 
 exit status: 0 every vehicle accepted, 1 one refused, did not answer or was not seen,
 2 a bad URL or argument (nothing sent)."""
