@@ -15,12 +15,15 @@ from gcs_alliance.core.phases import Event
 from gcs_alliance.orchestrator.flight import fly_mission
 from gcs_alliance.orchestrator.options import FlightOptions
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import SPEEDUP, paper
+from tests.e2e.conftest import paper
 from tests.sitl.test_mavproxy import read_until, start_mavproxy
 
 pytestmark = [pytest.mark.network, pytest.mark.mavproxy, pytest.mark.slow]
 
 TARGET = 3
+#: half the other e2e tests' speedup: the mission (~800 vehicle s) then lasts minutes of wall
+#: time, however long MAVProxy takes to start on a loaded machine
+SPEEDUP = 10.0
 
 
 async def test_mavproxy_through_forward_sees_five_vehicles_and_its_rtl_reaches_one(
