@@ -80,6 +80,7 @@ async def fly_on_mock(
             out_dir=out,
             position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
             geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
+            stop_hint=False,  # the mock ends with us: no fleet command to use after a stop
         )
         result = await fly_mission(
             mission,

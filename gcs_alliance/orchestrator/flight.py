@@ -187,7 +187,8 @@ async def _fly(
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
                 results = await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
-        for line in stop_report(net, keys, results, options.urls):
+        lines = stop_report(net, keys, results, options.urls)
+        for line in lines if options.stop_hint else lines[:-2]:
             say(line)
         raise
     finally:
@@ -241,8 +242,9 @@ def _finish(
 def stop_report(
     net: Network, keys: list[VehicleKey], results: dict[VehicleKey, str], urls: tuple[str, ...]
 ) -> list[str]:
-    """What the stop (Ctrl-C, a fatal error) commanded each vehicle, and the command that
-    brings them back once the ground station has exited (``gcs-alliance fleet``)."""
+    """What the stop (Ctrl-C, a fatal error) commanded each vehicle, a line each, then two
+    lines of hint: the command that brings them back once the ground station has exited
+    (``gcs-alliance fleet``)."""
     lines = []
     for k in keys:
         v = net.fleet.get(k)

@@ -48,6 +48,9 @@ class FlightOptions:
     #: other ground stations every vehicle's traffic is relayed to, and theirs back
     #: (``link/forward.py``; ``run --forward URL``)
     forward: tuple[str, ...] = ()
+    #: after a stop (Ctrl-C, a fatal error), also print the ``gcs-alliance fleet`` command to
+    #: use next; False where the vehicles end with this process (``demo``'s mock)
+    stop_hint: bool = True
 
 
 @dataclass
