@@ -48,11 +48,15 @@ def urls(swarm: Swarm) -> list[str]:
 
 @asynccontextmanager
 async def flying(
-    count: int = 3, target_north: float | None = None, autopilot: str = "ardupilot"
+    count: int = 3,
+    target_north: float | None = None,
+    autopilot: str = "ardupilot",
+    past_north: float = 0.0,
 ) -> AsyncIterator[Swarm]:
     """A mock ArduCopter (or PX4) swarm in the air at ALT m (ArduPilot in GUIDED, PX4 after
     its AUTO.TAKEOFF; taken off by a ground station that has then gone), ArduPilot flying north
-    towards ``target_north`` if given."""
+    towards ``target_north`` if given, every vehicle faster than 3 m/s and ``past_north`` m
+    north of its start."""
     cfg = SwarmConfig(count=count, speedup=SPEEDUP, autopilot=autopilot)  # type: ignore[arg-type]
     async with Swarm(cfg) as swarm:
         async with Network(NetworkConfig(request_telemetry=True)) as net:
@@ -69,7 +73,13 @@ async def flying(
                         k.sysid, time_boot_ms=net.time_boot_ms(), position=target
                     )
                     await net.send(k, m)
-                await until(swarm, lambda s: bool(np.all(speeds(s) > 3.0)), 30.0, "not moving")
+                n0 = start[:, 0].copy()
+
+                def moving(s: Swarm) -> bool:
+                    north = s.true_state().positions[:, 0] - n0
+                    return bool(np.all(speeds(s) > 3.0) and np.all(north >= past_north))
+
+                await until(swarm, moving, 60.0, "not moving north")
         yield swarm
 
 
@@ -124,9 +134,10 @@ async def test_fleet_land_lands_and_disarms_every_vehicle() -> None:
 
 
 async def test_fleet_rtl_flies_every_vehicle_home() -> None:
-    async with asyncio.timeout(WALL_S), flying(target_north=400.0) as swarm:
+    async with asyncio.timeout(WALL_S), flying(target_north=400.0, past_north=150.0) as swarm:
         home = np.array([swarm.vehicle(k).home_ned for k in swarm.keys])[:, :2]
         away = np.linalg.norm(swarm.true_state().positions[:, :2] - home, axis=1)
+        assert np.all(away >= 150.0), away
         code, out = await fleet("rtl", *urls(swarm))
         assert code == 0, out
         assert sum("RTL" in r and "MAV_RESULT_ACCEPTED" in r for r in rows(out)) == 3
