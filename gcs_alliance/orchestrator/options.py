@@ -45,6 +45,12 @@ class FlightOptions:
     send_on_arrival: bool = True
     #: MAVLink 2 signing on every link (docs/signing.md); None: off
     signing_key: SigningKey | None = None
+    #: other ground stations every vehicle's traffic is relayed to, and theirs back
+    #: (``link/forward.py``; ``run --forward URL``)
+    forward: tuple[str, ...] = ()
+    #: after a stop (Ctrl-C, a fatal error), also print the ``gcs-alliance fleet`` command to
+    #: use next; False where the vehicles end with this process (``demo``'s mock)
+    stop_hint: bool = True
 
 
 @dataclass
