@@ -32,8 +32,9 @@ def _validate(args: argparse.Namespace) -> int:
             print(f"  {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     need = sum(o.required_uavs for o in m.objectives)
+    on = f" on {len(m.networks)} networks" if m.multi_network else ""
     print(
-        f"{args.file}: OK - mission '{m.name}', {len(m.fleet)} vehicles, "
+        f"{args.file}: OK - mission '{m.name}', {len(m.fleet)} vehicles{on}, "
         f"{len(m.objectives)} objectives needing {need} UAVs, "
         f"d_expect {m.parameters.d_expect_m:g} m >= eq. (5) bound "
         f"{m.parameters.eq5_bound_m():.1f} m"

@@ -11,9 +11,16 @@ The format is documented field by field in ``docs/mission-format.md``.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from gcs_alliance.core.fence import self_intersections, signed_area
 
@@ -45,13 +52,49 @@ class Origin(_Model):
         return (self.lat_deg, self.lon_deg, self.alt_m)
 
 
+#: How many ids each network has in :attr:`Mission.ids` (a sysid is at most 255).
+NETWORK_ID_STRIDE = 1000
+NetworkName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
 class Vehicle(_Model):
-    """One vehicle of the fleet: its MAVLink system id, where it starts, what it is."""
+    """One vehicle of the fleet: its MAVLink system id on its network, where it starts, what it
+    is. Its identity is (``network``, ``sysid``): ``network`` names one of the file's
+    ``networks`` (None: the mission has none, or exactly one)."""
 
     sysid: int = Field(ge=1, le=255)
     start_m: Position
     kind: VehicleKind = VehicleKind.FIXED_WING
     url: str | None = Field(default=None, min_length=1)
+    network: NetworkName | None = None
+
+
+class NetworkSpec(_Model):
+    """A named link group (one shared UDP port, a set of ports, a serial radio): the URLs the
+    ground station opens for it. Each network has its own sysids 1..255."""
+
+    urls: tuple[str, ...] = Field(min_length=1)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, data: Any) -> Any:
+        # ``name: URL`` and ``name: [URL, ...]`` are short for ``name: {urls: [...]}``
+        if isinstance(data, str):
+            return {"urls": [data]}
+        if isinstance(data, list | tuple):
+            return {"urls": list(data)}
+        return data
+
+    @field_validator("urls")
+    @classmethod
+    def _non_empty(cls, urls: tuple[str, ...]) -> tuple[str, ...]:
+        for u in urls:
+            if not u.strip():
+                raise ValueError("a URL must not be empty")
+        dup = sorted({u for u in urls if urls.count(u) > 1})
+        if dup:
+            raise ValueError(f"duplicate URL {dup[0]!r}")
+        return urls
 
 
 FormationShape = Literal[
@@ -315,6 +358,9 @@ class Mission(_Model):
     description: str = ""
     seed: int = Field(default=0, ge=0)
     origin: Origin
+    networks: dict[NetworkName, NetworkSpec] = Field(
+        default_factory=dict, description="named link groups; none: one network"
+    )
     fleet: tuple[Vehicle, ...] = Field(min_length=1)
     parameters: Parameters = Parameters()
     acppa: Acppa = Acppa()
@@ -352,15 +398,53 @@ class Mission(_Model):
 
     @field_validator("fleet")
     @classmethod
-    def _unique_sysids(cls, fleet: tuple[Vehicle, ...]) -> tuple[Vehicle, ...]:
-        seen: dict[int, int] = {}
+    def _vehicle_identities(
+        cls, fleet: tuple[Vehicle, ...], info: ValidationInfo
+    ) -> tuple[Vehicle, ...]:
+        """Every vehicle on a declared network (one: the default), each (network, sysid) once,
+        every network used by someone; the errors name the vehicle and the network."""
+        networks = info.data.get("networks")
+        if networks is None:  # the networks section itself is invalid: reported there
+            return fleet
+        names = list(networks)
+        declared = ", ".join(names) if names else "none (the file has no networks section)"
+        seen: dict[tuple[str | None, int], int] = {}
         for i, v in enumerate(fleet):
-            if v.sysid in seen:
+            who = f"fleet[{i}] (sysid {v.sysid})"
+            if v.network is not None and v.network not in networks:
                 raise ValueError(
-                    f"duplicate sysid {v.sysid} (fleet[{seen[v.sysid]}] and fleet[{i}])"
+                    f"{who}: network {v.network!r} is not declared; networks: {declared}"
                 )
-            seen[v.sysid] = i
+            if v.network is None and len(names) > 1:
+                raise ValueError(
+                    f"{who}: no network; the file declares {len(names)} ({declared}), "
+                    "so each vehicle needs network: NAME"
+                )
+            if names and v.url is not None:
+                raise ValueError(
+                    f"{who}: url and networks do not mix; the network's URLs are in networks"
+                )
+            net = v.network if v.network is not None else (names[0] if names else None)
+            if (net, v.sysid) in seen:
+                on = f" on network {net!r}" if len(names) > 1 else ""
+                raise ValueError(
+                    f"duplicate sysid {v.sysid}{on} (fleet[{seen[net, v.sysid]}] and fleet[{i}])"
+                )
+            seen[net, v.sysid] = i
+        used = {net for net, _ in seen}
+        unused = [n for n in names if n not in used]
+        if unused:
+            raise ValueError(
+                f"network {unused[0]!r} has no vehicle: name it in fleet[].network or remove it"
+            )
         return fleet
+
+    def network_of(self, i: int) -> str | None:
+        """The network of ``fleet[i]`` (None: the mission declares none)."""
+        v = self.fleet[i]
+        if v.network is not None:
+            return v.network
+        return next(iter(self.networks)) if self.networks else None
 
     @field_validator("objectives")
     @classmethod
@@ -372,11 +456,39 @@ class Mission(_Model):
         return objectives
 
     @property
-    def sysids(self) -> tuple[int, ...]:
-        return tuple(v.sysid for v in self.fleet)
+    def ids(self) -> tuple[int, ...]:
+        """Each vehicle's id in the mission, unique across networks (the core's and the run
+        record's ``sysids``): its sysid on the first network (or with no networks), and
+        ``1000 * k + sysid`` on the k-th network of ``networks`` (k from 0), so that a mission
+        on one network keeps its sysids as ids."""
+        rank = {n: k for k, n in enumerate(self.networks)}
+        out = []
+        for i, v in enumerate(self.fleet):
+            net = self.network_of(i)
+            out.append((rank[net] if net is not None else 0) * NETWORK_ID_STRIDE + v.sysid)
+        return tuple(out)
 
-    def vehicle(self, sysid: int) -> Vehicle:
-        for v in self.fleet:
-            if v.sysid == sysid:
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        """The vehicles' ids (:attr:`ids`); on a mission with one network, their sysids."""
+        return self.ids
+
+    @property
+    def multi_network(self) -> bool:
+        return len(self.networks) > 1
+
+    def label(self, i: int) -> str:
+        """How a person reads ``fleet[i]``'s identity: ``17``, or ``north/17`` when the
+        mission spans several networks."""
+        v = self.fleet[i]
+        return f"{self.network_of(i)}/{v.sysid}" if self.multi_network else str(v.sysid)
+
+    def labels(self) -> tuple[str, ...]:
+        return tuple(self.label(i) for i in range(len(self.fleet)))
+
+    def vehicle(self, vid: int) -> Vehicle:
+        """The vehicle whose id (:attr:`ids`) is ``vid``."""
+        for v, i in zip(self.fleet, self.ids, strict=True):
+            if i == vid:
                 return v
-        raise KeyError(sysid)
+        raise KeyError(vid)
