@@ -6,8 +6,9 @@ The Python API: :class:`Swarm`, :class:`SwarmConfig`, :class:`VehicleInit`.
 
 from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
+from sitl_mock.handles import FaultHandle, TrueState
 from sitl_mock.missions import MissionFault, MissionFaultKind
-from sitl_mock.swarm import FaultHandle, Swarm, TrueState
+from sitl_mock.swarm import Swarm
 
 __all__ = [
     "FaultConfig",

@@ -44,6 +44,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sim-rate", type=float, default=50.0, help="physics rate, sim Hz")
     parser.add_argument("--shared-port", action="store_true", help="one UDP port for all")
+    parser.add_argument(
+        "--networks",
+        type=int,
+        default=1,
+        metavar="K",
+        help="K MAVLink networks of count/K vehicles, each a shared UDP port (base+k) with "
+        "sysids 1.. of its own (e.g. --networks 4 --count 1000: 250 per port); prints one URL "
+        "per network, named net1..netK (with --mission: the file's networks)",
+    )
     parser.add_argument("--tcp", action="store_true", help="also serve each vehicle over TCP")
     parser.add_argument(
         "--serial",
@@ -110,6 +119,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
         "seed": args.seed,
         "sim_rate_hz": args.sim_rate,
         "shared_port": args.shared_port,
+        "networks": args.networks,
         "tcp": args.tcp,
     }
     if args.origin:
@@ -122,7 +132,14 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
     if args.mission:
         from gcs_alliance.mission import load_mission
 
-        return SwarmConfig.from_mission(load_mission(args.mission), **common)
+        mission = load_mission(args.mission)
+        if args.networks != 1 and args.networks != max(1, len(mission.networks)):
+            raise UsageError(
+                f"--networks {args.networks} but {args.mission} declares "
+                f"{len(mission.networks)} network(s); with --mission leave --networks out"
+            )
+        del common["networks"]
+        return SwarmConfig.from_mission(mission, **common)
     if args.kind != "multirotor":
         base = SwarmConfig(count=args.count, **common)
         common["vehicles"] = [
@@ -139,13 +156,24 @@ def print_urls(swarm: Swarm, out: TextIO) -> None:
         f"origin {swarm.cfg.origin}",
         file=out,
     )
-    if swarm.n > 255 and not swarm.cfg.shared_port:
+    if swarm.n > 255 and not swarm.cfg.shared:
         print(
             f"  {swarm.n} vehicles > 255 sysids: vehicle i (1..{swarm.n}) has sysid "
             "1 + (i - 1) % 255 on a port of its own, so each port is its own MAVLink network "
             "and the sysids repeat across ports",
             file=out,
         )
+    if swarm.networks > 1:
+        for net in swarm.network_urls():
+            print(
+                f"  network {net['name']}: {net['vehicles']} vehicles, sysids {net['sysids']}: "
+                f"pymavlink {net['pymavlink']}  mavsdk {net['mavsdk']}",
+                file=out,
+            )
+        words = " ".join(f"--network {n['name']}={n['pymavlink']}" for n in swarm.network_urls())
+        print(f"  run: gcs-alliance run --mission FILE {words}", file=out)
+        out.flush()
+        return
     for key in swarm.keys:
         urls = swarm.urls(key)
         v = swarm.vehicle(key)

@@ -27,6 +27,9 @@ DEFAULT_U_MAX = 1.5
 #: Where the vehicles are when nothing says otherwise (a field near Zurich, 488 m AMSL).
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 MAX_VEHICLES = 5000
+#: Networks (shared ports) one swarm serves, and the stride of their keys (as Mission.ids)
+MAX_NETWORKS = 64
+NETWORK_KEY_STRIDE = 1000
 
 
 @dataclass(frozen=True)
@@ -38,10 +41,14 @@ class VehicleInit:
     start_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
     kind: Kind = "multirotor"
     heading_deg: float = 0.0
+    #: which of the swarm's networks (shared ports, 0..K-1) the vehicle is on
+    network: int = 0
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
             raise UsageError(f"sysid must be in 1..255, got {self.sysid}")
+        if not 0 <= self.network < MAX_NETWORKS:
+            raise UsageError(f"network must be in 0..{MAX_NETWORKS - 1}, got {self.network}")
         if self.kind not in ("fixed_wing", "multirotor"):
             raise UsageError(f"kind must be fixed_wing or multirotor, got {self.kind!r}")
         if len(self.start_ned) != 3 or not all(math.isfinite(v) for v in self.start_ned):
@@ -60,7 +67,9 @@ class SwarmConfig:
     ``stream_rates`` overrides default stream rates by message name (Hz of sim time, 0 = off).
     ``ready_after_s``: sim seconds after boot before GPS fix and pre-arm checks pass.
     ``shared_port``: one UDP port for all vehicles instead of one each; ``tcp``: also serve each
-    vehicle over TCP.
+    vehicle over TCP. ``networks`` K > 1: the ``count`` vehicles in K MAVLink networks of
+    ``ceil(count / K)``, each a shared UDP port (``base_port + k``) with sysids 1.. of its own
+    (vehicles listed in ``vehicles`` say their own ``network``).
     """
 
     count: int = 1
@@ -78,6 +87,9 @@ class SwarmConfig:
     stream_rates: Mapping[str, float] = field(default_factory=dict)
     ready_after_s: float = 1.0
     shared_port: bool = False
+    networks: int = 1
+    #: the networks' names (a mission's ``networks``; default ``net1..netK``), for the URLs shown
+    network_names: tuple[str, ...] = ()
     tcp: bool = False
     host: str = "127.0.0.1"
     client_timeout_s: float = 10.0
@@ -96,14 +108,24 @@ class SwarmConfig:
             raise UsageError(f"base_port must be in 0..65535, got {self.base_port}")
         if not (0 <= self.v_min <= self.v_max and self.v_max > 0 and self.u_max > 0):
             raise UsageError("need 0 <= v_min <= v_max, v_max > 0 and u_max > 0")
+        if not 1 <= self.networks <= MAX_NETWORKS:
+            raise UsageError(f"networks must be in 1..{MAX_NETWORKS}, got {self.networks}")
+        if self.vehicles is None and self.networks > 1 and -(-self.count // self.networks) > 255:
+            raise UsageError(
+                f"{self.count} vehicles on {self.networks} networks is more than 255 per "
+                f"network: give --networks {-(-self.count // 255)} or more"
+            )
         inits = self.vehicle_inits()
         if not inits:
             raise UsageError("a swarm needs at least one vehicle")
-        sysids = [v.sysid for v in inits]
-        if self.vehicles is not None and len(set(sysids)) != len(sysids):
-            raise UsageError(f"duplicate sysids in {sysids}")
-        if self.shared_port and len(set(sysids)) != len(sysids):
-            raise UsageError("a shared port holds at most 255 vehicles (one sysid each)")
+        ids = [(v.network, v.sysid) for v in inits]
+        if (self.vehicles is not None or self.shared) and len(set(ids)) != len(ids):
+            dup = sorted({i for i in ids if ids.count(i) > 1})[0]
+            if self.vehicles is None:
+                raise UsageError("a shared port holds at most 255 vehicles (one sysid each)")
+            raise UsageError(f"duplicate sysid {dup[1]} on network {dup[0]}")
+        if not self.shared and any(v.network for v in inits):
+            raise UsageError("vehicles on several networks need shared ports (one per network)")
         if self.base_port and not self.shared_port and self.base_port + len(inits) - 1 > 65535:
             raise UsageError("base_port + count - 1 exceeds 65535")
         lat, lon, _alt = self.origin
@@ -122,6 +144,16 @@ class SwarmConfig:
             return list(self.vehicles)
         if not 1 <= self.count <= MAX_VEHICLES:
             raise UsageError(f"count must be in 1..{MAX_VEHICLES}, got {self.count}")
+        per = -(-self.count // self.networks)  # vehicles per network, the last may have fewer
+        if self.networks > 1:
+            return [
+                VehicleInit(
+                    sysid=1 + (i - 1) % per,
+                    start_ned=(20.0 * ((i - 1) // 100), 20.0 * ((i - 1) % 100), 0.0),
+                    network=(i - 1) // per,
+                )
+                for i in range(1, self.count + 1)
+            ]
         return [
             VehicleInit(
                 sysid=1 + (i - 1) % 255,
@@ -130,9 +162,22 @@ class SwarmConfig:
             for i in range(1, self.count + 1)
         ]
 
+    def network_name(self, k: int) -> str:
+        """Network ``k``'s name: the mission's, or ``net{k + 1}``."""
+        return self.network_names[k] if k < len(self.network_names) else f"net{k + 1}"
+
+    @property
+    def shared(self) -> bool:
+        """Vehicles share ports: one per network."""
+        return self.shared_port or self.networks > 1
+
     def vehicle_keys(self) -> list[int]:
-        """The key of each vehicle in the API: its sysid, or its number 1..N past 255 vehicles."""
+        """The key of each vehicle in the API: its sysid; on several networks
+        ``1000 * network + sysid`` (the mission file's vehicle ids); past 255 vehicles on a
+        port each, its number 1..N."""
         inits = self.vehicle_inits()
+        if any(v.network for v in inits):
+            return [NETWORK_KEY_STRIDE * v.network + v.sysid for v in inits]
         if self.vehicles is not None or len(inits) <= 255:
             return [v.sysid for v in inits]
         return list(range(1, len(inits) + 1))
@@ -143,14 +188,16 @@ class SwarmConfig:
         validated mission (``gcs_alliance.mission.load_mission``); ``overrides`` win."""
         o = mission.origin
         p = mission.parameters
+        rank = {name: k for k, name in enumerate(mission.networks)}
         vehicles = [
             VehicleInit(
                 sysid=v.sysid,
                 start_ned=(float(v.start_m[0]), float(v.start_m[1]), 0.0),
                 kind="fixed_wing" if v.kind.value == "fixed_wing" else "multirotor",
                 heading_deg=float(mission.cruise.heading_deg),
+                network=rank.get(mission.network_of(i) or "", 0),
             )
-            for v in mission.fleet
+            for i, v in enumerate(mission.fleet)
         ]
         kwargs: dict[str, object] = {
             "count": len(vehicles),
@@ -160,6 +207,8 @@ class SwarmConfig:
             "v_max": p.v_max_mps,
             "u_max": p.u_max_mps2,
             "cruise_speed": p.cruise_speed_mps,
+            "networks": max(1, len(mission.networks)),
+            "network_names": tuple(mission.networks),
         }
         kwargs.update(overrides)
         return cls(**kwargs)  # type: ignore[arg-type]

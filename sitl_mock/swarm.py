@@ -24,7 +24,6 @@ import random
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
@@ -35,8 +34,10 @@ from gcs_alliance.errors import LinkError, UsageError
 from sitl_mock import physics
 from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser
 from sitl_mock.config import SwarmConfig
-from sitl_mock.faults import FaultConfig, plan_delivery, updated
+from sitl_mock.faults import plan_delivery
 from sitl_mock.geo import FlatEarth
+from sitl_mock.handles import FaultHandle, TrueState
+from sitl_mock.inbound import Inbound
 from sitl_mock.personality import PERSONALITIES
 from sitl_mock.streams import STREAMS, StreamTable
 from sitl_mock.transport import TcpLink, UdpLink, open_udp
@@ -62,55 +63,7 @@ _MSGID_LPN = 32
 _MSGID_ATT = 30
 
 
-@dataclass(frozen=True)
-class TrueState:
-    """A snapshot of the simulation's truth. Arrays are (N, 3) NED m / m/s, or (N,)."""
-
-    sim_time: float
-    keys: tuple[int, ...]
-    sysids: tuple[int, ...]
-    positions: np.ndarray
-    velocities: np.ndarray
-    yaw: np.ndarray
-    armed: np.ndarray
-    alive: np.ndarray
-    airborne: np.ndarray
-    battery: np.ndarray
-    modes: tuple[str, ...]
-
-    def index(self, key: int) -> int:
-        return self.keys.index(key)
-
-
-class FaultHandle:
-    """Faults of one vehicle or of all (``Swarm.faults(key_or_None)``)."""
-
-    def __init__(self, swarm: Swarm, vehicles: list[Vehicle]) -> None:
-        self._swarm = swarm
-        self._vehicles = vehicles
-
-    def set(self, **changes: Any) -> None:
-        """Change faults; names as :class:`~sitl_mock.faults.FaultConfig` fields, plus
-        ``mission_fault`` (a kind name), ``mission_fault_seq`` and ``mission_fault_count``."""
-        for v in self._vehicles:
-            new = updated(v.faults, changes)
-            if new.mission_fault != v.faults.mission_fault:
-                v.mission.reset_faults()
-            v.faults = new
-            self._swarm._ctx.drain[v.index] = new.battery_drain_per_s
-
-    def clear(self) -> None:
-        for v in self._vehicles:
-            v.faults = FaultConfig()
-            v.mission.reset_faults()
-            self._swarm._ctx.drain[v.index] = 0.0
-
-    @property
-    def config(self) -> FaultConfig:
-        return self._vehicles[0].faults
-
-
-class Swarm:
+class Swarm(Inbound):
     """A mock swarm (see the module docstring). Start with ``async with`` or :meth:`start`."""
 
     def __init__(self, cfg: SwarmConfig) -> None:
@@ -152,14 +105,17 @@ class Swarm:
             for i, init in enumerate(inits)
         ]
         self._by_key = {k: v for k, v in zip(self.keys, self.vehicles, strict=True)}
-        self._by_sysid = {v.sysid: v for v in self.vehicles}
+        self.networks = max(v.init.network for v in self.vehicles) + 1
+        self._net_by_sysid = [{} for _ in range(self.networks)]
+        for v in self.vehicles:
+            self._net_by_sysid[v.init.network][v.sysid] = v
         self._udp: list[UdpLink] = []
         self._tcp: list[TcpLink] = []
         self._udp_of: list[UdpLink | None] = [None] * n
         self._tcp_of: list[TcpLink | None] = [None] * n
         self._parsers: list[FrameParser] = [FrameParser(v.counters) for v in self.vehicles]
         self.shared_counters: Counter[str] = Counter()
-        self._shared_parser = FrameParser(self.shared_counters)
+        self._net_parsers = [FrameParser(self.shared_counters) for _ in range(self.networks)]
         self._waiters: list[tuple[float, int, asyncio.Future[None]]] = []
         self._waiter_seq = 0
         self._delayed: list[tuple[float, int, Callable[..., None], tuple[Any, ...]]] = []
@@ -214,12 +170,13 @@ class Swarm:
     async def _open_links(self) -> None:
         cfg = self.cfg
         host = cfg.host
-        if cfg.shared_port:
-            link = await open_udp(
-                host, cfg.base_port, self._on_shared_datagram, cfg.client_timeout_s
-            )
-            self._udp.append(link)
-            self._udp_of = [link] * self.n
+        if cfg.shared:
+            for net in range(self.networks):
+                port = cfg.base_port + net if cfg.base_port else 0
+                link = await open_udp(host, port, self._shared_handler(net), cfg.client_timeout_s)
+                self._udp.append(link)
+                for v in self._net_by_sysid[net].values():
+                    self._udp_of[v.index] = link
         else:
             for i in range(self.n):
                 port = cfg.base_port + i if cfg.base_port else 0
@@ -274,6 +231,25 @@ class Swarm:
             urls["pymavlink_tcp"] = f"tcp:{host}:{tcp.port}"
             urls["mavsdk_tcp"] = f"tcpout://{host}:{tcp.port}"
         return urls
+
+    def network_urls(self) -> list[dict[str, str]]:
+        """One entry per network of shared ports (``SwarmConfig.networks``): its name, its
+        URLs as the ground station gives them, and how many vehicles it has."""
+        host = self.cfg.host
+        out = []
+        for k, members in enumerate(self._net_by_sysid):
+            first = next(iter(members.values()))
+            port = self.ports[self.keys[first.index]]
+            out.append(
+                {
+                    "name": self.cfg.network_name(k),
+                    "pymavlink": f"udpout:{host}:{port}",
+                    "mavsdk": f"udpout://{host}:{port}",
+                    "vehicles": str(len(members)),
+                    "sysids": f"{min(members)}..{max(members)}",
+                }
+            )
+        return out
 
     def counters(self, key: int) -> dict[str, int]:
         """Every counter of :data:`COUNTER_NAMES` (0 if it never happened), and any other."""
@@ -351,18 +327,6 @@ class Swarm:
 
         return emit
 
-    def _later(self, delay_s: float, fn: Callable[..., None], *args: Any) -> None:
-        """Call ``fn(*args)`` at the end of the first step at or after ``delay_s`` sim seconds
-        from now: a fault's latency is kept on the sim clock, however late the loop runs."""
-        self._delayed_seq += 1
-        heapq.heappush(self._delayed, (self._t + delay_s, self._delayed_seq, fn, args))
-
-    def _run_delayed(self, t: float) -> None:
-        q = self._delayed
-        while q and q[0][0] <= t:
-            _, _, fn, args = heapq.heappop(q)
-            fn(*args)
-
     def _wall(self, sim_s: float) -> float:
         return sim_s / self.cfg.speedup if math.isfinite(self.cfg.speedup) else 0.0
 
@@ -375,90 +339,6 @@ class Swarm:
         tcp = self._tcp_of[i]
         if tcp is not None:
             tcp.send(frame)
-
-    # -- inbound ----------------------------------------------------------------------------
-    def _datagram_handler(self, i: int) -> Any:
-        def on_datagram(data: bytes, addr: Any) -> None:
-            self.connected[i] = True
-            v = self.vehicles[i]
-            if v.dead:
-                v.counters["rx_while_dead"] += 1
-                return
-            if v.faults.perfect_link:
-                self._deliver(i, data)
-                return
-            delays = plan_delivery(v.faults, v.rng, self._t)
-            if not delays:
-                v.counters["rx_dropped_by_fault"] += 1
-                return
-            for d in delays:
-                if d <= 0:
-                    self._deliver(i, data)
-                else:
-                    self._later(d, self._deliver, i, data)
-
-        return on_datagram
-
-    def _deliver(self, i: int, data: bytes) -> None:
-        v = self.vehicles[i]
-        if v.dead:
-            return
-        for msg in self._parsers[i].feed_datagram(data):
-            v.handle(msg)
-
-    def _on_shared_datagram(self, data: bytes, addr: Any) -> None:
-        self.connected[:] = True
-        for msg in self._shared_parser.feed_datagram(data):
-            target = getattr(msg, "target_system", 0)
-            if target:
-                v = self._by_sysid.get(target)
-                if v is None:
-                    self.shared_counters["rx_wrong_target"] += 1
-                    continue
-                self._deliver_message(v, msg)
-            else:
-                for v in self.vehicles:
-                    self._deliver_message(v, msg)
-
-    def _deliver_message(self, v: Vehicle, msg: Any) -> None:
-        if v.dead:
-            v.counters["rx_while_dead"] += 1
-            return
-        v.counters["rx_frames"] += 1
-        if v.faults.perfect_link:
-            v.handle(msg)
-            return
-        delays = plan_delivery(v.faults, v.rng, self._t)
-        if not delays:
-            v.counters["rx_dropped_by_fault"] += 1
-        for d in delays:
-            if d <= 0:
-                v.handle(msg)
-            else:
-                self._later(d, v.handle, msg)
-
-    def _tcp_handler(self, i: int) -> Any:
-        parsers: dict[Any, FrameParser] = {}
-
-        def on_data(data: bytes, conn: Any) -> None:
-            self.connected[i] = True
-            v = self.vehicles[i]
-            parser = parsers.get(conn)
-            if parser is None:
-                parser = parsers[conn] = FrameParser(v.counters)
-            for msg in parser.feed_stream(data):
-                if v.dead:
-                    continue
-                delays = (
-                    (0.0,) if v.faults.perfect_link else plan_delivery(v.faults, v.rng, self._t)
-                )
-                for d in delays:
-                    if d <= 0:
-                        v.handle(msg)
-                    else:
-                        self._later(d, v.handle, msg)
-
-        return on_data
 
     # -- the simulation loop ----------------------------------------------------------------
     async def _run(self) -> None:
