@@ -9,7 +9,9 @@ connected client.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import errno
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -19,6 +21,10 @@ from gcs_alliance.errors import LinkError, bind_failure
 Address = tuple[str, int]
 OnData = Callable[[bytes, Any], None]
 
+#: A shared port's receive buffer and datagrams read per wake-up (as the ground station's,
+#: gcs_alliance/link/transports.py): a port may carry a network of 255 vehicles.
+RECEIVE_BUFFER_BYTES = 4 << 20
+READ_BATCH = 256
 #: A TCP client whose send buffer grows beyond this is too slow and is dropped.
 TCP_HIGH_WATER = 1 << 20
 #: What to do when a port of the mock is taken (sitl_mock/cli.py's options).
@@ -28,9 +34,12 @@ PORT_HINT = "stop what holds it or choose another --base-port (0: free ports)"
 class UdpLink(asyncio.DatagramProtocol):
     """One UDP port; ``on_datagram(data, addr)`` for every datagram received."""
 
-    def __init__(self, on_datagram: OnData, client_timeout_s: float) -> None:
+    def __init__(
+        self, on_datagram: OnData, client_timeout_s: float, sock: socket.socket | None = None
+    ) -> None:
         self.on_datagram = on_datagram
         self.client_timeout_s = client_timeout_s
+        self._sock = sock
         self.clients: dict[Address, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.port = 0
@@ -43,6 +52,21 @@ class UdpLink(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr: Address) -> None:
         self.clients[addr] = time.monotonic()
         self.on_datagram(data, addr)
+        # asyncio reads one datagram per wake-up; a shared port takes a network's setpoints
+        # in one burst per control tick, so read what is queued behind this one too
+        sock = self._sock
+        if sock is None:
+            return
+        for _ in range(READ_BATCH - 1):
+            try:
+                data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.send_errors += 1
+                return
+            self.clients[addr] = time.monotonic()
+            self.on_datagram(data, addr)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable from a client that went away: keep serving the others
@@ -69,11 +93,19 @@ class UdpLink(asyncio.DatagramProtocol):
 
 async def open_udp(host: str, port: int, on_datagram: OnData, client_timeout_s: float) -> UdpLink:
     loop = asyncio.get_running_loop()
+    infos = await loop.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    family, _, _, _, addr = infos[0]
+    sock = socket.socket(family, socket.SOCK_DGRAM)
     try:
+        sock.setblocking(False)
+        with contextlib.suppress(OSError):  # best effort; the kernel caps it at rmem_max
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        sock.bind(addr)
         _, proto = await loop.create_datagram_endpoint(
-            lambda: UdpLink(on_datagram, client_timeout_s), local_addr=(host, port)
+            lambda: UdpLink(on_datagram, client_timeout_s, sock), sock=sock
         )
     except OSError as exc:
+        sock.close()
         if exc.errno == errno.EADDRINUSE:
             raise LinkError(bind_failure("UDP", host, port, exc, PORT_HINT)) from exc
         raise

@@ -75,9 +75,37 @@ class Transport(abc.ABC):
             self.close()
 
 
+#: The receive buffer a UDP link asks for (the kernel caps it at net.core.rmem_max, often
+#: 4 MB). One socket may carry a whole network: 250 vehicles behind one shared port send
+#: thousands of datagrams a second, and while a control tick runs the kernel holds them; the
+#: default (~200 KB: a few hundred small datagrams on Linux) overflows within one tick.
+RECEIVE_BUFFER_BYTES = 4 << 20
+#: Datagrams read per wake-up of the event loop (asyncio's own UDP transport reads one).
+READ_BATCH = 256
+
+
 class _Datagrams(asyncio.DatagramProtocol):
-    def __init__(self, on_datagram: Callable[[bytes, Any], None]) -> None:
-        self.datagram_received = on_datagram  # type: ignore[method-assign,assignment]
+    """Hands each datagram on, and reads the ones queued behind it: asyncio's UDP transport
+    reads one datagram per wake-up of the event loop, too few when one shared port carries a
+    network of up to 255 vehicles and the same loop runs the control tick. ``sock`` is the
+    (non-blocking) socket the transport was made from; up to :data:`READ_BATCH` are read."""
+
+    def __init__(self, on_datagram: Callable[[bytes, Any], None], sock: socket.socket) -> None:
+        self._on = on_datagram
+        self._sock = sock
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        on, sock = self._on, self._sock
+        on(data, addr)
+        for _ in range(READ_BATCH - 1):
+            try:
+                data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self.error_received(exc)
+                return
+            on(data, addr)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable after a sendto to a peer that went away: not fatal.
@@ -101,34 +129,42 @@ class UdpTransport(Transport):
         host, port = str(self.url.host), int(self.url.port or 0)
         listening = self.url.kind == "udpin"
         on_datagram = self._on_listen if listening else self._on_reply
+        sock: socket.socket | None = None
         try:
+            infos = await loop.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+            family, _, _, _, addr = infos[0]
             if listening:
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Datagrams(on_datagram), local_addr=(host, port)
-                )
+                local: tuple[Any, ...] = addr
             else:
-                infos = await loop.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
-                family, _, _, _, addr = infos[0]
                 self._remote = (str(addr[0]), int(addr[1]))
                 # Rule 20: a loopback peer is answered from loopback, never from every
                 # interface (0.0.0.0 would take datagrams from the whole network).
                 loopback = ipaddress.ip_address(self._remote[0].split("%")[0]).is_loopback
                 if family == socket.AF_INET6:
-                    local = "::1" if loopback else "::"
+                    local = ("::1" if loopback else "::", 0)
                 else:
-                    local = "127.0.0.1" if loopback else "0.0.0.0"
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Datagrams(on_datagram),
-                    local_addr=(local, 0),
-                    allow_broadcast=self.url.broadcast,
-                )
+                    local = ("127.0.0.1" if loopback else "0.0.0.0", 0)
+            sock = socket.socket(family, socket.SOCK_DGRAM)
+            sock.setblocking(False)
+            if self.url.broadcast:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+            with contextlib.suppress(OSError):  # best effort; the kernel caps it
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+            sock.bind(local)
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Datagrams(on_datagram, sock), sock=sock
+            )
         except OSError as exc:
+            if sock is not None:
+                sock.close()
             if listening and exc.errno == errno.EADDRINUSE:
                 raise LinkError(
                     f"cannot open {self.url.original!r}: {_in_use('UDP', host, port, exc)}"
                 ) from exc
             raise LinkError(f"cannot open {self.url.original!r}: {exc}") from exc
         except UnicodeError as exc:
+            if sock is not None:
+                sock.close()
             raise LinkError(f"cannot open {self.url.original!r}: {exc}") from exc
         self._transport = transport
 
@@ -192,6 +228,23 @@ class UdpTransport(Transport):
     def close(self) -> None:
         if self._transport is not None:
             self._transport.close()
+
+
+#: The receive buffer a UDP link asks for. One socket may carry a whole network (255 vehicles
+#: behind one shared port), and asyncio reads one datagram per wake-up of the event loop: while
+#: a control tick runs, the kernel holds what arrives, and the default buffer (~200 KB, a few
+#: hundred small datagrams on Linux) overflows within a tick at 250 vehicles x 10 Hz. The
+#: kernel caps it at net.core.rmem_max (often 4 MB; 200 KB elsewhere).
+RECEIVE_BUFFER_BYTES = 4 << 20
+
+
+def receive_buffer(transport: asyncio.BaseTransport, size: int = RECEIVE_BUFFER_BYTES) -> None:
+    """Ask for a ``size`` byte receive buffer on the transport's socket (best effort)."""
+    sock = transport.get_extra_info("socket")
+    if sock is None:
+        return
+    with contextlib.suppress(OSError):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
 
 
 class _Stream(asyncio.Protocol):
