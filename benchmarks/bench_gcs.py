@@ -87,6 +87,7 @@ from gcs_alliance.orchestrator.options import (
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter
 from sitl_mock import Swarm, SwarmConfig, VehicleInit
+from sitl_mock.config import LEAN_STREAM_RATES
 
 RATE_HZ = 10.0
 CRUISE_MPS = 12.5
@@ -94,14 +95,7 @@ CRUISE_MPS = 12.5
 # LOCAL_POSITION_NED at 10 Hz and SYS_STATUS at 1 Hz; the vehicles are configured (as an
 # autopilot's stream parameters would be) to send nothing else but HEARTBEAT and GPS_RAW_INT.
 LEAN_GCS_HZ: tuple[tuple[str, float], ...] = (("LOCAL_POSITION_NED", 10.0), ("SYS_STATUS", 1.0))
-LEAN_MOCK_HZ = {
-    name: 0.0
-    for name in (
-        "GLOBAL_POSITION_INT", "ATTITUDE", "BATTERY_STATUS", "VFR_HUD", "MISSION_CURRENT",
-        "POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT", "EXTENDED_SYS_STATE",
-        "HOME_POSITION",
-    )
-}  # fmt: skip
+LEAN_MOCK_HZ = LEAN_STREAM_RATES
 
 
 @dataclass(frozen=True)

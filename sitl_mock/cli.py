@@ -139,6 +139,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
                 f"{len(mission.networks)} network(s); with --mission leave --networks out"
             )
         del common["networks"]
+        common["shared_port"] = args.shared_port or bool(mission.networks)
         return SwarmConfig.from_mission(mission, **common)
     if args.kind != "multirotor":
         base = SwarmConfig(count=args.count, **common)

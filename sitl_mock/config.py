@@ -27,6 +27,17 @@ DEFAULT_U_MAX = 1.5
 #: Where the vehicles are when nothing says otherwise (a field near Zurich, 488 m AMSL).
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 MAX_VEHICLES = 5000
+#: ``stream_rates`` that leave a vehicle sending only what a ground station's control loop
+#: reads (HEARTBEAT, SYS_STATUS, GPS_RAW_INT and the position it asks for), as an autopilot's
+#: stream parameters would be set for a big fleet (benchmarks/bench_gcs.py's "lean")
+LEAN_STREAM_RATES: Mapping[str, float] = {
+    name: 0.0
+    for name in (
+        "GLOBAL_POSITION_INT", "ATTITUDE", "BATTERY_STATUS", "VFR_HUD", "MISSION_CURRENT",
+        "POSITION_TARGET_LOCAL_NED", "POSITION_TARGET_GLOBAL_INT", "EXTENDED_SYS_STATE",
+        "HOME_POSITION",
+    )
+}  # fmt: skip
 #: Networks (shared ports) one swarm serves, and the stride of their keys (as Mission.ids)
 MAX_NETWORKS = 64
 NETWORK_KEY_STRIDE = 1000
@@ -209,6 +220,8 @@ class SwarmConfig:
             "cruise_speed": p.cruise_speed_mps,
             "networks": max(1, len(mission.networks)),
             "network_names": tuple(mission.networks),
+            # a declared network is one link group: one shared port
+            "shared_port": bool(mission.networks),
         }
         kwargs.update(overrides)
         return cls(**kwargs)  # type: ignore[arg-type]

@@ -71,12 +71,21 @@ async def fly_on_mock(
     async with Swarm(cfg) as swarm:
         if setup is not None:
             setup(swarm)
-        urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
+        if mission.networks:  # one shared port per network, as the file names them
+            nets = tuple((n["name"], (n["pymavlink"],)) for n in swarm.network_urls())
+            urls: tuple[str, ...] = ()
+            first = nets[0][1][0]
+        else:
+            nets = ()
+            urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
+            first = urls[0]
         if say is not None:
-            say(f"mock swarm: {len(urls)} {autopilot} vehicles at {speedup:g}x, {urls[0]} ...")
+            on = f" on {len(nets)} networks" if nets else ""
+            say(f"mock swarm: {swarm.n} {autopilot} vehicles{on} at {speedup:g}x, {first} ...")
         opts = replace(
             options or FlightOptions(urls=(), out_dir=out),
             urls=urls,
+            networks=nets,
             out_dir=out,
             position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
             geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)

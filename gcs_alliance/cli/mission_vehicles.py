@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,7 @@ from gcs_alliance.errors import (
     MissionProtocolError,
     UsageError,
 )
-from gcs_alliance.fleet.state import Vehicle
+from gcs_alliance.fleet.state import Vehicle, VehicleRef
 from gcs_alliance.link import Network, NetworkConfig, parse_url
 from gcs_alliance.mission.export import dump, vehicle_document
 from gcs_alliance.mission.items import MISSION_TYPES
@@ -44,6 +44,7 @@ from gcs_alliance.missionproto.protocol import (
     upload_fleet,
 )
 from gcs_alliance.missionproto.transaction import Policy
+from gcs_alliance.orchestrator.networks import network_urls, open_networks, parse_network_args
 
 TYPE_NAMES = {v.lower(): k for k, v in MISSION_TYPES.items()}
 
@@ -110,6 +111,13 @@ def configure(sub: Any) -> None:
         "--only-these-urls",
         action="store_true",
         help="use only the URLs given here, not the file's fleet[].url",
+    )
+    up.add_argument(
+        "--network",
+        action="append",
+        default=[],
+        metavar="NAME=URL",
+        help="a mission with networks: this network's URL instead of the file's (repeatable)",
     )
     up.add_argument(
         "--failsafe",
@@ -218,13 +226,18 @@ def _upload_main(args: argparse.Namespace) -> int:
     if mission is None:
         return EXIT_BAD_INPUT
     policy = _policy(args)
+    nets = network_urls(mission, parse_network_args(args.network))
     file_urls = [] if args.only_these_urls else [v.url for v in mission.fleet if v.url]
     urls = _urls([*args.urls, *file_urls])
-    if not urls:
+    if mission.networks and args.urls:
+        raise UsageError(
+            "the mission file declares networks: give a network's URL as --network NAME=URL"
+        )
+    if not urls and not nets:
         raise UsageError(
             "no connection URL: give URLs on the command line or fleet[].url in the file"
         )
-    reports = asyncio.run(_upload(args, mission, urls, policy))
+    reports = asyncio.run(_upload(args, mission, urls, nets, policy))
     _print_reports(reports, "uploaded")
     return EXIT_OK if all(r.ok for r in reports.values()) else EXIT_FAILED
 
@@ -241,40 +254,59 @@ def _progress() -> Progress:
 
 
 async def _upload(
-    args: argparse.Namespace, mission: Mission, urls: list[str], policy: Policy
-) -> dict[int, UploadReport]:
+    args: argparse.Namespace,
+    mission: Mission,
+    urls: list[str],
+    nets: dict[str, tuple[str, ...]],
+    policy: Policy,
+) -> dict[str, UploadReport]:
+    """Upload to the fleet; the reports by vehicle label (``3``, or ``north/3``)."""
     async with _network(args) as net:
-        for u in urls:
-            await net.add_link(u)
-        await net.wait_vehicles(list(mission.sysids), timeout=args.wait)
+        refs: list[VehicleRef]
+        if mission.networks:
+            refs = await open_networks(net, mission, nets)
+        else:
+            for u in urls:
+                await net.add_link(u)
+            refs = list(mission.sysids)
+        labels = mission.labels()
+        found = await net.wait_vehicles(refs, timeout=args.wait, labels=labels)
+        if mission.networks:  # the keys found stand for the vehicles from here on
+            refs = [v.key for v in found]
+        name: dict[VehicleRef, str] = dict(zip(refs, labels, strict=True))
         plans = fallback_plans(
-            net, mission.sysids, mission, geodesy=args.geodesy, earth_radius_m=args.earth_radius
+            net,
+            mission.sysids,
+            mission,
+            refs=refs,
+            geodesy=args.geodesy,
+            earth_radius_m=args.earth_radius,
         )
         with _progress() as bars:
             tasks = {}
-            offsets: dict[int, dict[int, int]] = {}
+            offsets: dict[VehicleRef, dict[int, int]] = {}
             for ref, plan in plans.items():
-                s = int(ref) if not isinstance(ref, tuple) else ref.sysid
                 total = sum(len(items) for items in plan.values())
-                tasks[s] = bars.add_task("", total=total, sysid=s, what="")
+                tasks[ref] = bars.add_task("", total=total, sysid=name[ref], what="")
                 running = 0
-                offsets[s] = {}
+                offsets[ref] = {}
                 for mtype in sorted(plan):
-                    offsets[s][mtype] = running
+                    offsets[ref][mtype] = running
                     running += len(plan[mtype])
 
-            def on_progress(sysid: int, mtype: int, done: int, total: int) -> None:
+            def on_progress(ref: VehicleRef, mtype: int, done: int, total: int) -> None:
                 bars.update(
-                    tasks[sysid],
-                    completed=offsets[sysid][mtype] + done,
+                    tasks[ref],
+                    completed=offsets[ref][mtype] + done,
                     what=MISSION_TYPES[mtype],
                 )
 
             if args.failsafe:
-                return await prepare_failsafe(
+                reports = await prepare_failsafe(
                     net,
                     mission.sysids,
                     mission,
+                    refs=refs,
                     policy=policy,
                     geodesy=args.geodesy,
                     earth_radius_m=args.earth_radius,
@@ -282,16 +314,19 @@ async def _upload(
                     strict=False,
                     keep_partial=args.keep_partial,
                 )
-            return await upload_fleet(
-                net, plans, policy, on_progress, keep_partial=args.keep_partial
-            )
+            else:
+                reports = await upload_fleet(
+                    net, plans, policy, on_progress, keep_partial=args.keep_partial
+                )
+        return {name[ref]: reports[ref] for ref in refs}
 
 
-def _print_reports(reports: dict[int, UploadReport], verb: str) -> None:
+def _print_reports(reports: Mapping[str, UploadReport], verb: str) -> None:
+    """A table of the reports, in the order given (fleet order)."""
     table = Table(title=f"mission {verb}")
     for col in ("vehicle", "result", "items", "resends", "time"):
         table.add_column(col)
-    for s, r in sorted(reports.items()):
+    for s, r in reports.items():
         items = ", ".join(f"{k} {n}" for k, n in r.items.items()) or "-"
         if r.params:
             items += "; " + ", ".join(f"{k}={v:g}" for k, v in r.params.items())
@@ -307,7 +342,7 @@ def _print_reports(reports: dict[int, UploadReport], verb: str) -> None:
     if failed:
         print(
             f"{len(failed)} of {len(reports)} vehicle(s) failed: "
-            + ", ".join(str(s) for s in sorted(failed)),
+            + ", ".join(str(s) for s in failed),
             file=sys.stderr,
         )
 

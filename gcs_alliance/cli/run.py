@@ -14,6 +14,7 @@ from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.flight import fly_mission
+from gcs_alliance.orchestrator.networks import network_urls, parse_network_args
 from gcs_alliance.orchestrator.operator import Operator
 from gcs_alliance.orchestrator.options import FlightOptions, FlightResult, OnEvent
 from gcs_alliance.record.plots import plot_all
@@ -84,6 +85,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--ignore-file-urls", action="store_true", help="use only the URLs of the command line"
+    )
+    parser.add_argument(
+        "--network",
+        action="append",
+        default=[],
+        metavar="NAME=URL",
+        help="a mission with networks: open URL for the network NAME instead of the file's "
+        "URLs for it (repeatable; twice for one name: both URLs); gcs-alliance sitl "
+        "--networks K prints these words",
     )
     parser.add_argument(
         "--position-source",
@@ -163,8 +173,14 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
 
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
+    nets = network_urls(mission, parse_network_args(args.network))
+    if mission.networks and args.urls:
+        raise UsageError(
+            f"{args.mission} declares networks ({', '.join(mission.networks)}): give a "
+            "network's URL as --network NAME=URL, not as a URL argument"
+        )
     urls = mission_urls(mission, list(args.urls), args.ignore_file_urls)
-    if not urls:
+    if not urls and not nets:
         raise UsageError(
             "no connection URL: give the vehicles' URLs on the command line "
             "(e.g. udpout:127.0.0.1:14540) or as fleet[].url in the mission file"
@@ -174,6 +190,7 @@ def main(args: argparse.Namespace) -> int:
         args,
         out,
         urls=urls,
+        networks=tuple(nets.items()),
         position_source=args.position_source,
         discover_timeout_s=args.discover_timeout,
         signing_key=signing_key(args, mission),

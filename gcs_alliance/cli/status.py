@@ -1,9 +1,11 @@
 """``gcs-alliance status URL ...``: a live table of the vehicles at some connection URLs.
 
-Columns: link and sysid, autopilot, mode, armed, position (north, east, altitude in the mission
-frame: GLOBAL_POSITION_INT about ``--origin`` if given, else LOCAL_POSITION_NED), ground
-speed, battery, and link quality (health, frames per second, loss from sequence gaps, age of
-the last heartbeat). ``--once`` prints one table after ``--wait`` seconds and exits;
+Columns: the vehicle (``link:sysid``, or ``network/sysid`` on a link given as ``--network
+NAME=URL``: the same sysid on two networks is two rows), autopilot, mode, armed, position
+(north, east, altitude in the mission frame: GLOBAL_POSITION_INT about ``--origin`` if
+given, else LOCAL_POSITION_NED), ground speed, battery, and link quality (health, frames per
+second, loss from sequence gaps, age of the last heartbeat). ``--once`` prints one table
+after ``--wait`` seconds and exits;
 ``--duration S`` refreshes live for S seconds; otherwise until Ctrl-C.
 
 Exit status: 0 when at least one vehicle was seen, 1 when none was, 2 for a bad URL or
@@ -28,6 +30,7 @@ from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
 from gcs_alliance.fleet.state import Vehicle
 from gcs_alliance.link import Network, NetworkConfig, parse_url
 from gcs_alliance.link.signing import KEY_ENV, load_key
+from gcs_alliance.orchestrator.networks import parse_network_args
 
 STATUS_TELEMETRY_HZ = (
     ("LOCAL_POSITION_NED", 4.0),
@@ -44,7 +47,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.epilog = "exit status: 0 a vehicle was seen, 1 none was, 2 bad URL or argument"
     parser.add_argument(
-        "urls", nargs="+", metavar="URL", help="connection URL (see gcs-alliance --help)"
+        "urls", nargs="*", metavar="URL", help="connection URL (see gcs-alliance --help)"
+    )
+    parser.add_argument(
+        "--network",
+        action="append",
+        default=[],
+        metavar="NAME=URL",
+        help="a link of the MAVLink network NAME (repeatable): its vehicles are shown as "
+        "NAME/sysid (a mission file's networks; gcs-alliance sitl --networks prints them)",
     )
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--once", action="store_true", help="print one table after --wait s and exit")
@@ -96,8 +107,10 @@ def _fmt(value: float | None, spec: str, unit: str = "") -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:{spec}}{unit}"
 
 
-def vehicle_row(net: Network, v: Vehicle, now: float) -> list[str]:
-    """The table row of one vehicle (strings)."""
+def vehicle_row(
+    net: Network, v: Vehicle, now: float, names: dict[int, str] | None = None
+) -> list[str]:
+    """The table row of one vehicle (strings); ``names``: link id -> its network's name."""
     state = v.state_ned()
     if state is None:
         position, speed = "-", "-"
@@ -130,8 +143,9 @@ def vehicle_row(net: Network, v: Vehicle, now: float) -> list[str]:
     dropped = [f"{label} {n}" for label, n in counts if n]
     if dropped:
         quality += " · " + ", ".join(dropped)
+    name = (names or {}).get(v.link)
     return [
-        f"{v.link}:{v.sysid}",
+        f"{name}/{v.sysid}" if name is not None else f"{v.link}:{v.sysid}",
         v.autopilot_name,
         v.mode,
         "ARMED" if v.armed else "disarmed",
@@ -142,11 +156,14 @@ def vehicle_row(net: Network, v: Vehicle, now: float) -> list[str]:
     ]
 
 
-def status_table(net: Network) -> Table:
+def status_table(net: Network, names: dict[int, str] | None = None) -> Table:
     frame = "N E alt (m, about origin)" if net.config.origin is not None else "N E alt (m, local)"
-    table = Table(title=f"{len(net.fleet)} vehicle(s) on {len(net.links)} link(s)", expand=False)
+    on = f", {len(set(names.values()))} network(s)" if names else ""
+    table = Table(
+        title=f"{len(net.fleet)} vehicle(s) on {len(net.links)} link(s){on}", expand=False
+    )
     for col in (
-        "link:sysid",
+        "network/sysid" if names else "link:sysid",
         "autopilot",
         "mode",
         "armed",
@@ -158,7 +175,7 @@ def status_table(net: Network) -> Table:
         table.add_column(col)
     now = net.now()
     for v in sorted(net.fleet, key=lambda v: v.key):
-        table.add_row(*vehicle_row(net, v, now))
+        table.add_row(*vehicle_row(net, v, now, names))
     if net.config.signing_key is not None:
         t = net.counters["total"]
         table.caption = (
@@ -172,6 +189,9 @@ async def run_status(args: argparse.Namespace, out: TextIO) -> int:
     """The command's body (async, so tests run it in their own event loop)."""
     _check(args)
     urls = [parse_url(u) for u in args.urls]  # every URL checked before any is opened
+    networks = parse_network_args(args.network)
+    if not urls and not networks:
+        raise UsageError("give at least one URL or --network NAME=URL")
     cfg = NetworkConfig(
         gcs_sysid=args.gcs_sysid,
         gcs_compid=args.gcs_compid,
@@ -184,20 +204,24 @@ async def run_status(args: argparse.Namespace, out: TextIO) -> int:
     async with Network(cfg) as net:
         for url in urls:
             await net.add_link(url)
+        names: dict[int, str] = {}
+        for name, net_urls in networks.items():
+            for u in net_urls:
+                names[(await net.add_link(u)).id] = name
         if args.once:
             await asyncio.sleep(args.wait)
-            console.print(status_table(net))
+            console.print(status_table(net, names))
         else:
             period = 1.0 / args.refresh
             loop = asyncio.get_running_loop()
             end = math.inf if args.duration is None else loop.time() + args.duration
-            with Live(status_table(net), console=console, auto_refresh=False) as live:
+            with Live(status_table(net, names), console=console, auto_refresh=False) as live:
                 while loop.time() < end:
                     await asyncio.sleep(min(period, max(end - loop.time(), 0.0)))
-                    live.update(status_table(net), refresh=True)
+                    live.update(status_table(net, names), refresh=True)
         seen = len(net.fleet)
     if not seen:
-        where = ", ".join(args.urls)
+        where = ", ".join([*args.urls, *(u for us in networks.values() for u in us)])
         print(f"gcs-alliance: no vehicle seen on {where}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK

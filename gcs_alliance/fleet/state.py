@@ -61,7 +61,15 @@ class VehicleKey(NamedTuple):
     sysid: int
 
 
-VehicleRef = int | VehicleKey  # a bare sysid when it is unique in the fleet
+class NetworkRef(NamedTuple):
+    """A vehicle named by its sysid on a network of several links (a set of ports, radios):
+    the one of that sysid heard on any of ``links`` (the mission file's (network, sysid))."""
+
+    links: tuple[int, ...]
+    sysid: int
+
+
+VehicleRef = int | VehicleKey | NetworkRef  # a bare sysid when it is unique in the fleet
 
 
 @dataclass(frozen=True)
@@ -487,6 +495,8 @@ class Fleet:
     def __contains__(self, ref: object) -> bool:
         if isinstance(ref, VehicleKey):
             return ref in self._vehicles
+        if isinstance(ref, NetworkRef):
+            return any(v.link in ref.links for v in self._by_sysid.get(ref.sysid, ()))
         return isinstance(ref, int) and bool(self._by_sysid.get(ref))
 
     def keys(self) -> list[VehicleKey]:
@@ -497,6 +507,11 @@ class Fleet:
         FleetError if a bare sysid is on several links."""
         if isinstance(ref, VehicleKey):
             return self._vehicles.get(ref)
+        if isinstance(ref, NetworkRef):
+            on = [v for v in self._by_sysid.get(ref.sysid, ()) if v.link in ref.links]
+            if len(on) > 1:
+                raise FleetError(f"two vehicles have sysid {ref.sysid} on one network")
+            return on[0] if on else None
         found = self._by_sysid.get(ref)
         if not found:
             return None
@@ -516,6 +531,8 @@ class Fleet:
     def matches(self, ref: VehicleRef, link: int, sysid: int) -> bool:
         if isinstance(ref, VehicleKey):
             return ref.link == link and ref.sysid == sysid
+        if isinstance(ref, NetworkRef):
+            return link in ref.links and ref.sysid == sysid
         return ref == sysid
 
     # --- the core's view --------------------------------------------------------------------
@@ -573,4 +590,8 @@ class Fleet:
 
 
 def _ref_text(ref: VehicleRef) -> str:
-    return f"{ref.sysid} on link {ref.link}" if isinstance(ref, VehicleKey) else str(ref)
+    if isinstance(ref, VehicleKey):
+        return f"{ref.sysid} on link {ref.link}"
+    if isinstance(ref, NetworkRef):
+        return f"{ref.sysid} on links {', '.join(map(str, ref.links))}"
+    return str(ref)

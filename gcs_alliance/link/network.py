@@ -26,13 +26,13 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable
+from collections.abc import Callable, Collection, Coroutine, Hashable, Iterable, Sequence
 from functools import partial
 from typing import Any
 
 from gcs_alliance.core.health import HealthChange, HealthTracker, LinkHealth
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.state import Fleet, Vehicle, VehicleKey, VehicleRef
+from gcs_alliance.fleet.state import Fleet, NetworkRef, Vehicle, VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
@@ -98,6 +98,7 @@ class Network:
         self._tlog: TlogWriter | None = None
         self._listeners: dict[str, tuple[MessageCallback, ...]] = {}
         self._discovery_waiters: dict[VehicleRef, list[asyncio.Future[Vehicle]]] = {}
+        self._network_refs: dict[int, set[NetworkRef]] = {}  # sysid -> the refs waited for
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
@@ -354,7 +355,9 @@ class Network:
         v.record("HEARTBEAT", hb, now)
         v.count_seq(hdr.seq)
         log.info("link %d: vehicle %d discovered (%s)", link.id, v.sysid, v.autopilot_name)
-        for ref in (v.sysid, v.key):
+        groups = [r for r in self._network_refs.get(v.sysid, ()) if v.link in r.links]
+        refs: list[VehicleRef] = [v.sysid, v.key, *groups]
+        for ref in refs:
             for fut in self._discovery_waiters.get(ref, ()):
                 if not fut.done():
                     fut.set_result(v)
@@ -465,8 +468,16 @@ class Network:
         """The vehicle, once its heartbeat was seen; FleetError after ``timeout`` s."""
         return (await self.wait_vehicles([ref], timeout))[0]
 
-    async def wait_vehicles(self, refs: Iterable[VehicleRef], timeout: float) -> list[Vehicle]:
+    async def wait_vehicles(
+        self,
+        refs: Iterable[VehicleRef],
+        timeout: float,
+        labels: Sequence[str] | None = None,
+    ) -> list[Vehicle]:
+        """The vehicles, once each one's heartbeat was seen; FleetError naming the missing
+        (by ``labels``, one per ref, if given) after ``timeout`` s."""
         refs = list(refs)
+        names = list(labels) if labels is not None else [str(r) for r in refs]
         loop = asyncio.get_running_loop()
         waiters: list[tuple[VehicleRef, asyncio.Future[Vehicle]]] = []
         for ref in refs:
@@ -477,14 +488,19 @@ class Network:
             waiters.append((ref, fut))
         for ref, fut in waiters:
             self._discovery_waiters.setdefault(ref, []).append(fut)
+            if isinstance(ref, NetworkRef):
+                self._network_refs.setdefault(ref.sysid, set()).add(ref)
         try:
             async with asyncio.timeout(timeout):
                 return list(await asyncio.gather(*(f for _, f in waiters)))
         except TimeoutError:
-            missing = [str(r) for r, f in waiters if f.cancelled() or not f.done()]
+            missing = [
+                n for n, (_, f) in zip(names, waiters, strict=True) if f.cancelled() or not f.done()
+            ]
             where = ", ".join(str(link.url) for link in self._links) or "no links"
+            more = f" and {len(missing) - 20} more" if len(missing) > 20 else ""
             raise FleetError(
-                f"vehicle(s) {', '.join(missing)} not seen within {timeout:g} s "
+                f"vehicle(s) {', '.join(missing[:20])}{more} not seen within {timeout:g} s "
                 f"(no heartbeat on {where})"
             ) from None
         finally:
@@ -494,6 +510,8 @@ class Network:
                     futs.remove(fut)
                 if not futs:
                     self._discovery_waiters.pop(ref, None)
+                    if isinstance(ref, NetworkRef):
+                        self._network_refs.get(ref.sysid, set()).discard(ref)
 
     def health(self, ref: VehicleRef) -> LinkHealth:
         """The vehicle's link health now (a query on its receive times)."""

@@ -134,9 +134,9 @@ def _slots_about(
 
 
 def fallback_routes(m: Mission, member_separation_m: float = 10.0) -> dict[int, FallbackRoute]:
-    """Every vehicle's fallback route (module docstring), keyed by sysid."""
+    """Every vehicle's fallback route (module docstring), keyed by its id (`Mission.ids`)."""
     plan = plan_alliances(m)
-    start = {v.sysid: v.start_m for v in m.fleet}
+    start = dict(zip(m.ids, (v.start_m for v in m.fleet), strict=True))
     groups: dict[int | None, list[int]] = {}
     for sysid, k in plan.items():
         groups.setdefault(k, []).append(sysid)

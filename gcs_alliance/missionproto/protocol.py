@@ -47,8 +47,8 @@ _TYPES = (
     "MISSION_ITEM_INT",
 )
 
-#: on_progress(sysid, mission_type, done, total)
-ProgressCallback = Callable[[int, int, int, int], None]
+#: on_progress(vehicle, mission_type, done, total); vehicle: the ref its plan is keyed by
+ProgressCallback = Callable[[VehicleRef, int, int, int], None]
 
 
 def event_of(msg: Any) -> tr.Event | None:
@@ -244,7 +244,7 @@ async def _upload_vehicle(
 ) -> UploadReport:
     t0 = time.monotonic()
     v = net.fleet.find(ref)
-    sysid = ref.sysid if isinstance(ref, VehicleKey) else int(ref)
+    sysid = ref if isinstance(ref, int) else ref.sysid
     if v is None:
         return UploadReport(None, sysid, False, "vehicle not connected (no heartbeat)")
     done: dict[str, int] = {}
@@ -252,7 +252,7 @@ async def _upload_vehicle(
 
     def progress(tx: Transaction) -> None:
         if on_progress is not None:
-            on_progress(v.sysid, tx.mission_type, *tx.progress)
+            on_progress(ref, tx.mission_type, *tx.progress)
 
     for mtype in sorted(plan):
         items = tuple(plan[mtype])
@@ -280,17 +280,17 @@ async def upload_fleet(
     on_progress: ProgressCallback | None = None,
     *,
     keep_partial: bool = False,
-) -> dict[int, UploadReport]:
+) -> dict[VehicleRef, UploadReport]:
     """Upload to every vehicle at once: ``plans`` maps a vehicle to {mission_type: items}.
-    Returns a report per vehicle, keyed by sysid; a failed vehicle does not stop the others.
+    Returns a report per vehicle, keyed as ``plans`` (a sysid, or a key on several networks);
+    a failed vehicle does not stop the others.
     After a failed upload the vehicle's items of that type are downloaded (``held``) and,
     unless ``keep_partial``, cleared (:func:`after_failed_upload`)."""
     policy = policy or Policy()
-    tasks: dict[int, asyncio.Task[UploadReport]] = {}
+    tasks: dict[VehicleRef, asyncio.Task[UploadReport]] = {}
     async with asyncio.TaskGroup() as tg:
         for ref, plan in plans.items():
-            sysid = ref.sysid if isinstance(ref, VehicleKey) else int(ref)
-            tasks[sysid] = tg.create_task(
+            tasks[ref] = tg.create_task(
                 _upload_vehicle(net, ref, plan, policy, on_progress, keep_partial)
             )
     return {s: t.result() for s, t in tasks.items()}
@@ -483,19 +483,23 @@ def fallback_plans(
     sysids: Iterable[int],
     mission: Mission,
     *,
+    refs: Sequence[VehicleRef] | None = None,
     geodesy: Geodesy = "wgs84",
     earth_radius_m: float = EARTH_RADIUS_M,
 ) -> dict[VehicleRef, dict[int, tuple[Item, ...]]]:
-    """{sysid: {mission_type: items}}: each vehicle's fallback route (with ArduPilot's home
-    item 0 if it is an ArduPilot), the fence and the rally points."""
+    """{vehicle: {mission_type: items}}: each vehicle's fallback route (with ArduPilot's home
+    item 0 if it is an ArduPilot), the fence and the rally points. ``sysids``: the vehicles'
+    mission ids (``Mission.ids``); ``refs``: where each is on the links, one per id (default:
+    the ids themselves, right on one network), and the plans' keys."""
     routes = fallback_routes(mission)
     plans: dict[VehicleRef, dict[int, tuple[Item, ...]]] = {}
-    for s in sysids:
+    sysids = list(sysids)
+    for s, ref in zip(sysids, sysids if refs is None else refs, strict=True):
         if s not in routes:
             raise FleetError(f"vehicle {s} is not in the mission's fleet")
-        v = net.fleet.find(s)
+        v = net.fleet.find(ref)
         home_item = v is not None and v.autopilot != MAV_AUTOPILOT_PX4
-        plans[s] = vehicle_items(
+        plans[ref] = vehicle_items(
             mission, routes[s], home_item=home_item, geodesy=geodesy, earth_radius_m=earth_radius_m
         )
     return plans
@@ -512,19 +516,23 @@ async def prepare_failsafe(
     on_progress: ProgressCallback | None = None,
     strict: bool = True,
     keep_partial: bool = False,
-) -> dict[int, UploadReport]:
+    refs: Sequence[VehicleRef] | None = None,
+) -> dict[VehicleRef, UploadReport]:
     """Upload every vehicle's fallback route (and fence, rally points), then set its failsafe
     and fence parameters (:func:`failsafe_params`; PARAM_SET, waiting for each echo).
 
     Every parameter is then read back (PARAM_REQUEST_READ) and compared: a mismatch fails
     the vehicle. A failed upload is cleared from the vehicle unless ``keep_partial``
-    (:func:`upload_fleet`). Returns a report per sysid (``params``: the values read back).
+    (:func:`upload_fleet`). Returns a report per vehicle, keyed by its ref (``refs``, as
+    :func:`fallback_plans`; default its sysid), ``params``: the values read back.
     ``strict``: raise a FleetError naming every vehicle that is not ready (the orchestrator
     then must not take off). The vehicles must have been discovered (``net.wait_vehicles``) first.
     """
     policy = policy or Policy()
     sysids = list(sysids)
-    plans = fallback_plans(net, sysids, mission, geodesy=geodesy, earth_radius_m=earth_radius_m)
+    plans = fallback_plans(
+        net, sysids, mission, refs=refs, geodesy=geodesy, earth_radius_m=earth_radius_m
+    )
     reports = await upload_fleet(net, plans, policy, on_progress, keep_partial=keep_partial)
     async with asyncio.TaskGroup() as tg:
         tasks = {

@@ -13,6 +13,7 @@ of vehicle time, or whose link the network declares lost, is lost for the phase 
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import math
 import time
@@ -20,13 +21,15 @@ from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
+from gcs_alliance.fleet.state import GeoOrigin, VehicleKey, VehicleRef
 from gcs_alliance.link.bandwidth import LinkPlan
+from gcs_alliance.link.link import Link
 from gcs_alliance.link.network import Network, NetworkConfig
-from gcs_alliance.link.urls import parse_url
+from gcs_alliance.link.urls import LinkUrl, parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
+from gcs_alliance.orchestrator.networks import open_networks
 from gcs_alliance.orchestrator.options import (
     SETPOINT,
     FlightOptions,
@@ -43,6 +46,9 @@ from gcs_alliance.orchestrator.options import (
 from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
+
+#: Up to this many vehicles, one line each as they are seen; a bigger fleet gets a summary.
+MAX_LINES = 20
 
 #: Called with the control loop when it starts and with None when it has ended (the operator's
 #: seat attaches there: orchestrator/operator.py).
@@ -98,27 +104,39 @@ async def _fly(
     on_tick: OnTick | None,
     on_loop: OnLoop | None = None,
 ) -> FlightResult:
-    if not options.urls and not net.links:
+    if not options.urls and not mission.networks and not net.links:
         raise FleetError("no connection URL: give URLs on the command line or fleet[].url")
     # The compiled control law loads (a fresh checkout: compiles) now, not in the first tick.
     kernels.warm_up()
     plans: dict[int, LinkPlan] = {}
-    for url in options.urls:
-        parsed = parse_url(url)
-        plan = None
+
+    def on_link(link: Link, parsed: LinkUrl, vehicles: int) -> None:
         if parsed.kind == "serial" and parsed.baud:  # a slow link: rates that fit (issue 10)
-            plan = serial_link_plan(
-                mission, options, parsed.baud, expected_on_link(mission, url, options.urls)
-            )
-        link = await net.add_link(parsed)
-        if plan is not None:
+            plan = serial_link_plan(mission, options, parsed.baud, vehicles)
             link.telemetry_hz, plans[link.id] = plan.telemetry, plan
             say(f"link {parsed}: {plan.describe()}")
-    say(f"waiting for vehicles {', '.join(map(str, mission.sysids))}")
-    vehicles = await net.wait_vehicles(mission.sysids, options.discover_timeout_s)
+
+    refs: list[VehicleRef]
+    if mission.networks:
+        refs = await open_networks(net, mission, dict(options.networks), on_link)
+    else:
+        for url in options.urls:
+            parsed = parse_url(url)
+            on_link(
+                await net.add_link(parsed), parsed, expected_on_link(mission, url, options.urls)
+            )
+        refs = list(mission.sysids)
+    labels = mission.labels()
+    where = f" on {len(mission.networks)} networks" if mission.multi_network else ""
+    say(f"waiting for {_some(labels)}{where}")
+    vehicles = await net.wait_vehicles(refs, options.discover_timeout_s, labels)
     keys = [v.key for v in vehicles]
-    for v in vehicles:
-        say(f"vehicle {v.sysid}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    if len(vehicles) <= MAX_LINES:
+        for label, v in zip(labels, vehicles, strict=True):
+            say(f"vehicle {label}: {v.autopilot_name}, mode {v.mode}, link {net.links[v.link].url}")
+    else:
+        kinds = collections.Counter(f"{v.autopilot_name} in {v.mode}" for v in vehicles)
+        say(f"{len(vehicles)} vehicles seen: " + ", ".join(f"{n} {k}" for k, n in kinds.items()))
     for link_id, plan in plans.items():
         link = net.links[link_id]
         seen = len(link.vehicles)
@@ -136,6 +154,7 @@ async def _fly(
             net,
             mission.sysids,
             mission,
+            refs=keys,
             geodesy=options.geodesy,
             earth_radius_m=net.config.earth_radius_m,
         )
@@ -222,6 +241,13 @@ def _finish(
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
+
+
+def _some(labels: tuple[str, ...]) -> str:
+    """``vehicles 1, 2, 3`` or, for a big fleet, ``1000 vehicles (net1/1 .. net4/250)``."""
+    if len(labels) <= MAX_LINES:
+        return "vehicles " + ", ".join(labels)
+    return f"{len(labels)} vehicles ({labels[0]} .. {labels[-1]})"
 
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:

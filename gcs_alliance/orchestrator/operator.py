@@ -65,7 +65,8 @@ class VehicleCommand(_Command):
     or out of it and holding, landing or returning to launch."""
 
     kind: Literal["vehicle"] = "vehicle"
-    sysid: int = Field(ge=1, le=255)
+    #: the vehicle's id in the mission (``Mission.ids``: its sysid on a one-network mission)
+    sysid: int = Field(ge=1, le=65_535)
     action: Literal["release", "hold", "land", "rtl"]
 
 
@@ -176,20 +177,20 @@ class Operator:
             if loop.paused:
                 raise CommandRefused("already paused")
             loop.pause()
-            acks = await self._modes(net, active, "hold")
+            acks = await self._modes(net, loop, active, "hold")
             return _outcome(f"paused: {len(active)} vehicle(s) hold", acks)
         if isinstance(c, Resume):
             if not loop.paused:
                 raise CommandRefused("not paused")
-            acks = await self._modes(net, active, "guided")
+            acks = await self._modes(net, loop, active, "guided")
             loop.resume()
             return _outcome(f"resumed: {len(active)} vehicle(s) guided", acks)
         if isinstance(c, Abort):
             loop.pause()  # no more setpoints; execute() stops the loop once this is logged
             if c.action == "land":
-                acks = await self._land(net, loop.keys)
+                acks = await self._land(net, loop, loop.keys)
             else:
-                acks = await self._modes(net, loop.keys, "rtl")
+                acks = await self._modes(net, loop, loop.keys, "rtl")
             return _outcome(f"abort: every vehicle {c.action.upper()}", acks)
         if isinstance(c, VehicleCommand):
             key = self._key(loop, c.sysid)
@@ -197,9 +198,9 @@ class Operator:
             if c.action == "release":
                 return Outcome(True, f"vehicle {c.sysid} released from the formation", {})
             if c.action == "land":
-                acks = await self._land(net, [key])
+                acks = await self._land(net, loop, [key])
             else:
-                acks = await self._modes(net, [key], c.action)
+                acks = await self._modes(net, loop, [key], c.action)
             return _outcome(f"vehicle {c.sysid}: {c.action.upper()}", acks)
         return self._add_objective(loop, c)
 
@@ -248,24 +249,33 @@ class Operator:
         return [k for k, r in zip(loop.keys, loop.released, strict=True) if not r]
 
     @staticmethod
-    def _key(loop: ControlLoop, sysid: int) -> VehicleKey:
-        for k in loop.keys:
-            if k.sysid == sysid:
-                return k
-        raise CommandRefused(f"no vehicle {sysid} in this mission")
+    def _key(loop: ControlLoop, vid: int) -> VehicleKey:
+        """The link key of the vehicle whose mission id is ``vid``."""
+        ids = loop.plan.sysids
+        if vid not in ids:
+            raise CommandRefused(f"no vehicle {vid} in this mission")
+        return loop.keys[ids.index(vid)]
 
     @staticmethod
-    async def _modes(net: Network, keys: list[VehicleKey], role: ModeRole) -> dict[int, str]:
+    def _ids(loop: ControlLoop) -> dict[VehicleKey, int]:
+        return dict(zip(loop.keys, loop.plan.sysids, strict=True))
+
+    @classmethod
+    async def _modes(
+        cls, net: Network, loop: ControlLoop, keys: list[VehicleKey], role: ModeRole
+    ) -> dict[int, str]:
         results = await net.commands.set_role_mode(keys, role)
-        return {k.sysid: r for k, r in results.items()}
+        ids = cls._ids(loop)
+        return {ids[k]: r for k, r in results.items()}
 
-    @staticmethod
-    async def _land(net: Network, keys: list[VehicleKey]) -> dict[int, str]:
+    @classmethod
+    async def _land(cls, net: Network, loop: ControlLoop, keys: list[VehicleKey]) -> dict[int, str]:
         results = await asyncio.gather(
             *(net.commands.land(k) for k in keys), return_exceptions=True
         )
+        ids = cls._ids(loop)
         return {
-            k.sysid: "OK" if not isinstance(r, BaseException) else str(r)
+            ids[k]: "OK" if not isinstance(r, BaseException) else str(r)
             for k, r in zip(keys, results, strict=True)
         }
 

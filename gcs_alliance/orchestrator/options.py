@@ -12,7 +12,7 @@ from gcs_alliance.core.phases import (
     Decision,
     Event,
 )
-from gcs_alliance.link.bandwidth import LinkPlan, plan_link
+from gcs_alliance.link.bandwidth import UNUSED_STREAMS, LinkPlan, plan_link
 from gcs_alliance.link.signing import SigningKey
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.orchestrator.latency import DurationHistogram
@@ -26,6 +26,9 @@ class FlightOptions:
 
     urls: tuple[str, ...]
     out_dir: Path
+    #: a mission with ``networks``: each network's URLs (orchestrator/networks.py
+    #: ``network_urls``); a network left out opens the file's
+    networks: tuple[tuple[str, tuple[str, ...]], ...] = ()
     gcs_sysid: int = 255
     gcs_compid: int = 190
     position_source: Literal["local", "global"] = "global"
@@ -110,6 +113,14 @@ REFRESH_GAP_PERIODS = 0.05
 POSITION_FRAMES_BUDGET = 10_000.0
 
 
+#: Above this many vehicles ``run`` asks for lean telemetry: the position message, SYS_STATUS
+#: (pre-arm status and battery) at 1 Hz, and every other stream the loop does not read off
+#: (the other position message, ATTITUDE, BATTERY_STATUS and ``UNUSED_STREAMS``). At 1000
+#: vehicles the default streams are ~3 more frames per vehicle per second than the loop
+#: needs, a third of the ground station's frame budget (docs/benchmarks.md).
+LEAN_ABOVE = 250
+
+
 def position_rate_hz(control_hz: float, vehicles: int) -> float:
     """The position message's rate: twice the control rate (at most 50 Hz), so that the
     neighbours' states a setpoint is computed from are at most half a period old, unless
@@ -124,9 +135,21 @@ def telemetry_requests(
     control_hz: float, vehicles: int, position_source: Literal["local", "global"]
 ) -> tuple[tuple[str, float], ...]:
     """What the control loop needs from each vehicle: its position message (by
-    ``position_source``) at :func:`position_rate_hz`, and the rest slowly."""
+    ``position_source``) at :func:`position_rate_hz`, and the rest slowly; lean above
+    :data:`LEAN_ABOVE` vehicles."""
     fast = position_rate_hz(control_hz, vehicles)
     local = position_source == "local"
+    if vehicles > LEAN_ABOVE:
+        # lean (issue 13), as bench_gcs's "lean": what the control loop reads and nothing
+        # more; 0 turns a stream off (interval -1)
+        return (
+            ("LOCAL_POSITION_NED", fast if local else 0.0),
+            ("GLOBAL_POSITION_INT", 0.0 if local else fast),
+            ("ATTITUDE", 0.0),
+            ("SYS_STATUS", 1.0),
+            ("BATTERY_STATUS", 0.0),
+            *((name, 0.0) for name in UNUSED_STREAMS),
+        )
     return (
         ("LOCAL_POSITION_NED", fast if local else 1.0),
         ("GLOBAL_POSITION_INT", 1.0 if local else fast),

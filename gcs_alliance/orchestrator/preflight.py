@@ -28,6 +28,14 @@ class PreflightError(GcsAllianceError):
 
 
 VERIFY_WAIT_S = 2.0  # wall time to see a step's effect in telemetry after a lost ack
+#: Vehicles with a step's command in flight at once (issue 13): 1000 vehicles would put 1000
+#: COMMAND_LONGs and their retries on the links in one instant, and the acks would queue
+#: behind the telemetry of the whole fleet; 64 at a time keeps each answer prompt.
+MAX_IN_FLIGHT = 64
+#: A step over more vehicles than this says its progress (every tenth of the fleet).
+PROGRESS_ABOVE = 20
+#: Up to this many vehicles, the messages name each one.
+NAMED_UP_TO = 20
 
 
 async def _each(
@@ -35,11 +43,29 @@ async def _each(
     keys: Sequence[VehicleKey],
     step: Callable[[VehicleKey], Awaitable[object]],
     done: Callable[[VehicleKey], bool] | None = None,
+    say: Say | None = None,
+    what: str = "",
 ) -> list[tuple[VehicleKey, BaseException]]:
-    """Run ``step`` on every vehicle at once; the failures, except those whose effect
-    ``done(key)`` shows in the telemetry anyway (the command went through, its ack was lost,
-    and the retry was refused because the vehicle was already doing it)."""
-    results = await asyncio.gather(*(step(k) for k in keys), return_exceptions=True)
+    """Run ``step`` on every vehicle, :data:`MAX_IN_FLIGHT` at a time; the failures, except
+    those whose effect ``done(key)`` shows in the telemetry anyway (the command went through,
+    its ack was lost, and the retry was refused because the vehicle was already doing it).
+    Over :data:`PROGRESS_ABOVE` vehicles, ``say`` gets ``what: k/n`` as they finish."""
+    gate = asyncio.Semaphore(MAX_IN_FLIGHT)
+    n = len(keys)
+    every = max(1, n // 10) if say is not None and n > PROGRESS_ABOVE else 0
+    finished = 0
+
+    async def one(k: VehicleKey) -> object:
+        nonlocal finished
+        async with gate:
+            try:
+                return await step(k)
+            finally:
+                finished += 1
+                if every and say is not None and (finished % every == 0 or finished == n):
+                    say(f"{what}: {finished}/{n}")
+
+    results = await asyncio.gather(*(one(k) for k in keys), return_exceptions=True)
     failures: list[tuple[VehicleKey, BaseException]] = []
     for k, r in zip(keys, results, strict=True):
         if isinstance(r, BaseException):
@@ -71,17 +97,21 @@ async def preflight(
     await _wait_ready(net, keys, climb_timeout_s, say)
     ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
     if ardupilot:
-        say(f"guided mode: {', '.join(str(k.sysid) for k in ardupilot)} -> GUIDED")
+        say(f"guided mode: {_sysids(ardupilot)} -> GUIDED")
         failures = await _each(
             net,
             ardupilot,
             lambda k: net.commands.set_mode(k, "GUIDED"),
             lambda k: net.fleet.get(k).mode == "GUIDED",
+            say,
+            "GUIDED",
         )
         if failures:
             raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
     say(f"arming {len(keys)} vehicle(s)")
-    failures = await _each(net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed))
+    failures = await _each(
+        net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed), say, "armed"
+    )
     if failures:
         refused = {k for k, _ in failures}
         armed = [k for k in keys if k not in refused]
@@ -89,7 +119,12 @@ async def preflight(
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
     failures = await _each(
-        net, keys, lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+        net,
+        keys,
+        lambda k: net.commands.takeoff(k, altitude_m),
+        lambda k: _climbing(net, k),
+        say,
+        "take-off commanded",
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
@@ -152,6 +187,9 @@ async def wait_until(
 
 
 def _sysids(keys: Sequence[VehicleKey]) -> str:
+    """The vehicles for a message: each sysid up to :data:`NAMED_UP_TO`, else how many."""
+    if len(keys) > NAMED_UP_TO:
+        return f"{len(keys)} vehicles"
     return ", ".join(str(k.sysid) for k in keys)
 
 

@@ -77,7 +77,7 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
         idx = np.flatnonzero(lead)[::step]
         ax.plot(pts[idx, 0], pts[idx, 1], "*", color="k", ms=6, ls="none")
     if len(run.meta["sysids"]) <= 10:
-        _start_labels(ax, east[0], north[0], run.meta["sysids"])
+        _start_labels(ax, east[0], north[0], run.labels)
     for o in run.meta["objectives"]:
         n, e = o["position_m"]
         ax.add_patch(Circle((e, n), o["zone_radius_m"], fill=False, ls="--", color="tab:red"))
@@ -113,13 +113,13 @@ def plot_trajectories(run: RunData, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _start_labels(ax: Axes, east: np.ndarray, north: np.ndarray, sysids: list[int]) -> None:
+def _start_labels(ax: Axes, east: np.ndarray, north: np.ndarray, labels: list[str]) -> None:
     """Each UAV's id beside its start, pushed away from the other starts (radially from their
     centroid; starts at one point fan out evenly), with a thin line to its point."""
     ce, cn = float(np.nanmean(east)), float(np.nanmean(north))
     angles = np.arctan2(north - cn, east - ce)
     spread = np.hypot(north - cn, east - ce)
-    n = len(sysids)
+    n = len(labels)
     order = np.argsort(angles)
     for rank, v in enumerate(order):  # coinciding starts: an even fan instead
         if spread[v] < 1e-6 or np.isnan(angles[v]):
@@ -130,10 +130,10 @@ def _start_labels(ax: Axes, east: np.ndarray, north: np.ndarray, sysids: list[in
         prev = order[rank - 1]
         if rank and abs(angles[v] - angles[prev]) < np.radians(25):
             out[v] = out[prev] + 10.0
-    for v, sysid in enumerate(sysids):
+    for v, label in enumerate(labels):
         dx, dy = out[v] * np.cos(angles[v]), out[v] * np.sin(angles[v])
         ax.annotate(
-            str(sysid),
+            label,
             (east[v], north[v]),
             textcoords="offset points",
             xytext=(dx, dy),
@@ -204,7 +204,7 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
     """Draw every figure into ``directory`` (default: the run's own); returns the paths."""
     out = Path(directory or run.directory)
     t = run.time - (run.time[0] if run.time.size else 0.0)
-    sysids = run.meta["sysids"]
+    labels = run.labels
     paths = [plot_trajectories(run, out / "trajectories.png")]
 
     fig, ax = _time_plot(run, "alliances", "Number of alliances (Fig. 6)")
@@ -225,7 +225,7 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
 
     fig, ax = _time_plot(run, "speed (m/s)", "Speeds (Fig. 8)")
     speed = np.hypot(run.vcol("vn_mps"), run.vcol("ve_mps"))
-    for v, s in enumerate(sysids):
+    for v, s in enumerate(labels):
         ax.plot(t, speed[:, v], label=f"UAV {s}", lw=1)
     cruise = run.meta["cruise_speed_mps"]
     ax.axhline(cruise, color="k", ls=":", lw=0.8, label=f"cruise speed {cruise:g} m/s")
@@ -234,7 +234,7 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
 
     fig, ax = _time_plot(run, "yaw (deg)", "Yaw angles (Fig. 9)")
     yaw = np.degrees(np.arctan2(run.vcol("ve_mps"), run.vcol("vn_mps")))
-    for v, s in enumerate(sysids):
+    for v, s in enumerate(labels):
         ax.plot(t, yaw[:, v], label=f"UAV {s}", lw=1)
     ax.legend(fontsize=7, ncol=5)
     paths.append(_save(fig, out / "yaw.png"))

@@ -69,6 +69,10 @@ def _meta(mission: Mission, source: str) -> dict[str, Any]:
         "mission": mission.name,
         "seed": mission.seed,
         "sysids": list(mission.sysids),
+        # each vehicle's identity beyond its id (issue 13): network (None: one network), sysid
+        "networks": [mission.network_of(i) for i in range(len(mission.fleet))],
+        "vehicle_sysids": [v.sysid for v in mission.fleet],
+        "labels": list(mission.labels()),
         "objectives": [
             {
                 "name": o.name,
@@ -104,6 +108,18 @@ class RunWriter:
         self.directory = directory
         directory.mkdir(parents=True, exist_ok=True)
         self.sysids = list(meta["sysids"])
+        # an event naming a vehicle by its id also names its network and sysid there
+        nets, sysids = meta.get("networks"), meta.get("vehicle_sysids")
+        self._identity: dict[int, dict[str, Any]] = (
+            {
+                vid: {"network": net, "vehicle_sysid": s, "vehicle": label}
+                for vid, net, s, label in zip(
+                    self.sysids, nets, sysids, meta["labels"], strict=True
+                )
+            }
+            if nets and sysids and any(n is not None for n in nets)
+            else {}
+        )
         (directory / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
         self._states: IO[bytes] = open(directory / "states.f64", "wb")  # noqa: SIM115
         self._events: IO[str] = open(directory / "events.jsonl", "w")  # noqa: SIM115
@@ -143,6 +159,9 @@ class RunWriter:
     def write_events(self, events: tuple[Event, ...] | list[Event]) -> None:
         for e in events:
             rec = {"time_s": e.time, "kind": e.kind, "message": e.message, **e.data}
+            who = self._identity.get(rec.get("sysid", -1)) if self._identity else None
+            if who is not None:
+                rec.update(who)
             self._events.write(json.dumps(rec, default=_json_default) + "\n")
         if events:
             self._events.flush()
@@ -186,6 +205,12 @@ class RunData:
     @property
     def time(self) -> NDArray[np.float64]:
         return self.column("time_s")
+
+    @property
+    def labels(self) -> list[str]:
+        """Each vehicle's name for people: ``17``, or ``north/17`` over several networks (a
+        record from before networks: its id)."""
+        return list(self.meta.get("labels") or map(str, self.meta["sysids"]))
 
 
 def read_run(directory: str | Path) -> RunData:

@@ -72,3 +72,25 @@ async def test_table_against_the_mock(mode: tuple[str, ...]) -> None:
     # 20 m east of vehicle 1 (WGS-84 against the mock's sphere: +0.3 %), on the ground
     assert " 20.1 " in row2 and " 0.0 " in row2 and "-0.0" not in row2
     assert "about origin" in text
+
+
+@pytest.mark.network
+async def test_status_over_two_networks_names_each_vehicle_by_network() -> None:
+    cfg = SwarmConfig(count=6, networks=2, speedup=10.0)  # sysids 1..3 on each network
+    async with asyncio.timeout(60), Swarm(cfg) as swarm:
+        words = [f"--network={n['name']}={n['pymavlink']}" for n in swarm.network_urls()]
+        out = io.StringIO()
+        code = await run_status(args_of(*words, "--once", "--wait", "5"), out)  # type: ignore[arg-type]
+    text = out.getvalue()
+    assert code == 0
+    assert "6 vehicle(s) on 2 link(s), 2 network(s)" in text and "network/sysid" in text
+    for name in ("net1/1", "net1/2", "net1/3", "net2/1", "net2/2", "net2/3"):
+        line = next(ln for ln in text.splitlines() if name in ln)
+        assert "ArduPilot" in line and "disarmed" in line
+
+
+def test_status_needs_a_url_or_a_network(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["status", "--once"]) == 2
+    assert "give at least one URL or --network NAME=URL" in capsys.readouterr().err
+    assert main(["status", "--network", "north"]) == 2
+    assert "expected NAME=URL" in capsys.readouterr().err

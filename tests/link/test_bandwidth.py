@@ -125,3 +125,13 @@ def test_every_plan_fits_its_budget(baud: int, vehicles: int, control_hz: float)
     assert plan.reduced == (unlimited.bytes_s > plan.budget_bytes_s)
     if not plan.reduced:
         assert plan.telemetry == unlimited.telemetry
+
+
+def test_a_big_fleet_gets_lean_telemetry() -> None:
+    # issue 13: above 250 vehicles only what the control loop reads, the rest off (0 Hz)
+    assert dict(telemetry_requests(10.0, 250, "local"))["ATTITUDE"] == 2.0
+    lean = dict(telemetry_requests(10.0, 1000, "local"))
+    assert lean["LOCAL_POSITION_NED"] == 10.0 and lean["SYS_STATUS"] == 1.0
+    off = [name for name, hz in lean.items() if hz == 0.0]
+    assert set(off) == {"GLOBAL_POSITION_INT", "ATTITUDE", "BATTERY_STATUS", *UNUSED_STREAMS}
+    assert dict(telemetry_requests(10.0, 1000, "global"))["GLOBAL_POSITION_INT"] == 10.0

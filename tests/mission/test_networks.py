@@ -135,3 +135,22 @@ def test_validate_command_reports_the_network_error_exit_2(
     assert "Traceback" not in err
     path.write_text(yaml.safe_dump(_two_networks()))
     assert main(["mission", "validate", str(path)]) == 0
+
+
+def test_run_refuses_unknown_network_and_bare_urls_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(_two_networks()))
+    out = str(tmp_path / "run")
+    argv = ["run", "--mission", str(path), "--out", out, "--quiet", "--no-ui"]
+    assert main([*argv, "--network", "west=udpin:127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err
+    assert "the mission has no network 'west' (it has north, south)" in err
+    assert main([*argv, "udpout:127.0.0.1:14540"]) == 2
+    assert "give a network's URL as --network NAME=URL" in capsys.readouterr().err
+    assert main([*argv, "--network", "north=udpout:127.0.0.1:notaport"]) == 2
+    assert "notaport" in capsys.readouterr().err
+    paper = ["run", "--mission", str(PAPER), "--out", out, "--quiet", "--no-ui"]
+    assert main([*paper, "--network", "north=udpin:127.0.0.1:0"]) == 2
+    assert "declares no networks" in capsys.readouterr().err

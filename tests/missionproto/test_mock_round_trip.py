@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+from typing import Any
 
 import pytest
 
@@ -62,7 +63,7 @@ async def test_fleet_round_trip_field_for_field(autopilot: str) -> None:
     m = small_mission()
     async with mock_swarm(m, autopilot=autopilot) as swarm, connected(swarm) as net:
         plans = fallback_plans(net, m.sysids, m, geodesy="flat")
-        seen: dict[int, tuple[int, int]] = {}
+        seen: dict[Any, tuple[int, int]] = {}
         async with asyncio.timeout(20):
             reports = await upload_fleet(
                 net, plans, on_progress=lambda s, t, d, n: seen.__setitem__(s, (d, n))

@@ -101,10 +101,17 @@ function objective(o) {
 
 // --- vehicles ----------------------------------------------------------------------------
 
+// a vehicle's name for people: its sysid, or "network/sysid" when the mission spans several
+// networks (meta.labels, by the vehicle's id in meta.sysids)
+function vehicleName(id) {
+  const m = info.meta, i = (m.sysids || []).indexOf(id);
+  return m.labels && i >= 0 ? m.labels[i] : `${id}`;
+}
+
 function vehicle(sysid) {
   let v = vehicles.get(sysid);
   if (v) return v;
-  const html = `<div class="veh" data-sysid="${sysid}"><svg viewBox="-14 -14 28 28"><circle r="12" fill="none" stroke="#000" stroke-width="2"/><path d="M0,-10 L6,8 L0,4 L-6,8 Z" stroke="#000" stroke-width="1"/></svg><span class="id">${sysid}</span></div>`;
+  const html = `<div class="veh" data-sysid="${sysid}"><svg viewBox="-14 -14 28 28"><circle r="12" fill="none" stroke="#000" stroke-width="2"/><path d="M0,-10 L6,8 L0,4 L-6,8 Z" stroke="#000" stroke-width="1"/></svg><span class="id">${vehicleName(sysid)}</span></div>`;
   const marker = L.marker(ll(0, 0), { icon: L.divIcon({ className: "", html, iconSize: [28, 28], iconAnchor: [14, 14] }) }).addTo(map);
   const trail = L.polyline([], { weight: 1.5, opacity: 0.8 }).addTo(map);
   const slot = L.circleMarker(ll(0, 0), { radius: 4, weight: 1, fill: false, opacity: 0.7 }).addTo(map);
@@ -127,7 +134,7 @@ function showVehicle(s, i, f) {
   el.dataset.alliance = a; el.classList.toggle("leader", lead && alive); el.classList.toggle("lost", !alive);
   el.querySelector("path").setAttribute("fill", c);
   el.querySelector("svg").style.transform = `rotate(${f.heading[i] || 0}deg)`;
-  el.querySelector(".id").textContent = lead && alive ? `${s} ★` : `${s}`;
+  el.querySelector(".id").textContent = lead && alive ? `${vehicleName(s)} ★` : vehicleName(s);
   v.trail.setStyle({ color: c });
   if (f.slot_north && f.slot_north[i] !== null) {
     v.slot.setLatLng(ll(f.slot_north[i], f.slot_east[i])); v.slot.setStyle({ color: c, opacity: 0.7 });
@@ -137,7 +144,7 @@ function showVehicle(s, i, f) {
 function row(s, i, f) {
   const v = vehicle(s);
   const cells = [
-    `${s}${f.leader[i] ? " ★" : ""}`,
+    `${vehicleName(s)}${f.leader[i] ? " ★" : ""}`,
     `<span class="swatch" style="background:${colour(f.alliance[i])}"></span> ${f.alliance[i] >= 0 ? f.alliance[i] : "–"}`,
     f.mode ? f.mode[i] : "", f.armed ? (f.armed[i] ? "yes" : "no") : "",
     f.battery_pct && f.battery_pct[i] !== null ? `${f.battery_pct[i]}%` : (f.battery_v && f.battery_v[i] ? `${f.battery_v[i]} V` : ""),
@@ -250,7 +257,7 @@ function bindControls() {
     const b = ev.target.closest("button[data-act]");
     if (!b) return;
     const s = Number(b.dataset.sysid), a = b.dataset.act;
-    ask(`Vehicle ${s}: ${a} (it leaves the formation).`, { kind: "vehicle", sysid: s, action: a });
+    ask(`Vehicle ${vehicleName(s)}: ${a} (it leaves the formation).`, { kind: "vehicle", sysid: s, action: a });
   });
 }
 
