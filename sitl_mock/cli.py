@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from gcs_alliance.errors import EXIT_OK, UsageError
-from sitl_mock.config import SwarmConfig, VehicleInit
+from sitl_mock.config import LEAN_STREAM_RATES, SwarmConfig, VehicleInit
 from sitl_mock.faults import parse_fault_spec
 from sitl_mock.signing import load_key_file
 from sitl_mock.swarm import Swarm
@@ -54,6 +54,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "per network, named net1..netK (with --mission: the file's networks)",
     )
     parser.add_argument("--tcp", action="store_true", help="also serve each vehicle over TCP")
+    parser.add_argument(
+        "--lean-streams",
+        action="store_true",
+        help="send only HEARTBEAT, SYS_STATUS, GPS_RAW_INT and LOCAL_POSITION_NED unasked, as "
+        "an autopilot's stream parameters would be set for a big fleet (others on request)",
+    )
     parser.add_argument(
         "--serial",
         type=int,
@@ -120,6 +126,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
         "sim_rate_hz": args.sim_rate,
         "shared_port": args.shared_port,
         "networks": args.networks,
+        "stream_rates": LEAN_STREAM_RATES if args.lean_streams else {},
         "tcp": args.tcp,
     }
     if args.origin:

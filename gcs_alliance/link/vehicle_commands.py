@@ -70,6 +70,12 @@ REASON_BEFORE_S, REASON_AFTER_S = 0.3, 0.5
 MAV_SEVERITY_WARNING = 4
 
 
+#: Vehicles whose discovery-time telemetry requests are in flight at once: a fleet of 1000
+#: found in one second would otherwise send its 1000 x 12 SET_MESSAGE_INTERVALs together, and
+#: many time out behind the fleet's own telemetry (measured: 1000 vehicles on 4 shared ports).
+TELEMETRY_REQUESTS_IN_FLIGHT = 64
+
+
 class VehicleCommands:
     """Commands and vehicle actions over a network (``net.commands``; the network makes one).
 
@@ -92,6 +98,8 @@ class VehicleCommands:
         self._text_seen: dict[tuple[int, int], asyncio.Event] = {}
         net.on_message("COMMAND_ACK", self._on_ack)
         net.on_message("STATUSTEXT", self._on_statustext)
+        # the telemetry requests made on discovery, a few vehicles at a time (issue 13)
+        self._telemetry_gate = asyncio.Semaphore(TELEMETRY_REQUESTS_IN_FLIGHT)
         net.on_vehicle(self._on_vehicle)
 
     # --- the retry cycle --------------------------------------------------------------------
@@ -424,7 +432,8 @@ class VehicleCommands:
             self._net.spawn(self._request_telemetry(v))
 
     async def _request_telemetry(self, v: Vehicle) -> None:
-        results = await self.request_telemetry(v.key)
+        async with self._telemetry_gate:
+            results = await self.request_telemetry(v.key)
         refused = {k: r for k, r in results.items() if r != "ACCEPTED"}
         if refused:
             log.warning("vehicle %d: message intervals not set: %s", v.sysid, refused)

@@ -91,3 +91,15 @@ def test_cli_refuses_networks_that_do_not_fit() -> None:
     )
     assert res.returncode == 2
     assert "give --networks 3 or more" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_lean_streams_flag_turns_the_unread_streams_off() -> None:
+    from gcs_alliance.cli.main import build_parser
+    from sitl_mock.cli import config_from_args
+    from sitl_mock.config import LEAN_STREAM_RATES
+
+    args = build_parser("sitl").parse_args(["sitl", "--count", "4", "--lean-streams"])
+    cfg = config_from_args(args)
+    assert cfg.stream_rates == LEAN_STREAM_RATES and cfg.stream_rates["ATTITUDE"] == 0.0
+    plain = config_from_args(build_parser("sitl").parse_args(["sitl", "--count", "4"]))
+    assert plain.stream_rates == {}
