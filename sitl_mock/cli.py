@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from gcs_alliance.errors import EXIT_OK, UsageError
-from sitl_mock.config import SwarmConfig, VehicleInit
+from sitl_mock.config import LEAN_STREAM_RATES, SwarmConfig, VehicleInit
 from sitl_mock.faults import parse_fault_spec
 from sitl_mock.signing import load_key_file
 from sitl_mock.swarm import Swarm
@@ -44,7 +44,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sim-rate", type=float, default=50.0, help="physics rate, sim Hz")
     parser.add_argument("--shared-port", action="store_true", help="one UDP port for all")
+    parser.add_argument(
+        "--networks",
+        type=int,
+        default=1,
+        metavar="K",
+        help="K MAVLink networks of count/K vehicles, each a shared UDP port (base+k) with "
+        "sysids 1.. of its own (e.g. --networks 4 --count 1000: 250 per port); prints one URL "
+        "per network, named net1..netK (with --mission: the file's networks)",
+    )
     parser.add_argument("--tcp", action="store_true", help="also serve each vehicle over TCP")
+    parser.add_argument(
+        "--lean-streams",
+        action="store_true",
+        help="send only HEARTBEAT, SYS_STATUS, GPS_RAW_INT and LOCAL_POSITION_NED unasked, as "
+        "an autopilot's stream parameters would be set for a big fleet (others on request)",
+    )
     parser.add_argument(
         "--serial",
         type=int,
@@ -110,6 +125,8 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
         "seed": args.seed,
         "sim_rate_hz": args.sim_rate,
         "shared_port": args.shared_port,
+        "networks": args.networks,
+        "stream_rates": LEAN_STREAM_RATES if args.lean_streams else {},
         "tcp": args.tcp,
     }
     if args.origin:
@@ -122,7 +139,15 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
     if args.mission:
         from gcs_alliance.mission import load_mission
 
-        return SwarmConfig.from_mission(load_mission(args.mission), **common)
+        mission = load_mission(args.mission)
+        if args.networks != 1 and args.networks != max(1, len(mission.networks)):
+            raise UsageError(
+                f"--networks {args.networks} but {args.mission} declares "
+                f"{len(mission.networks)} network(s); with --mission leave --networks out"
+            )
+        del common["networks"]
+        common["shared_port"] = args.shared_port or bool(mission.networks)
+        return SwarmConfig.from_mission(mission, **common)
     if args.kind != "multirotor":
         base = SwarmConfig(count=args.count, **common)
         common["vehicles"] = [
@@ -139,13 +164,24 @@ def print_urls(swarm: Swarm, out: TextIO) -> None:
         f"origin {swarm.cfg.origin}",
         file=out,
     )
-    if swarm.n > 255 and not swarm.cfg.shared_port:
+    if swarm.n > 255 and not swarm.cfg.shared:
         print(
             f"  {swarm.n} vehicles > 255 sysids: vehicle i (1..{swarm.n}) has sysid "
             "1 + (i - 1) % 255 on a port of its own, so each port is its own MAVLink network "
             "and the sysids repeat across ports",
             file=out,
         )
+    if swarm.networks > 1:
+        for net in swarm.network_urls():
+            print(
+                f"  network {net['name']}: {net['vehicles']} vehicles, sysids {net['sysids']}: "
+                f"pymavlink {net['pymavlink']}  mavsdk {net['mavsdk']}",
+                file=out,
+            )
+        words = " ".join(f"--network {n['name']}={n['pymavlink']}" for n in swarm.network_urls())
+        print(f"  run: gcs-alliance run --mission FILE {words}", file=out)
+        out.flush()
+        return
     for key in swarm.keys:
         urls = swarm.urls(key)
         v = swarm.vehicle(key)
