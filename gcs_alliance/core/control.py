@@ -287,6 +287,10 @@ def accelerations(
         pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
     from gcs_alliance.core import kernels  # numba: imported on first use, not by every command
 
+    # A writable copy: a read-only view (what broadcast_to gives) is another numba signature,
+    # compiled again at the first tick instead of by kernels.warm_up.
+    floor = np.array(np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,)))
+
     out: FloatArray = kernels.control_step(
         np.ascontiguousarray(positions, dtype=np.float64),
         np.ascontiguousarray(velocities, dtype=np.float64),
@@ -294,7 +298,7 @@ def accelerations(
         np.ascontiguousarray(guidance.leader, dtype=np.intp),
         np.ascontiguousarray(guidance.offsets, dtype=np.float64),
         np.ascontiguousarray(guidance.nav_velocity, dtype=np.float64),
-        np.ascontiguousarray(np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,))),
+        floor,
         np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2),
         gains.d_expect,
         gains.d_commu,
@@ -319,7 +323,7 @@ def accelerations(
             np.ascontiguousarray(velocities, dtype=np.float64),
             out,
             np.ascontiguousarray(guidance.alliance >= 0),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(v_min, dtype=np.float64), (n,))),
+            floor,
             obstacles.circles,
             obstacles.vertices,
             obstacles.starts,
@@ -477,7 +481,12 @@ def obstacle_terms_reference(
         lean_right,
         np.where((sr >= need) | (sl >= need), sr >= need, sr >= sl),
     )
-    turn = np.where(right, 1.0, -1.0)[:, None] * gains.u_max * perp
+    # A turn that keeps the speed: a pure sideways u_max raises it by (u_max dt)^2 / 2V a
+    # period, which over a whole circle (~470 periods) widens it by metres of the buffer.
+    brake = np.minimum(1.0, gains.u_max * obstacles.dt / (2.0 * np.maximum(speed, 1e-12)))
+    side = np.where(right, 1.0, -1.0) * np.sqrt(1.0 - brake**2)
+    tangent = vel / np.maximum(speed, 1e-12)[:, None]
+    turn = gains.u_max * (side[:, None] * perp - brake[:, None] * tangent)
     still = speed < 1e-6
     if np.any(still):
         k = np.argmin(sd[rows[still]], axis=1)

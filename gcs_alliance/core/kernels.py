@@ -321,6 +321,16 @@ def warm_up() -> None:
         290.0, 348.0, 0.2, 0.5, 5.0, 4.0, 1.0, 0.1, 1.5, 16.7, 6.0, 18.0, 0.5, False, True, True,
     )  # fmt: skip
     step_metrics(x, ids, ids, x, np.ones(2, dtype=np.bool_), pairs, 348.0, 1)
+    # The obstacle pass too: compiling it at the first tick of a mission with no-fly zones
+    # stalls the loop for seconds of wall time, which a swarm at 20x reads as a lost link.
+    x[0, 0] = 150.0
+    v = np.ones((2, 2))
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    obstacle_step(
+        x, v, x, np.ones(2, dtype=np.bool_), np.zeros(2), np.array([[120.0, 0.0, 5.0]]),
+        square, np.array([0, 4], dtype=np.intp), np.zeros(1), np.array([[5.0, 5.0, 8.0]]),
+        150.0, 1.4e5, 10.0, 1.5, 16.7, 0.1, True, True,
+    )  # fmt: skip
 
 
 # --- obstacles (docs/obstacles.md) ---------------------------------------------------------
@@ -514,9 +524,13 @@ def obstacle_step(
             right = sr >= need
         else:
             right = sr >= sl
-        sign = 1.0 if right else -1.0
-        out[i, 0] = sign * u_max * p0
-        out[i, 1] = sign * u_max * p1
+        # A turn that keeps the speed (control.obstacle_terms_reference says why).
+        brake = min(1.0, u_max * dt / (2.0 * max(speed, 1e-12)))
+        sign = (1.0 if right else -1.0) * math.sqrt(1.0 - brake * brake)
+        t0 = v[i, 0] / max(speed, 1e-12)
+        t1 = v[i, 1] / max(speed, 1e-12)
+        out[i, 0] = u_max * (sign * p0 - brake * t0)
+        out[i, 1] = u_max * (sign * p1 - brake * t1)
     return out, guarded
 
 
