@@ -375,14 +375,16 @@ def _sd_polygon(
 @_jit
 def _nearest_obstacle(
     px: float, py: float, circles: Any, verts: Any, starts: Any, margins: Any, bounds: Any,
-    cap: float,
+    cap: float, cc: Any, nc: int, pc: Any, np_: int,
 ) -> tuple[float, float, float]:  # fmt: skip
-    """The smallest keep-out signed distance at (px, py) and its outward normal; obstacles
-    farther than ``cap`` (by their bounding circle) are skipped (the result is then >= cap)."""
+    """The smallest keep-out signed distance at (px, py) and its outward normal, over the
+    circles ``cc[:nc]`` and polygons ``pc[:np_]`` (indices, in file order); obstacles farther
+    than ``cap`` (by their bounding circle) are skipped (the result is then >= cap)."""
     best = cap
     n0 = 1.0
     n1 = 0.0
-    for k in range(circles.shape[0]):
+    for c in range(nc):
+        k = cc[c]
         r0 = px - circles[k, 0]
         r1 = py - circles[k, 1]
         d = math.sqrt(r0 * r0 + r1 * r1)
@@ -395,7 +397,8 @@ def _nearest_obstacle(
             else:
                 n0 = 1.0
                 n1 = 0.0
-    for k in range(bounds.shape[0]):
+    for c in range(np_):
+        k = pc[c]
         b0 = px - bounds[k, 0]
         b1 = py - bounds[k, 1]
         if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] >= best:
@@ -436,12 +439,34 @@ def obstacle_step(
     guarded = np.zeros(n, dtype=np.bool_)
     r_max = v_max * v_max / u_max
     reach = max(influence, 2.0 * r_max + buffer) + 2.0 * v_max * dt
+    # Per vehicle, the zones within ``reach`` by their bounding circle: the only ones that
+    # can act on it, or on its turning circles (centres within v_max^2 / u_max + v_max dt).
+    cc = np.empty(circles.shape[0], dtype=np.intp)
+    pc = np.empty(bounds.shape[0], dtype=np.intp)
     for i in range(n):
         if not active[i]:
             continue
         px = x[i, 0]
         py = x[i, 1]
-        near, _, _ = _nearest_obstacle(px, py, circles, verts, starts, margins, bounds, reach)
+        nc = 0
+        for k in range(circles.shape[0]):
+            r0 = px - circles[k, 0]
+            r1 = py - circles[k, 1]
+            if math.sqrt(r0 * r0 + r1 * r1) - circles[k, 2] < reach:
+                cc[nc] = k
+                nc += 1
+        np_ = 0
+        for k in range(bounds.shape[0]):
+            b0 = px - bounds[k, 0]
+            b1 = py - bounds[k, 1]
+            if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] < reach:
+                pc[np_] = k
+                np_ += 1
+        if nc + np_ == 0:
+            continue
+        near, _, _ = _nearest_obstacle(
+            px, py, circles, verts, starts, margins, bounds, reach, cc, nc, pc, np_
+        )
         if near >= reach:
             continue
         a0 = u[i, 0]
@@ -450,7 +475,8 @@ def obstacle_step(
             # FIRAS (Khatib 1986) over every keep-out zone within rho_0 = influence.
             f0 = 0.0
             f1 = 0.0
-            for k in range(circles.shape[0]):
+            for c in range(nc):
+                k = cc[c]
                 r0 = px - circles[k, 0]
                 r1 = py - circles[k, 1]
                 d = math.sqrt(r0 * r0 + r1 * r1)
@@ -463,7 +489,8 @@ def obstacle_step(
                         f1 += mag * r1 / d
                     else:
                         f0 += mag
-            for k in range(bounds.shape[0]):
+            for c in range(np_):
+                k = pc[c]
                 b0 = px - bounds[k, 0]
                 b1 = py - bounds[k, 1]
                 if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] >= influence:
@@ -495,15 +522,18 @@ def obstacle_step(
         q0 = px + w0 * dt
         q1 = py + w1 * dt
         if _has_free_circle(
-            q0, q1, w0, w1, ws, u_max, buffer, circles, verts, starts, margins, bounds
-        ):
+            q0, q1, w0, w1, ws, u_max, buffer, circles, verts, starts, margins, bounds,
+            cc, nc, pc, np_,
+        ):  # fmt: skip
             continue
         # Neither turning circle stays free: turn now, at u_max, onto a free circle of the
         # current state (there is one: the previous step's check kept it free).
         speed = math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
         guarded[i] = True
         if speed < 1e-6:
-            _, e0, e1 = _nearest_obstacle(px, py, circles, verts, starts, margins, bounds, np.inf)
+            _, e0, e1 = _nearest_obstacle(
+                px, py, circles, verts, starts, margins, bounds, np.inf, cc, nc, pc, np_
+            )
             out[i, 0] = u_max * e0
             out[i, 1] = u_max * e1
             continue
@@ -514,8 +544,12 @@ def obstacle_step(
         cr1 = py + radius * p1
         cl0 = px - radius * p0
         cl1 = py - radius * p1
-        sr, _, _ = _nearest_obstacle(cr0, cr1, circles, verts, starts, margins, bounds, np.inf)
-        sl, _, _ = _nearest_obstacle(cl0, cl1, circles, verts, starts, margins, bounds, np.inf)
+        sr, _, _ = _nearest_obstacle(
+            cr0, cr1, circles, verts, starts, margins, bounds, np.inf, cc, nc, pc, np_
+        )
+        sl, _, _ = _nearest_obstacle(
+            cl0, cl1, circles, verts, starts, margins, bounds, np.inf, cc, nc, pc, np_
+        )
         need = radius + buffer
         lean_right = p0 * a0 + p1 * a1 >= 0.0
         if sr >= need and sl >= need:
@@ -538,22 +572,27 @@ def obstacle_step(
 def _has_free_circle(
     q0: float, q1: float, w0: float, w1: float, ws: float, u_max: float, buffer: float,
     circles: Any, verts: Any, starts: Any, margins: Any, bounds: Any,
+    cc: Any, nc: int, pc: Any, np_: int,
 ) -> bool:  # fmt: skip
     """Is one of the two turning circles (radius ws^2 / u_max) of a vehicle at (q0, q1) with
     velocity (w0, w1) at least ``buffer`` clear of every keep-out zone?"""
     if ws < 1e-6:
-        sd, _, _ = _nearest_obstacle(q0, q1, circles, verts, starts, margins, bounds, buffer)
+        sd, _, _ = _nearest_obstacle(
+            q0, q1, circles, verts, starts, margins, bounds, buffer, cc, nc, pc, np_
+        )
         return sd >= buffer
     radius = ws * ws / u_max
     p0 = -w1 / ws
     p1 = w0 / ws
     need = radius + buffer
     sd, _, _ = _nearest_obstacle(
-        q0 + radius * p0, q1 + radius * p1, circles, verts, starts, margins, bounds, need
-    )
+        q0 + radius * p0, q1 + radius * p1, circles, verts, starts, margins, bounds, need,
+        cc, nc, pc, np_,
+    )  # fmt: skip
     if sd >= need:
         return True
     sd, _, _ = _nearest_obstacle(
-        q0 - radius * p0, q1 - radius * p1, circles, verts, starts, margins, bounds, need
-    )
+        q0 - radius * p0, q1 - radius * p1, circles, verts, starts, margins, bounds, need,
+        cc, nc, pc, np_,
+    )  # fmt: skip
     return sd >= need
