@@ -21,6 +21,11 @@ from gcs_alliance.mission import parse_mission
 from gcs_alliance.mission.plan import obstacle_field
 from gcs_alliance.sim.engine import simulate
 
+# The module fixture flies all twenty missions inside the first test's time budget: 308 s
+# with the host at load 11-13 (2026-12-17), past pytest's default 300 s; a second run beside
+# two e2e flights was cut off by it after 17 fields.
+pytestmark = pytest.mark.timeout(1200)
+
 CASES = 20
 ROOT = Path(__file__).resolve().parents[2]
 BASE = yaml.safe_load((ROOT / "configs" / "obstacles_corridor.yaml").read_text())
