@@ -47,6 +47,13 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         "before take-off (docs/missions-on-vehicles.md)",
     )
     parser.add_argument(
+        "--no-failsafe",
+        action="store_true",
+        help="without a failsafe section in the mission file, leave each vehicle's GCS-loss "
+        "failsafe as it is (by default it is set to continue the fallback route, or RTL with "
+        "--no-fallback, after 5 s without the ground station)",
+    )
+    parser.add_argument(
         "--send-at-tick",
         action="store_true",
         help="send every vehicle's setpoint at the control tick, not as soon as its own "
@@ -156,6 +163,7 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         lost_after_s=args.lost_after,
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
+        default_failsafe=not args.no_failsafe,
         send_on_arrival=not args.send_at_tick,
         **extra,  # type: ignore[arg-type]
     )

@@ -117,6 +117,10 @@ class Network:
             self._rebuild_dispatch(t)
         #: setpoints out: ``net.setpoints.send(ref, ...)``, ``net.setpoints.send_batch(...)``
         self.setpoints = Setpoints(self)
+        #: our HEARTBEAT's rate in wall time; the orchestrator raises it to keep >= 1 Hz of the
+        #: vehicles' clock (a simulator 20x faster than real time counts its GCS-loss timeout
+        #: in its own seconds: orchestrator/flight.py ``pace_heartbeats``)
+        self.heartbeat_hz = self.config.heartbeat_hz
         #: commands and vehicle actions: ``net.commands.arm(ref)``, ``.set_mode(ref, "GUIDED")``
         self.commands = VehicleCommands(self, timer=command_timer)
 
@@ -516,10 +520,9 @@ class Network:
         return msgs.heartbeat()
 
     async def _heartbeats(self) -> None:
-        period = 1.0 / self.config.heartbeat_hz
         hb = self._heartbeat
         while True:
-            await asyncio.sleep(period)
+            await asyncio.sleep(1.0 / max(self.heartbeat_hz, 1e-3))
             for link in self._links:
                 link.offer("HEARTBEAT", hb)
 

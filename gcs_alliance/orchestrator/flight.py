@@ -27,6 +27,12 @@ from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
+from gcs_alliance.orchestrator.failsafe import (
+    describe_failsafe,
+    pace_heartbeats,
+    set_gcs_loss_params,
+    with_default_failsafe,
+)
 from gcs_alliance.orchestrator.options import (
     SETPOINT,
     FlightOptions,
@@ -129,6 +135,12 @@ async def _fly(
             await asyncio.gather(
                 *(net.commands.request_telemetry(v.key) for v in link.vehicles.values())
             )
+    # Our heartbeat at >= 1 Hz of the vehicles' clock, before any failsafe is armed.
+    net.spawn(pace_heartbeats(net, keys))
+    own = mission.failsafe is not None
+    mission = with_default_failsafe(
+        mission, fallback=options.upload_fallback, enabled=options.default_failsafe
+    )
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
@@ -136,11 +148,15 @@ async def _fly(
             net,
             mission.sysids,
             mission,
+            policy=options.param_policy,
             geodesy=options.geodesy,
             earth_radius_m=net.config.earth_radius_m,
         )
         items = sum(sum(r.items.values()) for r in reports.values())
         say(f"fallback routes on {len(reports)} vehicle(s), {items} items in all")
+    elif mission.failsafe is not None:
+        await set_gcs_loss_params(net, keys, mission, options.param_policy)
+    say(describe_failsafe(mission, default=not own))
     stats = FlightStats(wall_start=time.perf_counter())
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False

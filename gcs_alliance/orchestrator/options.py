@@ -15,6 +15,7 @@ from gcs_alliance.core.phases import (
 from gcs_alliance.link.bandwidth import LinkPlan, plan_link
 from gcs_alliance.link.signing import SigningKey
 from gcs_alliance.mission.model import Mission
+from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.latency import DurationHistogram
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
@@ -37,6 +38,13 @@ class FlightOptions:
     vehicle_lost_after_s: float = 5.0
     end_action: Literal["hold", "land", "rtl"] | None = None  # None: the mission's on_done
     upload_fallback: bool = True  # fallback routes and failsafe parameters before take-off
+    #: Without a ``failsafe`` section in the mission file, set each vehicle's GCS-loss
+    #: failsafe anyway (continue its fallback route, or RTL without fallback routes); False:
+    #: leave the vehicles' failsafe parameters as they are (``run --no-failsafe``).
+    default_failsafe: bool = True
+    #: Each PARAM_SET and mission-protocol message: resent after ``timeout_s``, at most
+    #: ``retries`` times (None: the protocol's default).
+    param_policy: Policy | None = None
     #: Send each vehicle's setpoint as soon as its own position arrives (the last tick's
     #: decision, the control law on that fresh sample: ``core.tick.control_refresh``), about
     #: once per control period, instead of every vehicle's at the tick; the phase machine still
