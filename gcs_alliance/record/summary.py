@@ -148,3 +148,21 @@ def obstacle_summary(run: RunData, end_t: float) -> dict[str, Any]:
 
 def write_summary(run: RunData, summary: dict[str, Any]) -> None:
     (run.directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def read_summary(run: RunData) -> dict[str, Any] | None:
+    """The run's summary.json, or None if there is none (a killed run) or it is unreadable."""
+    path = run.directory / "summary.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def refresh_summary(run: RunData) -> dict[str, Any]:
+    """What ``plot`` writes: the summary recomputed from the record, under every key the run
+    itself wrote (its ``gcs`` block, wall time, failure reason...), which are never dropped
+    nor changed (issue 11, item 8)."""
+    old = read_summary(run)
+    return summarize(run) if old is None else {**summarize(run), **old}
