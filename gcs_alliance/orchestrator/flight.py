@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 import time
 from collections.abc import Callable
@@ -186,11 +187,33 @@ async def _fly(
             f"vehicles: {action if completed else 'hold'}"
         )
         await _end(net, keys, action if completed else "hold")
-    except BaseException:
+    except BaseException as exc:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
+        commanded: dict[VehicleKey, str] = {}
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
+                commanded = await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
+        # The record survives (issue 11, item 8): the reason, what each vehicle was told.
+        reason = _abort_reason(exc)
+        for k in keys:
+            say(f"vehicle {k.sysid}: commanded brake/hold: {commanded.get(k, 'no answer')}")
+        try:
+            _finish(net, options, stats, writer, False, failure=reason, commanded=commanded)
+        except Exception:  # nothing recorded yet (a preflight refusal): the reason alone
+            with contextlib.suppress(Exception):
+                aborted = {
+                    "reason": reason,
+                    "commanded": {str(k.sysid): a for k, a in commanded.items()},
+                }
+                (options.out_dir / "summary.json").write_text(
+                    json.dumps(
+                        {"mission_completed": False, "failure": reason, "aborted": aborted},
+                        indent=2,
+                    )
+                    + "\n"
+                )
+        say(f"run {reason}; run directory: {options.out_dir} (summary.json has the reason)")
+        say(f"next: gcs-alliance plot {options.out_dir}  (figures), gcs-alliance status URL")
         raise
     finally:
         stats.wall_end = time.perf_counter()
@@ -198,14 +221,35 @@ async def _fly(
     return _finish(net, options, stats, writer, completed)
 
 
+def _abort_reason(exc: BaseException) -> str:
+    if isinstance(exc, KeyboardInterrupt | asyncio.CancelledError):
+        return "interrupted"
+    return f"failed: {type(exc).__name__}: {exc}"
+
+
 def _finish(
-    net: Network, options: FlightOptions, stats: FlightStats, writer: RunWriter, completed: bool
+    net: Network,
+    options: FlightOptions,
+    stats: FlightStats,
+    writer: RunWriter,
+    completed: bool,
+    *,
+    failure: str | None = None,
+    commanded: dict[VehicleKey, str] | None = None,
 ) -> FlightResult:
-    """Close the record and write its summary with the ground station's own figures."""
+    """Close the record and write its summary with the ground station's own figures;
+    ``failure``: why the run stopped early, ``commanded``: what each vehicle was told then."""
     stats.wall_end = stats.wall_end or time.perf_counter()
     writer.close()
     run = read_run(options.out_dir)
     summary = summarize(run, wall_time_s=stats.wall_end - stats.wall_start)
+    if failure is not None:
+        summary["mission_completed"] = False
+        summary["failure"] = failure
+        summary["aborted"] = {
+            "reason": failure,
+            "commanded": {str(k.sysid): ack for k, ack in (commanded or {}).items()},
+        }
     counters = net.counters
     summary["gcs"] = {
         **stats.as_dict(),
