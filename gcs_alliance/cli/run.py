@@ -54,6 +54,22 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-fallback, after 5 s without the ground station)",
     )
     parser.add_argument(
+        "--command-timeout",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="resend a command (and a parameter or mission message) after S seconds "
+        "without an answer (1.0)",
+    )
+    parser.add_argument(
+        "--command-retries",
+        type=int,
+        default=7,
+        metavar="N",
+        help="resend it at most N times before reporting 'no answer' (7: 8 sends in all, "
+        "enough for a link losing 30 %% each way)",
+    )
+    parser.add_argument(
         "--send-at-tick",
         action="store_true",
         help="send every vehicle's setpoint at the control tick, not as soon as its own "
@@ -155,6 +171,8 @@ def signing_key(args: argparse.Namespace, mission: Mission) -> SigningKey | None
 
 def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> FlightOptions:
     """The options of ``add_flight_arguments`` (and ``extra``) as :class:`FlightOptions`."""
+    if not args.command_timeout > 0 or args.command_retries < 0:
+        raise UsageError("--command-timeout must be > 0 and --command-retries >= 0")
     return FlightOptions(
         out_dir=out,
         gcs_sysid=args.gcs_sysid,
@@ -164,6 +182,8 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         vehicle_lost_after_s=args.lost_after,
         upload_fallback=not args.no_fallback,
         default_failsafe=not args.no_failsafe,
+        command_timeout_s=args.command_timeout,
+        command_attempts=args.command_retries + 1,
         send_on_arrival=not args.send_at_tick,
         **extra,  # type: ignore[arg-type]
     )

@@ -27,6 +27,7 @@ from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.protocol import prepare_failsafe
+from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
 from gcs_alliance.orchestrator.failsafe import (
     describe_failsafe,
@@ -69,7 +70,35 @@ def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
         position_source=options.position_source,
         geodesy=options.geodesy,
         signing_key=options.signing_key,
+        command_timeout_s=options.command_timeout_s,
+        command_attempts=options.command_attempts,
     )
+
+
+async def _ensure_telemetry(
+    net: Network, keys: list[VehicleKey], say: Say, rounds: int = 3
+) -> None:
+    """Ask every vehicle for the loop's telemetry rates again until each accepted them (the
+    request made at discovery may go unanswered on a lossy link); a vehicle that never
+    answers is said, not fatal (it keeps its default rates)."""
+    if not net.config.request_telemetry or not net.config.telemetry_hz:
+        return
+    pending = list(keys)
+    for _ in range(rounds):
+        results = await asyncio.gather(*(net.commands.request_telemetry(k) for k in pending))
+        pending = [
+            k for k, r in zip(pending, results, strict=True) if set(r.values()) != {"ACCEPTED"}
+        ]
+        if not pending:
+            return
+    say(f"telemetry rates not accepted by vehicle(s) {', '.join(str(k.sysid) for k in pending)}")
+
+
+def param_policy(options: FlightOptions) -> Policy:
+    """The mission-protocol and PARAM_SET policy: ``param_policy``, else the commands' own."""
+    if options.param_policy is not None:
+        return options.param_policy
+    return Policy(timeout_s=options.command_timeout_s, retries=options.command_attempts - 1)
 
 
 async def fly_mission(
@@ -133,9 +162,7 @@ async def _fly(
             plan = serial_link_plan(mission, options, plan.baud, seen)
             link.telemetry_hz, plans[link_id] = plan.telemetry, plan
             say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
-            await asyncio.gather(
-                *(net.commands.request_telemetry(v.key) for v in link.vehicles.values())
-            )
+    await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
     # Our heartbeat at >= 1 Hz of the vehicles' clock, before any failsafe is armed.
     net.spawn(pace_heartbeats(net, keys))
     own = mission.failsafe is not None
@@ -149,14 +176,14 @@ async def _fly(
             net,
             mission.sysids,
             mission,
-            policy=options.param_policy,
+            policy=param_policy(options),
             geodesy=options.geodesy,
             earth_radius_m=net.config.earth_radius_m,
         )
         items = sum(sum(r.items.values()) for r in reports.values())
         say(f"fallback routes on {len(reports)} vehicle(s), {items} items in all")
     elif mission.failsafe is not None:
-        await set_gcs_loss_params(net, keys, mission, options.param_policy)
+        await set_gcs_loss_params(net, keys, mission, param_policy(options))
     say(describe_failsafe(mission, default=not own))
     stats = FlightStats(wall_start=time.perf_counter())
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))

@@ -45,6 +45,11 @@ class FlightOptions:
     #: Each PARAM_SET and mission-protocol message: resent after ``timeout_s``, at most
     #: ``retries`` times (None: the protocol's default).
     param_policy: Policy | None = None
+    #: Each COMMAND_LONG (and PARAM_SET, mission message): resent after ``command_timeout_s``
+    #: without an answer, ``command_attempts`` sends in all. 1.0 s x 8 takes a link losing 30 %
+    #: each way (an exchange then fails about half the time; 8 fail together 1 time in 250).
+    command_timeout_s: float = 1.0
+    command_attempts: int = 8
     #: Send each vehicle's setpoint as soon as its own position arrives (the last tick's
     #: decision, the control law on that fresh sample: ``core.tick.control_refresh``), about
     #: once per control period, instead of every vehicle's at the tick; the phase machine still
