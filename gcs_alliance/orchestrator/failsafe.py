@@ -29,6 +29,14 @@ MAX_HEARTBEAT_HZ = 100.0
 PACE_INTERVAL_S = 0.25
 PACE_WINDOW_S = 2.0
 
+#: What a vehicle does on GCS loss, by the mission's ``failsafe.on_gcs_loss``.
+_WHAT = {
+    "continue_mission": "continue its fallback route",
+    "rtl": "return to launch",
+    "land": "land",
+    "hold": "hold",
+}
+
 _GCS_LOSS_PARAMS = frozenset({"FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "NAV_DLL_ACT", "COM_DL_LOSS_T"})
 
 
@@ -46,15 +54,25 @@ def describe_failsafe(mission: Mission, *, default: bool) -> str:
     fs = mission.failsafe
     if fs is None:
         return "GCS-loss failsafe: left as the vehicles have it (--no-failsafe)"
-    what = {
-        "continue_mission": "continue its fallback route",
-        "rtl": "return to launch",
-        "land": "land",
-        "hold": "hold",
-    }[fs.on_gcs_loss]
+    what = _WHAT[fs.on_gcs_loss]
     origin = "by default (--no-failsafe to leave it)" if default else "from the mission file"
     return (
         f"GCS-loss failsafe {origin}: after {fs.timeout_s:g} s without us, each vehicle will {what}"
+    )
+
+
+def after_run_note(mission: Mission, action: str) -> str:
+    """What the vehicles do once ``run`` has exited after ``action`` (hold, land, rtl): a hold
+    lasts while some ground station's heartbeat reaches them (QGC, MAVProxy, another ``run``),
+    as ArduPilot and PX4 count GCS loss from any GCS of their MAV_GCS_SYSID; with none, the
+    GCS-loss failsafe takes over. Empty when there is nothing to add (land, rtl, no failsafe)."""
+    fs = mission.failsafe
+    if action != "hold" or fs is None:
+        return ""
+    return (
+        f"the vehicles hold while a ground station's heartbeat reaches them (keep QGC or "
+        f"MAVProxy connected); with none, {fs.timeout_s:g} s after this run exits their "
+        f"GCS-loss failsafe takes over: each will {_WHAT[fs.on_gcs_loss]}"
     )
 
 

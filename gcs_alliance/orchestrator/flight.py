@@ -30,6 +30,7 @@ from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
 from gcs_alliance.orchestrator.failsafe import (
+    after_run_note,
     describe_failsafe,
     pace_heartbeats,
     set_gcs_loss_params,
@@ -214,6 +215,8 @@ async def _fly(
             f"vehicles: {action if completed else 'hold'}"
         )
         await _end(net, keys, action if completed else "hold")
+        if note := after_run_note(mission, action if completed else "hold"):
+            say(note)
     except BaseException as exc:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         commanded: dict[VehicleKey, str] = {}

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+import contextlib
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
@@ -55,3 +58,37 @@ async def fly_on_swarm(
             setup=keep,
             on_event=handler,
         )
+
+
+@contextlib.asynccontextmanager
+async def other_gcs(swarm: Any) -> AsyncIterator[list[int]]:
+    """A second ground station (as QGC or MAVProxy would be) on every vehicle's port: a GCS
+    HEARTBEAT from system 255 twice per sim second while the block runs, so that a vehicle's
+    GCS-loss failsafe does not fire once `run` has exited. Yields the heartbeats sent (one
+    count in a list)."""
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+    sent = [0]
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(
+        asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0)
+    )
+    addrs = [(swarm.cfg.host, port) for port in swarm.ports.values()]
+
+    async def beat() -> None:
+        while True:
+            frame = mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+            ).pack(mav)
+            for a in addrs:
+                transport.sendto(frame, a)
+            sent[0] += 1
+            await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=60.0)
+
+    task = asyncio.create_task(beat())
+    try:
+        yield sent
+    finally:
+        transport.close()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task

@@ -19,7 +19,7 @@ from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 from gcs_alliance.record.run import RunData, read_run
 from gcs_alliance.sim.engine import simulate
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import ROOT
+from tests.e2e.conftest import ROOT, other_gcs
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -50,7 +50,9 @@ def copters() -> Mission:
 async def _fly_and_hold(mission: Mission, out: Path, autopilot: str) -> CopterFlight:
     """As demo's fly_on_mock, but the swarm stays up after the flight for the hold check."""
     cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
-    async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm:
+    # another ground station (as QGC) keeps its heartbeat going: the default GCS-loss failsafe
+    # would otherwise take the vehicles 5 s after `run` exits
+    async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm, other_gcs(swarm):
         urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
         options = FlightOptions(
             urls=urls,

@@ -1,6 +1,7 @@
 """The end of a `run` in hold against the mock's two personalities: 40 s of vehicle time after
 the mission, every vehicle still hovers armed where it stopped, at its altitude (ArduPilot
-GUIDED with a position-hold target, PX4 AUTO.LOITER; never LOITER). The mission is cut short
+GUIDED with a position-hold target, PX4 AUTO.LOITER; never LOITER), with the GCS-loss failsafe
+on and another ground station's heartbeat going, as QGC's would. The mission is cut short
 by its ``max_time_s``, so this is the incomplete-mission end; ``on_done: hold`` is the same
 role (``orchestrator/flight.py``)."""
 
@@ -17,7 +18,7 @@ from gcs_alliance.mission import load_mission
 from gcs_alliance.orchestrator import fly_mission
 from gcs_alliance.orchestrator.options import FlightOptions
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import FLIGHT_TIMEOUT_S, ROOT, SPEEDUP
+from tests.e2e.conftest import FLIGHT_TIMEOUT_S, ROOT, SPEEDUP, other_gcs
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -30,10 +31,12 @@ async def test_on_done_hold_hovers_armed_for_40_vehicle_seconds(
 ) -> None:
     m = load_mission(SMALL)
     flight = m.flight.model_copy(update={"on_done": "hold"})
-    # no GCS-loss failsafe: it would take over once `run` has exited and its network is gone
-    m = m.model_copy(update={"flight": flight, "max_time_s": 60.0, "failsafe": None})
+    # the mission's GCS-loss failsafe stays on: the hold lasts because another ground station
+    # (as QGC would) keeps its heartbeat going after `run` has exited
+    m = m.model_copy(update={"flight": flight, "max_time_s": 60.0})
+    assert m.failsafe is not None
     cfg = SwarmConfig.from_mission(m, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
-    async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm:
+    async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm, other_gcs(swarm) as beats:
         urls = tuple(swarm.urls(s)["pymavlink"] for s in m.sysids)
         options = FlightOptions(
             urls=urls, out_dir=tmp_path, discover_timeout_s=20.0, climb_timeout_s=60.0
@@ -42,6 +45,7 @@ async def test_on_done_hold_hovers_armed_for_40_vehicle_seconds(
         said: list[str] = []
         result = await fly_mission(m, options, say=said.append)
         assert not result.completed and "vehicles: hold" in " ".join(said), said
+        assert any("hold while a ground station's heartbeat reaches them" in x for x in said)
         # stopped: each vehicle brakes from its speed (an orbit, a cruise) and settles
         t_stop = swarm.sim_time + 60.0
         while np.linalg.norm(swarm.true_state().velocities, axis=1).max() > 0.2:
@@ -60,3 +64,5 @@ async def test_on_done_hold_hovers_armed_for_40_vehicle_seconds(
         assert all(swarm.vehicle(s).armed for s in m.sysids)
         assert worst.max() < 3.0, f"drifted up to {worst.max():.1f} m while holding"
         assert np.all(-st.positions[:, 2] > 0.8 * m.flight.altitude_m)  # still in the air
+        assert beats[0] >= 80  # the other GCS beat all along (2 per sim s, > 40 sim s)
+        assert all(swarm.counters(s)["gcs_failsafes"] == 0 for s in m.sysids)
