@@ -44,8 +44,11 @@ from sitl_mock.vehicle import BATTERY_ENDURANCE_S, SimContext, Vehicle
 
 #: Checks that need not run every step (loiter timers, failsafes, upload resends), per sim s.
 SLOW_TICK_HZ = 5.0
-#: A loop that falls this far behind its wall schedule stops trying to catch up.
-MAX_CATCH_UP_S = 0.5
+#: A loop that falls behind its wall schedule catches up at most this much sim time (s) in a
+#: burst, the rest is lag: a host that stalls the process (a loaded machine) must not compress
+#: vehicle time, or at 20x a 0.3 s stall would be 6 s of sim time without the ground station's
+#: heartbeat, past a 5 s GCS-loss failsafe, whatever the ground station did.
+MAX_CATCH_UP_SIM_S = 1.0
 #: Counters every vehicle reports (0 until they happen); see docs/sitl-mock.md.
 COUNTER_NAMES = (
     "rx_datagrams", "rx_bytes", "rx_frames", "rx_good_bytes", "rx_bad_crc", "rx_bad_frames",
@@ -476,6 +479,7 @@ class Swarm:
         cfg = self.cfg
         dt = 1.0 / cfg.sim_rate_hz
         wall_dt = self._wall(dt)
+        catch_up_s = self._wall(MAX_CATCH_UP_SIM_S)
         wall0 = loop.time()
         slow_every = max(1, round(cfg.sim_rate_hz / SLOW_TICK_HZ))
         next_expiry = time.monotonic() + 1.0
@@ -483,9 +487,9 @@ class Swarm:
         while True:
             if wall_dt > 0:
                 delay = wall0 + (k + 1) * wall_dt - loop.time()
-                if delay < -MAX_CATCH_UP_S:
-                    self.lag_s += -delay - MAX_CATCH_UP_S
-                    wall0 += -delay - MAX_CATCH_UP_S
+                if delay < -catch_up_s:
+                    self.lag_s += -delay - catch_up_s
+                    wall0 += -delay - catch_up_s
                 await asyncio.sleep(max(delay, 0.0))
             else:
                 await asyncio.sleep(0)

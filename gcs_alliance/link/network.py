@@ -58,6 +58,8 @@ MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 #: a source that sent nothing for this long loses its parser (and its answers, on udpin)
 PEER_IDLE_S = 30.0
+#: The heartbeat task looks at ``Network.heartbeat_hz`` again at least this often (wall s).
+HEARTBEAT_RECHECK_S = 0.05
 _UNKNOWN: Any = object()  # the dispatch table's "not in the dialect"
 
 
@@ -520,9 +522,20 @@ class Network:
         return msgs.heartbeat()
 
     async def _heartbeats(self) -> None:
+        """Our HEARTBEAT at ``heartbeat_hz``, which may change at any time (the failsafe's
+        pace follows the vehicles' clock): it is looked at again at least every
+        :data:`HEARTBEAT_RECHECK_S`, so that a rate raised from 1 Hz to 40 Hz takes effect at
+        once, not after the 1 s sleep begun at the old rate (20 s of a 20x mock's clock: its
+        GCS-loss failsafe fired)."""
         hb = self._heartbeat
+        clock = asyncio.get_running_loop().time
+        last = clock()
         while True:
-            await asyncio.sleep(1.0 / max(self.heartbeat_hz, 1e-3))
+            period = 1.0 / max(self.heartbeat_hz, 1e-3)
+            await asyncio.sleep(max(0.0, min(last + period - clock(), HEARTBEAT_RECHECK_S)))
+            if clock() - last < 1.0 / max(self.heartbeat_hz, 1e-3) - 1e-9:
+                continue
+            last = clock()
             for link in self._links:
                 link.offer("HEARTBEAT", hb)
 

@@ -5,7 +5,8 @@ A vehicle counts its GCS-loss timeout in its own clock and (ArduPilot, PX4) only
 resets it. Our heartbeat is sent in wall time, so against a simulator 20 times faster than real
 time a 1 Hz heartbeat is one every 20 of the vehicle's seconds, beyond any timeout:
 :func:`pace_heartbeats` measures the vehicles' clock rate (``time_boot_ms`` against the receive
-time) and keeps the heartbeat at :data:`HEARTBEATS_PER_VEHICLE_S` of the fastest vehicle's
+time; until that spans enough, the clock guard's own estimate, there from the vehicle's first
+frames) and keeps the heartbeat at :data:`HEARTBEATS_PER_VEHICLE_S` of the fastest vehicle's
 clock.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import math
 from collections.abc import Iterable
 
 from gcs_alliance.fleet.state import VehicleKey
@@ -134,6 +136,9 @@ async def pace_heartbeats(net: Network, keys: Iterable[VehicleKey]) -> None:
             while h and h[-1][0] - h[0][0] > PACE_WINDOW_S:
                 h.popleft()
             r = clock_rate(h)
+            g = v.guard.rate  # the clock guard's estimate, there from the first frames on
+            if r is None and math.isfinite(g) and g > 0:
+                r = g
             if r is not None:
                 rates.append(r)
         if rates:
