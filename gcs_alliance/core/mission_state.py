@@ -226,6 +226,12 @@ def dist(a: FloatArray | tuple[float, float], b: FloatArray | tuple[float, float
     return float(math.hypot(a[0] - b[0], a[1] - b[1]))
 
 
+def heading_to(idx: Index, members: tuple[int, ...], target: tuple[float, float]) -> float:
+    """The direction (rad from north) from the members' centroid to ``target``."""
+    c = idx.pos(members).mean(axis=0)
+    return float(math.atan2(target[1] - c[1], target[0] - c[0]))
+
+
 def elect(plan: MissionPlan, idx: Index, members: tuple[int, ...]) -> int:
     """ICCM (docs/algorithm.md §7) over the members' current positions; returns the leader's
     sysid."""

@@ -40,6 +40,7 @@ from gcs_alliance.core.mission_state import (
     elect,
     event,
     form,
+    heading_to,
     obj_name,
 )
 
@@ -251,7 +252,7 @@ def _repair(
                 alliances[c] = rest or replace(alliances[c], members=(), offsets=())
             members = a.members + tuple(m for m, _ in recruits)
             spec = plan.objectives[a.objective].formation
-            offsets, leader = form(plan, idx, members, spec, _heading_to(idx, members, target))
+            offsets, leader = form(plan, idx, members, spec, heading_to(idx, members, target))
             alliances[n] = replace(a, members=members, offsets=offsets, leader=leader)
             events.append(
                 event(
@@ -281,11 +282,6 @@ def _repair(
                 )
             )
     return replace(state, alliances=tuple(a for a in alliances if a.members))
-
-
-def _heading_to(idx: Index, members: tuple[int, ...], target: tuple[float, float]) -> float:
-    c = idx.pos(members).mean(axis=0)
-    return float(math.atan2(target[1] - c[1], target[0] - c[0]))
 
 
 # --- objectives and partition --------------------------------------------------------------
@@ -410,7 +406,7 @@ def _partition(
     for k in chosen:
         obj = plan.objectives[k]
         members = tuple(sorted(m for m, kk in taken.items() if kk == k))
-        heading = _heading_to(idx, members, obj.position)
+        heading = heading_to(idx, members, obj.position)
         offsets, leader = form(plan, idx, members, obj.formation, heading)
         layer += 1
         alliances.append(

@@ -30,6 +30,7 @@ from gcs_alliance.core.phases import (
     ObjectiveSpec,
     add_objective,
 )
+from gcs_alliance.core.readmit import readmit
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.state import FleetArrays, VehicleKey
@@ -38,6 +39,7 @@ from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
+from gcs_alliance.orchestrator.lifecycle import Lives
 from gcs_alliance.orchestrator.options import (
     REFRESH_GAP_PERIODS,
     FlightOptions,
@@ -144,6 +146,10 @@ class ControlLoop:
         self._state: MissionState | None = None
         self.last_snapshot: FleetSnapshot | None = None  # the last tick's (for the UI)
         self.last_down: np.ndarray | None = None
+        # Each vehicle's life (orchestrator/lifecycle.py), made when the loop starts; a PX4
+        # vehicle re-admitted is asked for OFFBOARD one second (vehicle time) later.
+        self.lives: Lives | None = None
+        self._offboard_at: dict[int, float] = {}
 
     # --- operator hooks ---------------------------------------------------------------------
 
@@ -243,9 +249,17 @@ class ControlLoop:
         if len(self._ready) >= self._need:
             self._telemetry.set()
 
+    def _on_status(self, msg: Any, link: Any) -> None:
+        row = self._row.get((link.id, msg.get_srcSystem()))
+        if row is not None and self.lives is not None and not self.paused:
+            self.lives.on_status(row, self._last_tick_t)
+
     async def run(self) -> Tick:
         kinds = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
         unsubscribe = [self.net.on_message(k, self._poke) for k in kinds]
+        unsubscribe += [
+            self.net.on_message(k, self._on_status) for k in ("HEARTBEAT", "EXTENDED_SYS_STATE")
+        ]
         try:
             async with asyncio.TaskGroup() as tg:
                 return await self._loop(tg)
@@ -279,6 +293,17 @@ class ControlLoop:
         arrays = net.fleet.snapshot(self.keys, net.now())
         base = arrays.vehicle_time.copy()  # each vehicle's own clock at mission time 0
         self._base = base.tolist()
+        o = self.options
+        self.lives = Lives(
+            net,
+            self.keys,
+            altitude_m=self.plan.altitude,
+            stale_after_s=net.config.stale_after_s,
+            lost_after_s=o.vehicle_lost_after_s,
+            climb_timeout_s=o.climb_timeout_s,
+            log=self.log_event,
+            spawn=tg.create_task,
+        )
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:
             return await self._ticks(tg, base)
@@ -319,8 +344,14 @@ class ControlLoop:
                 self.stats.skipped_ticks += behind
                 next_t += behind * dt
             t = round(next_t, 9)
+            lives = self.lives
+            assert lives is not None
+            lives.observe_tick(t, mission_t, fleet_t, arrays.fresh)
+            lives.out[sorted(lives.prepared)] = False  # prepared again: re-admitted below
             snap, sample_t = self._snapshot_at(t, base, arrays)
             alive = snap.alive
+            if state is not None:
+                state = self._readmit(state, snap, t)
             tick = control_tick(self.plan, self.gains, state, snap, dt, self.v_min)
             state = self._state = tick.state
             self._last_tick, self._last_tick_t = tick, t
@@ -335,6 +366,7 @@ class ControlLoop:
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
             self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
+            self._flown(tick, t, tg)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
@@ -354,6 +386,38 @@ class ControlLoop:
             if tick.decision.finished:
                 return tick
             next_t += dt
+
+    def _readmit(self, state: MissionState, snap: FleetSnapshot, t: float) -> MissionState:
+        """Vehicles alive again in ``snap`` that the phase machine had lost (prepared again
+        after their life cycle took them out, or back within the lost threshold) are taken
+        back by the core's rule (``core/readmit.py``), with its events."""
+        lives = self.lives
+        assert lives is not None
+        for i in np.flatnonzero(snap.alive & ~self._released).tolist():
+            sysid = int(self.sysids[i])
+            if sysid in state.lost:
+                state, events = readmit(self.plan, state, snap, sysid)
+                for e in events:
+                    self.log_event(e)
+            if i in lives.prepared:
+                lives.admitted(i, t)
+                if lives.px4[i]:
+                    self._offboard_at[i] = t + 1.0
+        return state
+
+    def _flown(self, tick: Tick, t: float, tg: asyncio.TaskGroup) -> None:
+        """The life cycle learns which vehicles the loop flies now; a PX4 vehicle re-admitted a
+        second ago is asked for OFFBOARD (its setpoints have streamed since)."""
+        lives = self.lives
+        assert lives is not None
+        flown = (tick.decision.guidance.alliance >= 0) & ~lives.out & ~lives.in_formation
+        if flown.any():
+            lives.in_formation |= flown
+            lives.observe(t, np.flatnonzero(flown).tolist())
+        for i, at in list(self._offboard_at.items()):
+            if t >= at:
+                del self._offboard_at[i]
+                tg.create_task(self.net.commands.set_mode(self.keys[i], "OFFBOARD"))
 
     def _rebase_rebooted(self, base: np.ndarray, arrays: FleetArrays) -> None:
         """A vehicle whose clock guard saw a reboot (its ``time_boot_ms`` started again) gets a
@@ -409,6 +473,8 @@ class ControlLoop:
         )
         if self._released.any():
             alive = alive & ~self._released
+        if self.lives is not None and self.lives.out.any():
+            alive = alive & ~self.lives.out  # left, lost, rebooted, back: not ours to fly now
         return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
 
     async def _refresher(self, base: np.ndarray) -> None:

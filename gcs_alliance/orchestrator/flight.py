@@ -21,6 +21,7 @@ from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.lifecycle import Life
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
 from gcs_alliance.link.bandwidth import LinkPlan
 from gcs_alliance.link.network import Network, NetworkConfig
@@ -163,9 +164,9 @@ async def _fly(
             plan = serial_link_plan(mission, options, plan.baud, seen)
             link.telemetry_hz, plans[link_id] = plan.telemetry, plan
             say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
-    await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
     # Our heartbeat at >= 1 Hz of the vehicles' clock, before any failsafe is armed.
     net.spawn(pace_heartbeats(net, keys))
+    await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
     own = mission.failsafe is not None
     mission = with_default_failsafe(
         mission, fallback=options.upload_fallback, enabled=options.default_failsafe
@@ -189,6 +190,7 @@ async def _fly(
     stats = FlightStats(wall_start=time.perf_counter())
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False
+    loop: ControlLoop | None = None
     try:
         await preflight(
             net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
@@ -214,19 +216,21 @@ async def _fly(
             f"mission {'complete' if completed else 'ended: ' + last.decision.phase.value}; "
             f"vehicles: {action if completed else 'hold'}"
         )
-        await _end(net, keys, action if completed else "hold")
+        await _end(net, _ours(keys, loop), action if completed else "hold")
         if note := after_run_note(mission, action if completed else "hold"):
             say(note)
     except BaseException as exc:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         commanded: dict[VehicleKey, str] = {}
+        ours = _ours(keys, loop)
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                commanded = await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
+                commanded = await asyncio.shield(net.commands.set_role_mode(ours, "brake"))
         # The record survives (issue 11, item 8): the reason, what each vehicle was told.
         reason = _abort_reason(exc)
         for k in keys:
-            say(f"vehicle {k.sysid}: commanded brake/hold: {commanded.get(k, 'no answer')}")
+            ack = commanded.get(k, "no answer") if k in ours else "not commanded (it left)"
+            say(f"vehicle {k.sysid}: commanded brake/hold: {ack}")
         try:
             _finish(net, options, stats, writer, False, failure=reason, commanded=commanded)
         except Exception:  # nothing recorded yet (a preflight refusal): the reason alone
@@ -249,6 +253,15 @@ async def _fly(
         stats.wall_end = time.perf_counter()
         writer.close()
     return _finish(net, options, stats, writer, completed)
+
+
+def _ours(keys: list[VehicleKey], loop: ControlLoop | None) -> list[VehicleKey]:
+    """The vehicles the end (or the brake) commands: not those that left the formation
+    (fleet/lifecycle.py): whoever took them (a pilot, another GCS, the autopilot) keeps them."""
+    lives = None if loop is None else loop.lives
+    if lives is None:
+        return keys
+    return [k for k, s in zip(keys, lives.states, strict=True) if s is not Life.LEFT]
 
 
 def _abort_reason(exc: BaseException) -> str:

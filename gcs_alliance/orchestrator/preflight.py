@@ -179,3 +179,44 @@ async def _wait_altitude(
             f"within {timeout_s:g} s"
         )
     say(f"all {len(keys)} vehicle(s) at {0.9 * altitude_m:.0f} m or more")
+
+
+async def prepare_again(
+    net: Network, key: VehicleKey, altitude_m: float, *, climb_timeout_s: float = 120.0
+) -> list[str]:
+    """A vehicle that is back (fleet/lifecycle.py) made ready for the formation again, doing only
+    what it needs, judged on a HEARTBEAT that came after the call: ArduPilot GUIDED (PX4 HOLD,
+    until the control loop asks for OFFBOARD), arm, and take off if it is on the ground.
+    Returns the steps taken; raises
+    :class:`PreflightError` naming the step and the answer."""
+    v = net.fleet.get(key)
+    # The mode and armed bit of now, not of before a link drop: a HEARTBEAT received from here on
+    since = net.now()
+    if await wait_until(net, [key], lambda k: v.rx.get("HEARTBEAT", -1.0) > since, VERIFY_WAIT_S):
+        raise PreflightError(f"vehicle {key.sysid}: no heartbeat within {VERIFY_WAIT_S:g} s")
+    steps: list[str] = []
+    mode = "HOLD" if v.autopilot == MAV_AUTOPILOT_PX4 else "GUIDED"
+    if v.mode not in (mode, "OFFBOARD", "TAKEOFF"):
+        steps.append(f"{v.mode} -> {mode}")
+        failures = await _each(
+            net,
+            [key],
+            lambda k: net.commands.set_mode(k, mode),
+            lambda k: net.fleet.get(k).mode == mode,
+        )
+        if failures:
+            raise PreflightError(_describe(failures))
+    if not v.armed:
+        steps.append("arm")
+        failures = await _each(net, [key], net.commands.arm, lambda k: net.fleet.get(k).armed)
+        if failures:
+            raise PreflightError(_describe(failures))
+    if -net.fleet.snapshot([key], net.now()).down[0] < 1.0:
+        steps.append(f"take off to {altitude_m:g} m")
+        failures = await _each(
+            net, [key], lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+        )
+        if failures:
+            raise PreflightError(_describe(failures))
+        await _wait_altitude(net, [key], altitude_m, climb_timeout_s, lambda _: None)
+    return steps

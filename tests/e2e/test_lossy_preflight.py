@@ -8,14 +8,24 @@ from pathlib import Path
 
 import pytest
 
-from tests.e2e.conftest import fly_on_swarm, paper
+from tests.e2e.conftest import SPEEDUP, fly_on_swarm, paper
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 
 def test_preflight_and_mission_complete_at_30_percent_loss(tmp_path: Path) -> None:
+    # The mock runs SPEEDUP times faster than real time, and ArduCopter's mission upload gives
+    # up 8 s of *vehicle* time after the last item: the default 1.0 s (wall) resend is 20 s of
+    # vehicle time here, too late to help. 0.2 s x 12 is the same resend every ~4 vehicle
+    # seconds a real vehicle would see from the default at 1x, with margin for 30 % loss.
     result, _ = asyncio.run(
-        fly_on_swarm(paper(), tmp_path / "run", setup=lambda sw: sw.faults(None).set(loss=0.3))
+        fly_on_swarm(
+            paper(),
+            tmp_path / "run",
+            setup=lambda sw: sw.faults(None).set(loss=0.3),
+            command_timeout_s=4.0 / SPEEDUP,
+            command_attempts=12,
+        )
     )
     assert result.completed, result.summary.get("failure")
     assert result.summary["min_separation_m"] > 6.0

@@ -1,0 +1,200 @@
+"""Each vehicle's life cycle while the control loop flies (issue 11, item 1): the pure machine of
+``fleet/lifecycle.py`` fed from the fleet's telemetry, its transitions as events, which vehicles
+are out, and the preparation of one that is back (docs/ground-station.md "A vehicle's life").
+
+Health is the worse of two clocks: the link layer's (heartbeat and position receive times, wall)
+and the vehicle's own (its last position's mission time behind the fleet's by ``stale_after_s``
+or ``lost_after_s`` of vehicle time), so that a link drop is seen in vehicle time against a
+simulator running 20 times faster as against a real vehicle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import numpy as np
+
+from gcs_alliance.core.health import LinkHealth
+from gcs_alliance.core.phases import Event
+from gcs_alliance.errors import GcsAllianceError
+from gcs_alliance.fleet.lifecycle import Life, Reading, advance, is_out
+from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.link.network import Network
+from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, is_ready, prepare_again
+
+Spawn = Callable[[Coroutine[Any, Any, None]], object]
+_ORDER = {LinkHealth.OK: 0, LinkHealth.STALE: 1, LinkHealth.LOST: 2}
+
+
+class Lives:
+    """The life of every vehicle of the loop, by row of ``keys``."""
+
+    def __init__(
+        self,
+        net: Network,
+        keys: list[VehicleKey],
+        *,
+        altitude_m: float,
+        stale_after_s: float,
+        lost_after_s: float,
+        climb_timeout_s: float,
+        log: Callable[[Event], None],
+        spawn: Spawn,
+    ) -> None:
+        self.net, self.keys = net, keys
+        self.altitude_m, self.climb_timeout_s = altitude_m, climb_timeout_s
+        self.stale_after_s, self.lost_after_s = stale_after_s, lost_after_s
+        self._log, self._spawn = log, spawn
+        n = len(keys)
+        self.states = [Life.SEEN] * n
+        self._guards = [net.fleet.get(k).guard for k in keys]
+        self._reboots = [g.reboots for g in self._guards]
+        #: flown by the loop (the orchestrator sets it); out: no setpoints, lost to the core
+        self.in_formation = np.zeros(n, dtype=bool)
+        self.out = np.zeros(n, dtype=bool)
+        self.px4 = [net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4 for k in keys]
+        #: PX4 rows whose OFFBOARD the loop has not seen yet (HOLD and TAKEOFF count as ours)
+        self.awaiting_offboard = {i for i, p in enumerate(self.px4) if p}
+        self._preparing: set[int] = set()
+        #: rows prepared again and not yet re-admitted (the loop takes them at its next tick)
+        self.prepared: set[int] = set()
+        # per row: the last position's mission time, and the fleet's (set at each tick)
+        self.sample_t = np.full(n, np.nan)
+        self.fleet_t = 0.0
+        self._status: list[object] = [None] * n  # what on_status last saw of each row
+
+    def _guided(self, i: int, mode: str) -> bool:
+        if not self.px4[i]:
+            return mode == "GUIDED"
+        if mode == "OFFBOARD":
+            self.awaiting_offboard.discard(i)
+            return True
+        return i in self.awaiting_offboard and mode in ("HOLD", "TAKEOFF")
+
+    def _health(self, i: int, now: float) -> LinkHealth:
+        """The worse of the link's health (wall) and the vehicle clock's (its last position's
+        age in vehicle time behind the fleet's)."""
+        link = self.net.fleet.get(self.keys[i]).health(now)
+        age = self.fleet_t - self.sample_t[i]  # NaN before any position: the link's word
+        own = LinkHealth.OK
+        if age > self.lost_after_s:
+            own = LinkHealth.LOST
+        elif age > self.stale_after_s:
+            own = LinkHealth.STALE
+        return link if _ORDER[link] >= _ORDER[own] else own
+
+    def observe_tick(
+        self, t: float, mission_t: np.ndarray, fleet_t: float, fresh: np.ndarray
+    ) -> None:
+        """At a tick: each row's last position's mission time ``mission_t`` (n,) and the fleet's
+        ``fleet_t``; step the rows whose life may move (not flying in the formation, not
+        ``fresh``, behind in vehicle time, or rebooted); the others move on their heartbeat
+        (:meth:`on_status`)."""
+        self.sample_t, self.fleet_t = mission_t, fleet_t
+        with np.errstate(invalid="ignore"):
+            behind = (fleet_t - mission_t) > self.stale_after_s
+        flying = np.fromiter(
+            (s is Life.IN_FORMATION for s in self.states), dtype=bool, count=len(self.states)
+        )
+        rebooted = [i for i, g in enumerate(self._guards) if g.reboots != self._reboots[i]]
+        rows = set(np.flatnonzero(~flying | ~fresh | behind).tolist()) | set(rebooted)
+        if rows:
+            self.observe(t, sorted(rows))
+
+    def on_status(self, i: int, t: float) -> None:
+        """A HEARTBEAT or EXTENDED_SYS_STATE of row ``i`` came: step it if what the machine reads
+        of it (mode, armed, system status, landed state) changed."""
+        v = self.net.fleet.get(self.keys[i])
+        hb, ess = v.last.get("HEARTBEAT"), v.last.get("EXTENDED_SYS_STATE")
+        sig = (
+            None if hb is None else (hb.custom_mode, hb.base_mode, hb.system_status),
+            None if ess is None else ess.landed_state,
+        )
+        if sig != self._status[i]:
+            self._status[i] = sig
+            self.observe(t, [i])
+
+    def reading(self, i: int, now: float) -> Reading:
+        v = self.net.fleet.get(self.keys[i])
+        ess = v.message("EXTENDED_SYS_STATE")
+        mode = v.mode
+        return Reading(
+            health=self._health(i, now),
+            ready=is_ready(self.net, self.keys[i]),
+            mode=mode,
+            guided=self._guided(i, mode),
+            armed=v.armed,
+            system_status=v.system_status,
+            landed_state=None if ess is None else int(ess.landed_state),
+            reboots=self._guards[i].reboots,
+            in_formation=bool(self.in_formation[i]),
+        )
+
+    def observe(self, t: float, rows: list[int] | range | None = None) -> None:
+        """Step each row's machine on its telemetry now; log every transition as an event at
+        mission time ``t``; keep ``out`` and start the preparation of a vehicle that is back."""
+        now = self.net.now()
+        for i in range(len(self.keys)) if rows is None else rows:
+            r = self.reading(i, now)
+            for tr in advance(self.states[i], r, self._reboots[i]):
+                self._reboots[i] = r.reboots
+                self.states[i] = tr.after
+                if tr.after in (Life.LEFT, Life.LOST, Life.REBOOTED):
+                    self.prepared.discard(i)  # out again before re-admission: prepare anew
+                sysid = self.keys[i].sysid
+                self._log(
+                    Event(
+                        t,
+                        f"life_{tr.after.value}",
+                        f"vehicle {sysid}: {tr.after.value} ({tr.reason})",
+                        {"sysid": sysid, "from": tr.before.value, "reason": tr.reason},
+                    )
+                )
+            state = self.states[i]
+            if is_out(state) and i not in self.prepared:
+                self.out[i] = True
+                self.in_formation[i] = False
+            if state is Life.BACK and i not in self._preparing and i not in self.prepared:
+                self._preparing.add(i)
+                self._spawn(self._prepare(i))
+
+    def admitted(self, i: int, t: float) -> None:
+        """The loop flies row ``i`` again (re-admitted to an alliance by the core)."""
+        self.prepared.discard(i)
+        self.out[i] = False
+        self.in_formation[i] = True
+        if self.px4[i]:
+            self.awaiting_offboard.add(i)
+        self.observe(t, [i])
+
+    async def _prepare(self, i: int) -> None:
+        key = self.keys[i]
+        try:
+            steps = await prepare_again(
+                self.net, key, self.altitude_m, climb_timeout_s=self.climb_timeout_s
+            )
+        except (GcsAllianceError, TimeoutError) as exc:
+            self.states[i] = Life.LEFT
+            self._log(
+                Event(
+                    self.fleet_t,
+                    "life_left",
+                    f"vehicle {key.sysid}: left (preparation failed: {exc})",
+                    {"sysid": key.sysid, "from": "back", "reason": f"preparation failed: {exc}"},
+                )
+            )
+            return
+        finally:
+            self._preparing.discard(i)
+        if self.states[i] is Life.BACK:
+            self.prepared.add(i)
+            what = ", ".join(steps) or "nothing to do"
+            self._log(
+                Event(
+                    self.fleet_t,
+                    "life_prepared",
+                    f"vehicle {key.sysid}: prepared again ({what})",
+                    {"sysid": key.sysid, "steps": steps},
+                )
+            )

@@ -1,0 +1,226 @@
+"""Issue 11 acceptance, item 1 (each vehicle's life), over real UDP against the mock with our
+own injecting proxy (tests/e2e/proxy.py) between `run` and the vehicles:
+
+- mid-mission, one forward-jumped time_boot_ms frame, 5 inf and 5 NaN positions (vehicle 5), a
+  20 s link drop (vehicle 3, whose GCS-loss failsafe brakes it meanwhile) and a reboot
+  (vehicle 1): the mission completes, no non-finite setpoint is sent, min separation > 6 m, and
+  both 3 and 1 are prepared again, re-admitted and in the final formation;
+- a vehicle switched to RTL by another client mid-task: ``life_left`` at once, the phase
+  machine takes it out in the next tick (alliance repaired or short), and no setpoint is sent
+  to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import socket
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.core.phases import Event
+from gcs_alliance.link.tlog import read_records
+from gcs_alliance.mission import Mission, load_mission
+from gcs_alliance.mission.model import Failsafe
+from gcs_alliance.orchestrator import fly_mission
+from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
+from gcs_alliance.record.run import read_run
+from sitl_mock import Swarm, SwarmConfig
+from tests.e2e.conftest import FLIGHT_TIMEOUT_S, ROOT, SPEEDUP
+from tests.e2e.proxy import VehicleProxy
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+OnEvent = Callable[[Any, dict[int, VehicleProxy], Event], None]
+COPTERS = ROOT / "configs" / "copters_five.yaml"
+
+
+def copters() -> Mission:
+    return load_mission(COPTERS)
+
+
+async def _fly(
+    mission: Mission,
+    out: Path,
+    proxied: tuple[int, ...],
+    on_event: OnEvent,
+    on_tick: Callable[[Any, float], None] | None = None,
+) -> tuple[FlightResult, Any, dict[int, VehicleProxy]]:
+    """Fly ``mission`` on the mock, the vehicles of ``proxied`` through a proxy each;
+    ``on_event(swarm, proxies, event)`` sees every event, ``on_tick(loop, t)`` every tick."""
+    loops: list[Any] = []
+    cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot="ardupilot", base_port=0)
+    async with (
+        asyncio.timeout(FLIGHT_TIMEOUT_S),
+        Swarm(cfg) as swarm,
+        contextlib.AsyncExitStack() as stack,
+    ):
+        proxies = {s: await stack.enter_async_context(VehicleProxy(swarm, s)) for s in proxied}
+        urls = tuple(
+            proxies[s].url if s in proxies else swarm.urls(s)["pymavlink"] for s in mission.sysids
+        )
+        options = FlightOptions(
+            urls=urls,
+            out_dir=out,
+            discover_timeout_s=20.0,
+            climb_timeout_s=60.0,
+            position_source="local",
+            geodesy="flat",
+        )
+        result = await fly_mission(
+            mission,
+            options,
+            on_event=lambda e: on_event(swarm, proxies, e),
+            on_tick=None if on_tick is None else (lambda t, _: on_tick(loops[0], t)),
+            on_loop=lambda loop: loops.append(loop) if loop is not None else None,
+        )
+        return result, swarm, proxies
+
+
+def _setpoints(tlog: Path) -> list[tuple[float, Any]]:
+    """(tlog time s, message) of every frame in the tlog, in order."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    out = []
+    for t_us, frame in read_records(tlog):
+        for m in parser.parse_buffer(bytes(frame)) or []:
+            out.append((t_us * 1e-6, m))
+    return out
+
+
+def _kinds(run: Any, sysid: int, prefix: str = "life_") -> list[str]:
+    return [
+        e["kind"] for e in run.events if e["kind"].startswith(prefix) and e.get("sysid") == sysid
+    ]
+
+
+def _bad_frames(proxy: VehicleProxy) -> None:
+    vt = int(proxy.swarm.vehicle(proxy.sysid).time_boot_ms())
+    proxy.forge(mavlink.MAVLink_local_position_ned_message(4_000_000_000, 0, 0, -50, 0, 0, 0))
+    for bad in [math.inf] * 5 + [math.nan] * 5:
+        proxy.forge(mavlink.MAVLink_local_position_ned_message(vt, bad, bad, bad, 0, 0, 0))
+
+
+def test_bad_frames_a_link_drop_and_a_reboot_mid_mission(tmp_path: Path) -> None:
+    done: dict[str, float] = {}
+
+    def inject(swarm: Any, proxies: dict[int, VehicleProxy], e: Event) -> None:
+        if e.kind == "task_started" and "drop" not in done:
+            _bad_frames(proxies[5])
+            proxies[3].drop_for(20.0)
+            done["drop"] = swarm.sim_time
+        elif e.kind == "task_started" and "reboot" not in done:
+            proxies[1].reboot()
+            done["reboot"] = swarm.sim_time
+
+    # GCS loss: BRAKE where it is (the default, its fallback route, would fly it to its
+    # objective on its own, through the formation holding there: the autopilot does not keep
+    # the separation the ground station keeps)
+    mission = copters().model_copy(update={"failsafe": Failsafe(on_gcs_loss="hold")})
+    result, _, proxies = asyncio.run(_fly(mission, tmp_path, (1, 3, 5), inject))
+    assert set(done) == {"drop", "reboot"}, done
+    s = result.summary
+    assert result.completed and s["mission_completed"], s.get("failure")
+    assert s["min_separation_m"] > 6.0
+    assert proxies[3].dropped > 0 and proxies[1].rewritten > 0 and proxies[5].forged == 11
+    run = read_run(tmp_path)
+    # 3: lost in its link drop, back when it ended, prepared again out of the failsafe's AUTO
+    life3 = _kinds(run, 3)
+    assert "life_lost" in life3 and "life_back" in life3 and "life_prepared" in life3, life3
+    prepared3 = next(e for e in run.events if e["kind"] == "life_prepared" and e["sysid"] == 3)
+    assert prepared3["steps"] == ["BRAKE -> GUIDED"], prepared3
+    # 1: rebooted, back once ready
+    life1 = _kinds(run, 1)
+    assert "life_rebooted" in life1 and "life_back" in life1, life1
+    guard = {k.split(":")[1]: v for k, v in s["gcs"]["vehicles_guard"].items()}  # link:sysid
+    assert guard["1"]["reboots"] == 1
+    # the forged frames of 5: the jumped clock an outlier, the 10 non-finite ones bad data
+    assert guard["5"]["clock_outliers"] >= 1 and guard["5"]["bad_data"] >= 10
+    # both re-admitted by the core, then flown in the formation again
+    for sysid in (1, 3):
+        readmitted = [
+            e
+            for e in run.events
+            if (e["kind"] == "vehicle_readmitted" and e["sysid"] == sysid)
+            or (e["kind"] == "alliance_repaired" and e.get("recruited") == [sysid])
+        ]
+        assert readmitted, f"vehicle {sysid} never re-admitted"
+        assert _kinds(run, sysid)[-1] == "life_in_formation", _kinds(run, sysid)
+    regrouped = next(e for e in run.events if e["kind"] == "regrouped")
+    assert sorted(regrouped["members"]) == [1, 2, 3, 4, 5]
+    # no non-finite setpoint left the ground station, and setpoints went to all five after
+    n = 0
+    for _, m in _setpoints(tmp_path / "flight.tlog"):
+        if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            n += 1
+            assert all(math.isfinite(x) for x in (m.vx, m.vy, m.vz, m.afx, m.afy, m.afz))
+    assert n > 0
+
+
+RTL = 6  # ArduCopter's custom mode
+
+
+def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Path) -> None:
+    seen: dict[str, Any] = {}
+    other = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)  # another GCS
+
+    def rtl(swarm: Any, proxies: dict[int, VehicleProxy], e: Event) -> None:
+        if e.kind == "alliance_formed" and e.data["objective"] == "B":
+            # a member of B that does not lead it
+            seen["victim"] = next(m for m in e.data["members"] if m != e.data["leader"])
+        if e.kind == "life_left" and "left_t" not in seen:
+            seen["left_t"] = e.time
+        if e.kind == "task_started" and e.data.get("objective") == "B" and "t" not in seen:
+            v = seen["victim"]
+            cmd = mavlink.MAV_CMD_DO_SET_MODE
+            msg = mavlink.MAVLink_command_long_message(v, 1, cmd, 0, 1, RTL, 0, 0, 0, 0, 0)
+            # straight to the vehicle's port from a socket of its own, as QGC would send it
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+                sock.sendto(msg.pack(other), (swarm.cfg.host, swarm.ports[v]))
+            seen["t"] = e.time
+
+    def enough(loop: Any, t: float) -> None:  # 10 s of mission time after it left: stop
+        if "left_t" in seen and t >= seen["left_t"] + 10.0:
+            loop.stop("test: seen enough")
+
+    mission = copters()
+    result, swarm, _ = asyncio.run(_fly(mission, tmp_path, (), rtl, enough))
+    assert "t" in seen, "alliance B never started its task"
+    victim = seen["victim"]
+    run = read_run(tmp_path)
+    left = next(e for e in run.events if e["kind"] == "life_left" and e["sysid"] == victim)
+    assert left["reason"] == "mode changed to RTL"
+    # the phase machine takes it out in the next tick (within one control period)
+    dt = 1.0 / mission.control.rate_hz
+    lost = next(e for e in run.events if e["kind"] == "vehicle_lost" and e["sysid"] == victim)
+    assert 0.0 <= lost["time_s"] - left["time_s"] <= dt + 1e-6
+    repaired = [
+        e
+        for e in run.events
+        if e["kind"] in ("alliance_repaired", "alliance_short", "leader_elected")
+        and abs(e["time_s"] - lost["time_s"]) < 1e-6
+    ]
+    assert repaired, "the alliance was neither repaired nor reported short"
+    # no setpoint to it after the first heartbeat that showed RTL
+    frames = _setpoints(tmp_path / "flight.tlog")
+    rtl_at = next(
+        t
+        for t, m in frames
+        if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == victim and m.custom_mode == RTL
+    )
+    late = [
+        t
+        for t, m in frames
+        if t > rtl_at
+        and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        and m.target_system == victim
+    ]
+    assert late == [], f"{len(late)} setpoints to {victim} after its RTL heartbeat"
+    assert result.summary["min_separation_m"] > 6.0
+    # nor did the end of the run command it: whoever switched it to RTL keeps it
+    assert swarm.vehicle(victim).mode.name in ("RTL", "LAND")
