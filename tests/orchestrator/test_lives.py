@@ -1,0 +1,124 @@
+"""The life cycle fed from a real Fleet (orchestrator/lifecycle.py), no sockets: the telemetry
+that moves a vehicle, when it is out, and that a vehicle back is prepared exactly once."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.core.phases import Event
+from gcs_alliance.fleet.lifecycle import Life
+from gcs_alliance.fleet.state import Fleet, FleetConfig
+from gcs_alliance.orchestrator.lifecycle import Lives
+
+GUIDED, RTL = 4, 6  # ArduCopter custom modes
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+class FakeNet:
+    """What Lives reads of a Network: the fleet, the clock, the stale threshold."""
+
+    def __init__(self) -> None:
+        self.fleet = Fleet(FleetConfig(position_source="local"))
+        self.t = 100.0
+        self.config = SimpleNamespace(stale_after_s=3.0)
+
+    def now(self) -> float:
+        return self.t
+
+
+def _telemetry(net: FakeNet, sysid: int, mode: int = GUIDED, armed: bool = True) -> None:
+    v = net.fleet.get(sysid)
+    hb = mavlink.MAVLink_heartbeat_message(2, 3, ARMED if armed else 0, mode, 4, 3)
+    v.record("HEARTBEAT", hb, net.t)
+    v.record("SYS_STATUS", mavlink.MAVLink_sys_status_message(*[0] * 13), net.t)
+    lp = mavlink.MAVLink_local_position_ned_message(int(net.t * 1000), 0, 0, -30, 0, 0, 0)
+    v.record("LOCAL_POSITION_NED", lp, net.t)
+
+
+def _lives() -> tuple[FakeNet, Lives, list[Event], list[Any]]:
+    net = FakeNet()
+    for s in (1, 2):
+        net.fleet.add(0, s, 1, ("127.0.0.1", 5760 + s), net.t)
+        _telemetry(net, s)
+    events: list[Event] = []
+    spawned: list[Any] = []
+
+    def spawn(coro: Any) -> None:
+        spawned.append(coro)
+        coro.close()  # not run: the test checks only that it was started
+
+    keys = [net.fleet.get(s).key for s in (1, 2)]
+    lives = Lives(
+        net,  # type: ignore[arg-type]
+        keys,
+        altitude_m=30.0,
+        stale_after_s=3.0,
+        lost_after_s=5.0,
+        climb_timeout_s=10.0,
+        log=events.append,
+        spawn=spawn,
+    )
+    return net, lives, events, spawned
+
+
+def _flying(net: FakeNet, lives: Lives, t: float) -> None:
+    lives.observe_tick(t, np.array([t, t]), t, np.array([True, True]))
+    lives.in_formation[:] = True
+    lives.observe(t, [0, 1])
+
+
+def test_start_to_formation_then_a_mode_change_by_someone_else_is_out_at_once() -> None:
+    net, lives, events, spawned = _lives()
+    _flying(net, lives, 0.0)
+    assert lives.states == [Life.IN_FORMATION] * 2
+    kinds = [e.kind for e in events if e.data["sysid"] == 1]
+    assert kinds == ["life_ready", "life_guided", "life_in_formation"]
+    events.clear()
+    # another GCS switched 2 to RTL: the heartbeat alone takes it out, before any tick
+    _telemetry(net, 2, mode=RTL)
+    lives.on_status(1, 3.2)
+    assert lives.states[1] is Life.LEFT and lives.out[1] and not lives.in_formation[1]
+    (e,) = events
+    assert (e.kind, e.time, e.data["reason"]) == ("life_left", 3.2, "mode changed to RTL")
+    # the same heartbeat again changes nothing (and is not read again)
+    lives.on_status(1, 3.3)
+    assert len(events) == 1
+    # put back in GUIDED by the operator: back, and one preparation started
+    _telemetry(net, 2, mode=GUIDED)
+    assert spawned == []
+    lives.on_status(1, 9.0)
+    assert lives.states[1] is Life.BACK and lives.out[1]
+    assert len(spawned) == 1
+
+
+def test_a_link_drop_in_vehicle_time_is_stale_then_lost_then_back_and_prepared_once() -> None:
+    net, lives, events, spawned = _lives()
+    _flying(net, lives, 0.0)
+    events.clear()
+    # vehicle 2's last position stays at mission time 10 while the fleet's goes on
+    for t in (10.0, 13.5, 15.5, 16.0):
+        lives.observe_tick(t, np.array([t, 10.0]), t, np.array([True, True]))
+    assert [e.kind for e in events] == ["life_stale", "life_lost"]
+    assert lives.out[1] and not lives.out[0]
+    # its link is back: fresh samples
+    lives.observe_tick(36.0, np.array([36.0, 36.0]), 36.0, np.array([True, True]))
+    assert lives.states[1] is Life.BACK and events[-1].data["reason"] == "link restored"
+    lives.observe_tick(36.1, np.array([36.1, 36.1]), 36.1, np.array([True, True]))
+    assert len(spawned) == 1  # prepared once, not at every tick
+    # prepared: the loop re-admits it, and it is in the formation again
+    lives.prepared.add(1)
+    lives.admitted(1, 37.0)
+    assert lives.states[1] is Life.IN_FORMATION and not lives.out[1]
+
+
+def test_a_reboot_is_out_until_prepared_even_when_it_looks_ready() -> None:
+    net, lives, events, spawned = _lives()
+    _flying(net, lives, 0.0)
+    net.fleet.get(1).guard.reboots += 1
+    lives.observe_tick(5.0, np.array([5.0, 5.0]), 5.0, np.array([True, True]))
+    assert [e.kind for e in events[-2:]] == ["life_rebooted", "life_back"]
+    assert lives.out[0] and len(spawned) == 1
