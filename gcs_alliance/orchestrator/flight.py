@@ -15,12 +15,14 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import json
 import math
 import time
 from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.lifecycle import Life
 from gcs_alliance.fleet.modes import role_mode
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey, VehicleRef
 from gcs_alliance.link.bandwidth import LinkPlan
@@ -30,7 +32,15 @@ from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.protocol import prepare_failsafe
+from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
+from gcs_alliance.orchestrator.failsafe import (
+    after_run_note,
+    describe_failsafe,
+    pace_heartbeats,
+    set_gcs_loss_params,
+    with_default_failsafe,
+)
 from gcs_alliance.orchestrator.networks import open_networks
 from gcs_alliance.orchestrator.options import (
     SETPOINT,
@@ -70,7 +80,35 @@ def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
         position_source=options.position_source,
         geodesy=options.geodesy,
         signing_key=options.signing_key,
+        command_timeout_s=options.command_timeout_s,
+        command_attempts=options.command_attempts,
     )
+
+
+async def _ensure_telemetry(
+    net: Network, keys: list[VehicleKey], say: Say, rounds: int = 3
+) -> None:
+    """Ask every vehicle for the loop's telemetry rates again until each accepted them (the
+    request made at discovery may go unanswered on a lossy link); a vehicle that never
+    answers is said, not fatal (it keeps its default rates)."""
+    if not net.config.request_telemetry or not net.config.telemetry_hz:
+        return
+    pending = list(keys)
+    for _ in range(rounds):
+        results = await asyncio.gather(*(net.commands.request_telemetry(k) for k in pending))
+        pending = [
+            k for k, r in zip(pending, results, strict=True) if set(r.values()) != {"ACCEPTED"}
+        ]
+        if not pending:
+            return
+    say(f"telemetry rates not accepted by vehicle(s) {', '.join(str(k.sysid) for k in pending)}")
+
+
+def param_policy(options: FlightOptions) -> Policy:
+    """The mission-protocol and PARAM_SET policy: ``param_policy``, else the commands' own."""
+    if options.param_policy is not None:
+        return options.param_policy
+    return Policy(timeout_s=options.command_timeout_s, retries=options.command_attempts - 1)
 
 
 async def fly_mission(
@@ -155,9 +193,13 @@ async def _fly(
             plan = serial_link_plan(mission, options, plan.baud, seen)
             link.telemetry_hz, plans[link_id] = plan.telemetry, plan
             say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
-            await asyncio.gather(
-                *(net.commands.request_telemetry(v.key) for v in link.vehicles.values())
-            )
+    # Our heartbeat at >= 1 Hz of the vehicles' clock, before any failsafe is armed.
+    net.spawn(pace_heartbeats(net, keys))
+    await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
+    own = mission.failsafe is not None
+    mission = with_default_failsafe(
+        mission, fallback=options.upload_fallback, enabled=options.default_failsafe
+    )
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
@@ -166,14 +208,19 @@ async def _fly(
             mission.sysids,
             mission,
             refs=keys,
+            policy=param_policy(options),
             geodesy=options.geodesy,
             earth_radius_m=net.config.earth_radius_m,
         )
         items = sum(sum(r.items.values()) for r in reports.values())
         say(f"fallback routes on {len(reports)} vehicle(s), {items} items in all")
+    elif mission.failsafe is not None:
+        await set_gcs_loss_params(net, keys, mission, param_policy(options))
+    say(describe_failsafe(mission, default=not own))
     stats = FlightStats(wall_start=time.perf_counter())
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False
+    loop: ControlLoop | None = None
     try:
         await preflight(
             net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
@@ -199,16 +246,38 @@ async def _fly(
             f"mission {'complete' if completed else 'ended: ' + last.decision.phase.value}; "
             f"vehicles: {action if completed else 'hold'}"
         )
-        await _end(net, keys, action if completed else "hold")
-    except BaseException:
+        await _end(net, _ours(keys, loop), action if completed else "hold")
+        if note := after_run_note(mission, action if completed else "hold"):
+            say(note)
+    except BaseException as exc:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
-        results: dict[VehicleKey, str] = {}
+        commanded: dict[VehicleKey, str] = {}
+        ours = _ours(keys, loop)
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
-                results = await asyncio.shield(net.commands.set_role_mode(keys, "brake"))
-        lines = stop_report(net, keys, results, options.urls)
+                commanded = await asyncio.shield(net.commands.set_role_mode(ours, "brake"))
+        lines = stop_report(net, keys, commanded, options.urls, ours)
         for line in lines if options.stop_hint else lines[:-2]:
             say(line)
+        # The record survives (issue 11, item 8): the reason, what each vehicle was told.
+        reason = _abort_reason(exc)
+        try:
+            _finish(net, options, stats, writer, False, failure=reason, commanded=commanded)
+        except Exception:  # nothing recorded yet (a preflight refusal): the reason alone
+            with contextlib.suppress(Exception):
+                aborted = {
+                    "reason": reason,
+                    "commanded": {str(k.sysid): a for k, a in commanded.items()},
+                }
+                (options.out_dir / "summary.json").write_text(
+                    json.dumps(
+                        {"mission_completed": False, "failure": reason, "aborted": aborted},
+                        indent=2,
+                    )
+                    + "\n"
+                )
+        say(f"run {reason}; run directory: {options.out_dir} (summary.json has the reason)")
+        say(f"next: gcs-alliance plot {options.out_dir}  (figures), gcs-alliance status URL")
         raise
     finally:
         stats.wall_end = time.perf_counter()
@@ -216,14 +285,44 @@ async def _fly(
     return _finish(net, options, stats, writer, completed)
 
 
+def _ours(keys: list[VehicleKey], loop: ControlLoop | None) -> list[VehicleKey]:
+    """The vehicles the end (or the brake) commands: not those that left the formation
+    (fleet/lifecycle.py): whoever took them (a pilot, another GCS, the autopilot) keeps them."""
+    lives = None if loop is None else loop.lives
+    if lives is None:
+        return keys
+    return [k for k, s in zip(keys, lives.states, strict=True) if s is not Life.LEFT]
+
+
+def _abort_reason(exc: BaseException) -> str:
+    if isinstance(exc, KeyboardInterrupt | asyncio.CancelledError):
+        return "interrupted"
+    return f"failed: {type(exc).__name__}: {exc}"
+
+
 def _finish(
-    net: Network, options: FlightOptions, stats: FlightStats, writer: RunWriter, completed: bool
+    net: Network,
+    options: FlightOptions,
+    stats: FlightStats,
+    writer: RunWriter,
+    completed: bool,
+    *,
+    failure: str | None = None,
+    commanded: dict[VehicleKey, str] | None = None,
 ) -> FlightResult:
-    """Close the record and write its summary with the ground station's own figures."""
+    """Close the record and write its summary with the ground station's own figures;
+    ``failure``: why the run stopped early, ``commanded``: what each vehicle was told then."""
     stats.wall_end = stats.wall_end or time.perf_counter()
     writer.close()
     run = read_run(options.out_dir)
     summary = summarize(run, wall_time_s=stats.wall_end - stats.wall_start)
+    if failure is not None:
+        summary["mission_completed"] = False
+        summary["failure"] = failure
+        summary["aborted"] = {
+            "reason": failure,
+            "commanded": {str(k.sysid): ack for k, ack in (commanded or {}).items()},
+        }
     counters = net.counters
     summary["gcs"] = {
         **stats.as_dict(),
@@ -259,14 +358,22 @@ def _finish(
 
 
 def stop_report(
-    net: Network, keys: list[VehicleKey], results: dict[VehicleKey, str], urls: tuple[str, ...]
+    net: Network,
+    keys: list[VehicleKey],
+    results: dict[VehicleKey, str],
+    urls: tuple[str, ...],
+    ours: list[VehicleKey] | None = None,
 ) -> list[str]:
     """What the stop (Ctrl-C, a fatal error) commanded each vehicle, a line each, then two
     lines of hint: the command that brings them back once the ground station has exited
-    (``gcs-alliance fleet``)."""
+    (``gcs-alliance fleet``). A vehicle not in ``ours`` had left the formation (the life
+    cycle) and was not commanded."""
     lines = []
     for k in keys:
         v = net.fleet.get(k)
+        if ours is not None and k not in ours:
+            lines.append(f"stopped: vehicle {v.sysid}: not commanded (it left), now {v.mode}")
+            continue
         try:
             mode = role_mode(v.autopilot, "brake")
         except ValueError:
