@@ -257,7 +257,7 @@ async def _fly(
             async with asyncio.timeout(10.0):
                 commanded = await asyncio.shield(net.commands.set_role_mode(ours, "brake"))
         lines = stop_report(net, keys, commanded, options.urls, ours)
-        for line in lines if options.stop_hint else lines[:-2]:
+        for line in lines[:-2]:
             say(line)
         # The record survives (issue 11, item 8): the reason, what each vehicle was told.
         reason = _abort_reason(exc)
@@ -278,6 +278,8 @@ async def _fly(
                 )
         say(f"run {reason}; run directory: {options.out_dir} (summary.json has the reason)")
         say(f"next: gcs-alliance plot {options.out_dir}  (figures), gcs-alliance status URL")
+        for line in lines[-2:] if options.stop_hint else ():
+            say(line)  # last: what brings the vehicles back once we have exited
         raise
     finally:
         stats.wall_end = time.perf_counter()
