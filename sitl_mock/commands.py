@@ -81,6 +81,7 @@ def on_command_int(v: Vehicle, msg: Any) -> None:
 
 def _command(v: Vehicle, msg: Any, command: int, params: list[float], frame: int) -> None:
     handler = COMMANDS.get(command)
+    v.after_ack.clear()
     if handler is None:
         v.counters["commands_unsupported"] += 1
         result = UNSUPPORTED
@@ -91,6 +92,18 @@ def _command(v: Vehicle, msg: Any, command: int, params: list[float], frame: int
         v.counters["commands_refused"] += 1
     v.send(mavlink.MAVLink_command_ack_message(
         command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))  # fmt: skip
+    for out in v.after_ack:
+        v.send(out)
+    v.after_ack.clear()
+
+
+def _answer(v: Vehicle, msg: Any) -> None:
+    """A requested message: ArduPilot sends it right after the COMMAND_ACK (as recorded),
+    PX4 before it."""
+    if v.p.name == "ardupilot":
+        v.after_ack.append(msg)
+    else:
+        v.send(msg)
 
 
 def on_set_mode(v: Vehicle, msg: Any) -> None:
@@ -159,6 +172,11 @@ def cmd_arm(v: Vehicle, p: list[float], frame: int) -> int:
             )
         v.armed = True
         v.statustext("Arming motors", mavlink.MAV_SEVERITY_INFO)
+        if ap:  # ArduCopter resets home to where it arms and says so
+            pos = v.ctx.state.pos[v.index]
+            v.home_ned = (float(pos[0]), float(pos[1]), float(pos[2]))
+            v.home_global = v.ctx.geo.point_to_global(*v.home_ned)
+            v.send(telemetry.home_position(v))
         if v.mode.behaviour == Behaviour.AUTO:
             mission_exec.start_mission(v)
         elif v.mode.behaviour == Behaviour.TAKEOFF:
@@ -235,7 +253,7 @@ def cmd_request_message(v: Vehicle, p: list[float], frame: int) -> int:
         return DENIED
     msgid = int(p[0])
     if msgid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-        v.send(telemetry.autopilot_version(v))
+        _answer(v, telemetry.autopilot_version(v))
         return ACCEPTED
     if msgid == mavlink.MAVLINK_MSG_ID_PARAM_VALUE:  # p2 = index
         if math.isfinite(p[1]) and 0 <= int(p[1]) < len(v.params):
@@ -245,12 +263,24 @@ def cmd_request_message(v: Vehicle, p: list[float], frame: int) -> int:
     msg = telemetry.build(v, msgid)
     if msg is None:
         return v.p.refusal
-    v.send(msg)
+    _answer(v, msg)
+    return ACCEPTED
+
+
+def cmd_reboot(v: Vehicle, p: list[float], frame: int) -> int:
+    """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: p1 1 (or 3, to the bootloader: the mock just
+    reboots) reboots the autopilot once the ACK is out (:meth:`Vehicle.reboot`); refused while
+    armed, as ArduPilot and PX4 refuse it (from their source; not traced)."""
+    if v.armed:
+        return v.refuse("Reboot refused: vehicle armed")
+    if p[0] not in (1.0, 3.0):
+        return UNSUPPORTED  # 0: nothing for the autopilot; 2: shutdown (a SITL cannot)
+    v.reboot_due = True
     return ACCEPTED
 
 
 def cmd_autopilot_capabilities(v: Vehicle, p: list[float], frame: int) -> int:
-    v.send(telemetry.autopilot_version(v))
+    _answer(v, telemetry.autopilot_version(v))
     return ACCEPTED
 
 
@@ -332,6 +362,7 @@ COMMANDS: dict[int, CommandHandler] = {
     mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: cmd_get_message_interval,
     mavlink.MAV_CMD_REQUEST_MESSAGE: cmd_request_message,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: cmd_autopilot_capabilities,
+    mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: cmd_reboot,
     mavlink.MAV_CMD_GET_HOME_POSITION: cmd_get_home,
     mavlink.MAV_CMD_DO_SET_HOME: cmd_set_home,
     mavlink.MAV_CMD_DO_CHANGE_SPEED: cmd_change_speed,

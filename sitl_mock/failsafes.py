@@ -116,27 +116,34 @@ def _check_fence(v: Vehicle) -> None:
     if v.p.name == "ardupilot":
         _check_ardupilot_fence(v)
         return
+    _check_px4_fence(v)
+
+
+def _check_px4_fence(v: Vehicle) -> None:
+    """PX4's geofence (docs.px4.io, "Geofence" and the GF_* parameter reference): GF_ACTION
+    0 none, 1 warning (the default), 2 Hold, 3 Return, 4 Terminate, 5 Land; the uploaded fence
+    items, GF_MAX_HOR_DIST (m from home, 0 off) and GF_MAX_VER_DIST (m above home, 0 off)."""
     values = v.params.values
-    if not values["fence_enable"] or v.fence_breached:
+    action = int(values["fence_enable"])  # GF_ACTION both enables the fence and names the action
+    if not action or v.fence_breached:
         return
     pos = v.ctx.state.pos[v.index]
-    alt_max = values["fence_alt_max"]
-    breach = alt_max > 0 and -pos[2] > alt_max
-    if not breach:
-        breach = not inside_fence(v.mission.missions[1], v.ctx.geo, float(pos[0]), float(pos[1]))
+    n, e = float(pos[0]), float(pos[1])
+    alt_max, radius = values["fence_alt_max"], values["fence_radius"]
+    hn, he, hd = v.home_ned
+    breach = alt_max > 0 and hd - float(pos[2]) > alt_max
+    breach = breach or (radius > 0 and math.hypot(n - hn, e - he) > radius)
+    breach = breach or not inside_fence(v.mission.missions[1], v.ctx.geo, n, e)
     if not breach:
         return
     v.fence_breached = True
     v.counters["fence_breaches"] += 1
     p = v.p
-    mode: Mode | None
-    if p.name == "ardupilot":  # FENCE_ACTION: 0 report only, 2 LAND, 4 BRAKE, else RTL
-        action = int(values["fence_action"])
-        mode = {0: None, 2: p.land_mode, 4: CopterMode.BRAKE}.get(action, p.rtl_mode)
-    else:  # PX4 has no FENCE_ACTION: GF_ACTION both enables and names it (2 Hold, 3 RTL, 5 Land)
-        action = int(values["fence_enable"])
-        mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(action, p.rtl_mode)
-    v.statustext("Fence breached", MAV_SEVERITY_CRITICAL)
+    v.statustext("Geofence violated", MAV_SEVERITY_CRITICAL)
+    if action == 4:  # flight termination: motors off
+        v.disarm(crash=v.airborne)
+        return
+    mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(action)
     if mode is not None:
         v.set_mode(mode)
 

@@ -3,8 +3,9 @@ and the PARAM_* protocol that serves them.
 
 Each :class:`ParamSpec` maps a wire name (``WPNAV_SPEED``, in cm/s) to one internal quantity
 (``cruise_speed``, in m/s): ``wire = internal * scale``. Integer parameters travel as
-``MAV_PARAM_TYPE_INT32`` encoded the autopilot's way: ArduPilot casts the integer to the float
-field (C cast), PX4 copies its bytes (bytewise), as MAVSDK expects of each.
+their autopilot's integer type (ArduPilot: INT8, INT16 or INT32 per parameter, as ArduCopter
+4.7 typed them; PX4: INT32) encoded the autopilot's way: ArduPilot casts the integer to the
+float field (C cast), PX4 copies its bytes (bytewise), as MAVSDK expects of each.
 
 Protocol: PARAM_REQUEST_LIST sends every PARAM_VALUE, PARAM_REQUEST_READ one (by name, or by
 index when it is >= 0); PARAM_SET answers with the value now in force (unchanged if refused).
@@ -24,8 +25,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 if TYPE_CHECKING:
     from sitl_mock.vehicle import Vehicle
 
+MAV_PARAM_TYPE_INT8: Final[int] = mavlink.MAV_PARAM_TYPE_INT8
+MAV_PARAM_TYPE_INT16: Final[int] = mavlink.MAV_PARAM_TYPE_INT16
 MAV_PARAM_TYPE_INT32: Final[int] = mavlink.MAV_PARAM_TYPE_INT32
 MAV_PARAM_TYPE_REAL32: Final[int] = mavlink.MAV_PARAM_TYPE_REAL32
+#: What ArduCopter says when the parameter list is asked for (its banner), before the list.
+AP_BANNER: Final[tuple[str, ...]] = ("ArduCopter V4.7.0 (sitl_mock)", "Frame: QUAD/PLUS")
 
 
 @dataclass(frozen=True)
@@ -37,29 +42,32 @@ class ParamSpec:
     lo: float = -math.inf
     hi: float = math.inf
     read_only: bool = False
+    int_type: int = MAV_PARAM_TYPE_INT32  # the MAV_PARAM_TYPE of an integer parameter
 
+
+I8, I16 = MAV_PARAM_TYPE_INT8, MAV_PARAM_TYPE_INT16
 
 _AP: tuple[ParamSpec, ...] = (
     # ArduCopter 4.7 names (SYSID_THISMAV / SYSID_MYGCS no longer exist)
-    ParamSpec("MAV_SYSID", "sysid", integer=True, lo=1, hi=255, read_only=True),
-    ParamSpec("MAV_GCS_SYSID", "gcs_sysid", integer=True, lo=1, hi=255),
+    ParamSpec("MAV_SYSID", "sysid", integer=True, lo=1, hi=255, read_only=True, int_type=I16),
+    ParamSpec("MAV_GCS_SYSID", "gcs_sysid", integer=True, lo=1, hi=255, int_type=I16),
     ParamSpec("PILOT_TKOFF_ALT", "takeoff_alt", 100.0, lo=0, hi=1_000_000),
     ParamSpec("GUID_TIMEOUT", "setpoint_timeout", lo=0.1, hi=5.0),
     ParamSpec("WPNAV_SPEED", "cruise_speed", 100.0, lo=10, hi=10_000),
     ParamSpec("WPNAV_SPEED_UP", "climb_rate", 100.0, lo=10, hi=1_000),
     ParamSpec("WPNAV_SPEED_DN", "descent_rate", 100.0, lo=10, hi=500),
     ParamSpec("WPNAV_RADIUS", "wp_radius", 100.0, lo=5, hi=100_000),
-    ParamSpec("RTL_ALT", "rtl_alt", 100.0, lo=200, hi=800_000),
-    ParamSpec("FS_GCS_ENABLE", "gcs_failsafe", integer=True, lo=0, hi=7),
+    ParamSpec("RTL_ALT", "rtl_alt", 100.0, integer=True, lo=200, hi=800_000),
+    ParamSpec("FS_GCS_ENABLE", "gcs_failsafe", integer=True, lo=0, hi=7, int_type=I8),
     ParamSpec("FS_GCS_TIMEOUT", "gcs_timeout", lo=2, hi=120),
-    ParamSpec("FENCE_ENABLE", "fence_enable", integer=True, lo=0, hi=1),
+    ParamSpec("FENCE_ENABLE", "fence_enable", integer=True, lo=0, hi=1, int_type=I8),
     ParamSpec("FENCE_ALT_MAX", "fence_alt_max", lo=10, hi=1000),
-    ParamSpec("FENCE_ACTION", "fence_action", integer=True, lo=0, hi=7),
-    ParamSpec("FENCE_TYPE", "fence_type", integer=True, lo=0, hi=15),
+    ParamSpec("FENCE_ACTION", "fence_action", integer=True, lo=0, hi=7, int_type=I8),
+    ParamSpec("FENCE_TYPE", "fence_type", integer=True, lo=0, hi=15, int_type=I8),
     ParamSpec("FENCE_RADIUS", "fence_radius", lo=30, hi=10_000),
     ParamSpec("FENCE_MARGIN", "fence_margin", lo=1, hi=10),
-    ParamSpec("AVOID_ENABLE", "avoid_enable", integer=True, lo=0, hi=7),
-    ParamSpec("BATT_CAPACITY", "battery_capacity", lo=0, hi=1_000_000),
+    ParamSpec("AVOID_ENABLE", "avoid_enable", integer=True, lo=0, hi=7, int_type=I8),
+    ParamSpec("BATT_CAPACITY", "battery_capacity", integer=True, lo=0, hi=1_000_000),
     ParamSpec("SIM_V_MIN", "v_min", lo=0, hi=100),
     ParamSpec("SIM_V_MAX", "v_max", lo=0.1, hi=200),
     ParamSpec("SIM_U_MAX", "u_max", lo=0.01, hi=50),
@@ -76,7 +84,7 @@ _PX4: tuple[ParamSpec, ...] = (
     ParamSpec("NAV_ACC_RAD", "wp_radius", lo=0.05, hi=1000),
     ParamSpec("RTL_RETURN_ALT", "rtl_alt", lo=0, hi=10_000),
     ParamSpec("NAV_DLL_ACT", "gcs_failsafe", integer=True, lo=0, hi=7),
-    ParamSpec("COM_DL_LOSS_T", "gcs_timeout", lo=1, hi=300),
+    ParamSpec("COM_DL_LOSS_T", "gcs_timeout", integer=True, lo=1, hi=300),  # INT32 in PX4
     ParamSpec("GF_ACTION", "fence_enable", integer=True, lo=0, hi=5),
     ParamSpec("GF_MAX_VER_DIST", "fence_alt_max", lo=0, hi=10_000),
     ParamSpec("GF_MAX_HOR_DIST", "fence_radius", lo=0, hi=10_000),
@@ -123,7 +131,7 @@ class ParamStore:
         """(name, encoded value, MAV_PARAM_TYPE) of parameter ``index``."""
         p = self.table[index]
         value = self.values[p.key] * p.scale
-        ptype = MAV_PARAM_TYPE_INT32 if p.integer else MAV_PARAM_TYPE_REAL32
+        ptype = p.int_type if p.integer else MAV_PARAM_TYPE_REAL32
         return p.name, encode_value(value, p.integer, self.bytewise), ptype
 
     def set_wire(self, index: int, wire_value: float) -> bool:
@@ -147,6 +155,9 @@ def send_param(v: Vehicle, index: int) -> None:
 
 
 def on_param_request_list(v: Vehicle, msg: Any) -> None:
+    if v.p.name == "ardupilot":
+        for text in AP_BANNER:
+            v.statustext(text, mavlink.MAV_SEVERITY_INFO)
     for k in range(len(v.params)):
         send_param(v, k)
 

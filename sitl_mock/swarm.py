@@ -127,7 +127,7 @@ class Swarm:
             cfg=cfg,
             personality=self.personality,
             state=self.state,
-            streams=StreamTable(n, cfg.stream_rates, self._rng),
+            streams=StreamTable(n, cfg.stream_rates, self._rng, self.personality.name),
             geo=FlatEarth(cfg.origin),
             now=lambda: self._t,
             wall=time.monotonic,
@@ -137,6 +137,7 @@ class Swarm:
             wp_active=np.zeros(n, dtype=bool),
             wp_radius=np.full(n, 2.0),
             armed=np.zeros(n, dtype=bool),
+            boot=np.zeros(n),
         )
         self.connected = np.zeros(n, dtype=bool)
         self.alive = np.ones(n, dtype=bool)
@@ -567,22 +568,27 @@ class Swarm:
 
     def _stream_local_position(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tb = int(t * 1000.0) & 0xFFFFFFFF
+        tbs = self._boot_ms(rows, t)
         values = np.concatenate([s.pos[rows], s.vel[rows]], axis=1).tolist()
-        for i, row in zip(rows.tolist(), values, strict=True):
+        for i, tb, row in zip(rows.tolist(), tbs, values, strict=True):
             v = self.vehicles[i]
             v.send_frame(LOCAL_POSITION_NED.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
 
+    def _boot_ms(self, rows: np.ndarray, t: float) -> list[int]:
+        """time_boot_ms of the ``rows`` vehicles at sim time ``t`` (each since its last boot)."""
+        ms = ((t - self._ctx.boot[rows]) * 1000.0).astype(np.int64) & 0xFFFFFFFF
+        return [int(x) for x in ms]
+
     def _stream_attitude(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tb = int(t * 1000.0) & 0xFFFFFFFF
+        tbs = self._boot_ms(rows, t)
         roll, pitch = physics.attitude(s)
         yaw = (s.yaw[rows] + np.pi) % (2 * np.pi) - np.pi
         zeros = np.zeros(len(rows))
         values = np.stack(
             [roll[rows], pitch[rows], yaw, zeros, zeros, s.yaw_rate[rows]], 1
         ).tolist()
-        for i, row in zip(rows.tolist(), values, strict=True):
+        for i, tb, row in zip(rows.tolist(), tbs, values, strict=True):
             v = self.vehicles[i]
             v.send_frame(ATTITUDE.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
 

@@ -51,6 +51,7 @@ _FLAG_ARMED: Final[int] = M.MAV_MODE_FLAG_SAFETY_ARMED
 _FLAG_AUTO: Final[int] = M.MAV_MODE_FLAG_AUTO_ENABLED
 _FLAG_GUIDED: Final[int] = M.MAV_MODE_FLAG_GUIDED_ENABLED
 _FLAG_STABILIZE: Final[int] = M.MAV_MODE_FLAG_STABILIZE_ENABLED
+_FLAG_MANUAL: Final[int] = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 MAVLINK_VERSION = 3
 CELLS = 4
 _UINT16_UNKNOWN = 65535  # BATTERY_STATUS: cell voltage not present
@@ -68,18 +69,45 @@ def landed_state(v: Vehicle) -> int:
     return int(M.MAV_LANDED_STATE_IN_AIR)
 
 
+#: ArduCopter's system_status BOOT lasted this long after boot (sim s; STANDBY at 1.83 s).
+AP_BOOT_S: Final[float] = 1.8
+#: ArduCopter's modes whose horizontal position controller sets GUIDED_ENABLED in base_mode.
+_AP_POSITION_MODES: Final[frozenset[str]] = frozenset(
+    {"GUIDED", "LOITER", "POSHOLD", "BRAKE", "LAND", "AUTO"}
+)
+
+
 def heartbeat(v: Vehicle) -> Any:
     armed = v.armed
-    b = v.mode.behaviour
-    base = _FLAG_CUSTOM | (_FLAG_ARMED if armed else 0)
-    if b in (Behaviour.GUIDED, Behaviour.AUTO, Behaviour.RTL):
-        base |= _FLAG_GUIDED | _FLAG_STABILIZE | _FLAG_AUTO * (b == Behaviour.AUTO)
     status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
     if (v.battery_fraction() < 0.1 and armed) or v.failsafe:
         status = M.MAV_STATE_CRITICAL  # ArduPilot: while any failsafe is active
+    if v.p.name == "ardupilot":
+        base, status = _ardupilot_modes(v, status)
+    else:
+        b = v.mode.behaviour
+        base = _FLAG_CUSTOM | (_FLAG_ARMED if armed else 0)
+        if b in (Behaviour.GUIDED, Behaviour.AUTO, Behaviour.RTL):
+            base |= _FLAG_GUIDED | _FLAG_STABILIZE | _FLAG_AUTO * (b == Behaviour.AUTO)
     return M.MAVLink_heartbeat_message(
         v.p.mav_type(v.init.kind), v.p.autopilot, base, v.mode.custom_mode, status, MAVLINK_VERSION
     )
+
+
+def _ardupilot_modes(v: Vehicle, status: int) -> tuple[int, int]:
+    """base_mode and system_status as ArduCopter 4.7 sent them (docs/mavlink.md, HEARTBEAT):
+    custom, stabilize and manual-input bits always, armed, GUIDED_ENABLED while a position
+    controller runs (and at boot); BOOT for the first 1.8 s, STANDBY on the ground."""
+    boot = v.uptime() < min(AP_BOOT_S, v.ctx.cfg.ready_after_s)
+    base = _FLAG_CUSTOM | _FLAG_STABILIZE | _FLAG_MANUAL | (_FLAG_ARMED if v.armed else 0)
+    name = v.mode.name
+    if boot or name in _AP_POSITION_MODES or (name == "RTL" and v.armed):
+        base |= _FLAG_GUIDED
+    if boot:
+        return base, M.MAV_STATE_BOOT
+    if status == M.MAV_STATE_ACTIVE and not v.airborne:
+        status = M.MAV_STATE_STANDBY  # armed on the ground: still STANDBY
+    return base, status
 
 
 def sys_status(v: Vehicle) -> Any:
@@ -189,8 +217,21 @@ def home_position(v: Vehicle) -> Any:
     n, e, d = v.home_ned
     return M.MAVLink_home_position_message(
         round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-        n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(v.ctx.now() * 1e6),
+        n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(v.uptime() * 1e6),
     )  # fmt: skip
+
+
+def gps_global_origin(v: Vehicle) -> Any:
+    """The EKF origin: where the vehicle stood when it got its position (its first home)."""
+    lat, lon, alt = v.home_global
+    return M.MAVLink_gps_global_origin_message(
+        round(lat * 1e7), round(lon * 1e7), round(alt * 1000), int(v.uptime() * 1e6)
+    )
+
+
+def timesync(v: Vehicle) -> Any:
+    """ArduPilot's own TIMESYNC (tc1 0, ts1 its clock in ns since boot), every 10 s."""
+    return M.MAVLink_timesync_message(0, int(v.uptime() * 1e9))
 
 
 def extended_sys_state(v: Vehicle) -> Any:
@@ -242,7 +283,7 @@ def autopilot_version(v: Vehicle) -> Any:
     caps = CAPABILITIES | (CAP_PARAM_ENCODE_BYTEWISE if px4 else CAP_PARAM_ENCODE_C_CAST)
     # flight_sw_version: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
     official = M.FIRMWARE_VERSION_TYPE_OFFICIAL
-    sw = (1 << 24) | (15 << 16) | official if px4 else (4 << 24) | (6 << 16) | (0 << 8) | official
+    sw = (1 << 24) | (15 << 16) | official if px4 else (4 << 24) | (7 << 16) | (0 << 8) | official
     vendor, product = 0x1209, 0x5741  # pid.codes test ids
     return M.MAVLink_autopilot_version_message(
         caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, vendor, product, v.key, [0] * 18,
@@ -254,6 +295,7 @@ BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
     M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
+    M.MAVLINK_MSG_ID_TIMESYNC: timesync,
     M.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
     M.MAVLINK_MSG_ID_ATTITUDE: attitude_msg,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: attitude_quaternion,
@@ -279,7 +321,7 @@ def build(v: Vehicle, msgid: int) -> Any:
 # -- requests about telemetry -------------------------------------------------------------------
 def on_timesync(v: Vehicle, msg: Any) -> None:
     if msg.tc1 == 0:  # a request (tc1 0); answer with our clock (sim ns since boot)
-        now_ns = int(v.ctx.now() * 1e9)
+        now_ns = int(v.uptime() * 1e9)
         v.send(M.MAVLink_timesync_message(now_ns, msg.ts1))
 
 

@@ -81,6 +81,7 @@ class SimContext:
     wp_active: np.ndarray  # (N,) bool: a mission/RTL target whose arrival is watched
     wp_radius: np.ndarray  # (N,) arrival radius, m
     armed: np.ndarray  # (N,) bool
+    boot: np.ndarray  # (N,) sim time of each vehicle's last boot (0, or its last reboot)
 
 
 class Vehicle:
@@ -149,6 +150,13 @@ class Vehicle:
                 on_changed=lambda mission_type: mission_exec.mission_changed(self, mission_type),
                 first_current=self.p.mission_starts_at,
             )
+        self.statustexts: list[str] = []
+        self.after_ack: list[Any] = []  # what a command handler sends after its COMMAND_ACK
+        self._boot_state()
+
+    def _boot_state(self) -> None:
+        """The protocol state a vehicle starts with (at power-on and after a reboot)."""
+        self.mode = self.p.default_mode
         self.last_setpoint: Any = None  # last accepted SET_POSITION_TARGET_* (for the echo)
         self.last_setpoint_t = -math.inf  # sim time of the last setpoint seen in any mode
         self.mission_running = False
@@ -160,11 +168,31 @@ class Vehicle:
         self.fence_breached = False
         self.fence_breach_count = 0
         self.fence_breach_type = 0  # FENCE_STATUS breach_type of the last breach
-        self.statustexts: list[str] = []
-        self.mode_since = 0.0  # sim time of the last mode change
+        self.mode_since = self.ctx.now()  # sim time of the last mode change
         self.rc_override_t = -math.inf  # sim time of the last RC_CHANNELS_OVERRIDE
         self.disarm_at = math.inf  # landed in a pilot mode: DISARM_DELAY runs out then
         self._mode_heartbeat_due = False
+        self.reboot_due = False  # a reboot was accepted: it happens after the COMMAND_ACK
+        self.origin_sent = False  # ArduPilot: the EKF origin and home, sent once when ready
+
+    def reboot(self) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, as ArduCopter does it (docs/mavlink.md, Scenario
+        6): the clock restarts at 0 (``time_boot_ms``, readiness), the message intervals go
+        back to the defaults, the boot mode and state; parameters and the stored missions are
+        kept. Only accepted on the ground, disarmed."""
+        i = self.index
+        now = self.ctx.now()
+        self.reboot_due = False
+        self.ctx.boot[i] = now
+        self.ctx.streams.reset(i, now)
+        self.ctx.sp_deadline[i] = math.inf
+        self.ctx.wp_active[i] = False
+        self.ctx.state.pilot_down[i] = 0.0
+        pos = self.ctx.state.pos[i]
+        self.home_ned = (float(pos[0]), float(pos[1]), float(pos[2]))
+        self.home_global = self.ctx.geo.point_to_global(*self.home_ned)
+        self._boot_state()
+        self.counters["reboots"] += 1
 
     # -- parameters -------------------------------------------------------------------------
     def _initial_params(self) -> dict[str, float]:
@@ -183,7 +211,9 @@ class Vehicle:
             "rtl_alt": 15.0,
             "gcs_failsafe": 0.0,
             "gcs_timeout": 5.0 if self.p.name == "ardupilot" else 10.0,
-            "fence_enable": 0.0,
+            # ArduPilot FENCE_ENABLE 0; PX4 GF_ACTION 1 (warning only: nothing to enforce
+            # without fence items or GF_MAX_*)
+            "fence_enable": 0.0 if self.p.name == "ardupilot" else 1.0,
             "fence_alt_max": 100.0 if self.p.name == "ardupilot" else 0.0,
             "fence_action": 1.0,
             # ArduCopter SITL's defaults (docs/mavlink.md); PX4: GF_MAX_HOR_DIST 0 = no circle
@@ -254,15 +284,19 @@ class Vehicle:
 
     @property
     def ready(self) -> bool:
-        """GPS fix and pre-arm checks pass (after ``ready_after_s`` of sim time)."""
-        return self.ctx.now() >= self.ctx.cfg.ready_after_s
+        """GPS fix and pre-arm checks pass (``ready_after_s`` of sim time after boot)."""
+        return self.uptime() >= self.ctx.cfg.ready_after_s
+
+    def uptime(self) -> float:
+        """Sim seconds since this vehicle booted (its clock: ``time_boot_ms``, TIMESYNC)."""
+        return self.ctx.now() - float(self.ctx.boot[self.index])
 
     @property
     def airborne(self) -> bool:
         return int(self.ctx.state.ctrl[self.index]) != _GROUND
 
     def time_boot_ms(self) -> int:
-        return int(self.ctx.now() * 1000.0) & 0xFFFFFFFF
+        return int(self.uptime() * 1000.0) & 0xFFFFFFFF
 
     def battery_fraction(self) -> float:
         return float(self.ctx.battery[self.index])
@@ -296,6 +330,8 @@ class Vehicle:
         except Exception:  # a handler bug must not stop the link (CONTRIBUTING.md rule 10)
             self.counters["handler_errors"] += 1
         self.send_mode_heartbeat()
+        if self.reboot_due:  # after its COMMAND_ACK, as ArduPilot acks before it reboots
+            self.reboot()
 
     def send_mode_heartbeat(self) -> None:
         """ArduPilot sends a HEARTBEAT at once on every mode change (after the COMMAND_ACK)."""
@@ -467,7 +503,12 @@ class Vehicle:
         mission_exec.on_target_reached(self)
 
     def slow_tick(self, now: float, wall: float) -> None:
-        """Checks at a few Hz of sim time: loiter timers, failsafes, mission upload resend."""
+        """Checks at a few Hz of sim time: loiter timers, failsafes, mission upload resend,
+        ArduPilot's EKF origin and home once it is ready."""
+        if not self.origin_sent and self.ready and self.p.name == "ardupilot":
+            self.origin_sent = True  # ArduCopter: once, when its EKF origin is set
+            self.send(telemetry.gps_global_origin(self))
+            self.send(telemetry.home_position(self))
         if self.mission_running and now >= self.loiter_until:
             mission_exec.advance_mission(self)
         for out in self.mission.tick(wall):

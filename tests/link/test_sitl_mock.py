@@ -70,8 +70,7 @@ async def test_global_positions_about_the_origin_agree_with_local(
 ) -> None:
     lat, lon, alt = swarm.cfg.origin
     cfg = NetworkConfig(
-        origin=GeoOrigin(lat, lon, alt),
-        request_telemetry=False,
+        origin=GeoOrigin(lat, lon, alt),  # telemetry requested: ArduCopter sends none unasked
         geodesy=geodesy,  # type: ignore[arg-type]
         earth_radius_m=6_371_000.0,
     )
@@ -171,9 +170,7 @@ async def test_refusal_names_the_vehicle_and_the_mav_result(swarm: Swarm) -> Non
 
 async def test_a_dead_vehicle_goes_stale_then_lost() -> None:
     cfg = SwarmConfig(count=2, speedup=SPEEDUP)
-    net_cfg = NetworkConfig(
-        request_telemetry=False, stale_after_s=0.3, lost_after_s=0.6, health_interval_s=0.05
-    )
+    net_cfg = NetworkConfig(stale_after_s=0.3, lost_after_s=0.6, health_interval_s=0.05)
     async with asyncio.timeout(20), Swarm(cfg) as swarm:
         net = await connected(swarm, net_cfg)
         try:

@@ -18,6 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.streams import STREAMS
 
 Predicate = Callable[[Any], bool]
 #: The client's receive buffer: a burst the loop reads late is delayed, never dropped.
@@ -137,14 +138,34 @@ async def until(swarm: Swarm, pred: Callable[[], bool], timeout: float = 10.0) -
     return swarm.sim_time
 
 
-async def connect(swarm: Swarm, key: int) -> Client:
+#: What a ground station asks of an ArduPilot vehicle on connect (ArduCopter streams nothing
+#: unasked): the mock's PX4 defaults, so the tests see the same telemetry on both.
+GCS_STREAMS: tuple[tuple[int, float], ...] = tuple(
+    (s.msgid, s.default_hz) for s in STREAMS if s.default_hz > 0 and s.name != "HEARTBEAT"
+)
+
+
+async def connect(swarm: Swarm, key: int, ask_streams: bool = True) -> Client:
+    """A client that has heard the vehicle's HEARTBEAT and, on ArduPilot (``ask_streams``),
+    asked for :data:`GCS_STREAMS` with SET_MESSAGE_INTERVAL, every one acknowledged."""
     loop = asyncio.get_running_loop()
     _, client = await loop.create_datagram_endpoint(Client, local_addr=("127.0.0.1", 0))
     client.addr = ("127.0.0.1", swarm.ports[key])
-    hb = client.expect("HEARTBEAT")
-    client.heartbeat()
-    async with asyncio.timeout(5):
-        await hb
+    try:
+        hb = client.expect("HEARTBEAT")
+        client.heartbeat()
+        async with asyncio.timeout(5):
+            await hb
+        if ask_streams and swarm.personality.name == "ardupilot":
+            sysid = hb.result().get_srcSystem()
+            for msgid, hz in GCS_STREAMS:
+                ack = await client.command(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / hz, target=sysid, timeout=10
+                )
+                assert ack == mavlink.MAV_RESULT_ACCEPTED, msgid
+    except BaseException:
+        client.close()  # a failed connect leaves no socket behind for the next test
+        raise
     return client
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.streams import STREAMS
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
@@ -37,6 +38,10 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 
 pytestmark = [pytest.mark.network, pytest.mark.mavsdk, pytest.mark.slow]
 SPEEDUP = 5.0
+#: ArduCopter streams nothing until asked and MAVSDK asks for little: these tests give the
+#: ArduPilot vehicles default rates, as a user who sets the MAVn_* (SRn_*) stream-rate
+#: parameters does (the mock's PX4 defaults, so both personalities stream the same).
+STREAM_RATES = {s.name: s.default_hz for s in STREAMS}
 
 
 async def first(gen: AsyncIterator[Any], pred: Any = lambda x: True, timeout: float = 20.0) -> Any:
@@ -49,7 +54,7 @@ async def first(gen: AsyncIterator[Any], pred: Any = lambda x: True, timeout: fl
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_mavsdk_flight(autopilot: str) -> None:
-    cfg = SwarmConfig(count=3, speedup=SPEEDUP, autopilot=autopilot)  # type: ignore[arg-type]
+    cfg = SwarmConfig(count=3, speedup=SPEEDUP, autopilot=autopilot, stream_rates=STREAM_RATES)  # type: ignore[arg-type]
     async with Swarm(cfg) as swarm:
         conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         async with Mavsdk(conf) as m:
@@ -150,7 +155,9 @@ async def test_mavsdk_flight(autopilot: str) -> None:
 async def test_mavsdk_mission_round_trip_under_loss() -> None:
     """MAVSDK's own reference: 5 % of mission messages lost, a 20-item mission back identical.
     The vehicle re-requests lost items (0.5 s); MAVSDK retries the download."""
-    async with Swarm(SwarmConfig(count=3, speedup=SPEEDUP, seed=7)) as swarm:
+    async with Swarm(
+        SwarmConfig(count=3, speedup=SPEEDUP, seed=7, stream_rates=STREAM_RATES)
+    ) as swarm:
         conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         async with Mavsdk(conf) as m:
             async with asyncio.timeout(20):

@@ -76,7 +76,11 @@ async def test_shared_port_routes_by_sysid() -> None:
             c.send(mavlink.MAVLink_command_long_message(9, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))
             await until(swarm, lambda: swarm.shared_counters["rx_wrong_target"] == 1)
             await c.flush(swarm)
-            acks = [m.get_srcSystem() for m in c.received if m.get_type() == "COMMAND_ACK"]
+            acks = [
+                m.get_srcSystem()
+                for m in c.received
+                if m.get_type() == "COMMAND_ACK" and m.command == 512
+            ]
             assert acks == [3]
         finally:
             c.close()

@@ -81,12 +81,15 @@ async def stream_setpoints(swarm: Swarm, c: Client, seconds: float, **kw: Any) -
 
 
 async def test_heartbeat_and_default_streams(swarm: Swarm, client: Client, autopilot: str) -> None:
+    """What a client sees: on PX4 unasked, on ArduPilot once asked (``connect``)."""
     p = PERSONALITIES[autopilot]
     hb = await client.wait("HEARTBEAT")
     assert hb.get_srcSystem() == 2 and hb.get_srcComponent() == 1
     assert hb.autopilot == p.autopilot and hb.type == 2
     assert hb.custom_mode == p.mode(p.default_mode).custom_mode
     assert hb.base_mode & 1 and not hb.base_mode & 128 and hb.system_status == 3
+    if autopilot == "ardupilot":
+        assert hb.base_mode == 81  # custom | stabilize | manual input, disarmed in STABILIZE
     t0 = swarm.sim_time
     window_s = 5.0
     late = await client.wait_stamped((t0 + window_s) * 1000.0)  # all sent until t0 + 5 is here
@@ -190,7 +193,7 @@ async def test_params(swarm: Swarm, client: Client, autopilot: str) -> None:
         "PARAM_VALUE",
         lambda m: m.param_id == sysid_name,
     )
-    assert ro.param_type == 6  # INT32
+    assert ro.param_type == (4 if autopilot == "ardupilot" else 6)  # INT16 as ArduCopter / INT32
 
 
 async def test_refusals_before_ready(autopilot: str) -> None:
@@ -241,7 +244,8 @@ async def test_refusals(swarm: Swarm, client: Client, autopilot: str) -> None:
     await until(swarm, lambda: swarm.counters(2)["setpoints_ignored_mode"] == 1)
     assert await client.command(400, 1, target=2) == ACCEPTED
     hb = await client.wait("HEARTBEAT", lambda m: m.base_mode & 128)
-    assert hb.system_status == 4
+    # armed on the ground: ArduCopter stays STANDBY until it flies (docs/mavlink.md)
+    assert hb.system_status == (3 if autopilot == "ardupilot" else 4)
 
 
 async def test_velocity_setpoints_and_timeout(swarm: Swarm, client: Client, autopilot: str) -> None:

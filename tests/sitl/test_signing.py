@@ -59,7 +59,8 @@ def test_key_file_hex_or_raw_and_errors_never_show_it(tmp_path: Any) -> None:
 async def test_with_a_key_unsigned_commands_are_refused_and_signed_ones_obeyed() -> None:
     cfg = SwarmConfig(count=1, speedup=20.0, signing_key=KEY)
     async with Swarm(cfg) as swarm:
-        client = await connect(swarm, 1)  # its unsigned HEARTBEAT is refused; ours are signed
+        # its unsigned HEARTBEAT (and stream requests: none asked) is refused; ours are signed
+        client = await connect(swarm, 1, ask_streams=False)
         await until(swarm, lambda: swarm.vehicle(1).ready)
         signed_by(client, KEY)
         hb = await client.wait("HEARTBEAT")
