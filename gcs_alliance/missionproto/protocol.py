@@ -331,8 +331,10 @@ def failsafe_params(mission: Mission, autopilot: int) -> tuple[ParamSetting, ...
     if fs is not None:
         ap_action, px4_action = FAILSAFE_ACTIONS[fs.on_gcs_loss]
         if px4:
+            # COM_DL_LOSS_T is an INT32 of whole seconds in PX4 (its parameter reference):
+            # rounded up, never a shorter timeout than the mission asks
             out += [ParamSetting("NAV_DLL_ACT", px4_action, True),
-                    ParamSetting("COM_DL_LOSS_T", fs.timeout_s)]  # fmt: skip
+                    ParamSetting("COM_DL_LOSS_T", math.ceil(fs.timeout_s), True)]  # fmt: skip
         else:
             out += [ParamSetting("FS_GCS_ENABLE", ap_action, True),
                     ParamSetting("FS_GCS_TIMEOUT", fs.timeout_s)]  # fmt: skip

@@ -70,7 +70,7 @@ async def test_parameters_read_back_equal_what_was_set(autopilot: str) -> None:
             assert r.params == pytest.approx(wanted)
             for name, value in wanted.items():
                 integer = name in {"FENCE_TYPE", "FENCE_ENABLE", "FENCE_ACTION", "GF_ACTION",
-                                   "FS_GCS_ENABLE", "NAV_DLL_ACT"}  # fmt: skip
+                                   "FS_GCS_ENABLE", "NAV_DLL_ACT", "COM_DL_LOSS_T"}  # fmt: skip
                 assert await read_param(net, s, name, integer=integer) == pytest.approx(value)
         if autopilot == "ardupilot":
             for s in swarm.keys:
