@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+import contextlib
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
@@ -55,3 +58,36 @@ async def fly_on_swarm(
             setup=keep,
             on_event=handler,
         )
+
+
+class _Discard(asyncio.DatagramProtocol):
+    """The heartbeat socket's inbound side: the vehicles stream to it too; dropped."""
+
+
+@contextlib.asynccontextmanager
+async def gcs_heartbeats(swarm: Any) -> AsyncIterator[None]:
+    """A ground station left running (an operator's GCS, `status`): a GCS HEARTBEAT (sysid 255,
+    type 6) to every vehicle once per second of vehicle time, from its own socket, while the
+    block runs. With it a GCS-loss failsafe does not fire once `run` has exited, as it would
+    not on a real field where the operator's ground station stays up."""
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(_Discard, local_addr=("127.0.0.1", 0))
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+
+    async def beat() -> None:
+        while True:
+            frame = bytes(hb.pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+            for port in set(swarm.ports.values()):
+                transport.sendto(frame, ("127.0.0.1", port))
+            await swarm.wait_sim_time(swarm.sim_time + 1.0, timeout=60.0)
+
+    task = asyncio.create_task(beat())  # awaited (cancelled) below, never left behind
+    try:
+        yield
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        transport.close()

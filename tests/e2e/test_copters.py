@@ -19,7 +19,7 @@ from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 from gcs_alliance.record.run import RunData, read_run
 from gcs_alliance.sim.engine import simulate
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import ROOT
+from tests.e2e.conftest import ROOT, gcs_heartbeats
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -47,22 +47,29 @@ def copters() -> Mission:
     return load_mission(COPTERS)
 
 
+def flight_options(swarm: Swarm, mission: Mission, out: Path) -> FlightOptions:
+    """`run`'s options against the swarm, with test-friendly timeouts (local positions)."""
+    return FlightOptions(
+        urls=tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids),
+        out_dir=out,
+        discover_timeout_s=20.0,
+        climb_timeout_s=60.0,
+        position_source="local",
+        geodesy="flat",
+    )
+
+
 async def _fly_and_hold(mission: Mission, out: Path, autopilot: str) -> CopterFlight:
     """As demo's fly_on_mock, but the swarm stays up after the flight for the hold check."""
     cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
     async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm:
-        urls = tuple(swarm.urls(s)["pymavlink"] for s in mission.sysids)
-        options = FlightOptions(
-            urls=urls,
-            out_dir=out,
-            discover_timeout_s=20.0,
-            climb_timeout_s=60.0,
-            position_source="local",
-            geodesy="flat",
-        )
-        result = await fly_mission(mission, options)
-        done_at = swarm.sim_time
-        await swarm.wait_sim_time(done_at + HOLD_S, timeout=FLIGHT_TIMEOUT_S)
+        options = flight_options(swarm, mission, out)
+        # The operator's ground station stays up after `run` (gcs_heartbeats): realistic, and
+        # what keeps a GCS-loss failsafe, where one is set, from taking the vehicles over.
+        async with gcs_heartbeats(swarm):
+            result = await fly_mission(mission, options)
+            done_at = swarm.sim_time
+            await swarm.wait_sim_time(done_at + HOLD_S, timeout=FLIGHT_TIMEOUT_S)
         return CopterFlight(result, done_at, swarm.true_state())
 
 

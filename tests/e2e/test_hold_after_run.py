@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from gcs_alliance.mission import load_mission
 from gcs_alliance.orchestrator import fly_mission
 from gcs_alliance.orchestrator.options import FlightOptions
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import FLIGHT_TIMEOUT_S, ROOT, SPEEDUP
+from tests.e2e.conftest import FLIGHT_TIMEOUT_S, ROOT, SPEEDUP, gcs_heartbeats
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -30,8 +31,10 @@ async def test_on_done_hold_hovers_armed_for_40_vehicle_seconds(
 ) -> None:
     m = load_mission(SMALL)
     flight = m.flight.model_copy(update={"on_done": "hold"})
-    # no GCS-loss failsafe: it would take over once `run` has exited and its network is gone
-    m = m.model_copy(update={"flight": flight, "max_time_s": 60.0, "failsafe": None})
+    # the mission's GCS-loss failsafe stays on (3 s): the operator's ground station stays up
+    # after `run` exits (gcs_heartbeats), so it must not fire
+    assert m.failsafe is not None
+    m = m.model_copy(update={"flight": flight, "max_time_s": 60.0})
     cfg = SwarmConfig.from_mission(m, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
     async with asyncio.timeout(FLIGHT_TIMEOUT_S), Swarm(cfg) as swarm:
         urls = tuple(swarm.urls(s)["pymavlink"] for s in m.sysids)
@@ -40,23 +43,30 @@ async def test_on_done_hold_hovers_armed_for_40_vehicle_seconds(
         )
         options = replace(options, position_source="local", geodesy="flat")
         said: list[str] = []
-        result = await fly_mission(m, options, say=said.append)
-        assert not result.completed and "vehicles: hold" in " ".join(said), said
-        # stopped: each vehicle brakes from its speed (an orbit, a cruise) and settles
-        t_stop = swarm.sim_time + 60.0
-        while np.linalg.norm(swarm.true_state().velocities, axis=1).max() > 0.2:
-            assert swarm.sim_time < t_stop, "the vehicles did not stop within 60 sim s"
-            await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=60.0)
-        settled = swarm.true_state().positions.copy()
-        t_end = swarm.sim_time + 40.0
-        worst = np.zeros(len(m.sysids))
-        while swarm.sim_time < t_end:
-            await swarm.wait_sim_time(min(t_end, swarm.sim_time + 1.0), timeout=60.0)
-            here = swarm.true_state().positions
-            worst = np.maximum(worst, np.linalg.norm(here - settled, axis=1))
-        st = swarm.true_state()
-        mode = "HOLD" if autopilot == "px4" else "GUIDED"
-        assert list(st.modes) == [mode] * len(m.sysids)
-        assert all(swarm.vehicle(s).armed for s in m.sysids)
-        assert worst.max() < 3.0, f"drifted up to {worst.max():.1f} m while holding"
-        assert np.all(-st.positions[:, 2] > 0.8 * m.flight.altitude_m)  # still in the air
+        async with gcs_heartbeats(swarm):
+            result = await fly_mission(m, options, say=said.append)
+            assert not result.completed and "vehicles: hold" in " ".join(said), said
+            await _still_holding(swarm, m, autopilot)
+
+
+async def _still_holding(swarm: Swarm, m: Any, autopilot: str) -> None:
+    """Each vehicle brakes from its speed (an orbit, a cruise) and settles; then 40 s of
+    vehicle time in which none drifts 3 m, lands or leaves its hold mode."""
+    t_stop = swarm.sim_time + 60.0
+    while np.linalg.norm(swarm.true_state().velocities, axis=1).max() > 0.2:
+        assert swarm.sim_time < t_stop, "the vehicles did not stop within 60 sim s"
+        await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=60.0)
+    settled = swarm.true_state().positions.copy()
+    t_end = swarm.sim_time + 40.0
+    worst = np.zeros(len(m.sysids))
+    while swarm.sim_time < t_end:
+        await swarm.wait_sim_time(min(t_end, swarm.sim_time + 1.0), timeout=60.0)
+        here = swarm.true_state().positions
+        worst = np.maximum(worst, np.linalg.norm(here - settled, axis=1))
+    st = swarm.true_state()
+    mode = "HOLD" if autopilot == "px4" else "GUIDED"
+    assert list(st.modes) == [mode] * len(m.sysids)
+    assert all(swarm.vehicle(s).armed for s in m.sysids)
+    assert not any(swarm.counters(s)["gcs_failsafes"] for s in m.sysids)
+    assert worst.max() < 3.0, f"drifted up to {worst.max():.1f} m while holding"
+    assert np.all(-st.positions[:, 2] > 0.8 * m.flight.altitude_m)  # still in the air
