@@ -128,8 +128,9 @@ async def test_instances_run_log_and_stop(tmp_path: Path) -> None:
             for s in plan:
                 assert s.log_path.read_text().strip() == "fake sitl " + " ".join(s.argv()[1:])
                 assert s.defaults_path.read_text() == s.defaults_text()
-            text = out.getvalue()
-            assert all(s.url in text for s in plan), text
+            # the URLs are printed once every instance has started, which can be after the
+            # fakes wrote their logs: wait for them too (a race seen on a loaded machine)
+            await _wait_for(lambda: all(s.url in out.getvalue() for s in plan))
             pids = _children_of_log(plan)
         finally:
             stop.set()
