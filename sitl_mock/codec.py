@@ -13,6 +13,7 @@ import struct
 from collections import Counter
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _HEADER = struct.Struct("<BBBBBBBHB")
@@ -202,3 +203,10 @@ class FrameParser:
                 continue
             good.append(m)
         return good
+
+
+def boot_ms(boot: np.ndarray, rows: np.ndarray, t: float) -> list[int]:
+    """time_boot_ms of the ``rows`` vehicles at sim time ``t``: each counts from its last boot
+    (``boot``, (N,) sim s), wrapped to 32 bits."""
+    ms = ((t - boot[rows]) * 1000.0).astype(np.int64) & 0xFFFFFFFF
+    return [int(x) for x in ms]

@@ -33,7 +33,7 @@ import numpy as np
 from gcs_alliance.core.dynamics import norms
 from gcs_alliance.errors import LinkError, UsageError
 from sitl_mock import physics
-from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser
+from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser, boot_ms
 from sitl_mock.config import SwarmConfig
 from sitl_mock.faults import FaultConfig, plan_delivery, updated
 from sitl_mock.geo import FlatEarth
@@ -138,6 +138,7 @@ class Swarm:
             wp_radius=np.full(n, 2.0),
             armed=np.zeros(n, dtype=bool),
             boot=np.zeros(n),
+            hang_up=self._hang_up,
         )
         self.connected = np.zeros(n, dtype=bool)
         self.alive = np.ones(n, dtype=bool)
@@ -233,6 +234,12 @@ class Swarm:
                 await tcp.start(host, self._udp_of[i].port if cfg.base_port else 0)  # type: ignore[union-attr]
                 self._tcp.append(tcp)
                 self._tcp_of[i] = tcp
+
+    def _hang_up(self, i: int) -> None:
+        """Close vehicle ``i``'s TCP connections, after what was written (UDP clients stay)."""
+        tcp = self._tcp_of[i]
+        for w in list(tcp.writers if tcp is not None else ()):
+            w.close()
 
     async def _close_links(self) -> None:
         for link in self._udp:
@@ -560,28 +567,21 @@ class Swarm:
             elif msgid == _MSGID_ATT:
                 self._stream_attitude(rows, t)
             else:
-                for i in rows.tolist():
-                    v = self.vehicles[i]
-                    m = v.build(msgid)
-                    if m is not None:
+                for v in (self.vehicles[i] for i in rows.tolist()):
+                    if (m := v.build(msgid)) is not None:
                         v.send(m)
 
     def _stream_local_position(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tbs = self._boot_ms(rows, t)
+        tbs = boot_ms(self._ctx.boot, rows, t)
         values = np.concatenate([s.pos[rows], s.vel[rows]], axis=1).tolist()
         for i, tb, row in zip(rows.tolist(), tbs, values, strict=True):
             v = self.vehicles[i]
             v.send_frame(LOCAL_POSITION_NED.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
 
-    def _boot_ms(self, rows: np.ndarray, t: float) -> list[int]:
-        """time_boot_ms of the ``rows`` vehicles at sim time ``t`` (each since its last boot)."""
-        ms = ((t - self._ctx.boot[rows]) * 1000.0).astype(np.int64) & 0xFFFFFFFF
-        return [int(x) for x in ms]
-
     def _stream_attitude(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tbs = self._boot_ms(rows, t)
+        tbs = boot_ms(self._ctx.boot, rows, t)
         roll, pitch = physics.attitude(s)
         yaw = (s.yaw[rows] + np.pi) % (2 * np.pi) - np.pi
         zeros = np.zeros(len(rows))

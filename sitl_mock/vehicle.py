@@ -82,6 +82,7 @@ class SimContext:
     wp_radius: np.ndarray  # (N,) arrival radius, m
     armed: np.ndarray  # (N,) bool
     boot: np.ndarray  # (N,) sim time of each vehicle's last boot (0, or its last reboot)
+    hang_up: Callable[[int], None]  # close vehicle i's TCP connections (a SITL's reboot)
 
 
 class Vehicle:
@@ -193,6 +194,7 @@ class Vehicle:
         self.home_global = self.ctx.geo.point_to_global(*self.home_ned)
         self._boot_state()
         self.counters["reboots"] += 1
+        self.ctx.hang_up(i)  # ArduCopter SITL re-executes itself: its TCP link closes (EOF)
 
     # -- parameters -------------------------------------------------------------------------
     def _initial_params(self) -> dict[str, float]:

@@ -348,3 +348,40 @@ async def test_reboot_as_recorded(vehicle: tuple[Swarm, Client], frames: list[Fr
     finally:
         v.armed = False
     assert math.isclose(float(swarm.state.pos[0, 2]), 0.0)
+
+
+async def test_reboot_closes_the_tcp_link_as_sitl_does(frames: list[Frame]) -> None:
+    """On TCP, ArduCopter SITL acks the reboot, closes the connection (EOF) and takes a new one
+    on the same port, whose first HEARTBEAT is the boot one (base_mode 89, system_status 1)."""
+    reboot = next(
+        f
+        for f in frames
+        if f.from_gcs and f.msg.get_type() == "COMMAND_LONG" and f.msg.command == 246
+    )
+    cfg = SwarmConfig(
+        count=1, speedup=SPEEDUP, autopilot="ardupilot", origin=HOME, base_port=0, tcp=True,
+        ready_after_s=READY_S,
+    )  # fmt: skip
+    hb = bytes(
+        mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mavlink.MAVLink(None, 255, 190))
+    )
+    async with Swarm(cfg) as swarm, asyncio.timeout(30):
+        reader, writer = await asyncio.open_connection("127.0.0.1", swarm.tcp_ports[1])
+        parser = mavlink.MAVLink(None)
+        writer.write(hb + reboot.raw)
+        got: list[Any] = []
+        while data := await reader.read(65536):  # until EOF: the vehicle hung up
+            got += parser.parse_buffer(data) or []
+        writer.close()
+        acks = [m for m in got if m.get_type() == "COMMAND_ACK"]
+        assert [(a.command, a.result) for a in acks] == [(246, 0)]
+        reader, writer = await asyncio.open_connection("127.0.0.1", swarm.tcp_ports[1])
+        writer.write(hb)
+        parser = mavlink.MAVLink(None)
+        first = None
+        while first is None:
+            msgs = parser.parse_buffer(await reader.read(65536)) or []
+            first = next((m for m in msgs if m.get_type() == "HEARTBEAT"), None)
+        writer.close()
+        assert (first.base_mode, first.system_status) == (89, 1)
+        assert swarm.vehicle(1).counters["reboots"] == 1
