@@ -32,7 +32,7 @@ import numpy as np
 from gcs_alliance.core.dynamics import norms
 from gcs_alliance.errors import LinkError, UsageError
 from sitl_mock import physics
-from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser
+from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser, boot_ms
 from sitl_mock.config import SwarmConfig
 from sitl_mock.faults import plan_delivery
 from sitl_mock.geo import FlatEarth
@@ -83,7 +83,7 @@ class Swarm(Inbound):
             cfg=cfg,
             personality=self.personality,
             state=self.state,
-            streams=StreamTable(n, cfg.stream_rates, self._rng),
+            streams=StreamTable(n, cfg.stream_rates, self._rng, self.personality.name),
             geo=FlatEarth(cfg.origin),
             now=lambda: self._t,
             wall=time.monotonic,
@@ -93,6 +93,8 @@ class Swarm(Inbound):
             wp_active=np.zeros(n, dtype=bool),
             wp_radius=np.full(n, 2.0),
             armed=np.zeros(n, dtype=bool),
+            boot=np.zeros(n),
+            hang_up=self._hang_up,
         )
         self.connected = np.zeros(n, dtype=bool)
         self.alive = np.ones(n, dtype=bool)
@@ -192,6 +194,12 @@ class Swarm(Inbound):
                 await tcp.start(host, self._udp_of[i].port if cfg.base_port else 0)  # type: ignore[union-attr]
                 self._tcp.append(tcp)
                 self._tcp_of[i] = tcp
+
+    def _hang_up(self, i: int) -> None:
+        """Close vehicle ``i``'s TCP connections, after what was written (UDP clients stay)."""
+        tcp = self._tcp_of[i]
+        for w in list(tcp.writers if tcp is not None else ()):
+            w.close()
 
     async def _close_links(self) -> None:
         for link in self._udp:
@@ -443,30 +451,28 @@ class Swarm(Inbound):
             elif msgid == _MSGID_ATT:
                 self._stream_attitude(rows, t)
             else:
-                for i in rows.tolist():
-                    v = self.vehicles[i]
-                    m = v.build(msgid)
-                    if m is not None:
+                for v in (self.vehicles[i] for i in rows.tolist()):
+                    if (m := v.build(msgid)) is not None:
                         v.send(m)
 
     def _stream_local_position(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tb = int(t * 1000.0) & 0xFFFFFFFF
+        tbs = boot_ms(self._ctx.boot, rows, t)
         values = np.concatenate([s.pos[rows], s.vel[rows]], axis=1).tolist()
-        for i, row in zip(rows.tolist(), values, strict=True):
+        for i, tb, row in zip(rows.tolist(), tbs, values, strict=True):
             v = self.vehicles[i]
             v.send_frame(LOCAL_POSITION_NED.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
 
     def _stream_attitude(self, rows: np.ndarray, t: float) -> None:
         s = self.state
-        tb = int(t * 1000.0) & 0xFFFFFFFF
+        tbs = boot_ms(self._ctx.boot, rows, t)
         roll, pitch = physics.attitude(s)
         yaw = (s.yaw[rows] + np.pi) % (2 * np.pi) - np.pi
         zeros = np.zeros(len(rows))
         values = np.stack(
             [roll[rows], pitch[rows], yaw, zeros, zeros, s.yaw_rate[rows]], 1
         ).tolist()
-        for i, row in zip(rows.tolist(), values, strict=True):
+        for i, tb, row in zip(rows.tolist(), tbs, values, strict=True):
             v = self.vehicles[i]
             v.send_frame(ATTITUDE.pack(v.encoder.next_seq(), v.sysid, 1, (tb, *row)))
 

@@ -62,35 +62,34 @@ async def fly_on_swarm(
         )
 
 
+class _Discard(asyncio.DatagramProtocol):
+    """The heartbeat socket's inbound side: the vehicles stream to it too; dropped."""
+
+
 @contextlib.asynccontextmanager
-async def other_gcs(swarm: Any) -> AsyncIterator[list[int]]:
-    """A second ground station (as QGC or MAVProxy would be) on every vehicle's port: a GCS
-    HEARTBEAT from system 255 twice per sim second while the block runs, so that a vehicle's
-    GCS-loss failsafe does not fire once `run` has exited. Yields the heartbeats sent (one
-    count in a list)."""
-    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
-    sent = [0]
+async def gcs_heartbeats(swarm: Any) -> AsyncIterator[None]:
+    """A ground station left running (an operator's GCS, `status`): a GCS HEARTBEAT (sysid 255,
+    type 6) to every vehicle once per second of vehicle time, from its own socket, while the
+    block runs. With it a GCS-loss failsafe does not fire once `run` has exited, as it would
+    not on a real field where the operator's ground station stays up."""
     loop = asyncio.get_running_loop()
-    transport, _ = await loop.create_datagram_endpoint(
-        asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0)
-    )
-    addrs = [(swarm.cfg.host, port) for port in swarm.ports.values()]
+    transport, _ = await loop.create_datagram_endpoint(_Discard, local_addr=("127.0.0.1", 0))
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
 
     async def beat() -> None:
         while True:
-            frame = mavlink.MAVLink_heartbeat_message(
-                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
-            ).pack(mav)
-            for a in addrs:
-                transport.sendto(frame, a)
-            sent[0] += 1
-            await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=60.0)
+            frame = bytes(hb.pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+            for port in set(swarm.ports.values()):
+                transport.sendto(frame, ("127.0.0.1", port))
+            await swarm.wait_sim_time(swarm.sim_time + 1.0, timeout=60.0)
 
-    task = asyncio.create_task(beat())
+    task = asyncio.create_task(beat())  # awaited (cancelled) below, never left behind
     try:
-        yield sent
+        yield
     finally:
-        transport.close()
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await task
+        transport.close()
