@@ -51,8 +51,8 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-failsafe",
         action="store_true",
         help="without a failsafe section in the mission file, leave each vehicle's GCS-loss "
-        "failsafe as it is (by default it is set to continue the fallback route, or RTL with "
-        "--no-fallback, after 5 s without the ground station; so a vehicle left holding "
+        "failsafe as it is (by default it is set to RTL after 5 s without the ground station, "
+        "as ArduPilot and PX4 both take it; so a vehicle left holding "
         "when run exits holds while some ground station, QGC or MAVProxy, is connected)",
     )
     parser.add_argument(

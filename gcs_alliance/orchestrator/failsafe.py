@@ -30,6 +30,10 @@ MAX_HEARTBEAT_HZ = 100.0
 #: How often the clock rate is measured, and over how long (wall seconds).
 PACE_INTERVAL_S = 0.25
 PACE_WINDOW_S = 2.0
+#: Until every vehicle's clock rate is known, it is looked for this often (wall seconds).
+FIRST_PACE_S = 0.02
+#: How long ``run`` waits for the clock rates before it sets a GCS-loss failsafe (wall s).
+PACE_WAIT_S = 10.0
 
 #: What a vehicle does on GCS loss, by the mission's ``failsafe.on_gcs_loss``.
 _WHAT = {
@@ -44,11 +48,14 @@ _GCS_LOSS_PARAMS = frozenset({"FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "NAV_DLL_ACT", 
 
 def with_default_failsafe(mission: Mission, *, fallback: bool, enabled: bool = True) -> Mission:
     """``mission`` with a GCS-loss failsafe: its own section if it has one; else, when
-    ``enabled``, continue the fallback route (``fallback``: the routes are uploaded) or RTL."""
+    ``enabled``, RTL. Never "continue the fallback route" by default, with or without the
+    routes (``fallback``): ArduCopter 4.x removed FS_GCS_ENABLE 2 (its pre-arm check fails
+    with it set, so the vehicle would not arm) and PX4's NAV_DLL_ACT has no such action; RTL
+    is what both real autopilots do (docs/missions-on-vehicles.md)."""
+    del fallback  # the routes stay on the vehicle for the operator (mode AUTO flies them)
     if mission.failsafe is not None or not enabled:
         return mission
-    action = "continue_mission" if fallback else "rtl"
-    return mission.model_copy(update={"failsafe": Failsafe(on_gcs_loss=action)})
+    return mission.model_copy(update={"failsafe": Failsafe(on_gcs_loss="rtl")})
 
 
 def describe_failsafe(mission: Mission, *, default: bool) -> str:
@@ -110,9 +117,14 @@ def clock_rate(samples: Iterable[tuple[float, float]]) -> float | None:
     return (t1 - t0) / (w1 - w0)
 
 
-async def pace_heartbeats(net: Network, keys: Iterable[VehicleKey]) -> None:
+async def pace_heartbeats(
+    net: Network, keys: Iterable[VehicleKey], measured: asyncio.Event | None = None
+) -> None:
     """Until cancelled: keep ``net.heartbeat_hz`` at :data:`HEARTBEATS_PER_VEHICLE_S` of the
-    fastest vehicle's clock (never below the configured rate)."""
+    fastest vehicle's clock (never below the configured rate). ``measured`` is set once every
+    vehicle's clock rate is known; until then the rates are looked at every
+    :data:`FIRST_PACE_S`, not every :data:`PACE_INTERVAL_S`: a mock at 20x counts a 5 s
+    GCS-loss timeout in 0.25 s of wall time, less than one slow interval."""
     keys = list(keys)
     base = net.config.heartbeat_hz
     history: dict[VehicleKey, collections.deque[tuple[float, float]]] = {
@@ -145,4 +157,7 @@ async def pace_heartbeats(net: Network, keys: Iterable[VehicleKey]) -> None:
             net.heartbeat_hz = min(
                 MAX_HEARTBEAT_HZ, max(base, HEARTBEATS_PER_VEHICLE_S * max(rates))
             )
-        await asyncio.sleep(PACE_INTERVAL_S)
+        if measured is not None and not measured.is_set() and len(rates) == len(keys):
+            measured.set()
+        fast = measured is not None and not measured.is_set()
+        await asyncio.sleep(FIRST_PACE_S if fast else PACE_INTERVAL_S)

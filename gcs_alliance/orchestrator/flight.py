@@ -35,6 +35,7 @@ from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
 from gcs_alliance.orchestrator.failsafe import (
+    PACE_WAIT_S,
     after_run_note,
     describe_failsafe,
     pace_heartbeats,
@@ -194,8 +195,17 @@ async def _fly(
             link.telemetry_hz, plans[link_id] = plan.telemetry, plan
             say(f"link {link.url}, {seen} vehicle(s) on it: {plan.describe()}")
     # Our heartbeat at >= 1 Hz of the vehicles' clock, before any failsafe is armed.
-    net.spawn(pace_heartbeats(net, keys))
+    measured = asyncio.Event()
+    net.spawn(pace_heartbeats(net, keys, measured))
     await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
+    if options.default_failsafe or mission.failsafe is not None:
+        # no GCS-loss failsafe armed before our heartbeat keeps pace with the vehicles' clocks
+        try:
+            async with asyncio.timeout(PACE_WAIT_S):
+                await measured.wait()
+        except TimeoutError:
+            say(f"the vehicles' clock rates are unknown after {PACE_WAIT_S:g} s: heartbeat "
+                f"at {net.heartbeat_hz:g} Hz")  # fmt: skip
     own = mission.failsafe is not None
     mission = with_default_failsafe(
         mission, fallback=options.upload_fallback, enabled=options.default_failsafe

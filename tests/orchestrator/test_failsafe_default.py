@@ -8,13 +8,16 @@ from gcs_alliance.orchestrator.failsafe import clock_rate, describe_failsafe, wi
 from tests.e2e.conftest import paper
 
 
-def test_default_failsafe_continues_the_fallback_route_or_rtl() -> None:
+def test_default_failsafe_is_rtl_as_real_autopilots_take_it() -> None:
+    """RTL with or without fallback routes: ArduCopter 4.x refuses to arm with FS_GCS_ENABLE 2
+    ("continue the mission"), and PX4's NAV_DLL_ACT has no such value."""
     m = paper()
     assert m.failsafe is None
     on = with_default_failsafe(m, fallback=True)
-    assert on.failsafe is not None and on.failsafe.on_gcs_loss == "continue_mission"
+    assert on.failsafe is not None and on.failsafe.on_gcs_loss == "rtl"
     names = {p.name: p.value for p in failsafe_params(on, 3)}
-    assert names["FS_GCS_ENABLE"] == 2 and names["FS_GCS_TIMEOUT"] == 5.0
+    assert names["FS_GCS_ENABLE"] == 1 and names["FS_GCS_TIMEOUT"] == 5.0
+    assert {p.name: p.value for p in failsafe_params(on, 12)}["NAV_DLL_ACT"] == 2  # PX4 Return
     rtl = with_default_failsafe(m, fallback=False)
     assert rtl.failsafe is not None and rtl.failsafe.on_gcs_loss == "rtl"
     assert with_default_failsafe(m, fallback=True, enabled=False).failsafe is None
