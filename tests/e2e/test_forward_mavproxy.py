@@ -1,6 +1,7 @@
 """``run --forward URL`` (issue 12, item 5) with the real MAVProxy: connected through the
 ground station's forward while the paper mission flies on the mock, it sees all five vehicles,
-and its ``mode RTL`` on one of them reaches that vehicle (the mock's vehicle switches to RTL),
+and its ``mode RTL`` on one of them reaches that vehicle (the mock's vehicle switches to RTL, and
+the ground station's life cycle reports it as having left the formation),
 while the others fly on in GUIDED."""
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ async def test_mavproxy_through_forward_sees_five_vehicles_and_its_rtl_reaches_o
     said: list[str] = []
     forwarding = asyncio.Event()
     started = asyncio.Event()
+    left: list[Event] = []  # the life cycle's life_left events
 
     def say(line: str) -> None:
         said.append(line)
@@ -43,6 +45,8 @@ async def test_mavproxy_through_forward_sees_five_vehicles_and_its_rtl_reaches_o
     def on_event(e: Event) -> None:
         if e.kind == "mission_started":
             started.set()
+        if e.kind == "life_left":
+            left.append(e)
 
     log: list[str] = []
     async with asyncio.timeout(240), Swarm(cfg) as swarm:
@@ -88,6 +92,14 @@ async def test_mavproxy_through_forward_sees_five_vehicles_and_its_rtl_reaches_o
             assert others == ["GUIDED"] * 4
             async with asyncio.timeout(30):
                 await read_until(proc.stdout, r"RTL", log)  # its own vehicle's heartbeat shows it
+            # the ground station's life cycle saw it leave the formation (issue 12, item 5)
+            t1 = swarm.sim_time
+            while not left:
+                assert swarm.sim_time - t1 < 30.0, "no life_left event for the RTL vehicle"
+                await swarm.wait_sim_time(swarm.sim_time + 0.5, timeout=30.0)
+            assert [(e.data["sysid"], e.data["reason"]) for e in left] == [
+                (TARGET, "mode changed to RTL")
+            ]
         finally:
             flight.cancel()  # what Ctrl-C does; the flight brakes every vehicle first
             await asyncio.wait([flight], timeout=60)
