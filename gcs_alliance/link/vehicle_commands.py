@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_alliance.core.health import LinkHealth
+from gcs_alliance.core.health import HealthChange, LinkHealth
 from gcs_alliance.errors import CommandError
 from gcs_alliance.fleet.modes import (
     HOLD_TARGET_ROLES,
@@ -74,6 +74,10 @@ MAV_SEVERITY_WARNING = 4
 #: found in one second would otherwise send its 1000 x 12 SET_MESSAGE_INTERVALs together, and
 #: many time out behind the fleet's own telemetry (measured: 1000 vehicles on 4 shared ports).
 TELEMETRY_REQUESTS_IN_FLIGHT = 64
+#: A vehicle whose heartbeat comes but whose position stream stopped (a reboot: ArduCopter
+#: forgets its message intervals, docs/mavlink.md) is asked for its telemetry again, at most
+#: this many times per stale spell, this many wall seconds apart.
+RE_REQUESTS, RE_REQUEST_EVERY_S = 5, 2.0
 
 
 class VehicleCommands:
@@ -91,7 +95,7 @@ class VehicleCommands:
         self._locks: dict[AckKey, asyncio.Lock] = {}
         self.stats: dict[str, int] = {
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
-            "telemetry_requests_failed": 0,
+            "telemetry_requests_failed": 0, "telemetry_re_requests": 0,
         }  # fmt: skip
         #: (link id, sysid) -> recent (time, text) of its STATUSTEXTs, and a wake-up for each
         self._texts: dict[tuple[int, int], deque[tuple[float, str]]] = {}
@@ -101,6 +105,8 @@ class VehicleCommands:
         # the telemetry requests made on discovery, a few vehicles at a time (issue 13)
         self._telemetry_gate = asyncio.Semaphore(TELEMETRY_REQUESTS_IN_FLIGHT)
         net.on_vehicle(self._on_vehicle)
+        net.on_health_change(self._on_health)
+        self._re_requesting: set[VehicleKey] = set()
 
     # --- the retry cycle --------------------------------------------------------------------
 
@@ -438,6 +444,32 @@ class VehicleCommands:
         cfg = self._net.config
         if cfg.request_telemetry and cfg.telemetry_hz:
             self._net.spawn(self._request_telemetry(v))
+
+    def _on_health(self, change: HealthChange) -> None:
+        """Heartbeat fresh, position stream gone (STALE) after positions had come: ask again."""
+        cfg = self._net.config
+        key = change.key
+        if change.after is not LinkHealth.STALE or not (cfg.request_telemetry and cfg.telemetry_hz):
+            return
+        if not isinstance(key, VehicleKey) or key in self._re_requesting:
+            return
+        v = self._net.fleet.find(key)
+        if v is None or v.rx.get(cfg.fleet.position_message) is None:
+            return  # never had positions: the request made at discovery is still on its way
+        self._re_requesting.add(key)
+        self._net.spawn(self._re_request(v))
+
+    async def _re_request(self, v: Vehicle) -> None:
+        try:
+            for _ in range(RE_REQUESTS):
+                if v.health(self._net.now()) is not LinkHealth.STALE:
+                    return
+                log.info("vehicle %d: position stream stopped, asking for telemetry again", v.sysid)
+                self.stats["telemetry_re_requests"] += 1
+                await self._request_telemetry(v)
+                await asyncio.sleep(RE_REQUEST_EVERY_S)
+        finally:
+            self._re_requesting.discard(v.key)
 
     async def _request_telemetry(self, v: Vehicle) -> None:
         async with self._telemetry_gate:

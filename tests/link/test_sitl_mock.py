@@ -296,18 +296,19 @@ async def test_hold_keeps_position_and_altitude_armed_for_40_vehicle_seconds(swa
             await net.__aexit__(None, None, None)
 
 
-async def test_a_rebooted_ardupilot_vehicle_is_silent_until_asked_again() -> None:
+async def test_a_rebooted_ardupilot_vehicle_is_asked_for_its_telemetry_again() -> None:
     """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN on the ArduPilot personality, as ArduCopter 4.7 does it
     (docs/mavlink.md, Scenario 6): ACK, then the vehicle's clock restarts and it forgets the
-    message intervals, so after it only HEARTBEATs come. Asked again, its positions come back
-    with the new clock and the ground station's guard counts one reboot. (`run` does not ask
-    again by itself yet; docs/mavlink.md, Where we differ.)"""
+    message intervals, so after it only HEARTBEATs come. The link layer sees the position stream
+    stop while the heartbeat goes on (STALE) and asks again by itself: the positions come back
+    with the new clock, and the ground station's guard counts one reboot."""
     cfg = SwarmConfig(count=1, speedup=SPEEDUP, ready_after_s=0.5)
-    async with asyncio.timeout(30), Swarm(cfg) as swarm:
+    async with asyncio.timeout(90), Swarm(cfg) as swarm:
         net = await connected(swarm, NetworkConfig())
         try:
             await net.expect("LOCAL_POSITION_NED", ref=1, timeout=10.0)
-            await swarm.wait_sim_time(swarm.sim_time + 8.0, timeout=10.0)
+            # long enough up that the restarted clock, 3 wall s (30 sim s) stale, is behind it
+            await swarm.wait_sim_time(swarm.sim_time + 60.0, timeout=30.0)
             assert await net.commands.command(1, 246, 1.0) == 0  # MAV_RESULT_ACCEPTED
             rebooted_at = swarm.sim_time
             # sent before the ACK on the same socket, so here already: the last one before
@@ -316,11 +317,14 @@ async def test_a_rebooted_ardupilot_vehicle_is_silent_until_asked_again() -> Non
             await net.expect("HEARTBEAT", ref=1, timeout=10.0)  # the link is up
             assert net.fleet.get(1).message("LOCAL_POSITION_NED") is last  # nothing since
             assert swarm.vehicle(1).time_boot_ms() < 4000  # its clock restarted
-            await net.commands.request_telemetry(1)
+            # nobody asks here: stale after stale_after_s (3 s wall), then the re-request
             after = await net.expect(
-                "LOCAL_POSITION_NED", lambda m: m.time_boot_ms < 10_000, ref=1, timeout=10.0
+                "LOCAL_POSITION_NED", lambda m: m.time_boot_ms < 60_000, ref=1, timeout=20.0
             )
-            assert last is not None and after.time_boot_ms < last.time_boot_ms - 2000
+            assert net.commands.stats["telemetry_re_requests"] >= 1
+            elapsed_ms = (swarm.sim_time - rebooted_at) * 1000
+            # the clock restarted: behind where the old one would be by more than 2 s
+            assert last is not None and after.time_boot_ms < last.time_boot_ms + elapsed_ms - 2000
             # counted from the reboot, which was before its ACK reached us (0.5 s of slack)
             assert after.time_boot_ms <= (swarm.sim_time - rebooted_at) * 1000 + 500
             await net.expect("LOCAL_POSITION_NED", ref=1, timeout=10.0)
