@@ -87,3 +87,17 @@ async def test_without_a_terminal_a_line_every_period_and_never_more_often(
     assert min(gaps[:3]) >= 0.2, gaps
     assert stamps[n] - said_at >= 0.2
     assert out.getvalue().count("phase 1/6 preflight") == len(stamps)
+
+
+def test_a_thousand_life_events_at_one_instant_print_twenty_lines_and_a_summary() -> None:
+    from gcs_alliance.core.phases import Event
+
+    d, out = _plain()
+    for s in range(1, 1001):
+        d.on_event(Event(0.0, "life_in_formation", f"vehicle {s}: in_formation (flown)", {}))
+    d.on_event(Event(0.0, "mission_started", "mission started: 1000 UAVs", {}))
+    d.on_event(Event(12.5, "life_left", "vehicle 7: left (mode changed to RTL)", {}))
+    lines = out.getvalue().splitlines()
+    assert sum("in_formation (flown)" in x for x in lines) == display_module.LIFE_LINES == 20
+    assert sum("more vehicles: in_formation" in x for x in lines) == 1
+    assert "mission started" in lines[-2] and "vehicle 7: left" in lines[-1]

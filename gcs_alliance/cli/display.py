@@ -34,6 +34,10 @@ def progress_of(phase: str, objectives_done: int, objectives: int) -> float:
     return float(k)
 
 
+#: Life-cycle events of one kind at one instant shown one line each, up to this many.
+LIFE_LINES = 20
+
+
 class FlightDisplay:
     """``say``, ``on_event`` and ``on_tick`` callbacks for :func:`fly_mission`."""
 
@@ -68,6 +72,7 @@ class FlightDisplay:
         self._last = -1.0
         self._clock = time.monotonic
         self._printed_at = self._clock()
+        self._life_lines: dict[tuple[str, float], int] = {}  # (kind, time) -> lines so far
 
     def __enter__(self) -> FlightDisplay:
         self.progress.start()
@@ -89,6 +94,19 @@ class FlightDisplay:
     def on_event(self, e: Event) -> None:
         if e.kind == "task_done":
             self.done_objectives += 1
+        if e.kind.startswith("life_"):  # a big fleet: one line per vehicle per edge is noise
+            key = (e.kind, round(e.time, 1))
+            shown = self._life_lines[key] = self._life_lines.get(key, 0) + 1
+            if len(self._life_lines) > 64:
+                self._life_lines = {key: shown}
+            if shown > LIFE_LINES:
+                if shown == LIFE_LINES + 1:
+                    self.progress.console.print(
+                        f"[dim]{e.time:8.1f} s[/dim] more vehicles: {e.kind[5:]} "
+                        "(not shown; events.jsonl in the run directory has every one)",
+                        soft_wrap=True,
+                    )
+                return
         self.progress.console.print(f"[dim]{e.time:8.1f} s[/dim] {e.message}", soft_wrap=True)
 
     def line(self) -> str:
