@@ -145,7 +145,7 @@ def stream_client(url: str, conn: Connection) -> None:
     send those figures back at "stop"."""
     import json
 
-    import httpx
+    import httpx2 as httpx  # the test extra's fork of httpx (pyproject.toml)
 
     arrivals: list[float] = []
     times: list[float] = []
