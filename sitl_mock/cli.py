@@ -41,6 +41,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", metavar="FILE", help="take vehicles, origin, kinds from it")
     parser.add_argument("--origin", metavar="LAT,LON,ALT", help="mission-frame origin (WGS84)")
     parser.add_argument("--kind", choices=("multirotor", "fixed_wing"), default="multirotor")
+    parser.add_argument(
+        "--fixed-wing",
+        choices=("copter", "plane"),
+        default="copter",
+        help="how fixed-wing vehicles speak: 'plane' as ArduPlane 4.7 or PX4 fixed-wing "
+        "(HEARTBEAT type 1, their modes, guided targets, no velocity setpoints on ArduPlane); "
+        "'copter' (default) with the multirotor personality and fixed-wing dynamics "
+        "(docs/sitl-mock.md)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sim-rate", type=float, default=50.0, help="physics rate, sim Hz")
     parser.add_argument("--shared-port", action="store_true", help="one UDP port for all")
@@ -111,6 +120,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
         "sim_rate_hz": args.sim_rate,
         "shared_port": args.shared_port,
         "tcp": args.tcp,
+        "fixed_wing": args.fixed_wing,
     }
     if args.origin:
         common["origin"] = parse_origin(args.origin)
@@ -133,7 +143,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
 
 
 def print_urls(swarm: Swarm, out: TextIO) -> None:
-    kind = {v.key: v.init.kind for v in swarm.vehicles}
+    kind = {v.key: v.init.kind + (" as plane" if v.p.plane else "") for v in swarm.vehicles}
     print(
         f"sitl_mock: {swarm.n} vehicle(s), {swarm.cfg.autopilot}, speedup {swarm.cfg.speedup:g}, "
         f"origin {swarm.cfg.origin}",

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_mock import mission_exec, telemetry
+from sitl_mock import mission_exec, plane, telemetry
 from sitl_mock.params import send_param
 from sitl_mock.personality import Behaviour
 from sitl_mock.setpoints import ABSURD_VEL_MPS
@@ -80,7 +80,11 @@ def on_command_int(v: Vehicle, msg: Any) -> None:
 
 
 def _command(v: Vehicle, msg: Any, command: int, params: list[float], frame: int) -> None:
-    handler = COMMANDS.get(command)
+    handler: CommandHandler | None = None
+    if plane.is_arduplane(v):
+        handler = plane.PLANE_COMMANDS.get(command)
+    if handler is None:
+        handler = COMMANDS.get(command)
     if handler is None:
         v.counters["commands_unsupported"] += 1
         result = UNSUPPORTED
@@ -158,11 +162,12 @@ def cmd_arm(v: Vehicle, p: list[float], frame: int) -> int:
                 "PreArm: Battery below minimum" if ap else "PreArm: Battery empty", crit
             )
         v.armed = True
-        v.statustext("Arming motors", mavlink.MAV_SEVERITY_INFO)
+        armed_text = "Throttle armed" if plane.is_arduplane(v) else "Arming motors"
+        v.statustext(armed_text, mavlink.MAV_SEVERITY_INFO)
         if v.mode.behaviour == Behaviour.AUTO:
             mission_exec.start_mission(v)
         elif v.mode.behaviour == Behaviour.TAKEOFF:
-            v.start_takeoff(v.params.values["takeoff_alt"])
+            v.takeoff_now()
         return ACCEPTED
     if p[0] == 0.0:
         if not v.armed:
@@ -191,7 +196,10 @@ def cmd_takeoff(v: Vehicle, p: list[float], frame: int) -> int:
         return v.refuse("Takeoff: bad altitude")
     if v.p.takeoff_mode is not None:
         v.mode = v.p.takeoff_mode
-    v.start_takeoff(alt)
+    if v.p.plane:
+        plane.start_takeoff(v, alt)
+    else:
+        v.start_takeoff(alt)
     return ACCEPTED
 
 

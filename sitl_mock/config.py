@@ -19,6 +19,9 @@ if TYPE_CHECKING:
 
 Autopilot = Literal["ardupilot", "px4"]
 Kind = Literal["fixed_wing", "multirotor"]
+#: How fixed-wing vehicles present themselves: "plane" as ArduPlane / PX4 fixed-wing,
+#: "copter" with the swarm's multirotor personality and only fixed-wing dynamics.
+FixedWing = Literal["copter", "plane"]
 
 #: docs/algorithm.md §10: speed range [40, 60] km/h, u_max 1.5 m/s^2.
 DEFAULT_V_MIN = 40.0 / 3.6
@@ -60,7 +63,10 @@ class SwarmConfig:
     ``stream_rates`` overrides default stream rates by message name (Hz of sim time, 0 = off).
     ``ready_after_s``: sim seconds after boot before GPS fix and pre-arm checks pass.
     ``shared_port``: one UDP port for all vehicles instead of one each; ``tcp``: also serve each
-    vehicle over TCP.
+    vehicle over TCP. ``fixed_wing``: ``"plane"`` presents fixed-wing vehicles as ArduPlane or
+    PX4 fixed-wing (sitl_mock/plane.py; their own speeds and limits are the autopilot's
+    parameters, not ``v_min``/``v_max``/``u_max``); ``"copter"`` (the default until the ground
+    station speaks fixed-wing) keeps the multirotor personality with fixed-wing dynamics.
     """
 
     count: int = 1
@@ -79,6 +85,7 @@ class SwarmConfig:
     ready_after_s: float = 1.0
     shared_port: bool = False
     tcp: bool = False
+    fixed_wing: FixedWing = "copter"
     host: str = "127.0.0.1"
     client_timeout_s: float = 10.0
     #: MAVLink 2 signing key (32 bytes): every vehicle signs its frames and refuses unsigned
@@ -88,6 +95,8 @@ class SwarmConfig:
     def __post_init__(self) -> None:
         if self.autopilot not in ("ardupilot", "px4"):
             raise UsageError(f"autopilot must be ardupilot or px4, got {self.autopilot!r}")
+        if self.fixed_wing not in ("copter", "plane"):
+            raise UsageError(f"fixed_wing must be copter or plane, got {self.fixed_wing!r}")
         if not (self.speedup > 0):
             raise UsageError(f"speedup must be > 0, got {self.speedup}")
         if not (0 < self.sim_rate_hz <= 1000):

@@ -104,6 +104,8 @@ def gcs_failsafe_mode(v: Vehicle, action: int) -> Mode:
     PX4 NAV_DLL_ACT: 1 Hold, 2 RTL, 3 Land, 4 Mission (a mock extension)."""
     p = v.p
     table: dict[int, Mode]
+    if p.plane and p.name == "ardupilot":  # ArduPlane FS_LONG_ACTN 0/1 out of AUTO: RTL
+        return p.rtl_mode
     if p.name == "ardupilot":
         table = {1: p.rtl_mode, 2: p.auto_mode, 3: p.rtl_mode, 4: p.rtl_mode, 5: p.land_mode,
                  6: p.rtl_mode, 7: CopterMode.BRAKE}  # fmt: skip

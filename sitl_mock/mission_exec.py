@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import missions as ms
+from sitl_mock import plane
 from sitl_mock.physics import Ctrl
 
 if TYPE_CHECKING:
@@ -35,7 +36,16 @@ _ABOVE_HOME_FRAMES = frozenset(
 
 
 def on_mission(v: Vehicle, msg: Any) -> None:
-    """Any mission-protocol message: the server answers; a new current item is flown."""
+    """Any mission-protocol message: the server answers; a new current item is flown. On
+    ArduPlane an item with current = 2 is a guided goto (sitl_mock/plane.py)."""
+    if (
+        v.p.plane
+        and v.p.name == "ardupilot"
+        and msg.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")
+        and msg.current == 2
+    ):
+        plane.guided_goto(v, msg)
+        return
     before = v.mission.current
     for out in v.mission.handle(msg, v.ctx.wall()):
         v.send(out)

@@ -87,7 +87,48 @@ _PX4: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_SPEEDUP", "speedup", read_only=True),
 )
 
-PARAM_TABLES: Mapping[str, tuple[ParamSpec, ...]] = {"ardupilot": _AP, "px4": _PX4}
+#: ArduPlane 4.7 names and SITL defaults as recorded (docs/sitl-mock.md, "Fixed-wing
+#: personalities"); RTL_ALTITUDE is ALT_HOLD_RTL's successor since 4.5 (the old name got no
+#: answer, RTL flew at 100 m). No GUID_TIMEOUT: ArduPlane has none.
+_PLANE: tuple[ParamSpec, ...] = (
+    ParamSpec("MAV_SYSID", "sysid", integer=True, lo=1, hi=255, read_only=True),
+    ParamSpec("MAV_GCS_SYSID", "gcs_sysid", integer=True, lo=1, hi=255),
+    ParamSpec("TKOFF_ALT", "takeoff_alt", lo=0, hi=1000),
+    ParamSpec("TKOFF_DIST", "takeoff_dist", lo=0, hi=10_000),
+    ParamSpec("WP_LOITER_RAD", "loiter_radius", lo=-32767, hi=32767),
+    ParamSpec("WP_RADIUS", "wp_radius", lo=1, hi=32767),
+    ParamSpec("RTL_RADIUS", "rtl_radius", lo=-32767, hi=32767),
+    ParamSpec("RTL_ALTITUDE", "rtl_alt", lo=-1, hi=32767),
+    ParamSpec("AIRSPEED_MIN", "v_min", lo=5, hi=100),
+    ParamSpec("AIRSPEED_MAX", "v_max", lo=5, hi=100),
+    ParamSpec("AIRSPEED_CRUISE", "cruise_speed", lo=5, hi=100),
+    ParamSpec("ROLL_LIMIT_DEG", "bank_limit_deg", lo=0, hi=90),
+    ParamSpec("TECS_CLMB_MAX", "climb_rate", lo=0.1, hi=20),
+    ParamSpec("TECS_SINK_MAX", "descent_rate", lo=0, hi=20),
+    ParamSpec("FS_GCS_ENABL", "gcs_failsafe", integer=True, lo=0, hi=2),
+    ParamSpec("FS_LONG_ACTN", "fs_long_action", integer=True, lo=0, hi=5),
+    ParamSpec("FS_LONG_TIMOUT", "gcs_timeout", lo=1, hi=300),
+    # the fence, battery and speedup as on ArduCopter (the same libraries)
+    *(p for p in _AP if p.name.startswith(("FENCE_", "BATT_", "SIM_SPEEDUP"))),
+)
+
+#: PX4 v1.15 fixed-wing names and defaults (docs/sitl-mock.md): the PX4 table with the
+#: fixed-wing speed, loiter and climb parameters in place of the multicopter ones.
+_MULTICOPTER_KEYS = frozenset({"cruise_speed", "climb_rate", "descent_rate", "v_min", "v_max"})
+_PX4_FW: tuple[ParamSpec, ...] = (
+    *(p for p in _PX4 if p.key not in _MULTICOPTER_KEYS | {"u_max"}),
+    ParamSpec("FW_AIRSPD_MIN", "v_min", lo=0.5, hi=40),
+    ParamSpec("FW_AIRSPD_MAX", "v_max", lo=0.5, hi=40),
+    ParamSpec("FW_AIRSPD_TRIM", "cruise_speed", lo=0.5, hi=40),
+    ParamSpec("NAV_LOITER_RAD", "loiter_radius", lo=25, hi=1000),
+    ParamSpec("FW_R_LIM", "bank_limit_deg", lo=35, hi=65),
+    ParamSpec("FW_T_CLMB_MAX", "climb_rate", lo=1, hi=15),
+    ParamSpec("FW_T_SINK_MAX", "descent_rate", lo=2, hi=15),
+)
+
+PARAM_TABLES: Mapping[str, tuple[ParamSpec, ...]] = {
+    "ardupilot": _AP, "px4": _PX4, "arduplane": _PLANE, "px4_fw": _PX4_FW,
+}  # fmt: skip
 
 
 def encode_value(value: float, integer: bool, bytewise: bool) -> float:
@@ -111,7 +152,12 @@ class ParamStore:
         self.table = table
         self.bytewise = bytewise
         self._by_name = {p.name: i for i, p in enumerate(table)}
-        self.values: dict[str, float] = {p.key: float(values[p.key]) for p in table}
+        # every internal quantity, served or not (a personality may hide some: ArduPlane has
+        # no setpoint timeout parameter)
+        self.values: dict[str, float] = {k: float(x) for k, x in values.items()}
+        missing = [p.key for p in table if p.key not in self.values]
+        if missing:
+            raise KeyError(f"no initial value for {missing}")
 
     def __len__(self) -> int:
         return len(self.table)

@@ -7,16 +7,20 @@ the real ``custom_mode`` numbers (docs/mavlink.md, Modes) and whose names print 
 autopilots name them (``GUIDED``, ``OFFBOARD``). The mock's flight code only knows a handful of
 *behaviours* (hold, guided, auto, rtl, land, takeoff); each mode carries one.
 
-The ArduPilot personality is ArduCopter for every airframe: a fixed-wing vehicle keeps
-ArduCopter's mode numbers and HEARTBEAT type QUADROTOR (clients would otherwise decode its modes
-with ArduPlane's table), and only its dynamics (v_min > 0) differ. PX4 uses the same mode
-numbers for every airframe, so its HEARTBEAT type follows the airframe.
+Fixed-wing vehicles get a personality of their own (:func:`for_vehicle`) when the swarm is
+configured with ``fixed_wing="plane"``: :data:`ARDUPLANE` (HEARTBEAT type FIXED_WING, the Plane
+mode numbers :class:`PlaneMode`, ArduPlane's parameters and guidance, sitl_mock/plane.py) or
+:data:`PX4_FW` (PX4's modes, which are the same for every airframe, with fixed-wing offboard
+and take-off). With the default ``fixed_wing="copter"`` a fixed-wing vehicle keeps the swarm's
+multirotor personality (ArduCopter modes, HEARTBEAT type QUADROTOR; PX4 reports FIXED_WING)
+and only its dynamics (v_min > 0) differ: what the ground station flew before it spoke
+fixed-wing (issue 15).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum, StrEnum
 from types import MappingProxyType
 from typing import Literal
@@ -90,6 +94,25 @@ class CopterMode(Mode):
     POSHOLD = mavlink.COPTER_MODE_POSHOLD, B.PILOT
 
 
+class PlaneMode(Mode):
+    """ArduPlane's modes (the Plane mode enum, pymavlink's PLANE_MODE_*). The stick modes hold
+    (circle) in the mock, which has no sticks; CIRCLE and LOITER circle where they start."""
+
+    MANUAL = mavlink.PLANE_MODE_MANUAL, B.HOLD, False
+    CIRCLE = mavlink.PLANE_MODE_CIRCLE, B.HOLD, False
+    STABILIZE = mavlink.PLANE_MODE_STABILIZE, B.HOLD, False
+    TRAINING = mavlink.PLANE_MODE_TRAINING, B.HOLD, False
+    ACRO = mavlink.PLANE_MODE_ACRO, B.HOLD, False
+    FBWA = mavlink.PLANE_MODE_FLY_BY_WIRE_A, B.HOLD, False
+    FBWB = mavlink.PLANE_MODE_FLY_BY_WIRE_B, B.HOLD, False
+    CRUISE = mavlink.PLANE_MODE_CRUISE, B.HOLD, False
+    AUTO = mavlink.PLANE_MODE_AUTO, B.AUTO
+    RTL = mavlink.PLANE_MODE_RTL, B.RTL
+    LOITER = mavlink.PLANE_MODE_LOITER, B.HOLD
+    TAKEOFF = mavlink.PLANE_MODE_TAKEOFF, B.TAKEOFF
+    GUIDED = mavlink.PLANE_MODE_GUIDED, B.GUIDED
+
+
 class Px4Mode(Mode):
     """PX4's modes: custom_mode = main << 16 | sub << 24 (:func:`px4_custom_mode`)."""
 
@@ -128,9 +151,13 @@ class Personality:
     rejects_force_bit: bool
     takeoff_param7_is_amsl: bool
     acks_set_mode_message: bool
+    #: a fixed-wing personality (ArduPlane, PX4 fixed-wing): plane kinematics and guidance
+    plane: bool = False
+    #: its parameter table (sitl_mock/params.py PARAM_TABLES)
+    param_table: str = ""
 
     def mav_type(self, kind: str) -> int:
-        if self.name == "px4" and kind == "fixed_wing":
+        if self.plane or (self.name == "px4" and kind == "fixed_wing"):
             return int(mavlink.MAV_TYPE_FIXED_WING)
         return int(mavlink.MAV_TYPE_QUADROTOR)
 
@@ -160,18 +187,18 @@ _MODE_NUMBERS: dict[str, MappingProxyType[int, Mode]] = {}
 
 
 def _mode_index(p: Personality) -> MappingProxyType[str, Mode]:
-    idx = _MODE_INDEX.get(p.name)
+    idx = _MODE_INDEX.get(p.modes.__name__)
     if idx is None:
         idx = MappingProxyType({m.name: m for m in p.modes})
-        _MODE_INDEX[p.name] = idx
+        _MODE_INDEX[p.modes.__name__] = idx
     return idx
 
 
 def _mode_numbers(p: Personality) -> MappingProxyType[int, Mode]:
-    idx = _MODE_NUMBERS.get(p.name)
+    idx = _MODE_NUMBERS.get(p.modes.__name__)
     if idx is None:
         idx = MappingProxyType({int(m): m for m in p.modes})
-        _MODE_NUMBERS[p.name] = idx
+        _MODE_NUMBERS[p.modes.__name__] = idx
     return idx
 
 
@@ -202,6 +229,26 @@ ARDUCOPTER = Personality(
     rejects_force_bit=True,
     takeoff_param7_is_amsl=False,
     acks_set_mode_message=False,
+    param_table="ardupilot",
+)
+
+#: ArduPlane 4.7 as recorded (docs/sitl-mock.md, "Fixed-wing personalities"): MANUAL at boot,
+#: GUIDED flies to and circles a guided target (no setpoint timeout: no GUID_TIMEOUT exists),
+#: TAKEOFF mode takes off, refusals answer FAILED.
+ARDUPLANE = replace(
+    ARDUCOPTER,
+    modes=PlaneMode,
+    default_mode=PlaneMode.MANUAL,
+    guided_mode=PlaneMode.GUIDED,
+    auto_mode=PlaneMode.AUTO,
+    hold_mode=PlaneMode.LOITER,
+    land_mode=PlaneMode.RTL,  # no LAND mode: a plane asked to land without a mission returns
+    rtl_mode=PlaneMode.RTL,
+    takeoff_mode=PlaneMode.TAKEOFF,
+    setpoint_timeout_s=math.inf,
+    accepts_setpoint_frames=frozenset({mavlink.MAV_FRAME_LOCAL_OFFSET_NED}),
+    plane=True,
+    param_table="arduplane",
 )
 
 PX4 = Personality(
@@ -224,8 +271,25 @@ PX4 = Personality(
     rejects_force_bit=False,
     takeoff_param7_is_amsl=True,
     acks_set_mode_message=False,
+    param_table="px4",
 )
+
+#: PX4 fixed-wing (v1.15, docs/sitl-mock.md): the same modes and offboard rules as PX4, flown
+#: as a plane: position setpoints are flown to and circled at NAV_LOITER_RAD, velocity
+#: setpoints give the course and airspeed, AUTO.TAKEOFF climbs out along the heading.
+PX4_FW = replace(PX4, plane=True, param_table="px4_fw")
 
 PERSONALITIES: MappingProxyType[str, Personality] = MappingProxyType(
     {"ardupilot": ARDUCOPTER, "px4": PX4}
 )
+FIXED_WING_PERSONALITIES: MappingProxyType[str, Personality] = MappingProxyType(
+    {"ardupilot": ARDUPLANE, "px4": PX4_FW}
+)
+
+
+def for_vehicle(autopilot: str, kind: str, fixed_wing: str) -> Personality:
+    """The personality of one vehicle: the swarm's autopilot, as a plane for a fixed-wing
+    vehicle when ``fixed_wing == "plane"``."""
+    if kind == "fixed_wing" and fixed_wing == "plane":
+        return FIXED_WING_PERSONALITIES[autopilot]
+    return PERSONALITIES[autopilot]

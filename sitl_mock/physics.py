@@ -16,8 +16,10 @@ allocation of a fresh state every step is not free.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Protocol
 
 import numpy as np
 
@@ -50,6 +52,7 @@ class Ctrl(IntEnum):
     GOTO = 5  # fly to target_pos at cruise speed, then hold/loiter there
     TRACK = 7  # follow a moving target: target_vel + K_POS (target_pos - pos), ff target_acc
     LAND = 6  # descend at descent_rate; disarms on touchdown
+    HEADING = 8  # plane: fly course_cmd (a guided heading), straight on once there
 
 
 def _zeros(n: int, *shape: int) -> FloatArray:
@@ -84,6 +87,15 @@ class FleetState:
     climb_rate: FloatArray = field(init=False)
     descent_rate: FloatArray = field(init=False)
     loiter_radius: FloatArray = field(init=False)
+    # planes (ArduPlane / PX4 fixed-wing personalities, sitl_mock/plane_physics.py)
+    plane: BoolArray = field(init=False)  # flown by the fixed-wing kinematics
+    loiter_ccw: BoolArray = field(init=False)
+    course_cmd: FloatArray = field(init=False)  # rad, Ctrl.HEADING
+    turn_accel: FloatArray = field(init=False)  # m/s^2 a guided heading turns with
+    bank_limit_deg: FloatArray = field(init=False)
+    speed_rate: FloatArray = field(init=False)  # m/s^2 airspeed changes at
+    alt_goal: FloatArray = field(init=False)  # NaN: none; else hold_z slews to it
+    alt_slew: FloatArray = field(init=False)  # m/s
 
     def __post_init__(self) -> None:
         n = self.n
@@ -102,6 +114,14 @@ class FleetState:
         self.use_acc_ff = np.zeros(n, dtype=bool)
         self.use_vz = np.zeros(n, dtype=bool)
         self.pilot_down = np.zeros(n)  # > 0: HOLD descends at this speed (no-RC pilot modes)
+        self.plane = np.zeros(n, dtype=bool)
+        self.loiter_ccw = np.zeros(n, dtype=bool)
+        self.course_cmd = _zeros(n)
+        self.turn_accel = np.full(n, 5.0)
+        self.bank_limit_deg = np.full(n, 45.0)
+        self.speed_rate = np.full(n, 1.0)
+        self.alt_goal = np.full(n, np.nan)
+        self.alt_slew = _zeros(n)
 
     @property
     def airborne(self) -> BoolArray:
@@ -227,8 +247,20 @@ def desired_climb(s: FleetState) -> FloatArray:
     return np.where(s.ctrl == Ctrl.GROUND, 0.0, vz)
 
 
-def step(s: FleetState, dt: float) -> StepEvents:
-    """Advance every vehicle by ``dt`` sim seconds, in place; returns what happened."""
+class PlaneRows(Protocol):
+    def write(self, s: FleetState) -> None: ...
+
+
+def step(
+    s: FleetState, dt: float, fly_planes: Callable[[FleetState, float], PlaneRows] | None = None
+) -> StepEvents:
+    """Advance every vehicle by ``dt`` sim seconds, in place; returns what happened.
+
+    Planes (``s.plane``) are flown by ``fly_planes`` (the swarm passes
+    :func:`sitl_mock.plane_physics.step_planes`, which builds on this module) from the state
+    before the step, and their rows written over the point mass's.
+    """
+    planes = fly_planes(s, dt) if fly_planes is not None and s.plane.any() else None
     ground = s.ctrl == Ctrl.GROUND
     vd, aff, kv = desired_horizontal(s)
     vxy = s.vel[:, :2]
@@ -269,13 +301,15 @@ def step(s: FleetState, dt: float) -> StepEvents:
     s.yaw_rate[:] = dyaw / dt
     s.yaw[:] = new_yaw
 
+    if planes is not None:
+        planes.write(s)
     takeoff_done = np.flatnonzero(
         (s.ctrl == Ctrl.TAKEOFF)
         & (s.pos[:, 2] <= s.hold_z + TAKEOFF_TOLERANCE_M)
         & (~s.fixed_wing | s.flying_fw)
     )
     descending = (s.ctrl == Ctrl.LAND) | ((s.ctrl == Ctrl.HOLD) & (s.pilot_down > 0))
-    touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (vz_new >= 0))
+    touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (s.vel[:, 2] >= 0))
     return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
 
 

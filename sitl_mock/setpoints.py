@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl_mock import plane
 from sitl_mock.personality import Behaviour
 from sitl_mock.physics import Ctrl
 
@@ -89,6 +90,9 @@ def on_set_position_target_global_int(v: Vehicle, msg: Any) -> None:
 
 def _on_setpoint(v: Vehicle, msg: Any, is_global: bool) -> None:
     c = v.counters
+    if v.p.plane and v.p.name == "ardupilot":
+        plane.on_setpoint(v, msg, is_global)  # ArduPlane: an altitude at most
+        return
     if not setpoint_valid(v, msg, is_global):
         c["setpoints_rejected"] += 1
         return
@@ -171,6 +175,13 @@ def apply_setpoint(v: Vehicle, msg: Any) -> None:
         target = _add(s.pos[i].tolist(), target)
     v.last_setpoint = msg
     v.ctx.wp_active[i] = False
+    v.ctx.sp_deadline[i] = v.ctx.now() + v.params.values["setpoint_timeout"]
+    if v.p.plane:  # PX4 fixed-wing: positions only (a velocity keeps OFFBOARD alive, no more)
+        if use_pos_xy and v.airborne:
+            plane.loiter_at(v, target[0], target[1], target[2] if use_pos_z else float(s.hold_z[i]))
+        else:
+            v.counters["setpoints_ignored"] += 1
+        return
     s.use_acc_ff[i] = use_acc_xy
     ax, ay, az = (a if math.isfinite(a) else 0.0 for a in acc)
     vx, vy, vz = (x if math.isfinite(x) else 0.0 for x in vel)

@@ -32,7 +32,7 @@ import numpy as np
 
 from gcs_alliance.core.dynamics import norms
 from gcs_alliance.errors import LinkError, UsageError
-from sitl_mock import physics
+from sitl_mock import physics, plane_physics
 from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser
 from sitl_mock.config import SwarmConfig
 from sitl_mock.faults import FaultConfig, plan_delivery, updated
@@ -511,7 +511,7 @@ class Swarm:
         self._t += dt
         t = self._t
         self.steps += 1
-        ev = physics.step(s, dt)
+        ev = physics.step(s, dt, plane_physics.step_planes)
         for i in ev.takeoff_done.tolist():
             self.vehicles[i].on_takeoff_done()
         for i in ev.touched_down.tolist():

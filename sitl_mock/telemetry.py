@@ -68,7 +68,31 @@ def landed_state(v: Vehicle) -> int:
     return int(M.MAV_LANDED_STATE_IN_AIR)
 
 
+#: ArduPlane's base_mode as recorded: 81 (custom | stabilize | manual input) in MANUAL,
+#: 89 (+ guided) in the navigating modes, + 128 when armed.
+_PLANE_NAV = frozenset({Behaviour.GUIDED, Behaviour.AUTO, Behaviour.RTL, Behaviour.TAKEOFF})
+
+
+def _plane_heartbeat(v: Vehicle) -> Any:
+    armed = v.armed
+    base = _FLAG_CUSTOM | _FLAG_STABILIZE | M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    if v.mode.behaviour in _PLANE_NAV or v.mode.name in ("LOITER", "CIRCLE"):
+        base |= _FLAG_GUIDED
+    if armed:
+        base |= _FLAG_ARMED
+    s = v.ctx.state
+    moving = v.airborne and float(np.hypot(s.vel[v.index, 0], s.vel[v.index, 1])) > 1.0
+    status = M.MAV_STATE_ACTIVE if armed and moving else M.MAV_STATE_STANDBY
+    if v.failsafe:
+        status = M.MAV_STATE_CRITICAL
+    return M.MAVLink_heartbeat_message(
+        M.MAV_TYPE_FIXED_WING, v.p.autopilot, base, v.mode.custom_mode, status, MAVLINK_VERSION
+    )
+
+
 def heartbeat(v: Vehicle) -> Any:
+    if v.p.plane and v.p.name == "ardupilot":
+        return _plane_heartbeat(v)
     armed = v.armed
     b = v.mode.behaviour
     base = _FLAG_CUSTOM | (_FLAG_ARMED if armed else 0)

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_mock import commands, failsafes, mission_exec, params, setpoints, telemetry
+from sitl_mock import commands, failsafes, mission_exec, params, plane, setpoints, telemetry
 from sitl_mock import missions as ms
 from sitl_mock.ap_missions import ArduPilotMissionServer
 from sitl_mock.codec import Encoder
@@ -39,7 +39,7 @@ from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
 from sitl_mock.geo import FlatEarth
 from sitl_mock.params import PARAM_TABLES, ParamStore
-from sitl_mock.personality import Behaviour, Mode, Personality
+from sitl_mock.personality import Behaviour, Mode, Personality, for_vehicle
 from sitl_mock.physics import Ctrl, FleetState
 from sitl_mock.signing import VehicleSigning, from_setup
 from sitl_mock.streams import StreamTable
@@ -100,7 +100,7 @@ class Vehicle:
         self.sysid = init.sysid
         self.init = init
         self.ctx = ctx
-        self.p = ctx.personality
+        self.p = for_vehicle(ctx.cfg.autopilot, init.kind, ctx.cfg.fixed_wing)
         self._emit = emit
         self.rng = rng
         self.encoder = Encoder(init.sysid, 1)
@@ -112,12 +112,14 @@ class Vehicle:
         self.faults = FaultConfig()
         self.mode: Mode = self.p.default_mode
         self.dead = False
+        self.guided_speed = False  # ArduPlane: a GUIDED_CHANGE_SPEED is in force
         s = ctx.state
         i = index
         s.pos[i] = init.start_ned
         s.pos[i, 2] = 0.0
         s.hold_xy[i] = init.start_ned[:2]
         s.fixed_wing[i] = init.kind == "fixed_wing"
+        s.plane[i] = self.p.plane
         s.yaw[i] = math.radians(init.heading_deg)
         cfg = ctx.cfg
         s.v_min[i] = cfg.v_min if init.kind == "fixed_wing" else 0.0
@@ -130,7 +132,7 @@ class Vehicle:
         self.home_ned = (float(init.start_ned[0]), float(init.start_ned[1]), 0.0)
         self.home_global = ctx.geo.point_to_global(*self.home_ned)
         self.params = ParamStore(
-            PARAM_TABLES[self.p.name],
+            PARAM_TABLES[self.p.param_table],
             self._initial_params(),
             bytewise=self.p.name == "px4",
         )
@@ -168,6 +170,22 @@ class Vehicle:
 
     # -- parameters -------------------------------------------------------------------------
     def _initial_params(self) -> dict[str, float]:
+        values = self._common_params()
+        if self.p.param_table == "arduplane":  # ArduPlane 4.7 SITL defaults, as recorded
+            values.update(
+                takeoff_alt=50.0, takeoff_dist=200.0, loiter_radius=80.0, wp_radius=50.0,
+                rtl_radius=0.0, rtl_alt=100.0, v_min=10.0, v_max=30.0, cruise_speed=22.0,
+                bank_limit_deg=65.0, climb_rate=5.0, descent_rate=5.0, fs_long_action=0.0,
+                gcs_timeout=5.0, setpoint_timeout=math.inf,
+            )  # fmt: skip
+        elif self.p.param_table == "px4_fw":  # PX4 v1.15 fixed-wing defaults
+            values.update(
+                loiter_radius=80.0, v_min=10.0, v_max=20.0, cruise_speed=15.0,
+                bank_limit_deg=50.0, climb_rate=5.0, descent_rate=5.0, takeoff_dist=0.0,
+            )  # fmt: skip
+        return values
+
+    def _common_params(self) -> dict[str, float]:
         cfg = self.ctx.cfg
         s = self.ctx.state
         i = self.index
@@ -210,6 +228,13 @@ class Vehicle:
         s.v_max[i] = v["v_max"]
         s.u_max[i] = v["u_max"]
         self.ctx.wp_radius[i] = v["wp_radius"]
+        if self.p.plane:
+            s.v_min[i] = v["v_min"]
+            s.loiter_radius[i] = max(abs(v["loiter_radius"]), 1.0)
+            s.loiter_ccw[i] = v["loiter_radius"] < 0
+            s.bank_limit_deg[i] = v["bank_limit_deg"]
+            if not self.guided_speed:
+                s.cruise[i] = v["cruise_speed"]
 
     def home_item(self) -> ms.MissionItem:
         """Home as ArduPilot lists it as mission item 0 (frame 0, altitude AMSL)."""
@@ -339,7 +364,13 @@ class Vehicle:
             if b == Behaviour.AUTO and self.armed:
                 mission_exec.start_mission(self)
             if b == Behaviour.TAKEOFF and self.armed:
-                self.start_takeoff(self.params.values["takeoff_alt"])
+                self.takeoff_now()
+            return
+        if self.p.plane and b not in (Behaviour.AUTO, Behaviour.LAND):
+            if b == Behaviour.GUIDED and self.p.leaves_guided_on_timeout and self.last_setpoint:
+                setpoints.apply_setpoint(self, self.last_setpoint)
+            else:
+                plane.enter_mode(self)
             return
         if b in (Behaviour.HOLD, Behaviour.PILOT):
             self.hold_here()
@@ -368,7 +399,9 @@ class Vehicle:
         s.ctrl[i] = Ctrl.HOLD
         s.use_vz[i] = False
         s.hold_z[i] = s.pos[i, 2]
-        if s.fixed_wing[i]:
+        if s.plane[i]:  # ArduPlane and PX4 circle the position where they were told to hold
+            s.hold_xy[i] = s.pos[i, :2]
+        elif s.fixed_wing[i]:
             yaw = s.yaw[i]
             r = s.loiter_radius[i]
             s.hold_xy[i] = s.pos[i, :2] + r * np.array([-math.sin(yaw), math.cos(yaw)])
@@ -398,6 +431,13 @@ class Vehicle:
         s.hold_z[i] = d
         s.use_vz[i] = False
         self.ctx.wp_active[i] = watch
+
+    def takeoff_now(self) -> None:
+        """The personality's take-off from the ground (TAKEOFF mode, or armed in it)."""
+        if self.p.plane:
+            plane.start_takeoff(self)
+        else:
+            self.start_takeoff(self.params.values["takeoff_alt"])
 
     def start_takeoff(self, alt_m: float) -> None:
         s = self.ctx.state
@@ -435,6 +475,11 @@ class Vehicle:
         i = self.index
         if self.mission_running:
             mission_exec.on_takeoff_done(self)
+            return
+        if self.p.plane:
+            if self.p.mode_after_takeoff is not None and self.mode.behaviour == Behaviour.TAKEOFF:
+                self.mode = self.p.mode_after_takeoff
+            plane.on_takeoff_done(self)
             return
         if self.p.mode_after_takeoff is not None and self.mode.behaviour == Behaviour.TAKEOFF:
             self.mode = self.p.mode_after_takeoff
