@@ -34,6 +34,7 @@ STREAMS: tuple[Stream, ...] = (
     Stream("LOCAL_POSITION_NED", 32, 4.0),
     Stream("GLOBAL_POSITION_INT", 33, 4.0),
     Stream("MISSION_CURRENT", 42, 1.0),
+    Stream("NAV_CONTROLLER_OUTPUT", 62, 0.0),  # on request
     Stream("VFR_HUD", 74, 1.0),
     Stream("POSITION_TARGET_LOCAL_NED", 85, 2.0),
     Stream("POSITION_TARGET_GLOBAL_INT", 87, 2.0),

@@ -229,8 +229,45 @@ def mission_current(v: Vehicle) -> Any:
     return v.mission.current_message(v.mission_running)
 
 
+def guidance_target(v: Vehicle) -> tuple[float, float, float]:
+    """NED (m) of what the vehicle flies to or circles: its goto target or its hold point."""
+    s = v.ctx.state
+    i = v.index
+    if int(s.ctrl[i]) in (Ctrl.GOTO, Ctrl.TRACK):
+        return float(s.target_pos[i, 0]), float(s.target_pos[i, 1]), float(s.hold_z[i])
+    return float(s.hold_xy[i, 0]), float(s.hold_xy[i, 1]), float(s.hold_z[i])
+
+
+def nav_controller_output(v: Vehicle) -> Any:
+    """Bearing and distance to the guidance target, the altitude error (m, deg)."""
+    s = v.ctx.state
+    i = v.index
+    n, e, d = guidance_target(v)
+    dn, de = n - float(s.pos[i, 0]), e - float(s.pos[i, 1])
+    bearing = round(math.degrees(math.atan2(de, dn))) % 360
+    roll, pitch = (math.degrees(float(a[i])) for a in attitude(s))
+    return M.MAVLink_nav_controller_output_message(
+        roll, pitch, bearing, bearing, min(round(math.hypot(dn, de)), 65535),
+        float(s.pos[i, 2]) - d, 0.0, 0.0,
+    )  # fmt: skip
+
+
+def _plane_position_target(v: Vehicle) -> Any:
+    """ArduPlane in GUIDED: its guided target (frame GLOBAL, position only, alt AMSL)."""
+    if v.mode.behaviour != Behaviour.GUIDED:
+        return None
+    lat, lon, alt = v.ctx.geo.point_to_global(*guidance_target(v))
+    return M.MAVLink_position_target_global_int_message(
+        v.time_boot_ms(), M.MAV_FRAME_GLOBAL, 0xFDF8, round(lat * 1e7), round(lon * 1e7), alt,
+        0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+
+
 def position_target(v: Vehicle, want_global: bool) -> Any:
-    """The echo of the last accepted setpoint (in GUIDED / OFFBOARD), or None."""
+    """The echo of the last accepted setpoint (in GUIDED / OFFBOARD), or None; ArduPlane's
+    guided target."""
+    if v.p.plane and v.p.name == "ardupilot":
+        return _plane_position_target(v) if want_global else None
     sp = v.last_setpoint
     if sp is None or v.mode.behaviour != Behaviour.GUIDED:
         return None
@@ -291,6 +328,7 @@ BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
     M.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
     M.MAVLINK_MSG_ID_FENCE_STATUS: fence_status,
+    M.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: nav_controller_output,
 }
 
 

@@ -4,7 +4,7 @@ A fixed-wing aircraft cannot hover or side-step: it flies along its course at an
 inside its band ``[v_min, v_max]``, turns at a rate its bank allows (a coordinated turn at
 bank ``phi`` has lateral acceleration ``g tan(phi)``, so turn rate ``g tan(phi) / v`` and
 minimum radius ``v^2 / (g tan(phi))``), changes airspeed at a bounded rate and climbs or
-sinks within its climb limits (docs/algorithm.md, "Fixed-wing kinematics"). No wind: ground
+sinks within its climb limits (docs/sitl-mock.md, "Fixed-wing kinematics"). No wind: ground
 speed is airspeed. This is the autopilot's inner loops seen from outside, which is what a
 mock autopilot flies and what a simulation of a fixed-wing fleet needs.
 

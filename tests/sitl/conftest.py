@@ -10,8 +10,9 @@ time) once a message stamped past the window has arrived (:meth:`Client.count_in
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import pytest
@@ -146,6 +147,17 @@ async def connect(swarm: Swarm, key: int) -> Client:
     async with asyncio.timeout(5):
         await hb
     return client
+
+
+@contextlib.asynccontextmanager
+async def swarm_client(cfg: SwarmConfig, key: int = 1) -> AsyncIterator[tuple[Swarm, Client]]:
+    """A swarm of ``cfg`` and a client connected to vehicle ``key``."""
+    async with Swarm(cfg) as swarm:
+        c = await connect(swarm, key)
+        try:
+            yield swarm, c
+        finally:
+            c.close()
 
 
 @pytest.fixture(params=["ardupilot", "px4"])

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.config import VehicleInit
 
-from .conftest import Client, connect, until
+from .conftest import Client, swarm_client, until
 
 pytestmark = pytest.mark.network
 
@@ -38,12 +38,8 @@ def plane_config(**kw: Any) -> SwarmConfig:
 
 @pytest.fixture
 async def plane() -> AsyncIterator[tuple[Swarm, Client]]:
-    async with Swarm(plane_config()) as swarm:
-        c = await connect(swarm, 1)
-        try:
-            yield swarm, c
-        finally:
-            c.close()
+    async with swarm_client(plane_config()) as sc:
+        yield sc
 
 
 def state(swarm: Swarm) -> tuple[np.ndarray, np.ndarray]:
