@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.config import VehicleInit
 
 pytestmark = [pytest.mark.network, pytest.mark.mavproxy, pytest.mark.slow]
 
@@ -37,8 +38,23 @@ async def read_until(stream: asyncio.StreamReader, pattern: str, log: list[str])
             return m
 
 
-async def test_mavproxy_sees_vehicle_params_and_switches_mode(tmp_path: Path) -> None:
-    async with Swarm(SwarmConfig(count=3, speedup=2.0, autopilot="ardupilot")) as swarm:
+COPTER = SwarmConfig(count=3, speedup=2.0, autopilot="ardupilot")
+#: three ArduPlane vehicles: MAVProxy decodes their modes with ArduPlane's table (type 1)
+PLANE = SwarmConfig(
+    vehicles=[VehicleInit(k, (0.0, 20.0 * k, 0.0), "fixed_wing") for k in (1, 2, 3)],
+    speedup=2.0, autopilot="ardupilot", fixed_wing="plane",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("cfg", "boot_mode", "param"),
+    [(COPTER, "STABILIZE", r"WPNAV_SPEED\s+1250"), (PLANE, "MANUAL", r"AIRSPEED_CRUISE\s+22")],
+    ids=["arducopter", "arduplane"],
+)
+async def test_mavproxy_sees_vehicle_params_and_switches_mode(
+    tmp_path: Path, cfg: SwarmConfig, boot_mode: str, param: str
+) -> None:
+    async with Swarm(cfg) as swarm:
         port = swarm.ports[2]
         proc = await asyncio.create_subprocess_exec(
             sys.executable,
@@ -58,16 +74,17 @@ async def test_mavproxy_sees_vehicle_params_and_switches_mode(tmp_path: Path) ->
         try:
             async with asyncio.timeout(40):
                 await read_until(proc.stdout, r"Detected vehicle 2:1", log)
-                await read_until(proc.stdout, r"Mode STABILIZE", log)
+                await read_until(proc.stdout, rf"Mode {boot_mode}", log)
                 m = await read_until(proc.stdout, r"Received (\d+) parameters", log)
                 n_params = len(swarm.vehicle(2).params)
                 assert int(m.group(1)) == n_params
                 proc.stdin.write(b"mode GUIDED\n")
                 await proc.stdin.drain()
                 await read_until(proc.stdout, r"Mode GUIDED", log)
-                proc.stdin.write(b"param show WPNAV_SPEED\n")
+                name = param.split("\\")[0]
+                proc.stdin.write(f"param show {name}\n".encode())
                 await proc.stdin.drain()
-                await read_until(proc.stdout, r"WPNAV_SPEED\s+1250", log)
+                await read_until(proc.stdout, param, log)
         finally:
             if proc.returncode is None:  # MAVProxy's own "exit" can linger on its threads
                 proc.kill()

@@ -202,3 +202,54 @@ def _held(swarm: Swarm, items: list[MissionItem]) -> list[dict[str, object]]:
 
     kept = held_by(swarm, 2, 0, [Item(**vars(it)) for it in items])
     return [dataclasses.asdict(it) for it in kept]
+
+
+async def test_mavsdk_flies_the_arduplane_mock() -> None:
+    """MAVSDK against the ArduPlane personality: it decodes Plane's modes, arms it, gets
+    ArduPlane's refusal of a take-off command, follows a TAKEOFF-mode climb and flies a
+    goto_location (DO_REPOSITION), which the plane flies to and circles."""
+    from mavsdk.asyncio.plugins.action import ActionError
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from sitl_mock.config import VehicleInit
+
+    from .conftest import connect
+
+    cfg = SwarmConfig(
+        vehicles=[VehicleInit(k, (0.0, 20.0 * k, 0.0), "fixed_wing") for k in (1, 2, 3)],
+        speedup=SPEEDUP, fixed_wing="plane",
+    )  # fmt: skip
+    async with Swarm(cfg) as swarm:
+        conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(conf) as m:
+            async with asyncio.timeout(20):
+                await m.add_any_connection(swarm.urls(2)["mavsdk"])
+                system = await m.first_autopilot(timeout_s=15.0)
+            assert system is not None and await system.get_system_id() == 2
+            tel, act = TelemetryAsync(system), ActionAsync(system)
+            mode = await first(tel.subscribe_flight_mode())
+            assert mode.name == "MANUAL"
+            await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
+            async with asyncio.timeout(30):
+                await act.arm()
+            assert await first(tel.subscribe_armed(), lambda a: a) is True
+            with pytest.raises(ActionError):  # ArduPlane: NAV_TAKEOFF is FAILED
+                async with asyncio.timeout(30):
+                    await act.takeoff()
+            assert not swarm.vehicle(2).airborne
+            raw = await connect(swarm, 2)  # TAKEOFF mode, as a GCS takes a plane off
+            try:
+                assert await raw.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 13, target=2) == 0
+            finally:
+                raw.close()
+            await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 45.0, 60)
+            lat0, lon0, alt0 = swarm.cfg.origin
+            east = 600.0 / (6_371_000 * math.cos(math.radians(lat0))) * 180 / math.pi
+            async with asyncio.timeout(30):
+                await act.goto_location(lat0, lon0 + east, alt0 + 60.0, float("nan"))
+            await first(tel.subscribe_flight_mode(), lambda md: md.name != "MANUAL", 10)
+            assert swarm.vehicle(2).mode.name == "GUIDED"
+            await swarm.wait_sim_time(swarm.sim_time + 70.0, timeout=60)
+            pos = swarm.true_state().positions[1]
+            d = math.hypot(pos[0] - 0.0, pos[1] - 600.0)
+            assert d < 130.0 and abs(-pos[2] - 60.0) < 2.0, (pos, d)  # circling the point
