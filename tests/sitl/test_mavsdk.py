@@ -47,104 +47,111 @@ async def first(gen: AsyncIterator[Any], pred: Any = lambda x: True, timeout: fl
     raise AssertionError("stream ended")
 
 
+GCS = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+
+
+async def vehicle_2(m: Mavsdk, swarm: Swarm) -> Any:
+    """MAVSDK's System for the swarm's vehicle 2."""
+    async with asyncio.timeout(20):
+        await m.add_any_connection(swarm.urls(2)["mavsdk"])
+        system = await m.first_autopilot(timeout_s=15.0)
+    assert system is not None and await system.get_system_id() == 2
+    return system
+
+
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 async def test_mavsdk_flight(autopilot: str) -> None:
     cfg = SwarmConfig(count=3, speedup=SPEEDUP, autopilot=autopilot)  # type: ignore[arg-type]
-    async with Swarm(cfg) as swarm:
-        conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(conf) as m:
-            async with asyncio.timeout(20):
-                await m.add_any_connection(swarm.urls(2)["mavsdk"])
-                system = await m.first_autopilot(timeout_s=15.0)
-            assert system is not None and await system.get_system_id() == 2
-            tel, act = TelemetryAsync(system), ActionAsync(system)
-            off, mr = OffboardAsync(system), MissionRawAsync(system)
+    async with Swarm(cfg) as swarm, Mavsdk(GCS) as m:
+        system = await vehicle_2(m, swarm)
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        off, mr = OffboardAsync(system), MissionRawAsync(system)
 
-            pos = await first(tel.subscribe_position())
-            assert pos.latitude_deg == pytest.approx(swarm.cfg.origin[0], abs=1e-6)
-            east = (
-                (pos.longitude_deg - swarm.cfg.origin[1])
-                * math.pi
-                / 180
-                * 6_371_000
-                * math.cos(math.radians(swarm.cfg.origin[0]))
+        pos = await first(tel.subscribe_position())
+        assert pos.latitude_deg == pytest.approx(swarm.cfg.origin[0], abs=1e-6)
+        east = (
+            (pos.longitude_deg - swarm.cfg.origin[1])
+            * math.pi
+            / 180
+            * 6_371_000
+            * math.cos(math.radians(swarm.cfg.origin[0]))
+        )
+        assert east == pytest.approx(20.0, abs=0.1)  # vehicle 2 starts 20 m east
+        vel = await first(tel.subscribe_velocity_ned())
+        assert (vel.north_m_s, vel.east_m_s) == (0.0, 0.0)
+        att = await first(tel.subscribe_attitude_euler())
+        assert abs(att.roll_deg) < 1e-6
+        bat = await first(tel.subscribe_battery())
+        assert bat.remaining_percent == pytest.approx(100.0, abs=1.0)
+        mode = await first(tel.subscribe_flight_mode())
+        assert mode.name == ("STABILIZED" if autopilot == "ardupilot" else "HOLD")
+        assert await first(tel.subscribe_armed()) is False
+
+        await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
+        async with asyncio.timeout(30):
+            await act.set_takeoff_altitude(10.0)
+            await act.arm()
+        assert await first(tel.subscribe_armed(), lambda a: a) is True
+        async with asyncio.timeout(10):
+            await act.takeoff()
+        await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 9.4, 30)
+
+        timeout_param = "COM_OF_LOSS_T" if autopilot == "px4" else "GUID_TIMEOUT"
+        async with asyncio.timeout(30):
+            await ParamAsync(system).set_param_float(timeout_param, 5.0)  # sim s
+        assert swarm.vehicle(2).params.values["setpoint_timeout"] == 5.0
+        async with asyncio.timeout(10):
+            await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
+            await off.start()
+        # MAVSDK names ArduCopter's GUIDED "OFFBOARD" too
+        await first(tel.subscribe_flight_mode(), lambda md: md.name == "OFFBOARD", 10)
+        assert swarm.true_state().modes[1] == ("OFFBOARD" if autopilot == "px4" else "GUIDED")
+        t0 = swarm.sim_time
+        await swarm.wait_sim_time(t0 + 8.0, timeout=30)
+        st = swarm.true_state()
+        np.testing.assert_allclose(st.velocities[1, :2], [2.0, 1.0], atol=0.1)
+        p0 = st.positions[1].copy()
+        await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
+        step = swarm.true_state().positions[1, :2] - p0[:2]
+        np.testing.assert_allclose(step, [4.0, 2.0], atol=0.3)  # direction and speed
+
+        async with asyncio.timeout(10):
+            await off.set_acceleration_ned(AccelerationNed(0.0, 1.0, 0.0))
+        v0 = swarm.true_state().velocities[1].copy()
+        await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
+        dv = swarm.true_state().velocities[1] - v0
+        assert dv[1] == pytest.approx(2.0, abs=0.4) and abs(dv[0]) < 0.2
+        async with asyncio.timeout(10):
+            await off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+            await off.stop()
+
+        items = [
+            MissionItem(
+                i,
+                6,
+                16,
+                int(i == 0),
+                1,
+                0.0,
+                2.0,
+                0.0,
+                0.0,
+                473977420 + 1000 * i,
+                85455940 + 700 * i,
+                20.0 + i,
+                0,
             )
-            assert east == pytest.approx(20.0, abs=0.1)  # vehicle 2 starts 20 m east
-            vel = await first(tel.subscribe_velocity_ned())
-            assert (vel.north_m_s, vel.east_m_s) == (0.0, 0.0)
-            att = await first(tel.subscribe_attitude_euler())
-            assert abs(att.roll_deg) < 1e-6
-            bat = await first(tel.subscribe_battery())
-            assert bat.remaining_percent == pytest.approx(100.0, abs=1.0)
-            mode = await first(tel.subscribe_flight_mode())
-            assert mode.name == ("STABILIZED" if autopilot == "ardupilot" else "HOLD")
-            assert await first(tel.subscribe_armed()) is False
+            for i in range(6)
+        ]
+        async with asyncio.timeout(30):
+            await mr.upload_mission(items)
+            back = await mr.download_mission()
+        assert [vars(a) for a in back] == _held(swarm, items)
 
-            await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
-            async with asyncio.timeout(30):
-                await act.set_takeoff_altitude(10.0)
-                await act.arm()
-            assert await first(tel.subscribe_armed(), lambda a: a) is True
-            async with asyncio.timeout(10):
-                await act.takeoff()
-            await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 9.4, 30)
-
-            timeout_param = "COM_OF_LOSS_T" if autopilot == "px4" else "GUID_TIMEOUT"
-            async with asyncio.timeout(30):
-                await ParamAsync(system).set_param_float(timeout_param, 5.0)  # sim s
-            assert swarm.vehicle(2).params.values["setpoint_timeout"] == 5.0
-            async with asyncio.timeout(10):
-                await off.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
-                await off.start()
-            # MAVSDK names ArduCopter's GUIDED "OFFBOARD" too
-            await first(tel.subscribe_flight_mode(), lambda md: md.name == "OFFBOARD", 10)
-            assert swarm.true_state().modes[1] == ("OFFBOARD" if autopilot == "px4" else "GUIDED")
-            t0 = swarm.sim_time
-            await swarm.wait_sim_time(t0 + 8.0, timeout=30)
-            st = swarm.true_state()
-            np.testing.assert_allclose(st.velocities[1, :2], [2.0, 1.0], atol=0.1)
-            p0 = st.positions[1].copy()
-            await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
-            step = swarm.true_state().positions[1, :2] - p0[:2]
-            np.testing.assert_allclose(step, [4.0, 2.0], atol=0.3)  # direction and speed
-
-            async with asyncio.timeout(10):
-                await off.set_acceleration_ned(AccelerationNed(0.0, 1.0, 0.0))
-            v0 = swarm.true_state().velocities[1].copy()
-            await swarm.wait_sim_time(swarm.sim_time + 2.0, timeout=30)
-            dv = swarm.true_state().velocities[1] - v0
-            assert dv[1] == pytest.approx(2.0, abs=0.4) and abs(dv[0]) < 0.2
-            async with asyncio.timeout(10):
-                await off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
-                await off.stop()
-
-            items = [
-                MissionItem(
-                    i,
-                    6,
-                    16,
-                    int(i == 0),
-                    1,
-                    0.0,
-                    2.0,
-                    0.0,
-                    0.0,
-                    473977420 + 1000 * i,
-                    85455940 + 700 * i,
-                    20.0 + i,
-                    0,
-                )
-                for i in range(6)
-            ]
-            async with asyncio.timeout(30):
-                await mr.upload_mission(items)
-                back = await mr.download_mission()
-            assert [vars(a) for a in back] == _held(swarm, items)
-
-            async with asyncio.timeout(10):
-                await act.land()
-            assert await first(tel.subscribe_armed(), lambda a: not a, 60) is False
-            assert swarm.true_state().positions[1, 2] == 0.0
+        async with asyncio.timeout(10):
+            await act.land()
+        assert await first(tel.subscribe_armed(), lambda a: not a, 60) is False
+        assert swarm.true_state().positions[1, 2] == 0.0
 
 
 async def test_mavsdk_mission_round_trip_under_loss() -> None:
@@ -219,37 +226,32 @@ async def test_mavsdk_flies_the_arduplane_mock() -> None:
         vehicles=[VehicleInit(k, (0.0, 20.0 * k, 0.0), "fixed_wing") for k in (1, 2, 3)],
         speedup=SPEEDUP, fixed_wing="plane",
     )  # fmt: skip
-    async with Swarm(cfg) as swarm:
-        conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(conf) as m:
-            async with asyncio.timeout(20):
-                await m.add_any_connection(swarm.urls(2)["mavsdk"])
-                system = await m.first_autopilot(timeout_s=15.0)
-            assert system is not None and await system.get_system_id() == 2
-            tel, act = TelemetryAsync(system), ActionAsync(system)
-            mode = await first(tel.subscribe_flight_mode())
-            assert mode.name == "MANUAL"
-            await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
+    async with Swarm(cfg) as swarm, Mavsdk(GCS) as m:
+        system = await vehicle_2(m, swarm)
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        mode = await first(tel.subscribe_flight_mode())
+        assert mode.name == "MANUAL"
+        await swarm.wait_sim_time(swarm.cfg.ready_after_s + 0.5, timeout=10)
+        async with asyncio.timeout(30):
+            await act.arm()
+        assert await first(tel.subscribe_armed(), lambda a: a) is True
+        with pytest.raises(ActionError):  # ArduPlane: NAV_TAKEOFF is FAILED
             async with asyncio.timeout(30):
-                await act.arm()
-            assert await first(tel.subscribe_armed(), lambda a: a) is True
-            with pytest.raises(ActionError):  # ArduPlane: NAV_TAKEOFF is FAILED
-                async with asyncio.timeout(30):
-                    await act.takeoff()
-            assert not swarm.vehicle(2).airborne
-            raw = await connect(swarm, 2)  # TAKEOFF mode, as a GCS takes a plane off
-            try:
-                assert await raw.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 13, target=2) == 0
-            finally:
-                raw.close()
-            await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 45.0, 60)
-            lat0, lon0, alt0 = swarm.cfg.origin
-            east = 600.0 / (6_371_000 * math.cos(math.radians(lat0))) * 180 / math.pi
-            async with asyncio.timeout(30):
-                await act.goto_location(lat0, lon0 + east, alt0 + 60.0, float("nan"))
-            await first(tel.subscribe_flight_mode(), lambda md: md.name != "MANUAL", 10)
-            assert swarm.vehicle(2).mode.name == "GUIDED"
-            await swarm.wait_sim_time(swarm.sim_time + 70.0, timeout=60)
-            pos = swarm.true_state().positions[1]
-            d = math.hypot(pos[0] - 0.0, pos[1] - 600.0)
-            assert d < 130.0 and abs(-pos[2] - 60.0) < 2.0, (pos, d)  # circling the point
+                await act.takeoff()
+        assert not swarm.vehicle(2).airborne
+        raw = await connect(swarm, 2)  # TAKEOFF mode, as a GCS takes a plane off
+        try:
+            assert await raw.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 13, target=2) == 0
+        finally:
+            raw.close()
+        await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 45.0, 60)
+        lat0, lon0, alt0 = swarm.cfg.origin
+        east = 600.0 / (6_371_000 * math.cos(math.radians(lat0))) * 180 / math.pi
+        async with asyncio.timeout(30):
+            await act.goto_location(lat0, lon0 + east, alt0 + 60.0, float("nan"))
+        await first(tel.subscribe_flight_mode(), lambda md: md.name != "MANUAL", 10)
+        assert swarm.vehicle(2).mode.name == "GUIDED"
+        await swarm.wait_sim_time(swarm.sim_time + 70.0, timeout=60)
+        pos = swarm.true_state().positions[1]
+        d = math.hypot(pos[0] - 0.0, pos[1] - 600.0)
+        assert d < 130.0 and abs(-pos[2] - 60.0) < 2.0, (pos, d)  # circling the point
