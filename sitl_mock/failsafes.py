@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import missions as ms
 from sitl_mock.geo import FlatEarth
-from sitl_mock.personality import Behaviour, CopterMode, Mode
+from sitl_mock.personality import Behaviour, CopterMode, Mode, Personality
 
 if TYPE_CHECKING:
     from sitl_mock.vehicle import Vehicle
@@ -99,6 +99,11 @@ def _check_gcs_failsafe(v: Vehicle, now: float) -> None:
         v.set_mode(mode)
 
 
+def _brake(p: Personality) -> Mode:
+    """ArduCopter's BRAKE; ArduPlane has none (a plane cannot stop): RTL."""
+    return p.rtl_mode if p.plane else CopterMode.BRAKE
+
+
 def gcs_failsafe_mode(v: Vehicle, action: int) -> Mode:
     """ArduCopter FS_GCS_ENABLE: 1 RTL, 2 continue mission (AUTO), 5 LAND, 7 BRAKE;
     PX4 NAV_DLL_ACT: 1 Hold, 2 RTL, 3 Land, 4 Mission (a mock extension)."""
@@ -134,7 +139,7 @@ def _check_fence(v: Vehicle) -> None:
     mode: Mode | None
     if p.name == "ardupilot":  # FENCE_ACTION: 0 report only, 2 LAND, 4 BRAKE, else RTL
         action = int(values["fence_action"])
-        mode = {0: None, 2: p.land_mode, 4: CopterMode.BRAKE}.get(action, p.rtl_mode)
+        mode = {0: None, 2: p.land_mode, 4: _brake(p)}.get(action, p.rtl_mode)
     else:  # PX4 has no FENCE_ACTION: GF_ACTION both enables and names it (2 Hold, 3 RTL, 5 Land)
         action = int(values["fence_enable"])
         mode = {2: p.hold_mode, 3: p.rtl_mode, 5: p.land_mode}.get(action, p.rtl_mode)
@@ -188,7 +193,7 @@ def _check_ardupilot_fence(v: Vehicle) -> None:
         if breaches & bit:
             v.statustext(text, MAV_SEVERITY_NOTICE)
     action = int(values["fence_action"])  # 0 report only, 2 LAND, 4 BRAKE, else RTL
-    mode = {0: None, 2: v.p.land_mode, 4: CopterMode.BRAKE}.get(action, v.p.rtl_mode)
+    mode = {0: None, 2: v.p.land_mode, 4: _brake(v.p)}.get(action, v.p.rtl_mode)
     if mode is not None:
         v.statustext("Manual recovery started", MAV_SEVERITY_NOTICE)
         v.set_mode(mode)

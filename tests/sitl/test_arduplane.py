@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.config import VehicleInit
 
-from .conftest import Client, swarm_client, until
+from .conftest import Client, connect, swarm_client, until
 
 pytestmark = pytest.mark.network
 
@@ -277,3 +277,54 @@ async def test_recorded_parameter_names_and_defaults(plane: tuple[Swarm, Client]
         c.send(mavlink.MAVLink_param_request_read_message(1, 1, absent.encode(), -1))
     await c.flush(swarm)
     assert swarm.vehicle(1).counters["params_unknown"] == 4
+
+
+async def test_gcs_failsafe_returns_the_plane(plane: tuple[Swarm, Client]) -> None:
+    """ArduPlane has no guided timeout: only FS_GCS_ENABL brings a plane back when the
+    ground station goes quiet (FS_LONG_TIMOUT 5 s, then RTL)."""
+    swarm, c = plane
+    c.send(mavlink.MAVLink_param_set_message(1, 1, b"FS_GCS_ENABL", 1, 2))
+    await until(swarm, lambda: swarm.vehicle(1).ready, WALL)
+    await airborne_guided(swarm, c)  # quiet since connecting: the failsafe fired already
+    assert swarm.vehicle(1).params.values["gcs_failsafe"] == 1
+    c.heartbeat()  # contact again: the failsafe clears, the mode stays
+    await until(swarm, lambda: swarm.vehicle(1).failsafe == "", WALL)
+    assert await set_mode(c, GUIDED) == ACCEPTED
+    c.heartbeat()
+    await until(swarm, lambda: swarm.sim_time - swarm.vehicle(1).gcs_last_contact < 1.0, WALL)
+    t0 = swarm.vehicle(1).gcs_last_contact
+    t = await until(swarm, lambda: swarm.vehicle(1).mode.name == "RTL", WALL)
+    assert 5.0 <= t - t0 <= 7.0
+
+
+async def test_mixed_fleet_speaks_both_personalities() -> None:
+    """Three ArduPlane vehicles and two ArduCopter ones in one swarm: each its own HEARTBEAT
+    type and mode numbers; the copter takes off in GUIDED by command, the plane refuses."""
+    kinds = ["fixed_wing"] * 3 + ["multirotor"] * 2
+    cfg = plane_config(vehicles=[VehicleInit(k + 1, (0.0, 30.0 * k, 0.0), kind)  # type: ignore[arg-type]
+                                 for k, kind in enumerate(kinds)])  # fmt: skip
+    async with Swarm(cfg) as swarm:
+        clients = {}
+        try:
+            for key in (3, 4):
+                async with asyncio.timeout(10):
+                    clients[key] = await connect(swarm, key)
+            hb3 = await clients[3].wait("HEARTBEAT", timeout=10)
+            hb4 = await clients[4].wait("HEARTBEAT", timeout=10)
+            assert (hb3.type, hb3.custom_mode) == (mavlink.MAV_TYPE_FIXED_WING, MANUAL)
+            assert (hb4.type, hb4.custom_mode) == (mavlink.MAV_TYPE_QUADROTOR, 0)  # STABILIZE
+            await until(swarm, lambda: swarm.vehicle(4).ready, WALL)
+            for key in (3, 4):
+                c = clients[key]
+                guided = GUIDED if key == 3 else mavlink.COPTER_MODE_GUIDED
+                assert await c.command(mavlink.MAV_CMD_DO_SET_MODE, 1, guided, target=key) == 0
+                assert await c.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=key) == 0
+            takeoff = mavlink.MAV_CMD_NAV_TAKEOFF
+            assert await clients[3].command(takeoff, 0, 0, 0, 0, 0, 0, 20, target=3) == FAILED
+            assert await clients[4].command(takeoff, 0, 0, 0, 0, 0, 0, 20, target=4) == ACCEPTED
+            await until(swarm, lambda: -swarm.state.pos[3, 2] >= 19.0, WALL)
+            assert float(swarm.state.pos[2, 2]) == 0.0  # the plane is still on the ground
+            assert float(np.hypot(*swarm.state.vel[3, :2])) < 0.5  # the copter hovers
+        finally:
+            for c in clients.values():
+                c.close()
