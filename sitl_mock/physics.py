@@ -96,6 +96,7 @@ class FleetState:
     speed_rate: FloatArray = field(init=False)  # m/s^2 airspeed changes at
     alt_goal: FloatArray = field(init=False)  # NaN: none; else hold_z slews to it
     alt_slew: FloatArray = field(init=False)  # m/s
+    fly_through: BoolArray = field(init=False)  # plane GOTO: a mission waypoint, no circling
 
     def __post_init__(self) -> None:
         n = self.n
@@ -122,6 +123,7 @@ class FleetState:
         self.speed_rate = np.full(n, 1.0)
         self.alt_goal = np.full(n, np.nan)
         self.alt_slew = _zeros(n)
+        self.fly_through = np.zeros(n, dtype=bool)
 
     @property
     def airborne(self) -> BoolArray:

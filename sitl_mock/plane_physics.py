@@ -4,7 +4,8 @@ altitude command for :func:`gcs_alliance.core.plane_dynamics.step_plane`.
 A plane (``FleetState.plane``, the ArduPlane and PX4 fixed-wing personalities) never hovers:
 
 - ``HOLD``: circles ``hold_xy`` at ``loiter_radius`` (clockwise unless ``loiter_ccw``);
-- ``GOTO`` / ``TRACK``: flies to ``target_pos``, then circles it at ``loiter_radius``;
+- ``GOTO`` / ``TRACK``: flies to ``target_pos``, then circles it at ``loiter_radius`` (a
+  mission waypoint, ``fly_through``, is flown over: the mission advances on arrival);
 - ``HEADING``: turns to ``course_cmd`` with lateral acceleration ``turn_accel`` and flies
   straight on (a guided heading; ArduPlane has no timeout for it);
 - ``VELOCITY``: the course and speed of ``target_vel`` (PX4 fixed-wing offboard);
@@ -109,6 +110,7 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
         tgt = s.target_pos[rows][goto, :2]
         d = tgt - pos[goto, :2]
         far = np.hypot(d[:, 0], d[:, 1]) > APPROACH_RADII * radius[goto]
+        far |= s.fly_through[rows][goto]  # a mission waypoint is flown through, not circled
         c, ff = loiter_course(pos[goto, :2], tgt, radius[goto], speed[goto], ccw[goto])
         want_course[goto] = np.where(far, np.arctan2(d[:, 1], d[:, 0]), c)
         rate_ff[goto] = np.where(far, 0.0, ff)

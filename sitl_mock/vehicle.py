@@ -430,6 +430,7 @@ class Vehicle:
         s.target_pos[i] = (n, e, d)
         s.hold_z[i] = d
         s.use_vz[i] = False
+        s.fly_through[i] = watch
         self.ctx.wp_active[i] = watch
 
     def takeoff_now(self) -> None:

@@ -18,12 +18,13 @@ from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.config import VehicleInit
 
 from .conftest import Client, connect, swarm_client, until
+from .test_missions import item, upload
 
 pytestmark = pytest.mark.network
 
 HOME = (-35.363261, 149.1652299, 584.09)
 WALL = 60.0  # wall seconds for a sim-time condition on a busy machine
-GUIDED, LOITER, RTL, TAKEOFF, MANUAL = 15, 12, 11, 13, 0
+GUIDED, LOITER, RTL, TAKEOFF, MANUAL, AUTO = 15, 12, 11, 13, 0, 10
 FAILED, DENIED, ACCEPTED = 4, 2, 0
 
 
@@ -328,3 +329,26 @@ async def test_mixed_fleet_speaks_both_personalities() -> None:
         finally:
             for c in clients.values():
                 c.close()
+
+
+async def test_auto_mission_flies_over_its_waypoints(plane: tuple[Swarm, Client]) -> None:
+    """AUTO on ArduPlane: each waypoint is flown over (MISSION_ITEM_REACHED), not circled."""
+    swarm, c = plane
+    geo = swarm.vehicle(1).ctx.geo
+    items = []
+    for k, (n, e) in enumerate([(0.0, 0.0), (500.0, 0.0), (500.0, 500.0), (0.0, 500.0)]):
+        lat, lon, _ = geo.point_to_global(n, e, 0.0)  # item 0 is home
+        m = item(k, round(lat * 1e7), round(lon * 1e7), 60.0)
+        m.target_system = 1
+        items.append(m)
+    assert await upload(c, items, target=1) == 0
+    await until(swarm, lambda: swarm.vehicle(1).ready, WALL)
+    await airborne_guided(swarm, c)
+    reached = c.expect("MISSION_ITEM_REACHED", lambda m: m.seq == 3)
+    t0 = swarm.sim_time
+    assert await set_mode(c, AUTO) == ACCEPTED
+    async with asyncio.timeout(WALL):
+        await reached
+    assert swarm.sim_time - t0 < 150.0  # ~1.7 km at 22 m/s: flown over, not circled
+    seqs = [m.seq for m in c.received if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert seqs[-3:] == [1, 2, 3]

@@ -39,11 +39,13 @@ def is_request(m: mavlink.MAVLink_message) -> bool:
     return m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST")
 
 
-async def upload(c: Client, items: list[mavlink.MAVLink_message], mtype: int = 0) -> int:
+async def upload(
+    c: Client, items: list[mavlink.MAVLink_message], mtype: int = 0, target: int = 2
+) -> int:
     """Answer the vehicle's requests until its MISSION_ACK; returns the ack type."""
     fut = c.expect("", is_request)
     ack = c.expect("MISSION_ACK")
-    c.send(mavlink.MAVLink_mission_count_message(2, 1, len(items), mtype))
+    c.send(mavlink.MAVLink_mission_count_message(target, 1, len(items), mtype))
     while True:
         import asyncio
 
