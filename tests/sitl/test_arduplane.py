@@ -121,6 +121,8 @@ async def test_nav_takeoff_refused_takeoff_mode_flies(plane: tuple[Swarm, Client
     t = await until(swarm, lambda: -swarm.state.pos[0, 2] >= 49.0, WALL)
     assert 6.0 <= t - t0 <= 14.0  # recorded: 8-9 s to TKOFF_ALT - 1 m
     assert swarm.vehicle(1).mode.name == "TAKEOFF"
+    hb = await c.seen("HEARTBEAT", lambda m: m.custom_mode == TAKEOFF and m.system_status == 4, 30)
+    assert (hb.type, hb.base_mode) == (mavlink.MAV_TYPE_FIXED_WING, 217)
     await fly(swarm, 60.0)  # it stays in TAKEOFF and circles ~TKOFF_DIST ahead
     centre, r = await orbit(swarm, 40.0)
     assert swarm.vehicle(1).mode.name == "TAKEOFF"
