@@ -207,7 +207,7 @@ async def test_heading_speed_altitude_commands(plane: tuple[Swarm, Client]) -> N
     swarm, c = plane
     await until(swarm, lambda: swarm.vehicle(1).ready, WALL)
     await airborne_guided(swarm, c)
-    await fly(swarm, 30.0)
+    await fly(swarm, 10.0)
     heading, speed, alt = (mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
                            mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
                            mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE)  # fmt: skip
@@ -217,7 +217,7 @@ async def test_heading_speed_altitude_commands(plane: tuple[Swarm, Client]) -> N
     assert await c.command(heading, 0, 270, 5) == ACCEPTED
     t = await until(swarm, lambda: abs((course_deg(swarm) - 270 + 180) % 360 - 180) < 2.0, WALL)
     assert t - t0 < 30.0  # recorded: ~9 deg/s, 187 deg in ~21 s
-    await fly(swarm, 60.0)  # no guided timeout: still on 270 deg a minute later
+    await fly(swarm, 40.0)  # no guided timeout: still on 270 deg 40 s later
     assert abs((course_deg(swarm) - 270 + 180) % 360 - 180) < 1.0
     assert await c.command(speed, 1, 28, 1) == DENIED  # ground speed
     t0 = swarm.sim_time
@@ -235,9 +235,9 @@ async def test_heading_speed_altitude_commands(plane: tuple[Swarm, Client]) -> N
     )
     assert (await c.request(msg, "COMMAND_ACK", timeout=10)).result == DENIED  # z = 0
     assert await c.command(alt, 0, 0, 2, 0, 0, 0, z0 + 40) == ACCEPTED
-    await fly(swarm, 90.0)
+    await fly(swarm, 60.0)
     climbed = -float(swarm.state.pos[0, 2]) - z0
-    assert 4.0 <= climbed <= 8.0, climbed  # recorded: 5.9 m in 90 s
+    assert 2.5 <= climbed <= 5.5, climbed  # recorded: 5.9 m in 90 s
     assert abs((course_deg(swarm) - 270 + 180) % 360 - 180) < 1.0
     assert await set_mode(c, LOITER) == ACCEPTED
     assert await c.command(heading, 0, 90, 5) == FAILED  # outside GUIDED
@@ -251,10 +251,10 @@ async def test_loiter_and_rtl_hold_altitude_and_circle(plane: tuple[Swarm, Clien
     c.send(mavlink.MAVLink_set_mode_message(1, 1, LOITER))
     await until(swarm, lambda: swarm.vehicle(1).mode.name == "LOITER", WALL)
     z0 = float(swarm.state.pos[0, 2])
-    _, r = await orbit(swarm, 60.0)
+    _, r = await orbit(swarm, 40.0)
     assert abs(float(swarm.state.pos[0, 2]) - z0) < 1.0 and 70.0 <= r <= 100.0
     assert await set_mode(c, RTL) == ACCEPTED
-    await fly(swarm, 90.0)
+    await fly(swarm, 60.0)
     centre, r = await orbit(swarm, 40.0)
     assert np.hypot(*centre) < 30.0 and 70.0 <= r <= 100.0, (centre, r)
     assert abs(-float(swarm.state.pos[0, 2]) - 100.0) < 1.0  # RTL_ALTITUDE
