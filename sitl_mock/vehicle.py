@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_mock import commands, failsafes, mission_exec, params, setpoints, telemetry
+from sitl_mock import commands, failsafes, mission_exec, params, plane, setpoints, telemetry
 from sitl_mock import missions as ms
 from sitl_mock.ap_missions import ArduPilotMissionServer
 from sitl_mock.codec import Encoder
@@ -39,10 +39,11 @@ from sitl_mock.config import SwarmConfig, VehicleInit
 from sitl_mock.faults import FaultConfig
 from sitl_mock.geo import FlatEarth
 from sitl_mock.params import PARAM_TABLES, ParamStore
-from sitl_mock.personality import Behaviour, Mode, Personality
+from sitl_mock.personality import Behaviour, Mode, Personality, for_vehicle
 from sitl_mock.physics import Ctrl, FleetState
 from sitl_mock.signing import VehicleSigning, from_setup
 from sitl_mock.streams import StreamTable
+from sitl_mock.vehicle_params import initial_params
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -102,7 +103,7 @@ class Vehicle:
         self.sysid = init.sysid
         self.init = init
         self.ctx = ctx
-        self.p = ctx.personality
+        self.p = for_vehicle(ctx.cfg.autopilot, init.kind, ctx.cfg.fixed_wing)
         self._emit = emit
         self.rng = rng
         self.encoder = Encoder(init.sysid, 1)
@@ -114,12 +115,14 @@ class Vehicle:
         self.faults = FaultConfig()
         self.mode: Mode = self.p.default_mode
         self.dead = False
+        self.guided_speed = False  # ArduPlane: a GUIDED_CHANGE_SPEED is in force
         s = ctx.state
         i = index
         s.pos[i] = init.start_ned
         s.pos[i, 2] = 0.0
         s.hold_xy[i] = init.start_ned[:2]
         s.fixed_wing[i] = init.kind == "fixed_wing"
+        s.plane[i] = self.p.plane
         s.yaw[i] = math.radians(init.heading_deg)
         cfg = ctx.cfg
         s.v_min[i] = cfg.v_min if init.kind == "fixed_wing" else 0.0
@@ -132,8 +135,8 @@ class Vehicle:
         self.home_ned = (float(init.start_ned[0]), float(init.start_ned[1]), 0.0)
         self.home_global = ctx.geo.point_to_global(*self.home_ned)
         self.params = ParamStore(
-            PARAM_TABLES[self.p.name],
-            self._initial_params(),
+            PARAM_TABLES[self.p.param_table],
+            initial_params(self),
             bytewise=self.p.name == "px4",
         )
         self.apply_params()
@@ -175,6 +178,7 @@ class Vehicle:
         self._mode_heartbeat_due = False
         self.reboot_due = False  # a reboot was accepted: it happens after the COMMAND_ACK
         self.origin_sent = False  # ArduPilot: the EKF origin and home, sent once when ready
+        self.guided_speed = False  # ArduPlane: a GUIDED_CHANGE_SPEED is in force
 
     def reboot(self) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, as ArduCopter does it (docs/mavlink.md, Scenario
@@ -197,39 +201,6 @@ class Vehicle:
         self.ctx.hang_up(i)  # ArduCopter SITL re-executes itself: its TCP link closes (EOF)
 
     # -- parameters -------------------------------------------------------------------------
-    def _initial_params(self) -> dict[str, float]:
-        cfg = self.ctx.cfg
-        s = self.ctx.state
-        i = self.index
-        return {
-            "sysid": float(self.sysid),
-            "gcs_sysid": 255.0,
-            "takeoff_alt": 10.0 if self.p.name == "ardupilot" else 2.5,
-            "setpoint_timeout": self.p.setpoint_timeout_s,
-            "cruise_speed": float(s.cruise[i]),
-            "climb_rate": 5.0 if self.init.kind == "fixed_wing" else 2.5,
-            "descent_rate": 1.5,
-            "wp_radius": 30.0 if self.init.kind == "fixed_wing" else 2.0,
-            "rtl_alt": 15.0,
-            "gcs_failsafe": 0.0,
-            "gcs_timeout": 5.0 if self.p.name == "ardupilot" else 10.0,
-            # ArduPilot FENCE_ENABLE 0; PX4 GF_ACTION 1 (warning only: nothing to enforce
-            # without fence items or GF_MAX_*)
-            "fence_enable": 0.0 if self.p.name == "ardupilot" else 1.0,
-            "fence_alt_max": 100.0 if self.p.name == "ardupilot" else 0.0,
-            "fence_action": 1.0,
-            # ArduCopter SITL's defaults (docs/mavlink.md); PX4: GF_MAX_HOR_DIST 0 = no circle
-            "fence_type": 7.0,
-            "fence_radius": 150.0 if self.p.name == "ardupilot" else 0.0,
-            "fence_margin": 2.0,
-            "avoid_enable": 3.0,
-            "battery_capacity": 5000.0,
-            "v_min": float(s.v_min[i]),
-            "v_max": cfg.v_max,
-            "u_max": cfg.u_max,
-            "speedup": cfg.speedup if math.isfinite(cfg.speedup) else 0.0,
-        }
-
     def apply_params(self) -> None:
         """Push parameter values into the physics state."""
         v = self.params.values
@@ -242,6 +213,13 @@ class Vehicle:
         s.v_max[i] = v["v_max"]
         s.u_max[i] = v["u_max"]
         self.ctx.wp_radius[i] = v["wp_radius"]
+        if self.p.plane:
+            s.v_min[i] = v["v_min"]
+            s.loiter_radius[i] = max(abs(v["loiter_radius"]), 1.0)
+            s.loiter_ccw[i] = v["loiter_radius"] < 0
+            s.bank_limit_deg[i] = v["bank_limit_deg"]
+            if not self.guided_speed:
+                s.cruise[i] = v["cruise_speed"]
 
     def home_item(self) -> ms.MissionItem:
         """Home as ArduPilot lists it as mission item 0 (frame 0, altitude AMSL)."""
@@ -377,7 +355,13 @@ class Vehicle:
             if b == Behaviour.AUTO and self.armed:
                 mission_exec.start_mission(self)
             if b == Behaviour.TAKEOFF and self.armed:
-                self.start_takeoff(self.params.values["takeoff_alt"])
+                self.takeoff_now()
+            return
+        if self.p.plane and b not in (Behaviour.AUTO, Behaviour.LAND):
+            if b == Behaviour.GUIDED and self.p.leaves_guided_on_timeout and self.last_setpoint:
+                setpoints.apply_setpoint(self, self.last_setpoint)
+            else:
+                plane.enter_mode(self)
             return
         if b in (Behaviour.HOLD, Behaviour.PILOT):
             self.hold_here()
@@ -406,7 +390,9 @@ class Vehicle:
         s.ctrl[i] = Ctrl.HOLD
         s.use_vz[i] = False
         s.hold_z[i] = s.pos[i, 2]
-        if s.fixed_wing[i]:
+        if s.plane[i]:  # ArduPlane and PX4 circle the position where they were told to hold
+            s.hold_xy[i] = s.pos[i, :2]
+        elif s.fixed_wing[i]:
             yaw = s.yaw[i]
             r = s.loiter_radius[i]
             s.hold_xy[i] = s.pos[i, :2] + r * np.array([-math.sin(yaw), math.cos(yaw)])
@@ -435,7 +421,15 @@ class Vehicle:
         s.target_pos[i] = (n, e, d)
         s.hold_z[i] = d
         s.use_vz[i] = False
+        s.fly_through[i] = watch
         self.ctx.wp_active[i] = watch
+
+    def takeoff_now(self) -> None:
+        """The personality's take-off from the ground (TAKEOFF mode, or armed in it)."""
+        if self.p.plane:
+            plane.start_takeoff(self)
+        else:
+            self.start_takeoff(self.params.values["takeoff_alt"])
 
     def start_takeoff(self, alt_m: float) -> None:
         s = self.ctx.state
@@ -473,6 +467,11 @@ class Vehicle:
         i = self.index
         if self.mission_running:
             mission_exec.on_takeoff_done(self)
+            return
+        if self.p.plane:
+            if self.p.mode_after_takeoff is not None and self.mode.behaviour == Behaviour.TAKEOFF:
+                self.mode = self.p.mode_after_takeoff
+            plane.on_takeoff_done(self)
             return
         if self.p.mode_after_takeoff is not None and self.mode.behaviour == Behaviour.TAKEOFF:
             self.mode = self.p.mode_after_takeoff
