@@ -61,6 +61,15 @@ ROLE_MODES: dict[int, dict[ModeRole, str]] = {
     },
 }  # fmt: skip
 
+#: ArduPlane (a fixed wing on ArduPilot) plays the roles with its own modes: it cannot stop, so
+#: ``hold`` and ``brake`` are LOITER (it circles the point where it entered at WP_LOITER_RAD and
+#: holds its altitude with no RC, docs/mavlink.md); it has no LAND mode (a plane lands by a
+#: mission's landing sequence), so ``land`` is RTL, which circles home at its RTL altitude.
+ARDUPLANE_ROLE_MODES: dict[ModeRole, str] = {
+    "guided": "GUIDED", "hold": "LOITER", "brake": "LOITER", "land": "RTL", "rtl": "RTL",
+    "mission": "AUTO",
+}  # fmt: skip
+
 
 #: ArduCopter modes that read the pilot's throttle: not a hold without RC.
 NEEDS_PILOT: frozenset[str] = frozenset({"LOITER", "ALT_HOLD", "POSHOLD", "STABILIZE", "ACRO"})
@@ -69,9 +78,12 @@ NEEDS_PILOT: frozenset[str] = frozenset({"LOITER", "ALT_HOLD", "POSHOLD", "STABI
 HOLD_TARGET_ROLES: frozenset[str] = frozenset({"hold"})
 
 
-def role_mode(autopilot: int, role: ModeRole) -> str:
-    """The mode name for a role (``role_mode(PX4, "guided") == "OFFBOARD"``)."""
+def role_mode(autopilot: int, role: ModeRole, mav_type: int = 0) -> str:
+    """The mode name for a role (``role_mode(PX4, "guided") == "OFFBOARD"``); an ArduPilot
+    ``mav_type`` of MAV_TYPE_FIXED_WING takes ArduPlane's (:data:`ARDUPLANE_ROLE_MODES`)."""
     try:
+        if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA and mav_type == MAV_TYPE_FIXED_WING:
+            return ARDUPLANE_ROLE_MODES[role]
         return ROLE_MODES[autopilot][role]
     except KeyError:
         raise ValueError(f"no {role!r} mode known for autopilot {autopilot}") from None

@@ -221,6 +221,40 @@ def land(target_system: int) -> OutMessage:
     )
 
 
+def guided_change_heading(
+    target_system: int, course_deg: float, lateral_mps2: float, *, target_component: int = 1
+) -> OutMessage:
+    """MAV_CMD_GUIDED_CHANGE_HEADING (43002), ArduPlane GUIDED: p1 0 = course over ground, p2
+    the course in [0, 360) degrees, p3 the centripetal acceleration (m/s^2) it turns at."""
+    return command_long(
+        target_system, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
+        (0.0, float(course_deg) % 360.0, float(lateral_mps2)), target_component=target_component,
+    )  # fmt: skip
+
+
+def guided_change_speed(
+    target_system: int, airspeed_mps: float, accel_mps2: float, *, target_component: int = 1
+) -> OutMessage:
+    """MAV_CMD_GUIDED_CHANGE_SPEED (43000): p1 0 = airspeed (ArduPlane denies 1, ground speed),
+    p2 the speed (m/s), p3 the rate of change (m/s^2; 0 = at once)."""
+    return command_long(
+        target_system, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
+        (0.0, float(airspeed_mps), float(accel_mps2)), target_component=target_component,
+    )  # fmt: skip
+
+
+def guided_change_altitude(
+    target_system: int, altitude_amsl_m: float, rate_mps: float, *, target_component: int = 1
+) -> OutMessage:
+    """MAV_CMD_GUIDED_CHANGE_ALTITUDE (43001) as COMMAND_INT in MAV_FRAME_GLOBAL: z the
+    altitude above mean sea level (m; ArduPlane denies z = 0), p3 the climb rate (m/s)."""
+    return command_int(
+        target_system, mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, frame=mavlink.MAV_FRAME_GLOBAL,
+        params=(0.0, 0.0, float(rate_mps)), z=float(altitude_amsl_m),
+        target_component=target_component,
+    )  # fmt: skip
+
+
 def do_set_mode(
     target_system: int, custom_mode: int, custom_sub_mode: int = 0, *, base_mode: int = 1
 ) -> OutMessage:

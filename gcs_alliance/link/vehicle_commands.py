@@ -36,6 +36,7 @@ from gcs_alliance.fleet.modes import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_PX4,
     MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_TYPE_FIXED_WING,
     ModeRole,
     mode_name,
     mode_request,
@@ -326,8 +327,13 @@ class VehicleCommands:
             targets = [fleet.get(r) for r in refs]
 
         async def one(v: Vehicle) -> str:
-            target = role in HOLD_TARGET_ROLES and v.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
-            mode = role_mode(v.autopilot, role)
+            # (ArduPlane's hold is LOITER: it would use only the altitude of a position target)
+            target = (
+                role in HOLD_TARGET_ROLES
+                and v.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+                and v.mav_type != MAV_TYPE_FIXED_WING
+            )
+            mode = role_mode(v.autopilot, role, v.mav_type)
             try:
                 # the target is where the vehicle is now: sent at once if it is already guided
                 # (it stops now, not after the mode's ack), and again once the mode is shown

@@ -163,6 +163,12 @@ class Parameters(_Model):
     velocity_consensus: Literal["leader", "neighbours"] = "leader"
     d_safe_m: PositiveFloat | None = Field(default=None, description="default 3 * d_wing_m")
     nav_gain_per_s: PositiveFloat = Field(default=0.5, description="leader's velocity gain")
+    max_bank_deg: float = Field(
+        default=30.0, gt=0.0, lt=90.0, description="fixed-wing bank limit: R = v^2/(g tan)"
+    )
+    guidance_lookahead_s: PositiveFloat = Field(
+        default=10.0, description="fixed-wing guidance look-ahead time"
+    )
 
     @property
     def d_commu_m(self) -> float:

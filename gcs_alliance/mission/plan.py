@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.fixedwing import FixedWingLimits
 from gcs_alliance.core.obstacles import ObstacleField
 from gcs_alliance.core.obstacles import obstacle_field as _field
 from gcs_alliance.core.phases import FormationSpec, MissionPlan, ObjectiveSpec
@@ -133,3 +134,16 @@ def speed_floor(m: Mission) -> list[float]:
     """Each vehicle's minimum speed (docs/algorithm.md §3): v_min for fixed-wing, 0 for
     multirotors."""
     return [m.parameters.v_min_mps if v.kind is VehicleKind.FIXED_WING else 0.0 for v in m.fleet]
+
+
+def fixed_wing_limits(m: Mission) -> FixedWingLimits:
+    """The fixed-wing envelope for the guidance (docs/algorithm.md §12): the speed band, the
+    bank limit and the look-ahead. A band starting at 0 (a file written for multirotors)
+    becomes 1 m/s: an aircraft's autopilot is never asked to fly slower than that."""
+    p = m.parameters
+    return FixedWingLimits(
+        v_min_mps=max(p.v_min_mps, 1.0),
+        v_max_mps=max(p.v_max_mps, 1.0),
+        max_bank_deg=p.max_bank_deg,
+        lookahead_s=p.guidance_lookahead_s,
+    )

@@ -322,15 +322,40 @@ class ParamSetting:
     integer: bool = False
 
 
-def failsafe_params(mission: Mission, autopilot: int) -> tuple[ParamSetting, ...]:
-    """The parameters to set on a vehicle of ``autopilot`` (MAV_AUTOPILOT) for the mission's
-    failsafe and geofence (none without those sections)."""
+#: ArduPlane's long-failsafe action (FS_LONG_ACTN: 0 continue, i.e. AUTO goes on and any
+#: other mode returns; 1 RTL). A plane cannot stop or land where it is, so hold and land
+#: return home too (RTL circles home at its RTL altitude).
+PLANE_FAILSAFE_ACTIONS = {"continue_mission": 0, "rtl": 1, "land": 1, "hold": 1}
+
+
+def fixed_wing_failsafe(
+    autopilot: int, on_gcs_loss: str = "rtl", timeout_s: float = 5.0
+) -> tuple[ParamSetting, ...]:
+    """The GCS-loss failsafe of a fixed wing, always set (a plane has no guided timeout: with
+    no ground station it flies its last course on, docs/mavlink.md). ArduPlane: FS_GCS_ENABL 1
+    (on heartbeat loss), FS_LONG_ACTN, FS_LONG_TIMEOUT; PX4: NAV_DLL_ACT, COM_DL_LOSS_T."""
+    if autopilot == MAV_AUTOPILOT_PX4:
+        return (ParamSetting("NAV_DLL_ACT", FAILSAFE_ACTIONS[on_gcs_loss][1], True),
+                ParamSetting("COM_DL_LOSS_T", timeout_s))  # fmt: skip
+    return (ParamSetting("FS_GCS_ENABL", 1, True),
+            ParamSetting("FS_LONG_ACTN", PLANE_FAILSAFE_ACTIONS[on_gcs_loss], True),
+            ParamSetting("FS_LONG_TIMEOUT", timeout_s))  # fmt: skip
+
+
+def failsafe_params(
+    mission: Mission, autopilot: int, mav_type: int = 0
+) -> tuple[ParamSetting, ...]:
+    """The parameters to set on a vehicle of ``autopilot`` (MAV_AUTOPILOT) and ``mav_type``
+    for the mission's failsafe and geofence (none without those sections; a fixed wing's
+    failsafe: :func:`fixed_wing_failsafe`)."""
     px4 = autopilot == MAV_AUTOPILOT_PX4
     out: list[ParamSetting] = []
     fs = mission.failsafe
     if fs is not None:
         ap_action, px4_action = FAILSAFE_ACTIONS[fs.on_gcs_loss]
-        if px4:
+        if mav_type == mavlink.MAV_TYPE_FIXED_WING:
+            out += fixed_wing_failsafe(autopilot, fs.on_gcs_loss, fs.timeout_s)
+        elif px4:
             out += [ParamSetting("NAV_DLL_ACT", px4_action, True),
                     ParamSetting("COM_DL_LOSS_T", fs.timeout_s)]  # fmt: skip
         else:
@@ -532,7 +557,7 @@ async def prepare_failsafe(
                 _params_vehicle(
                     net,
                     r,
-                    failsafe_params(mission, net.fleet.get(r.key).autopilot) if r.key else (),
+                    failsafe_params(mission, *_kind(net, r.key)) if r.key else (),
                     policy,
                 )
             )
@@ -560,3 +585,8 @@ def same_items(a: Sequence[Item], b: Sequence[Item]) -> bool:
         )  # fmt: skip
 
     return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))
+
+
+def _kind(net: Network, key: VehicleKey) -> tuple[int, int]:
+    v = net.fleet.get(key)
+    return v.autopilot, v.mav_type

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.fixedwing import FixedWingCommand, FixedWingLimits, fixed_wing_command
 from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
 from gcs_alliance.core.phases import (
     Event,
@@ -32,12 +33,14 @@ from gcs_alliance.core.phases import (
 )
 from gcs_alliance.core.tick import Tick, control_refresh, control_tick, tick_metrics
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
 from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.codec import setpoint_values
+from gcs_alliance.link.fixed_wing import FixedWingOutput
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
+from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
 from gcs_alliance.orchestrator.options import (
     REFRESH_GAP_PERIODS,
     FlightOptions,
@@ -57,13 +60,15 @@ CLOCK_HORIZON_PERIODS = 50
 class LoopSpec:
     """What the control loop flies, in the core's terms: the plan (its ``sysids`` are the
     loop's vehicles, in the order of its keys), the gains, the rate and each vehicle's minimum
-    speed. :meth:`from_mission` for a mission file; the benchmark builds one directly (a file
-    stops at 255 sysids)."""
+    speed, and the fixed-wing envelope (for the vehicles whose HEARTBEAT says fixed wing:
+    docs/algorithm.md §12). :meth:`from_mission` for a mission file; the benchmark builds one
+    directly (a file stops at 255 sysids)."""
 
     plan: MissionPlan
     gains: ControlGains
     rate_hz: float
     v_min: np.ndarray | float = 0.0
+    fixed_wing: FixedWingLimits | None = None
 
     @classmethod
     def from_mission(cls, mission: Mission) -> LoopSpec:
@@ -72,6 +77,7 @@ class LoopSpec:
             control_gains(mission),
             mission.control.rate_hz,
             np.asarray(speed_floor(mission)),
+            fixed_wing_limits(mission),
         )
 
 
@@ -99,6 +105,17 @@ class ControlLoop:
         self.v_min = spec.v_min
         self.sysids = np.asarray(spec.plan.sysids, dtype=np.int64)
         self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
+        # Fixed-wing vehicles (HEARTBEAT type 1) get course/speed/altitude commands (ArduPlane)
+        # or look-ahead position setpoints (PX4) instead of velocity setpoints (link/fixed_wing.py)
+        vs = [net.fleet.get(k) for k in keys]
+        self.fixed_wing = np.array([v.mav_type == MAV_TYPE_FIXED_WING for v in vs], dtype=bool)
+        self._fw_px4 = np.array([v.autopilot == MAV_AUTOPILOT_PX4 for v in vs], dtype=bool)
+        self._fw_limits = spec.fixed_wing
+        self.fw_out: FixedWingOutput | None = None
+        if self.fixed_wing.any():
+            if spec.fixed_wing is None:
+                raise FleetError("fixed-wing vehicles in the fleet but no fixed-wing limits")
+            self.fw_out = FixedWingOutput(net, keys)
         # The clock gate: the loop sleeps until half the live vehicles have reported a position
         # at or past the next tick's mission time (the fleet clock is their median), checked
         # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on
@@ -256,6 +273,9 @@ class ControlLoop:
         finally:
             for u in unsubscribe:
                 u()
+            if self.fw_out is not None:
+                self.fw_out.close()
+                self.stats.fixed_wing = self.fw_out.counters()
 
     async def _wait_for_clock(self, mission_t: float, live: int) -> None:
         """Sleep until ``ceil(live / 2)`` vehicles report positions at mission time
@@ -334,7 +354,7 @@ class ControlLoop:
             np.minimum(self._sent_at, t, out=self._sent_at)
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
-            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
+            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start, snap)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
                 offboard_requested = True
@@ -445,8 +465,9 @@ class ControlLoop:
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
             self._send(
-                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start
-            )
+                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start,
+                snap,
+            )  # fmt: skip
 
     def _send(
         self,
@@ -457,6 +478,7 @@ class ControlLoop:
         receive_time: np.ndarray,
         wanted: np.ndarray,
         snapshot_wall: float,
+        snap: FleetSnapshot,
     ) -> None:
         """Velocity v + u dt and acceleration u (docs/algorithm.md section 8) to the ``wanted``
         vehicles that are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each
@@ -473,6 +495,11 @@ class ControlLoop:
         # Each vehicle's own sample time (mission time) that this setpoint used.
         self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
         self._sent_at[send] = t
+        if self.fw_out is not None:
+            self._send_fixed_wing(tick, t, send[self.fixed_wing[send]], down, snap)
+            send = send[~self.fixed_wing[send]]
+            if not send.size:
+                return
         velocity, accel = tick.velocity_setpoints[send], tick.accelerations[send]
         values = setpoint_values(
             send.size,
@@ -491,3 +518,33 @@ class ControlLoop:
         self.stats.frame_age.add(snapshot_wall - rx[used])
         self.stats.processing.add(sent_at[used] - snapshot_wall)
         self.stats.setpoints_offered += int(send.size)
+
+    def _send_fixed_wing(
+        self, tick: Tick, t: float, rows: np.ndarray, down: np.ndarray, snap: FleetSnapshot
+    ) -> None:
+        """The fixed-wing rows: the law's commanded velocity as course, airspeed, altitude and
+        look-ahead target (core/fixedwing.py), sent as each autopilot takes them."""
+        if not rows.size or self.fw_out is None or self._fw_limits is None:
+            return
+        g = tick.decision.guidance
+        command = fixed_wing_command(
+            snap.positions[rows], snap.velocities[rows], tick.velocity_setpoints[rows],
+            g.altitude_m[rows], self._fw_limits,
+        )  # fmt: skip
+        px4 = self._fw_px4[rows]
+        if (~px4).any():
+            sub = _rows_of(command, ~px4)
+            self.fw_out.send_ardupilot(rows[~px4], t, sub)
+        if px4.any():
+            alt_now = -np.nan_to_num(down[rows[px4]])
+            self.fw_out.send_px4(
+                rows[px4], _rows_of(command, px4), snap.positions[rows[px4]], alt_now
+            )
+        self.stats.setpoints_offered += int(rows.size)
+
+
+def _rows_of(c: FixedWingCommand, mask: np.ndarray) -> FixedWingCommand:
+    return FixedWingCommand(
+        c.course_deg[mask], c.airspeed_mps[mask], c.altitude_m[mask], c.lateral_mps2[mask],
+        c.turn_radius_m[mask], c.target_m[mask],
+    )  # fmt: skip

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey
 from gcs_alliance.link.bandwidth import LinkPlan
 from gcs_alliance.link.network import Network, NetworkConfig
@@ -145,8 +146,14 @@ async def _fly(
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False
     try:
+        fs = mission.failsafe
         await preflight(
-            net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
+            net,
+            keys,
+            mission.flight.altitude_m,
+            say=say,
+            climb_timeout_s=options.climb_timeout_s,
+            gcs_loss=(fs.on_gcs_loss, fs.timeout_s) if fs is not None else ("rtl", 5.0),
         )
         spec = LoopSpec.from_mission(mission)
         caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]
@@ -226,6 +233,11 @@ def _finish(
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
     if action == "land":
-        await asyncio.gather(*(net.commands.land(k) for k in keys), return_exceptions=True)
+        # a fixed wing takes no NAV_LAND command: its "land" role is RTL (fleet/modes.py)
+        planes = [k for k in keys if net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING]
+        others = [k for k in keys if k not in planes]
+        await asyncio.gather(*(net.commands.land(k) for k in others), return_exceptions=True)
+        if planes:
+            await net.commands.set_role_mode(planes, "land")
     else:
         await net.commands.set_role_mode(keys, "rtl" if action == "rtl" else "hold")

@@ -64,6 +64,8 @@ class FlightStats:
     wall_start: float = 0.0
     wall_end: float = 0.0
     mission_time_s: float = 0.0
+    #: the fixed-wing guidance out (link/fixed_wing.py): commands sent, acks accepted/refused
+    fixed_wing: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         wall = max(self.wall_end - self.wall_start, 1e-9)
@@ -77,6 +79,7 @@ class FlightStats:
             "latency_p50_ms": None if p50 is None else p50 * 1e3,
             "latency_p99_ms": None if p99 is None else p99 * 1e3,
             "wall_time_s": wall,
+            **({"fixed_wing": dict(self.fixed_wing)} if self.fixed_wing else {}),
         }
 
 

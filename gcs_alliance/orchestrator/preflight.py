@@ -2,7 +2,10 @@
 altitude, step by step for the whole fleet, so that nothing is flown half-prepared.
 
 ArduPilot: GUIDED, arm, NAV_TAKEOFF. PX4: arm, NAV_TAKEOFF (AUTO.TAKEOFF); OFFBOARD is entered
-by the control loop once setpoints stream (PX4 wants them before the switch). A step that one
+by the control loop once setpoints stream (PX4 wants them before the switch). A fixed wing
+(HEARTBEAT type 1) first gets its GCS-loss failsafe (it has no guided timeout); ArduPlane
+refuses NAV_TAKEOFF as a command, so it gets TKOFF_ALT, GUIDED, arm, TAKEOFF mode (13), and
+GUIDED again once it has climbed out (docs/mavlink.md "Fixed-wing guidance"). A step that one
 vehicle refuses stops the preflight before the next step for every vehicle: if arming fails,
 the vehicles already armed are disarmed and none takes off. A command whose ack is lost
 counts as done when the telemetry shows its effect (the mode in the heartbeat, the armed bit,
@@ -14,9 +17,11 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Awaitable, Callable, Sequence
 
-from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError
+from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError, MissionProtocolError
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
 from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.network import Network
+from gcs_alliance.missionproto.protocol import ParamSetting, fixed_wing_failsafe, set_param
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -43,7 +48,9 @@ async def _each(
     failures: list[tuple[VehicleKey, BaseException]] = []
     for k, r in zip(keys, results, strict=True):
         if isinstance(r, BaseException):
-            if not isinstance(r, CommandError | FleetError | TimeoutError | ValueError):
+            if not isinstance(
+                r, CommandError | FleetError | MissionProtocolError | TimeoutError | ValueError
+            ):
                 raise r
             failures.append((k, r))
     if done is None or not failures:
@@ -64,22 +71,20 @@ async def preflight(
     *,
     say: Say,
     climb_timeout_s: float = 120.0,
+    gcs_loss: tuple[str, float] = ("rtl", 5.0),
 ) -> None:
     """Guided mode, arm, take off to ``altitude_m`` above the origin; wait until every vehicle
     is within 10 % of it. Raises :class:`PreflightError` naming the vehicle and the MAV_RESULT.
-    ``climb_timeout_s`` is wall time."""
+    ``climb_timeout_s`` is wall time. ``gcs_loss``: the fixed wings' failsafe (action, timeout
+    s; :func:`~gcs_alliance.missionproto.protocol.fixed_wing_failsafe`)."""
     await _wait_ready(net, keys, climb_timeout_s, say)
+    planes = [k for k in keys if is_fixed_wing(net, k)]
+    if planes:
+        await _prepare_planes(net, planes, altitude_m, gcs_loss, say)
     ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
     if ardupilot:
-        say(f"guided mode: {', '.join(str(k.sysid) for k in ardupilot)} -> GUIDED")
-        failures = await _each(
-            net,
-            ardupilot,
-            lambda k: net.commands.set_mode(k, "GUIDED"),
-            lambda k: net.fleet.get(k).mode == "GUIDED",
-        )
-        if failures:
-            raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
+        say(f"guided mode: {_sysids(ardupilot)} -> GUIDED")
+        await _guided(net, ardupilot, "no vehicle was armed")
     say(f"arming {len(keys)} vehicle(s)")
     failures = await _each(net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed))
     if failures:
@@ -88,12 +93,65 @@ async def preflight(
         await _each(net, armed, lambda k: net.commands.arm(k, arm=False))
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
+    ap_planes = [k for k in planes if k in ardupilot]
     failures = await _each(
-        net, keys, lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+        net,
+        keys,
+        lambda k: (
+            net.commands.set_mode(k, "TAKEOFF")
+            if k in ap_planes
+            else net.commands.takeoff(k, altitude_m)
+        ),
+        lambda k: _climbing(net, k),
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
     await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say)
+    if ap_planes:  # climbed out: from TAKEOFF (which loiters at TKOFF_ALT) to GUIDED
+        say(f"climbed out: {_sysids(ap_planes)} -> GUIDED")
+        await _guided(net, ap_planes, "it keeps loitering in TAKEOFF")
+
+
+async def _guided(net: Network, keys: Sequence[VehicleKey], otherwise: str) -> None:
+    """Every one of ``keys`` to GUIDED (ArduPilot); PreflightError ``...; otherwise``."""
+    failures = await _each(
+        net,
+        keys,
+        lambda k: net.commands.set_mode(k, "GUIDED"),
+        lambda k: net.fleet.get(k).mode == "GUIDED",
+    )
+    if failures:
+        raise PreflightError(f"{_describe(failures)}; {otherwise}")
+
+
+def is_fixed_wing(net: Network, key: VehicleKey) -> bool:
+    """The vehicle says it is a fixed wing (HEARTBEAT type 1): it is flown as one."""
+    return net.fleet.get(key).mav_type == MAV_TYPE_FIXED_WING
+
+
+async def _prepare_planes(
+    net: Network,
+    planes: Sequence[VehicleKey],
+    altitude_m: float,
+    gcs_loss: tuple[str, float],
+    say: Say,
+) -> None:
+    """Before anything is armed: every fixed wing's GCS-loss failsafe, and ArduPlane's take-off
+    altitude (TKOFF_ALT, above home: the TAKEOFF mode climbs to it)."""
+    action, timeout_s = gcs_loss
+    say(f"fixed wing {_sysids(planes)}: GCS-loss failsafe {action} after {timeout_s:g} s")
+
+    async def prepare(k: VehicleKey) -> None:
+        autopilot = net.fleet.get(k).autopilot
+        settings = list(fixed_wing_failsafe(autopilot, action, timeout_s))
+        if autopilot != MAV_AUTOPILOT_PX4:
+            settings.append(ParamSetting("TKOFF_ALT", altitude_m))
+        for setting in settings:
+            await set_param(net, k, setting)
+
+    failures = await _each(net, planes, prepare)
+    if failures:
+        raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
 
 
 def _climbing(net: Network, key: VehicleKey) -> bool:

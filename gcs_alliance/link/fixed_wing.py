@@ -1,0 +1,176 @@
+"""Fixed-wing guidance out (docs/mavlink.md "Fixed-wing guidance"): what the control loop sends
+a fixed-wing vehicle instead of the multirotor's velocity setpoint.
+
+ArduPlane (HEARTBEAT type 1, autopilot 3) ignores velocity and acceleration setpoints and uses
+only the altitude of a SET_POSITION_TARGET_*; in GUIDED it flies MAV_CMD_GUIDED_CHANGE_HEADING
+(43002), _SPEED (43000) and _ALTITUDE (43001), which it acks. These are commands, not a stream,
+so they are sent only when due (:func:`gcs_alliance.core.fixedwing.due`, vehicle time): when
+the value moved past a deadband (2 degrees of course, 0.5 m/s, 2 m), at most twice a second
+per command and vehicle, and again every 5 s unchanged (a lost one is repaired; ArduPlane has
+no guided timeout, so nothing else needs a refresh). Each goes out as the newest sample of its
+own superseded stream (an unsent older one is dropped and counted); nobody waits for the
+acks in the control loop: they are counted here (``accepted``, ``refused`` per command), so a
+refusal (the vehicle left GUIDED, a value out of range) is visible in the run's counters.
+
+PX4 fixed-wing offboard (PX4 v1.14 user guide, "Offboard Mode", fixed-wing section) follows a
+position setpoint: SET_POSITION_TARGET_LOCAL_NED, position only, MAV_FRAME_LOCAL_NED, streamed
+at the loop rate (offboard needs > 2 Hz). The target is the guidance's look-ahead point, put in
+the vehicle's own local frame by the offset between its LOCAL_POSITION_NED and its position in
+the mission frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_alliance.core.fixedwing import FixedWingCommand, due
+from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.link import messages as msgs
+from gcs_alliance.link.codec import MAVLinkMessage
+from gcs_alliance.link.link import Link
+
+if TYPE_CHECKING:
+    from gcs_alliance.link.network import Network
+
+HEADING, SPEED, ALTITUDE = (
+    mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
+    mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
+    mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+)
+NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude"}
+
+
+@dataclass(frozen=True)
+class Cadence:
+    """When a guided command is sent again (vehicle time): past ``deadband`` (degrees, m/s or
+    m), not sooner than ``min_gap_s`` after the last, and every ``refresh_s`` regardless."""
+
+    deadband: float
+    min_gap_s: float = 0.5
+    refresh_s: float = 5.0
+
+
+CADENCE: dict[int, Cadence] = {
+    HEADING: Cadence(2.0),
+    SPEED: Cadence(0.5),
+    ALTITUDE: Cadence(2.0),
+}
+#: the airspeed slew (m/s^2) asked with CHANGE_SPEED: ArduPlane's own was ~0.7 in the
+#: recordings; the law's acceleration limit is 1.5 in the paper's mission
+SPEED_SLEW_MPS2 = 1.0
+#: the climb rate (m/s) asked with CHANGE_ALTITUDE: within TECS_CLMB_MAX / SINK_MAX (5 m/s)
+CLIMB_RATE_MPS = 2.0
+
+
+class FixedWingOutput:
+    """Per-vehicle state of the fixed-wing guidance out for the rows of ``keys``; ``net``'s
+    COMMAND_ACKs for the guided commands are counted in :attr:`acks`."""
+
+    def __init__(self, net: Network, keys: Sequence[VehicleKey]) -> None:
+        self._net = net
+        self._keys = list(keys)
+        n = len(self._keys)
+        self._last_t = {c: np.full(n, -np.inf) for c in CADENCE}
+        self._last_v = {c: np.full(n, np.nan) for c in CADENCE}
+        self.sent = {NAMES[c]: 0 for c in CADENCE}
+        self.acks = {f"{NAMES[c]}_{r}": 0 for c in CADENCE for r in ("accepted", "refused")}
+        self.position_setpoints = 0
+        self._unsubscribe = net.on_message("COMMAND_ACK", self._on_ack)
+
+    def close(self) -> None:
+        self._unsubscribe()
+
+    def _on_ack(self, m: MAVLinkMessage, link: Link) -> None:
+        name = NAMES.get(int(m.command))
+        if name is None or getattr(m, "target_system", 0) not in (0, self._net.config.gcs_sysid):
+            return
+        self.acks[f"{name}_{'accepted' if int(m.result) == 0 else 'refused'}"] += 1
+
+    def send_ardupilot(
+        self, rows: npt.NDArray[np.intp], t: float, command: FixedWingCommand
+    ) -> int:
+        """Course, airspeed and altitude to the ArduPlane vehicles of ``rows`` (``command`` has
+        one row per entry of ``rows``), each only when due at mission time ``t``; returns how
+        many commands were offered."""
+        net = self._net
+        origin = net.config.origin
+        if origin is None:  # (fly_mission always sets it: the mission's origin)
+            raise ValueError("fixed-wing altitude commands need the mission origin's altitude")
+        alt_amsl = origin.alt_m + command.altitude_m
+        values = {HEADING: command.course_deg, SPEED: command.airspeed_mps, ALTITUDE: alt_amsl}
+        offered = 0
+        for cmd, cadence in CADENCE.items():
+            last_t, last_v = self._last_t[cmd], self._last_v[cmd]
+            value = values[cmd]
+            ok = np.isfinite(value)
+            if cmd == ALTITUDE:
+                ok &= value != 0.0  # ArduPlane denies z = 0
+            go = ok & due(
+                t, last_t[rows], last_v[rows], value,
+                deadband=cadence.deadband, min_gap_s=cadence.min_gap_s,
+                refresh_s=cadence.refresh_s, angular=cmd == HEADING,
+            )  # fmt: skip
+            for j in np.flatnonzero(go):
+                i = int(rows[j])
+                v = net.fleet.get(self._keys[i])
+                if cmd == HEADING:
+                    m = msgs.guided_change_heading(
+                        v.sysid, value[j], command.lateral_mps2[j], target_component=v.compid
+                    )
+                elif cmd == SPEED:
+                    m = msgs.guided_change_speed(
+                        v.sysid, value[j], SPEED_SLEW_MPS2, target_component=v.compid
+                    )
+                else:
+                    m = msgs.guided_change_altitude(
+                        v.sysid, value[j], CLIMB_RATE_MPS, target_component=v.compid
+                    )
+                net.link(v.link).offer((v.sysid, f"FW_{NAMES[cmd].upper()}"), m, v.peer)
+                last_t[i], last_v[i] = t, value[j]
+                self.sent[NAMES[cmd]] += 1
+                offered += 1
+        return offered
+
+    def send_px4(
+        self,
+        rows: npt.NDArray[np.intp],
+        command: FixedWingCommand,
+        positions: npt.NDArray[np.float64],
+        altitude_now_m: npt.NDArray[np.float64],
+    ) -> int:
+        """The look-ahead target as a position-only SET_POSITION_TARGET_LOCAL_NED to the PX4
+        vehicles of ``rows``, in each one's local frame (``positions`` ``(len(rows), 2)`` its
+        mission-frame position now, ``altitude_now_m`` its altitude above the origin); a
+        vehicle with no LOCAL_POSITION_NED yet gets none. Returns how many were sent."""
+        net = self._net
+        sent = 0
+        for j, i in enumerate(rows):
+            v = net.fleet.get(self._keys[int(i)])
+            lp = v.message("LOCAL_POSITION_NED")
+            if lp is None:
+                continue
+            north = float(lp.x) + float(command.target_m[j, 0] - positions[j, 0])
+            east = float(lp.y) + float(command.target_m[j, 1] - positions[j, 1])
+            down = float(lp.z) - float(command.altitude_m[j] - altitude_now_m[j])
+            if not np.isfinite([north, east, down]).all():
+                continue
+            net.setpoints.send(v.key, position=(north, east, down))
+            sent += 1
+        self.position_setpoints += sent
+        return sent
+
+    def counters(self) -> dict[str, int]:
+        return {
+            **{f"{k}_sent": n for k, n in self.sent.items()},
+            **self.acks,
+            "position_setpoints": self.position_setpoints,
+        }
+
+
+__all__ = ["CADENCE", "Cadence", "FixedWingOutput"]

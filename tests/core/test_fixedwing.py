@@ -1,0 +1,122 @@
+"""Fixed-wing guidance (core/fixedwing.py, docs/algorithm.md section 12): numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from gcs_alliance.core.fixedwing import (
+    GRAVITY,
+    FixedWingLimits,
+    angle_diff_deg,
+    course_deg,
+    due,
+    fixed_wing_command,
+)
+
+PAPER = FixedWingLimits(v_min_mps=40 / 3.6, v_max_mps=60 / 3.6, max_bank_deg=30.0)
+
+
+def test_turn_radius_is_v_squared_over_g_tan_bank() -> None:
+    # 60 km/h at 30 degrees: 16.667^2 / (9.80665 * 0.57735) = 49.06 m
+    assert_allclose(PAPER.min_turn_radius_m(60 / 3.6), 49.06, atol=0.01)
+    # 40 km/h: 21.80 m; 45 degrees at 22 m/s (ArduPlane's cruise): 49.35 m
+    assert_allclose(PAPER.min_turn_radius_m(40 / 3.6), 21.80, atol=0.01)
+    plane = FixedWingLimits(10.0, 30.0, max_bank_deg=45.0)
+    assert_allclose(plane.min_turn_radius_m(22.0), 22.0**2 / GRAVITY, rtol=1e-12)
+    assert_allclose(PAPER.max_lateral_mps2, GRAVITY * math.tan(math.radians(30)), rtol=1e-12)
+
+
+def test_speed_band_is_respected() -> None:
+    n = 4
+    cmd = np.array([[0.0, 5.0], [30.0, 0.0], [12.5, 0.0], [0.0, -14.0]])
+    c = fixed_wing_command(np.zeros((n, 2)), cmd.copy(), cmd, np.full(n, 100.0), PAPER)
+    assert_allclose(c.airspeed_mps, [40 / 3.6, 60 / 3.6, 12.5, 14.0])
+    assert_allclose(c.course_deg, [90.0, 0.0, 0.0, 270.0])
+    assert_allclose(c.altitude_m, 100.0)
+    assert_allclose(c.lateral_mps2, PAPER.max_lateral_mps2)
+
+
+def test_course_turn_is_bounded_by_the_bank_limit_over_the_lookahead() -> None:
+    # 2 s look-ahead at 12.5 m/s, 30 degrees: rate 5.662/12.5 = 0.453 rad/s -> 51.9 degrees
+    lim = FixedWingLimits(40 / 3.6, 60 / 3.6, max_bank_deg=30.0, lookahead_s=2.0)
+    vel = np.array([[12.5, 0.0], [12.5, 0.0], [0.0, 12.5]])
+    cmd = np.array([[0.0, 12.5], [0.0, -12.5], [12.5, 0.0]])  # +90, -90, -90 degrees
+    c = fixed_wing_command(np.zeros((3, 2)), vel, cmd, np.zeros(3), lim)
+    reach = math.degrees(lim.max_lateral_mps2 / 12.5 * 2.0)
+    assert reach == pytest.approx(51.90, abs=0.01)
+    assert_allclose(c.course_deg, [reach, 360.0 - reach, 90.0 - reach], atol=1e-9)
+    # with 12.5 m/s and the 2 s look-ahead the target is 2 R = 55.2 m out (> v T = 25 m)
+    assert_allclose(np.hypot(*c.target_m.T), 2 * lim.min_turn_radius_m(12.5), rtol=1e-12)
+
+
+def test_target_is_ahead_on_the_course() -> None:
+    pos = np.array([[100.0, -50.0]])
+    vel = np.array([[10.0, 10.0]])
+    cmd = np.array([[10.0, 10.0]])  # 14.14 m/s at 45 degrees
+    c = fixed_wing_command(pos, vel, cmd, np.array([80.0]), PAPER)
+    d = math.hypot(10, 10) * PAPER.lookahead_s  # 141.4 m: more than 2 R = 2 * 35.3 m
+    assert_allclose(c.target_m, pos + d / math.sqrt(2), rtol=1e-12)
+    assert_allclose(c.course_deg, [45.0])
+
+
+def test_still_vehicle_takes_the_commanded_course_and_no_command_keeps_its_own() -> None:
+    vel = np.array([[0.0, 0.0], [0.0, -12.0]])
+    cmd = np.array([[-5.0, 0.0], [0.0, 0.0]])
+    c = fixed_wing_command(np.zeros((2, 2)), vel, cmd, np.zeros(2), PAPER)
+    assert_allclose(c.course_deg, [180.0, 270.0])
+    assert_allclose(c.airspeed_mps, [40 / 3.6, 40 / 3.6])
+
+
+def test_bad_limits_are_refused_with_the_reason() -> None:
+    with pytest.raises(ValueError, match="speed band"):
+        FixedWingLimits(20.0, 10.0)
+    with pytest.raises(ValueError, match="max_bank_deg"):
+        FixedWingLimits(10.0, 20.0, max_bank_deg=90.0)
+    with pytest.raises(ValueError, match="lookahead_s"):
+        FixedWingLimits(10.0, 20.0, lookahead_s=0.0)
+
+
+def test_angles_wrap() -> None:
+    assert_allclose(angle_diff_deg([359.0, 1.0, 180.0], [1.0, 359.0, 0.0]), [-2.0, 2.0, -180.0])
+    assert_allclose(course_deg(np.array([[-1.0, -1e-12]])), [180.0], atol=1e-9)
+
+
+def test_due_deadband_gap_and_refresh() -> None:
+    last_t = np.array([-np.inf, 0.0, 0.0, 0.0, 9.8])
+    last_v = np.array([np.nan, 10.0, 10.0, 358.0, 10.0])
+    value = np.array([10.0, 10.5, 13.5, 3.0, 30.0])
+    # t = 1: never sent -> due; moved 0.5 < 2 -> not; 3.5 > 2 -> due; 358 -> 3 is 5 -> due;
+    # moved 20 but 0.2 s after the last -> not (min gap 0.5 s)
+    got = due(1.0, last_t, last_v, value, deadband=2.0, min_gap_s=0.5, refresh_s=5.0, angular=True)
+    assert got.tolist() == [True, False, True, True, False]
+    # t = 5: the unchanged one is refreshed
+    got = due(5.0, last_t, last_v, value, deadband=2.0, min_gap_s=0.5, refresh_s=5.0)
+    assert got[1]
+
+
+@settings(derandomize=True, max_examples=200)
+@given(
+    st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50),
+    st.floats(5.0, 80.0), st.floats(0.5, 30.0),
+)  # fmt: skip
+def test_outputs_always_within_envelope(
+    vn: float, ve: float, cn: float, ce: float, bank: float, lookahead: float
+) -> None:
+    lim = FixedWingLimits(10.0, 25.0, max_bank_deg=bank, lookahead_s=lookahead)
+    c = fixed_wing_command(
+        np.zeros((1, 2)), np.array([[vn, ve]]), np.array([[cn, ce]]), np.zeros(1), lim
+    )
+    assert 10.0 <= c.airspeed_mps[0] <= 25.0
+    assert 0.0 <= c.course_deg[0] < 360.0
+    reach = math.degrees(lim.max_lateral_mps2 / c.airspeed_mps[0] * lookahead)
+    if math.hypot(vn, ve) > 1e-3:
+        own = math.degrees(math.atan2(ve, vn)) % 360.0
+        assert abs(angle_diff_deg(c.course_deg, own)[0]) <= min(reach, 180.0) + 1e-9
+    dist = math.hypot(*c.target_m[0])
+    assert dist >= 2 * lim.min_turn_radius_m(c.airspeed_mps[0]) - 1e-9
