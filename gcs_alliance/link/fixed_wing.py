@@ -16,7 +16,7 @@ PX4 fixed-wing offboard (PX4 v1.14 user guide, "Offboard Mode", fixed-wing secti
 position setpoint: SET_POSITION_TARGET_LOCAL_NED, position only, MAV_FRAME_LOCAL_NED, streamed
 at the loop rate (offboard needs > 2 Hz). The target is the guidance's look-ahead point, put in
 the vehicle's own local frame by the offset between its LOCAL_POSITION_NED and its position in
-the mission frame.
+the mission frame. Its airspeed: MAV_CMD_DO_CHANGE_SPEED (178) on the cadence of CHANGE_SPEED.
 """
 
 from __future__ import annotations
@@ -43,7 +43,9 @@ HEADING, SPEED, ALTITUDE = (
     mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
     mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
 )
-NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude"}
+#: PX4's airspeed command (it has no GUIDED_CHANGE_*): p1 0 airspeed, p2 m/s, p3 -1 throttle
+CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude", CHANGE_SPEED: "speed"}
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class FixedWingOutput:
     def send_px4(
         self,
         rows: npt.NDArray[np.intp],
+        t: float,
         command: FixedWingCommand,
         positions: npt.NDArray[np.float64],
         altitude_now_m: npt.NDArray[np.float64],
@@ -147,17 +150,33 @@ class FixedWingOutput:
         """The look-ahead target as a position-only SET_POSITION_TARGET_LOCAL_NED to the PX4
         vehicles of ``rows``, in each one's local frame (``positions`` ``(len(rows), 2)`` its
         mission-frame position now, ``altitude_now_m`` its altitude above the origin); a
-        vehicle with no LOCAL_POSITION_NED yet gets none. Returns how many were sent."""
+        vehicle with no LOCAL_POSITION_NED yet gets none. The airspeed as DO_CHANGE_SPEED when
+        due at mission time ``t``. Returns how many setpoints were sent."""
         net = self._net
+        cadence, last_t, last_v = CADENCE[SPEED], self._last_t[SPEED], self._last_v[SPEED]
+        speed = command.airspeed_mps
+        go = due(
+            t, last_t[rows], last_v[rows], speed, deadband=cadence.deadband,
+            min_gap_s=cadence.min_gap_s, refresh_s=cadence.refresh_s,
+        )  # fmt: skip
+        for j in np.flatnonzero(go & np.isfinite(speed)):
+            row = int(rows[j])
+            v = net.fleet.get(self._keys[row])
+            m = msgs.command_long(
+                v.sysid, CHANGE_SPEED, (0.0, float(speed[j]), -1.0), target_component=v.compid
+            )
+            net.link(v.link).offer((v.sysid, "FW_SPEED"), m, v.peer)
+            last_t[row], last_v[row] = t, speed[j]
+            self.sent["speed"] += 1
         sent = 0
-        for j, i in enumerate(rows):
+        for k, i in enumerate(rows):
             v = net.fleet.get(self._keys[int(i)])
             lp = v.message("LOCAL_POSITION_NED")
             if lp is None:
                 continue
-            north = float(lp.x) + float(command.target_m[j, 0] - positions[j, 0])
-            east = float(lp.y) + float(command.target_m[j, 1] - positions[j, 1])
-            down = float(lp.z) - float(command.altitude_m[j] - altitude_now_m[j])
+            north = float(lp.x) + float(command.target_m[k, 0] - positions[k, 0])
+            east = float(lp.y) + float(command.target_m[k, 1] - positions[k, 1])
+            down = float(lp.z) - float(command.altitude_m[k] - altitude_now_m[k])
             if not np.isfinite([north, east, down]).all():
                 continue
             net.setpoints.send(v.key, position=(north, east, down))

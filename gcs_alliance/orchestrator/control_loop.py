@@ -538,7 +538,7 @@ class ControlLoop:
         if px4.any():
             alt_now = -np.nan_to_num(down[rows[px4]])
             self.fw_out.send_px4(
-                rows[px4], _rows_of(command, px4), snap.positions[rows[px4]], alt_now
+                rows[px4], t, _rows_of(command, px4), snap.positions[rows[px4]], alt_now
             )
         self.stats.setpoints_offered += int(rows.size)
 

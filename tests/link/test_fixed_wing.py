@@ -104,8 +104,22 @@ async def test_px4_gets_the_lookahead_target_in_its_local_frame() -> None:
         pos = np.array([[110.0, -30.0]])
         v = np.array([[12.5, 0.0]])
         cmd = fixed_wing_command(pos, v, v, np.array([100.0]), LIMITS)
-        assert out.send_px4(np.array([0]), cmd, pos, np.array([85.0])) == 1
+        assert out.send_px4(np.array([0]), 0.0, cmd, pos, np.array([85.0])) == 1
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", timeout=10.0)
+        (speed,) = await fake.wait_for("COMMAND_LONG", timeout=10.0)  # DO_CHANGE_SPEED
+        assert (speed.command, speed.param1, speed.param2, speed.param3) == (
+            mavlink.MAV_CMD_DO_CHANGE_SPEED,
+            0.0,
+            pytest.approx(12.5),
+            -1.0,
+        )
+        # 0.1 s later: the position again (a stream), the speed not (unchanged, under the gap)
+        assert out.send_px4(np.array([0]), 0.1, cmd, pos, np.array([85.0])) == 1
+        await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", count=2, timeout=10.0)
+        async with asyncio.timeout(10.0):
+            while out.acks["speed_accepted"] < 1:
+                await asyncio.sleep(0.01)
+        assert len(fake.of_type("COMMAND_LONG")) == 1
         assert sp.type_mask == TYPE_MASK_POSITION and sp.coordinate_frame == 1
         # 125 m ahead north in the mission frame -> local (10 + 125, 20); 15 m higher
         assert (sp.x, sp.y, sp.z) == (
