@@ -30,6 +30,10 @@ BoolArray = npt.NDArray[np.bool_]
 GRAVITY = 9.80665
 #: a commanded velocity slower than this (m/s) has no course: the vehicle's own is kept
 STILL_MPS = 1e-3
+#: the least turn and speed rates asked (m/s^2): a small course or speed error still closes
+#: (0.5 m/s^2 is a 2.9 degree bank, 2.3 degrees/s at 12.5 m/s)
+LATERAL_FLOOR_MPS2 = 0.5
+SPEED_RATE_FLOOR_MPS2 = 0.2
 
 
 @dataclass(frozen=True)
@@ -68,15 +72,25 @@ class FixedWingLimits:
 class FixedWingCommand:
     """What each fixed-wing vehicle is to fly, ``(n,)`` unless said: ``course_deg`` over the
     ground, ``airspeed_mps``, ``altitude_m`` above the origin, ``lateral_mps2`` the centripetal
-    acceleration to turn at (the heading slew rate), ``turn_radius_m`` the tightest turn at that
-    airspeed, and ``target_m`` ``(n, 2)`` the look-ahead point on the course."""
+    acceleration to turn at (the heading slew rate), ``speed_rate_mps2`` the rate to change
+    speed at, ``turn_radius_m`` the tightest turn at that airspeed, and ``target_m`` ``(n, 2)``
+    the look-ahead point on the course."""
 
     course_deg: FloatArray
     airspeed_mps: FloatArray
     altitude_m: FloatArray
     lateral_mps2: FloatArray
+    speed_rate_mps2: FloatArray
     turn_radius_m: FloatArray
     target_m: FloatArray
+
+    def rows(self, mask: npt.NDArray[np.bool_]) -> FixedWingCommand:
+        """The command of the vehicles ``mask`` selects."""
+        return FixedWingCommand(
+            self.course_deg[mask], self.airspeed_mps[mask], self.altitude_m[mask],
+            self.lateral_mps2[mask], self.speed_rate_mps2[mask], self.turn_radius_m[mask],
+            self.target_m[mask],
+        )  # fmt: skip
 
 
 def wrap360(deg: npt.ArrayLike) -> FloatArray:
@@ -100,45 +114,58 @@ def angle_diff_deg(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
 def fixed_wing_command(
     positions: npt.ArrayLike,
     velocities: npt.ArrayLike,
-    velocity_setpoints: npt.ArrayLike,
+    accelerations: npt.ArrayLike,
     altitude_m: npt.ArrayLike,
     limits: FixedWingLimits,
 ) -> FixedWingCommand:
-    """The course, airspeed, altitude and look-ahead target for each vehicle.
+    """The course, airspeed, altitude, turn and speed rates and look-ahead target for each
+    vehicle (docs/algorithm.md section 12).
 
-    ``positions``, ``velocities`` ``(n, 2)``: the vehicles now; ``velocity_setpoints`` ``(n, 2)``:
-    the law's commanded velocity v + u dt (docs/algorithm.md section 8); ``altitude_m`` ``(n,)``:
-    the altitude each is to hold. The airspeed is |v_cmd| clipped to the speed band. The course
-    is that of v_cmd, turned from the vehicle's own course by at most the turn rate the bank
-    limit allows at that airspeed (a_max / v) over the look-ahead time T. A vehicle with
-    (nearly) no velocity flies the commanded course as is; with no command either, its own.
-    The target is max(v T, 2 R) ahead on the course: never inside the turning circles of a
-    vehicle heading elsewhere, so it is reached without circling it.
+    ``positions``, ``velocities`` ``(n, 2)``: the vehicles now; ``accelerations`` ``(n, 2)``: the
+    law's command u (docs/algorithm.md section 8); ``altitude_m`` ``(n,)``: the altitude each is
+    to hold. The law's velocity is carried over the look-ahead time T, v_lead = v + u T: the
+    airspeed is |v_lead| clipped to the speed band, the course that of v_lead, turned from the
+    vehicle's own course by at most what the bank limit allows over T (a_max / V per second).
+    The turn is flown at the law's own lateral acceleration |u x v|/|v| (at least
+    :data:`LATERAL_FLOOR_MPS2`, at most a_max) and the speed changed at its along-track one
+    (at least :data:`SPEED_RATE_FLOOR_MPS2`), so the autopilot flies the law's turn, not a
+    snap to the new course. A vehicle with (nearly) no velocity takes u's direction (or keeps
+    a course of 0 without one). The target is max(V T, 2 R) ahead on the course: never inside
+    the turning circles of a vehicle heading elsewhere, so it is reached without circling it.
     """
     pos = np.asarray(positions, dtype=np.float64)
     vel = np.asarray(velocities, dtype=np.float64)
-    cmd = np.asarray(velocity_setpoints, dtype=np.float64)
+    u = np.asarray(accelerations, dtype=np.float64)
     alt = np.asarray(altitude_m, dtype=np.float64)
-    speed_cmd = np.hypot(cmd[:, 0], cmd[:, 1])
+    horizon = limits.lookahead_s
+    lead = vel + u * horizon
     speed_now = np.hypot(vel[:, 0], vel[:, 1])
-    airspeed = np.clip(speed_cmd, limits.v_min_mps, limits.v_max_mps)
+    speed_lead = np.hypot(lead[:, 0], lead[:, 1])
+    airspeed = np.clip(speed_lead, limits.v_min_mps, limits.v_max_mps)
     a_max = limits.max_lateral_mps2
-    own = course_deg(vel)
-    wanted = np.where(speed_cmd > STILL_MPS, course_deg(cmd), own)
     moving = speed_now > STILL_MPS
-    # the turn reachable within the look-ahead: rate a/v (rad/s) times the horizon
-    reach = np.degrees(a_max / airspeed * limits.lookahead_s)
+    own = course_deg(vel)
+    wanted = np.where(speed_lead > STILL_MPS, course_deg(lead), own)
+    reach = np.degrees(a_max / airspeed * horizon)  # the turn reachable within T
     turn = np.clip(angle_diff_deg(wanted, own), -reach, reach)
     course = np.where(moving, wrap360(own + turn), wanted)
+    # the law's acceleration across and along the vehicle's track
+    safe = np.where(moving, speed_now, 1.0)[:, None]
+    along_unit = np.where(moving[:, None], vel / safe, 0.0)
+    along = np.sum(u * along_unit, axis=1)
+    across = np.abs(along_unit[:, 0] * u[:, 1] - along_unit[:, 1] * u[:, 0])
+    lateral = np.clip(across, LATERAL_FLOOR_MPS2, a_max)
+    speed_rate = np.maximum(np.abs(along), SPEED_RATE_FLOOR_MPS2)
     rad = np.radians(course)
     radius = limits.min_turn_radius_m(airspeed)
-    ahead = np.maximum(airspeed * limits.lookahead_s, 2.0 * radius)[:, None]
+    ahead = np.maximum(airspeed * horizon, 2.0 * radius)[:, None]
     target = pos + ahead * np.column_stack((np.cos(rad), np.sin(rad)))
     return FixedWingCommand(
         course_deg=course,
         airspeed_mps=airspeed,
         altitude_m=alt.copy(),
-        lateral_mps2=np.full(len(course), a_max),
+        lateral_mps2=lateral,
+        speed_rate_mps2=speed_rate,
         turn_radius_m=radius,
         target_m=target,
     )
@@ -169,6 +196,8 @@ def due(
 
 __all__ = [
     "GRAVITY",
+    "LATERAL_FLOOR_MPS2",
+    "SPEED_RATE_FLOOR_MPS2",
     "FixedWingCommand",
     "FixedWingLimits",
     "angle_diff_deg",

@@ -5,7 +5,8 @@ ArduPlane (HEARTBEAT type 1, autopilot 3) ignores velocity and acceleration setp
 only the altitude of a SET_POSITION_TARGET_*; in GUIDED it flies MAV_CMD_GUIDED_CHANGE_HEADING
 (43002), _SPEED (43000) and _ALTITUDE (43001), which it acks. These are commands, not a stream,
 so they are sent only when due (:func:`gcs_alliance.core.fixedwing.due`, vehicle time): when
-the value moved past a deadband (2 degrees of course, 0.5 m/s, 2 m), at most twice a second
+the value moved past a deadband (2 degrees of course or 0.25 m/s^2 of its turn rate, 0.5 m/s,
+2 m), at most twice a second
 per command and vehicle, and again every 5 s unchanged (a lost one is repaired; ArduPlane has
 no guided timeout, so nothing else needs a refresh). Each goes out as the newest sample of its
 own superseded stream (an unsent older one is dropped and counted); nobody waits for the
@@ -63,9 +64,8 @@ CADENCE: dict[int, Cadence] = {
     SPEED: Cadence(0.5),
     ALTITUDE: Cadence(2.0),
 }
-#: the airspeed slew (m/s^2) asked with CHANGE_SPEED: ArduPlane's own was ~0.7 in the
-#: recordings; the law's acceleration limit is 1.5 in the paper's mission
-SPEED_SLEW_MPS2 = 1.0
+#: CHANGE_HEADING is also re-sent when the turn rate it asks (p3) moved past this (m/s^2)
+LATERAL_DEADBAND_MPS2 = 0.25
 #: the climb rate (m/s) asked with CHANGE_ALTITUDE: within TECS_CLMB_MAX / SINK_MAX (5 m/s)
 CLIMB_RATE_MPS = 2.0
 
@@ -80,6 +80,7 @@ class FixedWingOutput:
         n = len(self._keys)
         self._last_t = {c: np.full(n, -np.inf) for c in CADENCE}
         self._last_v = {c: np.full(n, np.nan) for c in CADENCE}
+        self._last_lateral = np.full(n, np.nan)
         self.sent = {NAMES[c]: 0 for c in CADENCE}
         self.acks = {f"{NAMES[c]}_{r}": 0 for c in CADENCE for r in ("accepted", "refused")}
         self.position_setpoints = 0
@@ -113,11 +114,18 @@ class FixedWingOutput:
             ok = np.isfinite(value)
             if cmd == ALTITUDE:
                 ok &= value != 0.0  # ArduPlane denies z = 0
-            go = ok & due(
+            changed = due(
                 t, last_t[rows], last_v[rows], value,
                 deadband=cadence.deadband, min_gap_s=cadence.min_gap_s,
                 refresh_s=cadence.refresh_s, angular=cmd == HEADING,
             )  # fmt: skip
+            if cmd == HEADING:  # a new turn rate is a new command too
+                changed |= due(
+                    t, last_t[rows], self._last_lateral[rows], command.lateral_mps2,
+                    deadband=LATERAL_DEADBAND_MPS2, min_gap_s=cadence.min_gap_s,
+                    refresh_s=cadence.refresh_s,
+                )  # fmt: skip
+            go = ok & changed
             for j in np.flatnonzero(go):
                 i = int(rows[j])
                 v = net.fleet.get(self._keys[i])
@@ -127,7 +135,7 @@ class FixedWingOutput:
                     )
                 elif cmd == SPEED:
                     m = msgs.guided_change_speed(
-                        v.sysid, value[j], SPEED_SLEW_MPS2, target_component=v.compid
+                        v.sysid, value[j], command.speed_rate_mps2[j], target_component=v.compid
                     )
                 else:
                     m = msgs.guided_change_altitude(
@@ -135,6 +143,8 @@ class FixedWingOutput:
                     )
                 net.link(v.link).offer((v.sysid, f"FW_{NAMES[cmd].upper()}"), m, v.peer)
                 last_t[i], last_v[i] = t, value[j]
+                if cmd == HEADING:
+                    self._last_lateral[i] = command.lateral_mps2[j]
                 self.sent[NAMES[cmd]] += 1
                 offered += 1
         return offered

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from gcs_alliance.core.control import ControlGains
-from gcs_alliance.core.fixedwing import FixedWingCommand, FixedWingLimits, fixed_wing_command
+from gcs_alliance.core.fixedwing import FixedWingLimits, fixed_wing_command
 from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
 from gcs_alliance.core.phases import (
     Event,
@@ -522,29 +522,22 @@ class ControlLoop:
     def _send_fixed_wing(
         self, tick: Tick, t: float, rows: np.ndarray, down: np.ndarray, snap: FleetSnapshot
     ) -> None:
-        """The fixed-wing rows: the law's commanded velocity as course, airspeed, altitude and
-        look-ahead target (core/fixedwing.py), sent as each autopilot takes them."""
+        """The fixed-wing rows: the law's acceleration over the look-ahead as course, airspeed,
+        altitude, rates and target (core/fixedwing.py), sent as each autopilot takes them."""
         if not rows.size or self.fw_out is None or self._fw_limits is None:
             return
         g = tick.decision.guidance
         command = fixed_wing_command(
-            snap.positions[rows], snap.velocities[rows], tick.velocity_setpoints[rows],
+            snap.positions[rows], snap.velocities[rows], tick.accelerations[rows],
             g.altitude_m[rows], self._fw_limits,
         )  # fmt: skip
         px4 = self._fw_px4[rows]
         if (~px4).any():
-            sub = _rows_of(command, ~px4)
+            sub = command.rows(~px4)
             self.fw_out.send_ardupilot(rows[~px4], t, sub)
         if px4.any():
             alt_now = -np.nan_to_num(down[rows[px4]])
             self.fw_out.send_px4(
-                rows[px4], t, _rows_of(command, px4), snap.positions[rows[px4]], alt_now
+                rows[px4], t, command.rows(px4), snap.positions[rows[px4]], alt_now
             )
         self.stats.setpoints_offered += int(rows.size)
-
-
-def _rows_of(c: FixedWingCommand, mask: np.ndarray) -> FixedWingCommand:
-    return FixedWingCommand(
-        c.course_deg[mask], c.airspeed_mps[mask], c.altitude_m[mask], c.lateral_mps2[mask],
-        c.turn_radius_m[mask], c.target_m[mask],
-    )  # fmt: skip

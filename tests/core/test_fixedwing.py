@@ -34,43 +34,67 @@ def test_turn_radius_is_v_squared_over_g_tan_bank() -> None:
 
 def test_speed_band_is_respected() -> None:
     n = 4
-    cmd = np.array([[0.0, 5.0], [30.0, 0.0], [12.5, 0.0], [0.0, -14.0]])
-    c = fixed_wing_command(np.zeros((n, 2)), cmd.copy(), cmd, np.full(n, 100.0), PAPER)
+    vel = np.array([[0.0, 5.0], [30.0, 0.0], [12.5, 0.0], [0.0, -14.0]])
+    c = fixed_wing_command(np.zeros((n, 2)), vel, np.zeros((n, 2)), np.full(n, 100.0), PAPER)
     assert_allclose(c.airspeed_mps, [40 / 3.6, 60 / 3.6, 12.5, 14.0])
     assert_allclose(c.course_deg, [90.0, 0.0, 0.0, 270.0])
     assert_allclose(c.altitude_m, 100.0)
-    assert_allclose(c.lateral_mps2, PAPER.max_lateral_mps2)
+    # no acceleration asked: the floors (a 2.9 degree bank; 0.2 m/s^2)
+    assert_allclose(c.lateral_mps2, 0.5)
+    assert_allclose(c.speed_rate_mps2, 0.2)
 
 
-def test_course_turn_is_bounded_by_the_bank_limit_over_the_lookahead() -> None:
-    # 2 s look-ahead at 12.5 m/s, 30 degrees: rate 5.662/12.5 = 0.453 rad/s -> 51.9 degrees
+def test_law_acceleration_is_carried_over_the_lookahead() -> None:
+    # 12.5 m/s north, u = (0.3, 0.8) m/s^2 over T = 10 s: v_lead = (15.5, 8.0), course 27.30
+    # degrees, |v_lead| 17.44 -> 16.67 (v_max); turn at 0.8 m/s^2 across, 0.3 along
+    c = fixed_wing_command(
+        np.zeros((1, 2)), np.array([[12.5, 0.0]]), np.array([[0.3, 0.8]]), np.zeros(1), PAPER
+    )
+    assert_allclose(c.course_deg, [math.degrees(math.atan2(8.0, 15.5))])
+    assert c.course_deg[0] == pytest.approx(27.30, abs=0.01)
+    assert_allclose(c.airspeed_mps, [60 / 3.6])
+    assert_allclose(c.lateral_mps2, [0.8])
+    assert_allclose(c.speed_rate_mps2, [0.3])
+    # slowing down: u = -0.5 along -> v_lead 7.5 m/s -> v_min, at 0.5 m/s^2
+    c = fixed_wing_command(
+        np.zeros((1, 2)), np.array([[0.0, 12.5]]), np.array([[0.0, -0.5]]), np.zeros(1), PAPER
+    )
+    assert_allclose(c.airspeed_mps, [40 / 3.6])
+    assert_allclose(c.speed_rate_mps2, [0.5])
+    assert_allclose(c.course_deg, [90.0])
+
+
+def test_course_turn_and_rate_are_bounded_by_the_bank_limit() -> None:
+    # 2 s look-ahead, u = 10 m/s^2 across: v_lead = (12.5, +-20) is 58 degrees off and 23.6 m/s
+    # -> V = 16.67 m/s; the reachable turn is a_max / V * T = 5.662 / 16.667 * 2 rad = 38.93 deg
     lim = FixedWingLimits(40 / 3.6, 60 / 3.6, max_bank_deg=30.0, lookahead_s=2.0)
     vel = np.array([[12.5, 0.0], [12.5, 0.0], [0.0, 12.5]])
-    cmd = np.array([[0.0, 12.5], [0.0, -12.5], [12.5, 0.0]])  # +90, -90, -90 degrees
-    c = fixed_wing_command(np.zeros((3, 2)), vel, cmd, np.zeros(3), lim)
-    reach = math.degrees(lim.max_lateral_mps2 / 12.5 * 2.0)
-    assert reach == pytest.approx(51.90, abs=0.01)
-    assert_allclose(c.course_deg, [reach, 360.0 - reach, 90.0 - reach], atol=1e-9)
-    # with 12.5 m/s and the 2 s look-ahead the target is 2 R = 55.2 m out (> v T = 25 m)
-    assert_allclose(np.hypot(*c.target_m.T), 2 * lim.min_turn_radius_m(12.5), rtol=1e-12)
+    u = np.array([[0.0, 10.0], [0.0, -10.0], [-10.0, 0.0]])
+    c = fixed_wing_command(np.zeros((3, 2)), vel, u, np.zeros(3), lim)
+    reach = math.degrees(lim.max_lateral_mps2 / (60 / 3.6) * 2.0)
+    assert reach == pytest.approx(38.93, abs=0.01)
+    assert_allclose(c.course_deg, [reach, 360.0 - reach, 90.0 + reach], atol=1e-9)
+    assert_allclose(c.lateral_mps2, lim.max_lateral_mps2)  # never past 30 degrees of bank
+    # the target is 2 R = 98.1 m out (more than V T = 33.3 m)
+    assert_allclose(np.hypot(*c.target_m.T), 2 * lim.min_turn_radius_m(60 / 3.6), rtol=1e-12)
+    assert 2 * lim.min_turn_radius_m(60 / 3.6) == pytest.approx(98.12, abs=0.01)
 
 
 def test_target_is_ahead_on_the_course() -> None:
     pos = np.array([[100.0, -50.0]])
-    vel = np.array([[10.0, 10.0]])
-    cmd = np.array([[10.0, 10.0]])  # 14.14 m/s at 45 degrees
-    c = fixed_wing_command(pos, vel, cmd, np.array([80.0]), PAPER)
+    vel = np.array([[10.0, 10.0]])  # 14.14 m/s at 45 degrees
+    c = fixed_wing_command(pos, vel, np.zeros((1, 2)), np.array([80.0]), PAPER)
     d = math.hypot(10, 10) * PAPER.lookahead_s  # 141.4 m: more than 2 R = 2 * 35.3 m
     assert_allclose(c.target_m, pos + d / math.sqrt(2), rtol=1e-12)
     assert_allclose(c.course_deg, [45.0])
 
 
-def test_still_vehicle_takes_the_commanded_course_and_no_command_keeps_its_own() -> None:
+def test_still_vehicle_takes_the_law_s_direction_and_no_command_keeps_its_own() -> None:
     vel = np.array([[0.0, 0.0], [0.0, -12.0]])
-    cmd = np.array([[-5.0, 0.0], [0.0, 0.0]])
-    c = fixed_wing_command(np.zeros((2, 2)), vel, cmd, np.zeros(2), PAPER)
+    u = np.array([[-0.5, 0.0], [0.0, 0.0]])
+    c = fixed_wing_command(np.zeros((2, 2)), vel, u, np.zeros(2), PAPER)
     assert_allclose(c.course_deg, [180.0, 270.0])
-    assert_allclose(c.airspeed_mps, [40 / 3.6, 40 / 3.6])
+    assert_allclose(c.airspeed_mps, [40 / 3.6, 12.0])
 
 
 def test_bad_limits_are_refused_with_the_reason() -> None:
@@ -110,10 +134,11 @@ def test_outputs_always_within_envelope(
 ) -> None:
     lim = FixedWingLimits(10.0, 25.0, max_bank_deg=bank, lookahead_s=lookahead)
     c = fixed_wing_command(
-        np.zeros((1, 2)), np.array([[vn, ve]]), np.array([[cn, ce]]), np.zeros(1), lim
+        np.zeros((1, 2)), np.array([[vn, ve]]), np.array([[cn, ce]]) / 10, np.zeros(1), lim
     )
     assert 10.0 <= c.airspeed_mps[0] <= 25.0
     assert 0.0 <= c.course_deg[0] < 360.0
+    assert 0.5 <= c.lateral_mps2[0] <= lim.max_lateral_mps2 + 1e-12 or bank < 2.93
     reach = math.degrees(lim.max_lateral_mps2 / c.airspeed_mps[0] * lookahead)
     if math.hypot(vn, ve) > 1e-3:
         own = math.degrees(math.atan2(ve, vn)) % 360.0

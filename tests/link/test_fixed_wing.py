@@ -28,7 +28,7 @@ H, S, A = 43002, 43000, 43001
 def _command(course_deg: float, speed: float, alt: float) -> Any:
     rad = np.radians(course_deg)
     v = np.array([[speed * np.cos(rad), speed * np.sin(rad)]])
-    return fixed_wing_command(np.zeros((1, 2)), v, v, np.array([alt]), LIMITS)
+    return fixed_wing_command(np.zeros((1, 2)), v, np.zeros((1, 2)), np.array([alt]), LIMITS)
 
 
 def _guided(fake: FakeVehicle) -> list[tuple[int, Any]]:
@@ -64,7 +64,7 @@ async def test_ardupilot_commands_on_change_beyond_deadband_and_refresh() -> Non
         by = {c: m for c, m in got}
         assert by[H].get_type() == "COMMAND_LONG"
         assert (by[H].param1, by[H].param2) == (0.0, pytest.approx(45.0, abs=1e-4))
-        assert by[H].param3 == pytest.approx(LIMITS.max_lateral_mps2, rel=1e-6)  # 5.66 m/s^2
+        assert by[H].param3 == pytest.approx(0.5)  # no turn asked: the floor
         assert (by[S].param1, by[S].param2) == (0.0, pytest.approx(13.0, abs=1e-5))
         assert by[A].get_type() == "COMMAND_INT"
         assert by[A].frame == mavlink.MAV_FRAME_GLOBAL
@@ -103,7 +103,7 @@ async def test_px4_gets_the_lookahead_target_in_its_local_frame() -> None:
         # mission frame: the vehicle at (110, -30), 85 m up; local frame offset (-100, +50)
         pos = np.array([[110.0, -30.0]])
         v = np.array([[12.5, 0.0]])
-        cmd = fixed_wing_command(pos, v, v, np.array([100.0]), LIMITS)
+        cmd = fixed_wing_command(pos, v, np.zeros((1, 2)), np.array([100.0]), LIMITS)
         assert out.send_px4(np.array([0]), 0.0, cmd, pos, np.array([85.0])) == 1
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", timeout=10.0)
         (speed,) = await fake.wait_for("COMMAND_LONG", timeout=10.0)  # DO_CHANGE_SPEED
