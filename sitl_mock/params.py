@@ -107,7 +107,7 @@ _PLANE: tuple[ParamSpec, ...] = (
     ParamSpec("TECS_SINK_MAX", "descent_rate", lo=0, hi=20),
     ParamSpec("FS_GCS_ENABL", "gcs_failsafe", integer=True, lo=0, hi=2),
     ParamSpec("FS_LONG_ACTN", "fs_long_action", integer=True, lo=0, hi=5),
-    ParamSpec("FS_LONG_TIMOUT", "gcs_timeout", lo=1, hi=300),
+    ParamSpec("FS_LONG_TIMEOUT", "gcs_timeout", lo=1, hi=300),
     # the fence, battery and speedup as on ArduCopter (the same libraries)
     *(p for p in _AP if p.name.startswith(("FENCE_", "BATT_", "SIM_SPEEDUP"))),
 )

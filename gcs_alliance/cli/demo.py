@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -52,6 +53,7 @@ async def fly_on_mock(
     *,
     speedup: float,
     autopilot: str,
+    fixed_wing: str = "copter",
     options: FlightOptions | None = None,
     setup: Callable[[Swarm], None] | None = None,
     say: Callable[[str], None] | None = None,
@@ -63,10 +65,17 @@ async def fly_on_mock(
 
     ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
     with the result so that its counters can be read after. With ``options.signing_key`` the
-    mock gets the same key: both ends sign and refuse unsigned frames."""
+    mock gets the same key: both ends sign and refuse unsigned frames. ``fixed_wing``: the
+    mock's personality for the mission's fixed-wing vehicles, ``"plane"`` (ArduPlane or PX4
+    fixed wing, flown as such: docs/mavlink.md "Fixed-wing guidance") or ``"copter"``."""
     key = None if options is None or options.signing_key is None else options.signing_key.secret
     cfg = SwarmConfig.from_mission(
-        mission, speedup=speedup, autopilot=autopilot, base_port=0, signing_key=key
+        mission,
+        speedup=speedup,
+        autopilot=autopilot,
+        base_port=0,
+        signing_key=key,
+        fixed_wing=fixed_wing,
     )
     async with Swarm(cfg) as swarm:
         if setup is not None:
@@ -80,6 +89,8 @@ async def fly_on_mock(
             out_dir=out,
             position_source="local",  # the mock's LOCAL_POSITION_NED is the mission frame
             geodesy="flat",  # and it converts lat/lon on a sphere (fallback routes)
+            # one heartbeat per vehicle second: the GCS-loss failsafe counts vehicle time
+            heartbeat_hz=max(1.0, speedup if math.isfinite(speedup) else 50.0),
         )
         result = await fly_mission(
             mission,

@@ -63,6 +63,7 @@ def network_config(mission: Mission, options: FlightOptions) -> NetworkConfig:
         position_source=options.position_source,
         geodesy=options.geodesy,
         signing_key=options.signing_key,
+        heartbeat_hz=options.heartbeat_hz,
     )
 
 

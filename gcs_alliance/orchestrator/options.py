@@ -45,6 +45,10 @@ class FlightOptions:
     send_on_arrival: bool = True
     #: MAVLink 2 signing on every link (docs/signing.md); None: off
     signing_key: SigningKey | None = None
+    #: our HEARTBEAT rate (Hz, wall clock): 1 for real vehicles; a simulator running K times
+    #: faster than real time needs K, or a vehicle's GCS-loss failsafe (always set on a fixed
+    #: wing, 5 s of vehicle time) sees one heartbeat every K vehicle seconds (demo sets it)
+    heartbeat_hz: float = 1.0
 
 
 @dataclass
