@@ -66,6 +66,13 @@ CADENCE: dict[int, Cadence] = {
 }
 #: CHANGE_HEADING is also re-sent when the turn rate it asks (p3) moved past this (m/s^2)
 LATERAL_DEADBAND_MPS2 = 0.25
+#: ArduPlane flies less than it is asked (recorded, ArduPlane 4.7 SITL: CHANGE_HEADING p3 = 5
+#: m/s^2 at 22 m/s turned ~9 deg/s, 0.7 of p3 / V; CHANGE_SPEED p3 = 1 m/s^2 changed the
+#: airspeed at ~0.7 m/s^2): the rates are asked divided by these, the turn never past the
+#: bank limit. Without it the law's turns come 30 % short and the paper mission's final
+#: formation never settles (tests/sim/test_fixed_wing_closed_loop.py).
+ARDUPLANE_TURN_RESPONSE = 0.7
+ARDUPLANE_SPEED_RESPONSE = 0.7
 #: the climb rate (m/s) asked with CHANGE_ALTITUDE: within TECS_CLMB_MAX / SINK_MAX (5 m/s)
 CLIMB_RATE_MPS = 2.0
 
@@ -74,8 +81,11 @@ class FixedWingOutput:
     """Per-vehicle state of the fixed-wing guidance out for the rows of ``keys``; ``net``'s
     COMMAND_ACKs for the guided commands are counted in :attr:`acks`."""
 
-    def __init__(self, net: Network, keys: Sequence[VehicleKey]) -> None:
+    def __init__(
+        self, net: Network, keys: Sequence[VehicleKey], max_lateral_mps2: float = np.inf
+    ) -> None:
         self._net = net
+        self._max_lateral = max_lateral_mps2
         self._keys = list(keys)
         n = len(self._keys)
         self._last_t = {c: np.full(n, -np.inf) for c in CADENCE}
@@ -107,6 +117,8 @@ class FixedWingOutput:
             raise ValueError("fixed-wing altitude commands need the mission origin's altitude")
         alt_amsl = origin.alt_m + command.altitude_m
         values = {HEADING: command.course_deg, SPEED: command.airspeed_mps, ALTITUDE: alt_amsl}
+        turn_rate = arduplane_turn_rate(command.lateral_mps2, self._max_lateral)
+        speed_rate = command.speed_rate_mps2 / ARDUPLANE_SPEED_RESPONSE
         offered = 0
         for cmd, cadence in CADENCE.items():
             last_t, last_v = self._last_t[cmd], self._last_v[cmd]
@@ -131,11 +143,11 @@ class FixedWingOutput:
                 v = net.fleet.get(self._keys[i])
                 if cmd == HEADING:
                     m = msgs.guided_change_heading(
-                        v.sysid, value[j], command.lateral_mps2[j], target_component=v.compid
+                        v.sysid, value[j], turn_rate[j], target_component=v.compid
                     )
                 elif cmd == SPEED:
                     m = msgs.guided_change_speed(
-                        v.sysid, value[j], command.speed_rate_mps2[j], target_component=v.compid
+                        v.sysid, value[j], speed_rate[j], target_component=v.compid
                     )
                 else:
                     m = msgs.guided_change_altitude(
@@ -202,4 +214,19 @@ class FixedWingOutput:
         }
 
 
-__all__ = ["CADENCE", "Cadence", "FixedWingOutput"]
+def arduplane_turn_rate(
+    lateral_mps2: npt.NDArray[np.float64], max_lateral_mps2: float
+) -> npt.NDArray[np.float64]:
+    """CHANGE_HEADING's p3 for the law's lateral acceleration: divided by ArduPlane's turn
+    response, never past ``max_lateral_mps2`` (the bank limit's g tan(bank))."""
+    return np.minimum(lateral_mps2 / ARDUPLANE_TURN_RESPONSE, max_lateral_mps2)
+
+
+__all__ = [
+    "ARDUPLANE_SPEED_RESPONSE",
+    "ARDUPLANE_TURN_RESPONSE",
+    "CADENCE",
+    "Cadence",
+    "FixedWingOutput",
+    "arduplane_turn_rate",
+]

@@ -115,7 +115,7 @@ class ControlLoop:
         if self.fixed_wing.any():
             if spec.fixed_wing is None:
                 raise FleetError("fixed-wing vehicles in the fleet but no fixed-wing limits")
-            self.fw_out = FixedWingOutput(net, keys)
+            self.fw_out = FixedWingOutput(net, keys, spec.fixed_wing.max_lateral_mps2)
         # The clock gate: the loop sleeps until half the live vehicles have reported a position
         # at or past the next tick's mission time (the fleet clock is their median), checked
         # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on

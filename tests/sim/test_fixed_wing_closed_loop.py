@@ -1,6 +1,6 @@
 """The fixed-wing guidance closes the loop: the paper mission flown in process by a course /
 airspeed autopilot model (what ArduPlane's GUIDED_CHANGE_HEADING / _SPEED do: slew the course
-at the lateral acceleration asked, the airspeed at the rate asked), fed only the commands the
+and the airspeed at 0.7 of the rate asked, as recorded), fed only the commands the
 ground station would send (core/fixedwing.py, on the link's cadence), against ``simulate``'s
 numbers: the same alliances and leaders, separation above the wingspan, speeds in the band."""
 
@@ -14,7 +14,14 @@ from gcs_alliance.core import kernels
 from gcs_alliance.core.fixedwing import angle_diff_deg, due, fixed_wing_command
 from gcs_alliance.core.phases import Event, FleetSnapshot
 from gcs_alliance.core.tick import control_tick, tick_metrics
-from gcs_alliance.link.fixed_wing import CADENCE, HEADING, SPEED
+from gcs_alliance.link.fixed_wing import (
+    ARDUPLANE_SPEED_RESPONSE,
+    ARDUPLANE_TURN_RESPONSE,
+    CADENCE,
+    HEADING,
+    SPEED,
+    arduplane_turn_rate,
+)
 from gcs_alliance.mission.load import load_mission
 from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
 from gcs_alliance.sim.engine import fly, initial_state
@@ -76,14 +83,17 @@ def test_paper_mission_flown_through_course_and_airspeed_commands() -> None:
             commands += int(go.sum())
             per[c] += int(go.sum())
             if c == HEADING:
-                want_course[go], want_lat[go] = value[go], cmd.lateral_mps2[go]
+                asked = arduplane_turn_rate(cmd.lateral_mps2, limits.max_lateral_mps2)
+                want_course[go], want_lat[go] = value[go], asked[go]
             else:
-                want_speed[go], want_rate[go] = value[go], cmd.speed_rate_mps2[go]
+                asked = cmd.speed_rate_mps2 / ARDUPLANE_SPEED_RESPONSE
+                want_speed[go], want_rate[go] = value[go], asked[go]
         # the autopilot: course slewed at the asked lateral acceleration, airspeed at its rate
         turn = angle_diff_deg(want_course, course)
-        max_turn = np.degrees(want_lat / speed * dt)
+        max_turn = np.degrees(ARDUPLANE_TURN_RESPONSE * want_lat / speed * dt)
         course = (course + np.clip(turn, -max_turn, max_turn)) % 360.0
-        speed = speed + np.clip(want_speed - speed, -want_rate * dt, want_rate * dt)
+        rate = ARDUPLANE_SPEED_RESPONSE * want_rate * dt
+        speed = speed + np.clip(want_speed - speed, -rate, rate)
         rad = np.radians(course)
         vel = speed[:, None] * np.column_stack((np.cos(rad), np.sin(rad)))
         pos = pos + vel * dt
@@ -102,3 +112,7 @@ def test_paper_mission_flown_through_course_and_airspeed_commands() -> None:
     assert t <= 1.15 * reference[-1].snap.time
     # the commands: under 3 a second per vehicle (2.8 when written), not 2 x 10 Hz
     assert commands / t / n < 3.0, (commands / t / n, per)
+    print(
+        f"done at {t:.1f} s (simulate {reference[-1].snap.time:.1f} s), min separation "
+        f"{min_sep:.1f} m, {commands / t / n:.2f} commands/s per vehicle {per}"
+    )
