@@ -44,6 +44,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default="ardupilot",
         help="the mock's personality (ardupilot)",
     )
+    parser.add_argument(
+        "--fixed-wing",
+        choices=("plane", "copter"),
+        default="copter",
+        help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
+        "PX4 fixed wing), flown with course, airspeed and altitude commands (the paper "
+        "mission's final formation does not settle on it yet: docs/ground-station.md); "
+        "'copter' as a multirotor flown with velocity setpoints (copter)",
+    )
     add_flight_arguments(parser)
 
 
@@ -115,6 +124,7 @@ def main(args: argparse.Namespace) -> int:
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
+                fixed_wing=args.fixed_wing,
                 options=options,
                 say=display.say,
                 on_event=on_event,

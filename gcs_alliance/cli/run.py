@@ -126,6 +126,11 @@ def report(result: FlightResult, plots: bool) -> int:
         f"{s['mission_time_s']:.1f} s of vehicle time (wall {g['wall_time_s']:.1f} s); "
         f"alliances {s['alliance_count_sequence']}; min separation "
         f"{s.get('min_separation_m') or float('nan'):.1f} m; {g['setpoints_sent']} setpoints sent"
+        + (
+            f", {_guided_commands(g['fixed_wing'])} fixed-wing commands"
+            if "fixed_wing" in g
+            else ""
+        )
     )
     if plots:
         print(f"figures: {result.run_dir}/*.png")
@@ -192,3 +197,8 @@ def main(args: argparse.Namespace) -> int:
 
         result = run_with_seat(mission, args, display.on_event, fly, display.run)
     return report(result, not args.no_plots)
+
+
+def _guided_commands(counters: dict[str, int]) -> int:
+    """The course, speed and altitude commands sent to fixed wings (link/fixed_wing.py)."""
+    return sum(n for k, n in counters.items() if k.endswith("_sent"))

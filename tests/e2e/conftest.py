@@ -31,6 +31,7 @@ async def fly_on_swarm(
     speedup: float = SPEEDUP,
     setup: Callable[[Any], None] | None = None,
     on_event: Callable[[Any, Event], None] | None = None,
+    timeout_s: float = FLIGHT_TIMEOUT_S,
     **option_overrides: Any,
 ) -> tuple[FlightResult, Any]:
     """`demo`'s :func:`fly_on_mock` under a wall-clock bound, with test-friendly timeouts;
@@ -46,7 +47,7 @@ async def fly_on_swarm(
     options = FlightOptions(
         urls=(), out_dir=out, discover_timeout_s=20.0, climb_timeout_s=60.0, **option_overrides
     )
-    async with asyncio.timeout(FLIGHT_TIMEOUT_S):
+    async with asyncio.timeout(timeout_s):
         return await fly_on_mock(
             mission,
             out,
