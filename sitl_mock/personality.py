@@ -12,7 +12,7 @@ configured with ``fixed_wing="plane"``: :data:`ARDUPLANE` (HEARTBEAT type FIXED_
 mode numbers :class:`PlaneMode`, ArduPlane's parameters and guidance, sitl_mock/plane.py) or
 :data:`PX4_FW` (PX4's modes, which are the same for every airframe, with fixed-wing offboard
 and take-off). With the default ``fixed_wing="copter"`` a fixed-wing vehicle keeps the swarm's
-multirotor personality (ArduCopter modes, HEARTBEAT type QUADROTOR; PX4 reports FIXED_WING)
+multirotor personality (ArduCopter modes, HEARTBEAT type QUADROTOR, on PX4 too)
 and only its dynamics (v_min > 0) differ: what the ground station flew before it spoke
 fixed-wing (issue 15).
 """
@@ -157,7 +157,11 @@ class Personality:
     param_table: str = ""
 
     def mav_type(self, kind: str) -> int:
-        if self.plane or (self.name == "px4" and kind == "fixed_wing"):
+        """HEARTBEAT type: FIXED_WING for a plane personality; a fixed-wing vehicle with the
+        multirotor personality (``fixed_wing="copter"``) says QUADROTOR on PX4 too, since the
+        ground station flies a fixed wing by its HEARTBEAT type (course and airspeed, not the
+        velocity setpoints that personality flies)."""
+        if self.plane:
             return int(mavlink.MAV_TYPE_FIXED_WING)
         return int(mavlink.MAV_TYPE_QUADROTOR)
 

@@ -9,7 +9,9 @@ The parts, each a set of functions of the :class:`Vehicle`:
   :mod:`sitl_mock.missions`), RTL;
 - :mod:`sitl_mock.failsafes`: GCS loss, fence, battery;
 - :mod:`sitl_mock.telemetry`: the messages the vehicle streams or answers with;
-- :mod:`sitl_mock.params`: the parameter set and its PARAM_* protocol.
+- :mod:`sitl_mock.params`: the parameter set and its PARAM_* protocol
+  (:mod:`sitl_mock.vehicle_params`: the values at boot);
+- :mod:`sitl_mock.plane`: the ArduPlane and PX4 fixed-wing guidance and commands.
 
 This module keeps what they share: the state, the mode machine (:meth:`Vehicle.change_mode`,
 :meth:`Vehicle.set_mode` and the flight targets each behaviour sets) and the events of the

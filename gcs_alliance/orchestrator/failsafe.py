@@ -43,7 +43,10 @@ _WHAT = {
     "hold": "hold",
 }
 
-_GCS_LOSS_PARAMS = frozenset({"FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "NAV_DLL_ACT", "COM_DL_LOSS_T"})
+_GCS_LOSS_PARAMS = frozenset(
+    {"FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "NAV_DLL_ACT", "COM_DL_LOSS_T"}
+    | {"FS_GCS_ENABL", "FS_LONG_ACTN", "FS_LONG_TIMEOUT"}  # ArduPlane's
+)
 
 
 def with_default_failsafe(mission: Mission, *, fallback: bool, enabled: bool = True) -> Mission:
@@ -94,7 +97,9 @@ async def set_gcs_loss_params(
     async def one(key: VehicleKey) -> dict[str, float]:
         settings: list[ParamSetting] = [
             s
-            for s in failsafe_params(mission, net.fleet.get(key).autopilot)
+            for s in failsafe_params(
+                mission, net.fleet.get(key).autopilot, net.fleet.get(key).mav_type
+            )
             if s.name in _GCS_LOSS_PARAMS
         ]
         return {s.name: await set_param(net, key, s, policy) for s in settings}

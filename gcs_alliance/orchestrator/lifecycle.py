@@ -19,6 +19,7 @@ from gcs_alliance.core.health import LinkHealth
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet.lifecycle import Life, Reading, advance, is_out
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
 from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, is_ready, prepare_again
@@ -54,6 +55,13 @@ class Lives:
         self.in_formation = np.zeros(n, dtype=bool)
         self.out = np.zeros(n, dtype=bool)
         self.px4 = [net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4 for k in keys]
+        #: ArduPlane rows: flown in GUIDED, but TAKEOFF while we prepare one again and LOITER
+        #: while the loop holds (``holding``, set by the loop's pause) are ours too
+        self.arduplane = [
+            not p and net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING
+            for p, k in zip(self.px4, keys, strict=True)
+        ]
+        self.holding = False
         #: PX4 rows whose OFFBOARD the loop has not seen yet (HOLD and TAKEOFF count as ours)
         self.awaiting_offboard = {i for i, p in enumerate(self.px4) if p}
         self._preparing: set[int] = set()
@@ -65,6 +73,12 @@ class Lives:
         self._status: list[object] = [None] * n  # what on_status last saw of each row
 
     def _guided(self, i: int, mode: str) -> bool:
+        if self.arduplane[i]:
+            return (
+                mode == "GUIDED"
+                or (mode == "TAKEOFF" and i in self._preparing)
+                or (mode == "LOITER" and self.holding)
+            )
         if not self.px4[i]:
             return mode == "GUIDED"
         if mode == "OFFBOARD":

@@ -25,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import GcsAllianceError
-from gcs_alliance.fleet.modes import ModeRole
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING, ModeRole
 from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.load import parse_mission
@@ -270,14 +270,22 @@ class Operator:
 
     @classmethod
     async def _land(cls, net: Network, loop: ControlLoop, keys: list[VehicleKey]) -> dict[int, str]:
+        # a fixed wing takes no NAV_LAND command: its "land" role is RTL (fleet/modes.py)
+        planes = [k for k in keys if net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING]
+        others = [k for k in keys if k not in planes]
         results = await asyncio.gather(
-            *(net.commands.land(k) for k in keys), return_exceptions=True
+            *(net.commands.land(k) for k in others), return_exceptions=True
         )
         ids = cls._ids(loop)
-        return {
+        out = {
             ids[k]: "OK" if not isinstance(r, BaseException) else str(r)
-            for k, r in zip(keys, results, strict=True)
+            for k, r in zip(others, results, strict=True)
         }
+        if planes:
+            out.update(
+                {ids[k]: r for k, r in (await net.commands.set_role_mode(planes, "land")).items()}
+            )
+        return out
 
     # --- the view ---------------------------------------------------------------------------
 

@@ -2,7 +2,10 @@
 altitude, step by step for the whole fleet, so that nothing is flown half-prepared.
 
 ArduPilot: GUIDED, arm, NAV_TAKEOFF. PX4: arm, NAV_TAKEOFF (AUTO.TAKEOFF); OFFBOARD is entered
-by the control loop once setpoints stream (PX4 wants them before the switch). A step that one
+by the control loop once setpoints stream (PX4 wants them before the switch). A fixed wing
+(HEARTBEAT type 1) first gets its GCS-loss failsafe (it has no guided timeout); ArduPlane
+refuses NAV_TAKEOFF as a command, so it gets TKOFF_ALT, GUIDED, arm, TAKEOFF mode (13), and
+GUIDED again once it has climbed out (docs/mavlink.md "Fixed-wing guidance"). A step that one
 vehicle refuses stops the preflight before the next step for every vehicle: if arming fails,
 the vehicles already armed are disarmed and none takes off. A command whose ack is lost
 counts as done when the telemetry shows its effect (the mode in the heartbeat, the armed bit,
@@ -14,9 +17,12 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Awaitable, Callable, Sequence
 
-from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError
+from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError, MissionProtocolError
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
 from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.network import Network
+from gcs_alliance.missionproto.protocol import ParamSetting, fixed_wing_failsafe, set_param
+from gcs_alliance.missionproto.transaction import Policy
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -69,7 +75,9 @@ async def _each(
     failures: list[tuple[VehicleKey, BaseException]] = []
     for k, r in zip(keys, results, strict=True):
         if isinstance(r, BaseException):
-            if not isinstance(r, CommandError | FleetError | TimeoutError | ValueError):
+            if not isinstance(
+                r, CommandError | FleetError | MissionProtocolError | TimeoutError | ValueError
+            ):
                 raise r
             failures.append((k, r))
     if done is None or not failures:
@@ -90,24 +98,21 @@ async def preflight(
     *,
     say: Say,
     climb_timeout_s: float = 120.0,
+    gcs_loss: tuple[str, float] = ("rtl", 5.0),
+    policy: Policy | None = None,
 ) -> None:
     """Guided mode, arm, take off to ``altitude_m`` above the origin; wait until every vehicle
     is within 10 % of it. Raises :class:`PreflightError` naming the vehicle and the MAV_RESULT.
-    ``climb_timeout_s`` is wall time."""
+    ``climb_timeout_s`` is wall time. ``gcs_loss``: the fixed wings' failsafe (action, timeout
+    s; :func:`~gcs_alliance.missionproto.protocol.fixed_wing_failsafe`), set per ``policy``."""
     await _wait_ready(net, keys, climb_timeout_s, say)
+    planes = [k for k in keys if is_fixed_wing(net, k)]
+    if planes:
+        await _prepare_planes(net, planes, altitude_m, gcs_loss, say, policy)
     ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
     if ardupilot:
         say(f"guided mode: {_sysids(ardupilot)} -> GUIDED")
-        failures = await _each(
-            net,
-            ardupilot,
-            lambda k: net.commands.set_mode(k, "GUIDED"),
-            lambda k: net.fleet.get(k).mode == "GUIDED",
-            say,
-            "GUIDED",
-        )
-        if failures:
-            raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
+        await _guided(net, ardupilot, "no vehicle was armed", say)
     say(f"arming {len(keys)} vehicle(s)")
     failures = await _each(
         net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed), say, "armed"
@@ -118,10 +123,15 @@ async def preflight(
         await _each(net, armed, lambda k: net.commands.arm(k, arm=False))
         raise PreflightError(f"{_describe(failures)}; the others were disarmed, none took off")
     say(f"taking off to {altitude_m:g} m")
+    ap_planes = [k for k in planes if k in ardupilot]
     failures = await _each(
         net,
         keys,
-        lambda k: net.commands.takeoff(k, altitude_m),
+        lambda k: (
+            net.commands.set_mode(k, "TAKEOFF")
+            if k in ap_planes
+            else net.commands.takeoff(k, altitude_m)
+        ),
         lambda k: _climbing(net, k),
         say,
         "take-off commanded",
@@ -129,6 +139,56 @@ async def preflight(
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
     await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say)
+    if ap_planes:  # climbed out: from TAKEOFF (which loiters at TKOFF_ALT) to GUIDED
+        say(f"climbed out: {_sysids(ap_planes)} -> GUIDED")
+        await _guided(net, ap_planes, "it keeps loitering in TAKEOFF", say)
+
+
+async def _guided(
+    net: Network, keys: Sequence[VehicleKey], otherwise: str, say: Say | None = None
+) -> None:
+    """Every one of ``keys`` to GUIDED (ArduPilot); PreflightError ``...; otherwise``."""
+    failures = await _each(
+        net,
+        keys,
+        lambda k: net.commands.set_mode(k, "GUIDED"),
+        lambda k: net.fleet.get(k).mode == "GUIDED",
+        say,
+        "GUIDED",
+    )
+    if failures:
+        raise PreflightError(f"{_describe(failures)}; {otherwise}")
+
+
+def is_fixed_wing(net: Network, key: VehicleKey) -> bool:
+    """The vehicle says it is a fixed wing (HEARTBEAT type 1): it is flown as one."""
+    return net.fleet.get(key).mav_type == MAV_TYPE_FIXED_WING
+
+
+async def _prepare_planes(
+    net: Network,
+    planes: Sequence[VehicleKey],
+    altitude_m: float,
+    gcs_loss: tuple[str, float],
+    say: Say,
+    policy: Policy | None = None,
+) -> None:
+    """Before anything is armed: every fixed wing's GCS-loss failsafe, and ArduPlane's take-off
+    altitude (TKOFF_ALT, above home: the TAKEOFF mode climbs to it)."""
+    action, timeout_s = gcs_loss
+    say(f"fixed wing {_sysids(planes)}: GCS-loss failsafe {action} after {timeout_s:g} s")
+
+    async def prepare(k: VehicleKey) -> None:
+        autopilot = net.fleet.get(k).autopilot
+        settings = list(fixed_wing_failsafe(autopilot, action, timeout_s))
+        if autopilot != MAV_AUTOPILOT_PX4:
+            settings.append(ParamSetting("TKOFF_ALT", altitude_m))
+        for setting in settings:
+            await set_param(net, k, setting, policy)
+
+    failures = await _each(net, planes, prepare, None, say, "fixed-wing failsafe set")
+    if failures:
+        raise PreflightError(f"{_describe(failures)}; no vehicle was armed")
 
 
 def _climbing(net: Network, key: VehicleKey) -> bool:
@@ -224,7 +284,8 @@ async def prepare_again(
 ) -> list[str]:
     """A vehicle that is back (fleet/lifecycle.py) made ready for the formation again, doing only
     what it needs, judged on a HEARTBEAT that came after the call: ArduPilot GUIDED (PX4 HOLD,
-    until the control loop asks for OFFBOARD), arm, and take off if it is on the ground.
+    until the control loop asks for OFFBOARD), arm, and take off if it is on the ground (an
+    ArduPlane in TAKEOFF mode, then GUIDED).
     Returns the steps taken; raises
     :class:`PreflightError` naming the step and the answer."""
     v = net.fleet.get(key)
@@ -234,6 +295,8 @@ async def prepare_again(
         raise PreflightError(f"vehicle {key.sysid}: no heartbeat within {VERIFY_WAIT_S:g} s")
     steps: list[str] = []
     mode = "HOLD" if v.autopilot == MAV_AUTOPILOT_PX4 else "GUIDED"
+    # ArduPlane refuses NAV_TAKEOFF: TAKEOFF mode, then GUIDED once climbed out (as preflight)
+    plane = v.autopilot != MAV_AUTOPILOT_PX4 and v.mav_type == MAV_TYPE_FIXED_WING
     if v.mode not in (mode, "OFFBOARD", "TAKEOFF"):
         steps.append(f"{v.mode} -> {mode}")
         failures = await _each(
@@ -252,9 +315,19 @@ async def prepare_again(
     if -net.fleet.snapshot([key], net.now()).down[0] < 1.0:
         steps.append(f"take off to {altitude_m:g} m")
         failures = await _each(
-            net, [key], lambda k: net.commands.takeoff(k, altitude_m), lambda k: _climbing(net, k)
+            net,
+            [key],
+            lambda k: (
+                net.commands.set_mode(k, "TAKEOFF")
+                if plane
+                else net.commands.takeoff(k, altitude_m)
+            ),
+            lambda k: _climbing(net, k),
         )
         if failures:
             raise PreflightError(_describe(failures))
         await _wait_altitude(net, [key], altitude_m, climb_timeout_s, lambda _: None)
+    if plane and v.mode != "GUIDED":  # climbed out (or back in the air) in TAKEOFF
+        steps.append(f"{v.mode} -> GUIDED")
+        await _guided(net, [key], "it keeps loitering in TAKEOFF")
     return steps

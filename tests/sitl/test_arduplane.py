@@ -284,7 +284,7 @@ async def test_recorded_parameter_names_and_defaults(plane: tuple[Swarm, Client]
 
 async def test_gcs_failsafe_returns_the_plane(plane: tuple[Swarm, Client]) -> None:
     """ArduPlane has no guided timeout: only FS_GCS_ENABL brings a plane back when the
-    ground station goes quiet (FS_LONG_TIMOUT 5 s, then RTL)."""
+    ground station goes quiet (FS_LONG_TIMEOUT 5 s, then RTL)."""
     swarm, c = plane
     c.send(mavlink.MAVLink_param_set_message(1, 1, b"FS_GCS_ENABL", 1, 2))
     await until(swarm, lambda: swarm.vehicle(1).ready, WALL)
