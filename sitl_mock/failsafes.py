@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import missions as ms
 from sitl_mock.geo import FlatEarth
-from sitl_mock.personality import Behaviour, CopterMode, Mode
+from sitl_mock.personality import Behaviour, CopterMode, Mode, Personality
 
 if TYPE_CHECKING:
     from sitl_mock.vehicle import Vehicle
@@ -99,11 +99,18 @@ def _check_gcs_failsafe(v: Vehicle, now: float) -> None:
         v.set_mode(mode)
 
 
+def _brake(p: Personality) -> Mode:
+    """ArduCopter's BRAKE; ArduPlane has none (a plane cannot stop): RTL."""
+    return p.rtl_mode if p.plane else CopterMode.BRAKE
+
+
 def gcs_failsafe_mode(v: Vehicle, action: int) -> Mode:
     """ArduCopter FS_GCS_ENABLE: 1 RTL, 2 continue mission (AUTO), 5 LAND, 7 BRAKE;
     PX4 NAV_DLL_ACT: 1 Hold, 2 RTL, 3 Land, 4 Mission (a mock extension)."""
     p = v.p
     table: dict[int, Mode]
+    if p.plane and p.name == "ardupilot":  # ArduPlane FS_LONG_ACTN 0/1 out of AUTO: RTL
+        return p.rtl_mode
     if p.name == "ardupilot":
         table = {1: p.rtl_mode, 2: p.auto_mode, 3: p.rtl_mode, 4: p.rtl_mode, 5: p.land_mode,
                  6: p.rtl_mode, 7: CopterMode.BRAKE}  # fmt: skip
@@ -193,7 +200,7 @@ def _check_ardupilot_fence(v: Vehicle) -> None:
         if breaches & bit:
             v.statustext(text, MAV_SEVERITY_NOTICE)
     action = int(values["fence_action"])  # 0 report only, 2 LAND, 4 BRAKE, else RTL
-    mode = {0: None, 2: v.p.land_mode, 4: CopterMode.BRAKE}.get(action, v.p.rtl_mode)
+    mode = {0: None, 2: v.p.land_mode, 4: _brake(v.p)}.get(action, v.p.rtl_mode)
     if mode is not None:
         v.statustext("Manual recovery started", MAV_SEVERITY_NOTICE)
         v.set_mode(mode)

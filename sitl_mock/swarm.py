@@ -31,7 +31,7 @@ import numpy as np
 
 from gcs_alliance.core.dynamics import norms
 from gcs_alliance.errors import LinkError, UsageError
-from sitl_mock import physics
+from sitl_mock import physics, plane_physics
 from sitl_mock.codec import ATTITUDE, LOCAL_POSITION_NED, FrameParser, boot_ms
 from sitl_mock.config import SwarmConfig
 from sitl_mock.faults import plan_delivery
@@ -403,7 +403,7 @@ class Swarm(Inbound):
         self._t += dt
         t = self._t
         self.steps += 1
-        ev = physics.step(s, dt)
+        ev = physics.step(s, dt, plane_physics.step_planes)
         for i in ev.takeoff_done.tolist():
             self.vehicles[i].on_takeoff_done()
         for i in ev.touched_down.tolist():

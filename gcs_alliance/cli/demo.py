@@ -43,6 +43,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default="ardupilot",
         help="the mock's personality (ardupilot)",
     )
+    parser.add_argument(
+        "--fixed-wing",
+        choices=("plane", "copter"),
+        default="copter",
+        help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
+        "PX4 fixed wing), flown with course, airspeed and altitude commands (the paper "
+        "mission's final formation does not settle on it yet: docs/ground-station.md); "
+        "'copter' as a multirotor flown with velocity setpoints (copter)",
+    )
     add_flight_arguments(parser)
 
 
@@ -52,6 +61,7 @@ async def fly_on_mock(
     *,
     speedup: float,
     autopilot: str,
+    fixed_wing: str = "copter",
     options: FlightOptions | None = None,
     setup: Callable[[Swarm], None] | None = None,
     say: Callable[[str], None] | None = None,
@@ -63,10 +73,17 @@ async def fly_on_mock(
 
     ``setup(swarm)`` runs before the flight (fault injection in tests); the swarm is returned
     with the result so that its counters can be read after. With ``options.signing_key`` the
-    mock gets the same key: both ends sign and refuse unsigned frames."""
+    mock gets the same key: both ends sign and refuse unsigned frames. ``fixed_wing``: the
+    mock's personality for the mission's fixed-wing vehicles, ``"plane"`` (ArduPlane or PX4
+    fixed wing, flown as such: docs/mavlink.md "Fixed-wing guidance") or ``"copter"``."""
     key = None if options is None or options.signing_key is None else options.signing_key.secret
     cfg = SwarmConfig.from_mission(
-        mission, speedup=speedup, autopilot=autopilot, base_port=0, signing_key=key
+        mission,
+        speedup=speedup,
+        autopilot=autopilot,
+        base_port=0,
+        signing_key=key,
+        fixed_wing=fixed_wing,
     )
     async with Swarm(cfg) as swarm:
         if setup is not None:
@@ -114,6 +131,7 @@ def main(args: argparse.Namespace) -> int:
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
+                fixed_wing=args.fixed_wing,
                 options=options,
                 say=display.say,
                 on_event=on_event,

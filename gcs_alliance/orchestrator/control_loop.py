@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from gcs_alliance.core.control import ControlGains
+from gcs_alliance.core.fixedwing import FixedWingLimits
 from gcs_alliance.core.guidance import extrapolate_to, vertical_velocity
 from gcs_alliance.core.phases import (
     Event,
@@ -38,7 +39,8 @@ from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.mission.plan import control_gains, mission_plan, speed_floor
+from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
+from gcs_alliance.orchestrator.fixed_wing import FixedWingRows
 from gcs_alliance.orchestrator.lifecycle import Lives
 from gcs_alliance.orchestrator.options import (
     REFRESH_GAP_PERIODS,
@@ -59,13 +61,15 @@ CLOCK_HORIZON_PERIODS = 50
 class LoopSpec:
     """What the control loop flies, in the core's terms: the plan (its ``sysids`` are the
     loop's vehicles, in the order of its keys), the gains, the rate and each vehicle's minimum
-    speed. :meth:`from_mission` for a mission file; the benchmark builds one directly (a file
-    stops at 255 sysids)."""
+    speed, and the fixed-wing envelope (for the vehicles whose HEARTBEAT says fixed wing:
+    docs/algorithm.md §12). :meth:`from_mission` for a mission file; the benchmark builds one
+    directly (a file stops at 255 sysids)."""
 
     plan: MissionPlan
     gains: ControlGains
     rate_hz: float
     v_min: np.ndarray | float = 0.0
+    fixed_wing: FixedWingLimits | None = None
 
     @classmethod
     def from_mission(cls, mission: Mission) -> LoopSpec:
@@ -74,6 +78,7 @@ class LoopSpec:
             control_gains(mission),
             mission.control.rate_hz,
             np.asarray(speed_floor(mission)),
+            fixed_wing_limits(mission),
         )
 
 
@@ -101,6 +106,9 @@ class ControlLoop:
         self.v_min = spec.v_min
         self.sysids = np.asarray(spec.plan.sysids, dtype=np.int64)
         self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
+        # Fixed-wing vehicles (HEARTBEAT type 1) get course/speed/altitude commands (ArduPlane)
+        # or look-ahead position setpoints (PX4) instead of velocity setpoints
+        self.fw = FixedWingRows(net, keys, spec.fixed_wing)
         # The clock gate: the loop sleeps until half the live vehicles have reported a position
         # at or past the next tick's mission time (the fleet clock is their median), checked
         # per message on its own time_boot_ms, so the fleet is snapshot once per tick, not on
@@ -157,11 +165,15 @@ class ControlLoop:
         """Stop stepping and sending from now on (the caller then puts the vehicles in hold)."""
         self.paused = True
         self._resumed.clear()
+        if self.lives is not None:  # an ArduPlane holds in LOITER: still ours
+            self.lives.holding = True
 
     def resume(self) -> None:
         """Step and send again (the caller has put the vehicles back in their guided mode)."""
         self.paused = False
         self._resumed.set()
+        if self.lives is not None:
+            self.lives.holding = False
 
     def stop(self, reason: str) -> None:
         """End the loop at its next turn, not completed (an operator's abort)."""
@@ -270,6 +282,8 @@ class ControlLoop:
         finally:
             for u in unsubscribe:
                 u()
+            if self.fw.out is not None:
+                self.stats.fixed_wing = self.fw.close()
 
     async def _wait_for_clock(self, mission_t: float, live: int) -> None:
         """Sleep until ``ceil(live / 2)`` vehicles report positions at mission time
@@ -365,7 +379,7 @@ class ControlLoop:
             np.minimum(self._sent_at, t, out=self._sent_at)
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
                 send = alive & (t - self._sent_at >= 1.5 * dt - 1e-9)
-            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start)
+            self._send(tick, t, sample_t, arrays.down, arrays.receive_time, send, tick_start, snap)
             self._flown(tick, t, tg)
             if not offboard_requested and t >= 1.0:
                 # PX4 wants setpoints streaming (> 2 Hz for > 1 s) before OFFBOARD.
@@ -511,8 +525,9 @@ class ControlLoop:
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
             self._send(
-                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start
-            )
+                fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start,
+                snap,
+            )  # fmt: skip
 
     def _send(
         self,
@@ -523,6 +538,7 @@ class ControlLoop:
         receive_time: np.ndarray,
         wanted: np.ndarray,
         snapshot_wall: float,
+        snap: FleetSnapshot,
     ) -> None:
         """Velocity v + u dt and acceleration u (docs/algorithm.md section 8) to the ``wanted``
         vehicles that are controlled, ``t`` being the snapshot's mission time and ``sample_t`` each
@@ -539,6 +555,12 @@ class ControlLoop:
         # Each vehicle's own sample time (mission time) that this setpoint used.
         self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
         self._sent_at[send] = t
+        if self.fw.out is not None:
+            fw = self.fw.mask[send]
+            self.stats.setpoints_offered += self.fw.send(tick, t, send[fw], down, snap)
+            send = send[~fw]
+            if not send.size:
+                return
         velocity, accel = tick.velocity_setpoints[send], tick.accelerations[send]
         values = setpoint_values(
             send.size,

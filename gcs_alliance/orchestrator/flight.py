@@ -23,7 +23,7 @@ from collections.abc import Callable
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import FleetError
 from gcs_alliance.fleet.lifecycle import Life
-from gcs_alliance.fleet.modes import role_mode
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING, role_mode
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey, VehicleRef
 from gcs_alliance.link.bandwidth import LinkPlan
 from gcs_alliance.link.forward import Forwarder
@@ -198,8 +198,10 @@ async def _fly(
     measured = asyncio.Event()
     net.spawn(pace_heartbeats(net, keys, measured))
     await _ensure_telemetry(net, keys, say)  # with the serial plans just made, if any
-    if options.default_failsafe or mission.failsafe is not None:
+    planes = any(net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING for k in keys)
+    if options.default_failsafe or mission.failsafe is not None or planes:
         # no GCS-loss failsafe armed before our heartbeat keeps pace with the vehicles' clocks
+        # (a fixed wing's is always set, in preflight: it has no guided timeout)
         try:
             async with asyncio.timeout(PACE_WAIT_S):
                 await measured.wait()
@@ -232,8 +234,15 @@ async def _fly(
     completed = False
     loop: ControlLoop | None = None
     try:
+        fs = mission.failsafe
         await preflight(
-            net, keys, mission.flight.altitude_m, say=say, climb_timeout_s=options.climb_timeout_s
+            net,
+            keys,
+            mission.flight.altitude_m,
+            say=say,
+            climb_timeout_s=options.climb_timeout_s,
+            gcs_loss=(fs.on_gcs_loss, fs.timeout_s) if fs is not None else ("rtl", 5.0),
+            policy=param_policy(options),
         )
         spec = LoopSpec.from_mission(mission)
         caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]
@@ -387,7 +396,7 @@ def stop_report(
             lines.append(f"stopped: vehicle {v.sysid}: not commanded (it left), now {v.mode}")
             continue
         try:
-            mode = role_mode(v.autopilot, "brake")
+            mode = role_mode(v.autopilot, "brake", v.mav_type)
         except ValueError:
             mode = "brake"
         outcome = results.get(k, "no answer before the ground station stopped")
@@ -409,6 +418,11 @@ def _some(labels: tuple[str, ...]) -> str:
 
 async def _end(net: Network, keys: list[VehicleKey], action: str) -> None:
     if action == "land":
-        await asyncio.gather(*(net.commands.land(k) for k in keys), return_exceptions=True)
+        # a fixed wing takes no NAV_LAND command: its "land" role is RTL (fleet/modes.py)
+        planes = [k for k in keys if net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING]
+        others = [k for k in keys if k not in planes]
+        await asyncio.gather(*(net.commands.land(k) for k in others), return_exceptions=True)
+        if planes:
+            await net.commands.set_role_mode(planes, "land")
     else:
         await net.commands.set_role_mode(keys, "rtl" if action == "rtl" else "hold")

@@ -10,8 +10,9 @@ time) once a message stamped past the window has arrived (:meth:`Client.count_in
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import pytest
@@ -167,6 +168,17 @@ async def connect(swarm: Swarm, key: int, ask_streams: bool = True) -> Client:
         client.close()  # a failed connect leaves no socket behind for the next test
         raise
     return client
+
+
+@contextlib.asynccontextmanager
+async def swarm_client(cfg: SwarmConfig, key: int = 1) -> AsyncIterator[tuple[Swarm, Client]]:
+    """A swarm of ``cfg`` and a client connected to vehicle ``key``."""
+    async with Swarm(cfg) as swarm:
+        c = await connect(swarm, key)
+        try:
+            yield swarm, c
+        finally:
+            c.close()
 
 
 @pytest.fixture(params=["ardupilot", "px4"])

@@ -1,0 +1,64 @@
+"""The control loop's fixed-wing vehicles (issue 15): those whose HEARTBEAT says fixed wing get,
+instead of velocity setpoints, the law's acceleration over the look-ahead as course, airspeed,
+altitude, rates and target (core/fixedwing.py), sent as each autopilot takes them: ArduPlane's
+GUIDED_CHANGE_* commands, PX4's look-ahead position setpoints (link/fixed_wing.py). Split out of
+``control_loop.py``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from gcs_alliance.core.fixedwing import FixedWingLimits, fixed_wing_command
+from gcs_alliance.core.phases import FleetSnapshot
+from gcs_alliance.core.tick import Tick
+from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
+from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.link.fixed_wing import FixedWingOutput
+from gcs_alliance.link.network import Network
+from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
+
+
+class FixedWingRows:
+    """Which rows of the loop's ``keys`` are fixed wings (``mask``) and their output."""
+
+    def __init__(
+        self, net: Network, keys: Sequence[VehicleKey], limits: FixedWingLimits | None
+    ) -> None:
+        vs = [net.fleet.get(k) for k in keys]
+        self.mask = np.array([v.mav_type == MAV_TYPE_FIXED_WING for v in vs], dtype=bool)
+        self._px4 = np.array([v.autopilot == MAV_AUTOPILOT_PX4 for v in vs], dtype=bool)
+        self._limits = limits
+        self.out: FixedWingOutput | None = None
+        if self.mask.any():
+            if limits is None:
+                raise FleetError("fixed-wing vehicles in the fleet but no fixed-wing limits")
+            self.out = FixedWingOutput(net, list(keys), limits.max_lateral_mps2)
+
+    def send(
+        self, tick: Tick, t: float, rows: np.ndarray, down: np.ndarray, snap: FleetSnapshot
+    ) -> int:
+        """Commands to the fixed-wing ``rows`` at mission time ``t``; returns how many rows."""
+        if not rows.size or self.out is None or self._limits is None:
+            return 0
+        g = tick.decision.guidance
+        command = fixed_wing_command(
+            snap.positions[rows], snap.velocities[rows], tick.accelerations[rows],
+            g.altitude_m[rows], self._limits,
+        )  # fmt: skip
+        px4 = self._px4[rows]
+        if (~px4).any():
+            self.out.send_ardupilot(rows[~px4], t, command.rows(~px4))
+        if px4.any():
+            alt_now = -np.nan_to_num(down[rows[px4]])
+            self.out.send_px4(rows[px4], t, command.rows(px4), snap.positions[rows[px4]], alt_now)
+        return int(rows.size)
+
+    def close(self) -> dict[str, int]:
+        """Stop listening for acks; the counters of what was sent and answered."""
+        if self.out is None:
+            return {}
+        self.out.close()
+        return self.out.counters()
