@@ -31,8 +31,7 @@ from functools import partial
 from typing import Any
 
 from gcs_alliance.core.health import HealthChange, HealthTracker, LinkHealth
-from gcs_alliance.errors import FleetError
-from gcs_alliance.fleet.state import Fleet, NetworkRef, Vehicle, VehicleKey, VehicleRef
+from gcs_alliance.fleet.state import Fleet, Vehicle, VehicleKey, VehicleRef
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.link.codec import (
     BAD_DATA_TYPE,
@@ -42,6 +41,7 @@ from gcs_alliance.link.codec import (
 )
 from gcs_alliance.link.commands import Timer
 from gcs_alliance.link.config import DEFAULT_TELEMETRY_HZ, NetworkConfig
+from gcs_alliance.link.discovery import Discovery
 from gcs_alliance.link.expectation import Expectation, Predicate
 from gcs_alliance.link.identity import Identity, ImpostorEvent, peer_text
 from gcs_alliance.link.link import Link
@@ -100,8 +100,7 @@ class Network:
         self._tasks: set[asyncio.Task[Any]] = set()
         self._tlog: TlogWriter | None = None
         self._listeners: dict[str, tuple[MessageCallback, ...]] = {}
-        self._discovery_waiters: dict[VehicleRef, list[asyncio.Future[Vehicle]]] = {}
-        self._network_refs: dict[int, set[NetworkRef]] = {}  # sysid -> the refs waited for
+        self._discovery = Discovery()
         self._discovery_callbacks: list[Callable[[Vehicle], None]] = []
         self._health_callbacks: list[Callable[[HealthChange], None]] = []
         self._sent_callbacks: list[Callable[[OutMessage, Link], None]] = []
@@ -367,12 +366,7 @@ class Network:
         v.record("HEARTBEAT", hb, now)
         v.count_seq(hdr.seq)
         log.info("link %d: vehicle %d discovered (%s)", link.id, v.sysid, v.autopilot_name)
-        groups = [r for r in self._network_refs.get(v.sysid, ()) if v.link in r.links]
-        refs: list[VehicleRef] = [v.sysid, v.key, *groups]
-        for ref in refs:
-            for fut in self._discovery_waiters.get(ref, ()):
-                if not fut.done():
-                    fut.set_result(v)
+        self._discovery.found(v)
         for cb in self._discovery_callbacks:
             try:
                 cb(v)
@@ -494,43 +488,9 @@ class Network:
         labels: Sequence[str] | None = None,
     ) -> list[Vehicle]:
         """The vehicles, once each one's heartbeat was seen; FleetError naming the missing
-        (by ``labels``, one per ref, if given) after ``timeout`` s."""
-        refs = list(refs)
-        names = list(labels) if labels is not None else [str(r) for r in refs]
-        loop = asyncio.get_running_loop()
-        waiters: list[tuple[VehicleRef, asyncio.Future[Vehicle]]] = []
-        for ref in refs:
-            fut: asyncio.Future[Vehicle] = loop.create_future()
-            v = self.fleet.find(ref)
-            if v is not None:
-                fut.set_result(v)
-            waiters.append((ref, fut))
-        for ref, fut in waiters:
-            self._discovery_waiters.setdefault(ref, []).append(fut)
-            if isinstance(ref, NetworkRef):
-                self._network_refs.setdefault(ref.sysid, set()).add(ref)
-        try:
-            async with asyncio.timeout(timeout):
-                return list(await asyncio.gather(*(f for _, f in waiters)))
-        except TimeoutError:
-            missing = [
-                n for n, (_, f) in zip(names, waiters, strict=True) if f.cancelled() or not f.done()
-            ]
-            where = ", ".join(str(link.url) for link in self._links) or "no links"
-            more = f" and {len(missing) - 20} more" if len(missing) > 20 else ""
-            raise FleetError(
-                f"vehicle(s) {', '.join(missing[:20])}{more} not seen within {timeout:g} s "
-                f"(no heartbeat on {where})"
-            ) from None
-        finally:
-            for ref, fut in waiters:
-                futs = self._discovery_waiters.get(ref, [])
-                if fut in futs:
-                    futs.remove(fut)
-                if not futs:
-                    self._discovery_waiters.pop(ref, None)
-                    if isinstance(ref, NetworkRef):
-                        self._network_refs.get(ref.sysid, set()).discard(ref)
+        (by ``labels``, one per ref, if given) after ``timeout`` s (link/discovery.py)."""
+        where = ", ".join(str(link.url) for link in self._links) or "no links"
+        return await self._discovery.wait(self.fleet.find, refs, timeout, labels, where)
 
     def health(self, ref: VehicleRef) -> LinkHealth:
         """The vehicle's link health now (a query on its receive times)."""
