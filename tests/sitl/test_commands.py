@@ -43,7 +43,9 @@ async def test_home_speed_and_capabilities(swarm: Swarm, client: Client) -> None
     async with asyncio.timeout(5):
         assert (await home).y == 20.0
     lat, lon, _ = swarm._ctx.geo.point_to_global(10.0, 30.0, 0.0)
-    home = client.expect("HOME_POSITION")
+    # the new home: ArduPilot also sends HOME_POSITION once when it becomes ready, which may
+    # come in between on a loaded machine, with the old home
+    home = client.expect("HOME_POSITION", lambda m: abs(m.x - 10.0) < 5.0)
     alt = swarm.cfg.origin[2]
     assert await client.command(179, 0, 0, 0, 0, lat, lon, alt, target=2) == ACCEPTED
     async with asyncio.timeout(5):
