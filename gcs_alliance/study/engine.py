@@ -53,6 +53,10 @@ def row_of(spec: TrialSpec, result: dict[str, Any]) -> dict[str, Any]:
     return {"key": spec.key, **dict(spec.cell), "seed": spec.seed, "trial": spec.trial, **result}
 
 
+#: Joining a cluster by ``ray://``: attempts, and the wait between them (s).
+CONNECT_ATTEMPTS, CONNECT_RETRY_S = 3, 2.0
+
+
 def connect(address: str | None, num_cpus: int | None) -> bool:
     """Start or join Ray; True if this call started it (and should shut it down). A process
     where Ray is already initialised (a notebook, the tests) keeps its session."""
@@ -65,7 +69,18 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
         ray.init(num_cpus=num_cpus, **kwargs)
     else:
         kwargs.pop("include_dashboard")
-        ray.init(address=address, **kwargs)
+        for attempt in range(1, CONNECT_ATTEMPTS + 1):
+            try:
+                ray.init(address=address, **kwargs)
+                break
+            except RuntimeError as exc:
+                # Ray's client proxy starts one server per client on a port of its own
+                # (23000 up); that start can fail (the port still held by a server of an
+                # earlier session), and the next attempt gets the next port.
+                if "client server failed" not in str(exc) or attempt == CONNECT_ATTEMPTS:
+                    raise
+                ray.shutdown()
+                time.sleep(CONNECT_RETRY_S)
     return True
 
 
