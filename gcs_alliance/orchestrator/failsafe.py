@@ -49,13 +49,13 @@ _GCS_LOSS_PARAMS = frozenset(
 )
 
 
-def with_default_failsafe(mission: Mission, *, fallback: bool, enabled: bool = True) -> Mission:
+def with_default_failsafe(mission: Mission, *, enabled: bool = True) -> Mission:
     """``mission`` with a GCS-loss failsafe: its own section if it has one; else, when
-    ``enabled``, RTL. Never "continue the fallback route" by default, with or without the
-    routes (``fallback``): ArduCopter 4.x removed FS_GCS_ENABLE 2 (its pre-arm check fails
-    with it set, so the vehicle would not arm) and PX4's NAV_DLL_ACT has no such action; RTL
-    is what both real autopilots do (docs/missions-on-vehicles.md)."""
-    del fallback  # the routes stay on the vehicle for the operator (mode AUTO flies them)
+    ``enabled``, RTL, whether or not fallback routes are uploaded. Never "continue the fallback
+    route" by default: ArduCopter 4.x removed FS_GCS_ENABLE 2 (its pre-arm check fails with it
+    set, so the vehicle would not arm) and PX4's NAV_DLL_ACT has no such action; RTL is what
+    both real autopilots do (docs/missions-on-vehicles.md). Uploaded routes stay on the vehicle
+    for the operator (mode AUTO flies them)."""
     if mission.failsafe is not None or not enabled:
         return mission
     return mission.model_copy(update={"failsafe": Failsafe(on_gcs_loss="rtl")})

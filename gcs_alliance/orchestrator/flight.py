@@ -209,9 +209,7 @@ async def _fly(
             say(f"the vehicles' clock rates are unknown after {PACE_WAIT_S:g} s: heartbeat "
                 f"at {net.heartbeat_hz:g} Hz")  # fmt: skip
     own = mission.failsafe is not None
-    mission = with_default_failsafe(
-        mission, fallback=options.upload_fallback, enabled=options.default_failsafe
-    )
+    mission = with_default_failsafe(mission, enabled=options.default_failsafe)
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))

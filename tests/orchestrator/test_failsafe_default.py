@@ -13,21 +13,21 @@ def test_default_failsafe_is_rtl_as_real_autopilots_take_it() -> None:
     ("continue the mission"), and PX4's NAV_DLL_ACT has no such value."""
     m = paper()
     assert m.failsafe is None
-    on = with_default_failsafe(m, fallback=True)
+    on = with_default_failsafe(m)
     assert on.failsafe is not None and on.failsafe.on_gcs_loss == "rtl"
     names = {p.name: p.value for p in failsafe_params(on, 3)}
     assert names["FS_GCS_ENABLE"] == 1 and names["FS_GCS_TIMEOUT"] == 5.0
     assert {p.name: p.value for p in failsafe_params(on, 12)}["NAV_DLL_ACT"] == 2  # PX4 Return
-    rtl = with_default_failsafe(m, fallback=False)
+    rtl = with_default_failsafe(m)
     assert rtl.failsafe is not None and rtl.failsafe.on_gcs_loss == "rtl"
-    assert with_default_failsafe(m, fallback=True, enabled=False).failsafe is None
+    assert with_default_failsafe(m, enabled=False).failsafe is None
     assert "by default" in describe_failsafe(on, default=True)
     assert "left as" in describe_failsafe(m, default=True)
 
 
 def test_the_mission_files_failsafe_wins() -> None:
-    own = with_default_failsafe(paper(), fallback=False)
-    assert with_default_failsafe(own, fallback=True) is own
+    own = with_default_failsafe(paper())
+    assert with_default_failsafe(own) is own
 
 
 def test_clock_rate() -> None:
