@@ -30,20 +30,23 @@ class FakeNet:
         return self.t
 
 
-def _telemetry(net: FakeNet, sysid: int, mode: int = GUIDED, armed: bool = True) -> None:
+def _telemetry(
+    net: FakeNet, sysid: int, mode: int = GUIDED, armed: bool = True, mav_type: int = 2
+) -> None:
     v = net.fleet.get(sysid)
-    hb = mavlink.MAVLink_heartbeat_message(2, 3, ARMED if armed else 0, mode, 4, 3)
+    hb = mavlink.MAVLink_heartbeat_message(mav_type, 3, ARMED if armed else 0, mode, 4, 3)
     v.record("HEARTBEAT", hb, net.t)
     v.record("SYS_STATUS", mavlink.MAVLink_sys_status_message(*[0] * 13), net.t)
     lp = mavlink.MAVLink_local_position_ned_message(int(net.t * 1000), 0, 0, -30, 0, 0, 0)
     v.record("LOCAL_POSITION_NED", lp, net.t)
 
 
-def _lives() -> tuple[FakeNet, Lives, list[Event], list[Any]]:
+def _lives(mav_type: int = 2, mode: int = GUIDED) -> tuple[FakeNet, Lives, list[Event], list[Any]]:
+    """Two vehicles of MAV_TYPE ``mav_type`` (2 quadrotor) in custom mode ``mode``, armed."""
     net = FakeNet()
     for s in (1, 2):
         net.fleet.add(0, s, 1, ("127.0.0.1", 5760 + s), net.t)
-        _telemetry(net, s)
+        _telemetry(net, s, mode, mav_type=mav_type)
     events: list[Event] = []
     spawned: list[Any] = []
 

@@ -4,49 +4,23 @@ are ours too; the same modes set by anyone else take the plane out."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.core.phases import Event
 from gcs_alliance.fleet.lifecycle import Life
 from gcs_alliance.orchestrator.lifecycle import Lives
-from tests.orchestrator.test_lives import ARMED, FakeNet
+from tests.orchestrator.test_lives import FakeNet, _lives, _telemetry
 
 GUIDED, LOITER, TAKEOFF = 15, 12, 13  # ArduPlane custom modes
 
 
 def _plane(net: FakeNet, sysid: int, mode: int = GUIDED) -> None:
-    v = net.fleet.get(sysid)
-    hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, 3, ARMED, mode, 4, 3)
-    v.record("HEARTBEAT", hb, net.t)
-    v.record("SYS_STATUS", mavlink.MAVLink_sys_status_message(*[0] * 13), net.t)
-    lp = mavlink.MAVLink_local_position_ned_message(int(net.t * 1000), 0, 0, -30, 0, 0, 0)
-    v.record("LOCAL_POSITION_NED", lp, net.t)
+    _telemetry(net, sysid, mode, mav_type=mavlink.MAV_TYPE_FIXED_WING)
 
 
 def _planes() -> tuple[FakeNet, Lives, list[Event]]:
-    net = FakeNet()
-    for s in (1, 2):
-        net.fleet.add(0, s, 1, ("127.0.0.1", 5760 + s), net.t)
-        _plane(net, s)
-    events: list[Event] = []
-
-    def spawn(coro: Any) -> None:
-        coro.close()
-
-    keys = [net.fleet.get(s).key for s in (1, 2)]
-    lives = Lives(
-        net,  # type: ignore[arg-type]
-        keys,
-        altitude_m=30.0,
-        stale_after_s=3.0,
-        lost_after_s=5.0,
-        climb_timeout_s=10.0,
-        log=events.append,
-        spawn=spawn,
-    )
+    net, lives, events, _ = _lives(mavlink.MAV_TYPE_FIXED_WING, GUIDED)
     lives.observe_tick(0.0, np.array([0.0, 0.0]), 0.0, np.array([True, True]))
     lives.in_formation[:] = True
     lives.observe(0.0, [0, 1])
