@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs_alliance.core.comms import LinkFaults
+from gcs_alliance.errors import LinkError
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.study.spec import Study, TrialSpec
 from gcs_alliance.study.store import RowStore
@@ -54,7 +55,7 @@ def row_of(spec: TrialSpec, result: dict[str, Any]) -> dict[str, Any]:
 
 
 #: Joining a cluster by ``ray://``: attempts, and the wait between them (s).
-CONNECT_ATTEMPTS, CONNECT_RETRY_S = 3, 2.0
+CONNECT_ATTEMPTS, CONNECT_RETRY_S = 4, 5.0
 
 
 def connect(address: str | None, num_cpus: int | None) -> bool:
@@ -73,12 +74,22 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
             try:
                 ray.init(address=address, **kwargs)
                 break
-            except RuntimeError as exc:
+            except (RuntimeError, ConnectionError) as exc:
                 # Ray's client proxy starts one server per client on a port of its own
                 # (23000 up); that start can fail (the port still held by a server of an
-                # earlier session), and the next attempt gets the next port.
+                # earlier session, or the server process exiting at start on a loaded host),
+                # and the next attempt starts another. Ray reports it as a
+                # ConnectionAbortedError ("Initialization failure from server: ... Starting
+                # Ray client server failed"), or a RuntimeError in older versions.
                 if "client server failed" not in str(exc) or attempt == CONNECT_ATTEMPTS:
-                    raise
+                    ray.shutdown()
+                    first = str(exc).strip().splitlines()[-1] if str(exc).strip() else ""
+                    raise LinkError(
+                        f"--address {address}: cannot join the Ray cluster after {attempt} "
+                        f"attempt(s) ({type(exc).__name__}: {first}). Check that a Ray head "
+                        "runs there (`ray start --head`) and that ADDRESS is its client port "
+                        "(ray://HOST:PORT, --ray-client-server-port, 10001 by default)."
+                    ) from exc
                 ray.shutdown()
                 time.sleep(CONNECT_RETRY_S)
     return True
