@@ -144,10 +144,13 @@ class ArduPilotMissionServer(ms.MissionServer):
             self._upload = None
             self._on_changed(mtype)
             return [self._ack(peer, mtype, refusal)]
-        if self._active(ms.MissionFaultKind.NACK_ITEM, msg.seq):
-            self._upload = None
-            self._on_changed(mtype)
-            return [self._ack(peer, mtype, ms.ERROR)]
+        faults = ((ms.MissionFaultKind.NACK_ITEM, ms.ERROR),
+                  (ms.MissionFaultKind.CANCEL_ITEM, ms.OPERATION_CANCELLED))  # fmt: skip
+        for kind, result in faults:
+            if self._active(kind, msg.seq):
+                self._upload = None
+                self._on_changed(mtype)
+                return [self._ack(peer, mtype, result)]
         self._write(item)
         up.items.append(item)
         up.last_activity = now

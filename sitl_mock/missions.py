@@ -68,6 +68,8 @@ class MissionFaultKind(StrEnum):
     WRONG_SEQ = "wrong_seq"  # request seq + 1 instead of seq (at item ``seq``)
     OUT_OF_RANGE_SEQ = "out_of_range_seq"  # request seq = count + 5 (at item ``seq``)
     NACK_ITEM = "nack_item"  # answer item ``seq`` with MISSION_ACK(MAV_MISSION_ERROR)
+    # answer item ``seq`` with MISSION_ACK(OPERATION_CANCELLED), as ArduPilot's upload timeout
+    CANCEL_ITEM = "cancel_item"
     EARLY_ACK = "early_ack"  # MISSION_ACK(ACCEPTED) right after item ``seq``, before the end
     DUPLICATE_ACK = "duplicate_ack"  # the final MISSION_ACK sent twice
     WRONG_MISSION_TYPE = "wrong_mission_type"  # answers carry (mission_type + 1) % 3
@@ -291,6 +293,9 @@ class MissionServer:
         if self._active(MissionFaultKind.NACK_ITEM, msg.seq):
             self._upload = None
             return [self._ack(peer, mtype, ERROR)]
+        if self._active(MissionFaultKind.CANCEL_ITEM, msg.seq):
+            self._upload = None
+            return [self._ack(peer, mtype, OPERATION_CANCELLED)]
         up.items.append(item)
         up.last_activity = now
         up.resends = 0

@@ -4,7 +4,10 @@ how it travels (the mission protocol in :mod:`gcs_alliance.missionproto`)."""
 from __future__ import annotations
 
 import math
+import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 #: MAV_MISSION_TYPE values and their names
 MISSION_TYPES = {0: "MISSION", 1: "FENCE", 2: "RALLY"}
@@ -65,3 +68,19 @@ def ardupilot_item_refusal(item: Item) -> int | None:
     if not math.isfinite(item.z) and item.command not in _NO_LOCATION:
         return MAV_MISSION_INVALID_PARAM7
     return None
+
+
+def same_items(a: Sequence[Item], b: Sequence[Item]) -> bool:
+    """Field-for-field equality, NaN equal to NaN (MAVLink's "default" param value)."""
+
+    def f32(f: float) -> float | str:
+        return "nan" if math.isnan(f) else float(struct.unpack("<f", struct.pack("<f", f))[0])
+
+    def key(it: Item) -> tuple[Any, ...]:
+        return tuple(
+            f32(f) if isinstance(f, float) else f
+            for f in (it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
+                      it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
+        )  # fmt: skip
+
+    return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))

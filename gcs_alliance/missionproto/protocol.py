@@ -234,6 +234,12 @@ async def after_failed_upload(
     return held, True, f"{said}; cleared"
 
 
+#: Uploads of one mission type to one vehicle: a vehicle that cancels an upload itself
+#: (MISSION_ACK OPERATION_CANCELLED: ArduPilot does 8 s after the last item it got, on a lossy
+#: link or when we were late) is sent the whole upload again; any other failure is final.
+UPLOAD_ATTEMPTS = 3
+
+
 async def _upload_vehicle(
     net: Network,
     ref: VehicleRef,
@@ -256,10 +262,13 @@ async def _upload_vehicle(
 
     for mtype in sorted(plan):
         items = tuple(plan[mtype])
-        first = tr.start(Op.UPLOAD, (v.sysid, v.compid), mtype, items)
-        tx = await run_transaction(net, v.key, first, policy, progress)
-        resends += tx.resends
-        ignored += sum(n for _, n in tx.ignored)
+        for _ in range(UPLOAD_ATTEMPTS):
+            first = tr.start(Op.UPLOAD, (v.sysid, v.compid), mtype, items)
+            tx = await run_transaction(net, v.key, first, policy, progress)
+            resends += tx.resends
+            ignored += sum(n for _, n in tx.ignored)
+            if tx.result != tr.MAV_MISSION_OPERATION_CANCELLED:
+                break
         if not tx.ok:
             held, cleared, said = await after_failed_upload(
                 net, v.key, mtype, policy, keep_partial=keep_partial
@@ -577,22 +586,6 @@ async def prepare_failsafe(
         detail = "; ".join(f"vehicle {r.sysid}: {r.error}" for r in failed)
         raise FleetError(f"fallback not ready on {len(failed)} vehicle(s): {detail}")
     return reports
-
-
-def same_items(a: Sequence[Item], b: Sequence[Item]) -> bool:
-    """Field-for-field equality, NaN equal to NaN (MAVLink's "default" param value)."""
-
-    def f32(f: float) -> float | str:
-        return "nan" if math.isnan(f) else float(struct.unpack("<f", struct.pack("<f", f))[0])
-
-    def key(it: Item) -> tuple[Any, ...]:
-        return tuple(
-            f32(f) if isinstance(f, float) else f
-            for f in (it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
-                      it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
-        )  # fmt: skip
-
-    return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b, strict=True))
 
 
 def _kind(net: Network, key: VehicleKey) -> tuple[int, int]:

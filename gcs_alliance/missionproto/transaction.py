@@ -290,10 +290,13 @@ def _upload(tx: Transaction, event: Event, policy: Policy) -> Step:
     if isinstance(event, Ack):
         if event.result != MAV_MISSION_ACCEPTED:
             at = f"item {tx.asked}" if tx.asked >= 0 else "the count"
+            did = (
+                "cancelled the upload at"
+                if event.result == MAV_MISSION_OPERATION_CANCELLED
+                else "refused"
+            )
             return _fail(
-                tx,
-                f"vehicle refused {at}: {mission_result_name(event.result)}",
-                result=event.result,
+                tx, f"vehicle {did} {at}: {mission_result_name(event.result)}", result=event.result
             )
         if tx.count > 0 and tx.asked < 0:
             return _ignore(tx, "MISSION_ACK before any request")

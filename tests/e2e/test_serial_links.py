@@ -20,7 +20,7 @@ from gcs_alliance.cli.main import main
 from gcs_alliance.link.bandwidth import LINK_SHARE, line_bytes_per_s
 from gcs_alliance.mission import Mission, load_mission
 from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
-from gcs_alliance.missionproto.protocol import same_items
+from gcs_alliance.mission.items import same_items
 from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.serial_bridge import SerialBridge
 from tests.missionproto.conftest import held_by

@@ -12,7 +12,7 @@ import yaml
 from gcs_alliance.cli.main import main
 from gcs_alliance.mission.export import load_items
 from gcs_alliance.mission.fallback import fallback_routes, vehicle_items
-from gcs_alliance.missionproto.protocol import same_items
+from gcs_alliance.mission.items import same_items
 from sitl_mock import Swarm
 
 from .conftest import SMALL, held_by, mock_swarm, small_mission

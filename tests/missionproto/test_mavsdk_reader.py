@@ -7,8 +7,8 @@ import asyncio
 
 import pytest
 
-from gcs_alliance.mission.items import Item
-from gcs_alliance.missionproto.protocol import fallback_plans, same_items, upload_fleet
+from gcs_alliance.mission.items import Item, same_items
+from gcs_alliance.missionproto.protocol import fallback_plans, upload_fleet
 
 from .conftest import connected, held_by, mock_swarm, small_mission
 

@@ -13,12 +13,12 @@ import pytest
 
 from gcs_alliance.errors import MissionProtocolError
 from gcs_alliance.mission.fallback import FRAME_GLOBAL_RELATIVE_ALT_INT, NAV_WAYPOINT
-from gcs_alliance.mission.items import Item
+from gcs_alliance.mission.items import Item, same_items
 from gcs_alliance.missionproto.protocol import (
+    UPLOAD_ATTEMPTS,
     clear,
     download,
     fallback_plans,
-    same_items,
     upload,
     upload_fleet,
 )
@@ -150,6 +150,12 @@ FAULTS = [
     ("wrong_seq", 2, -1, "vehicle keeps asking for items out of order"),
     ("out_of_range_seq", 2, -1, "vehicle requested item 10 of a 5-item MISSION (out of range)"),
     ("nack_item", 2, -1, "vehicle refused item 2: MAV_MISSION_ERROR"),
+    (
+        "cancel_item",
+        2,
+        -1,
+        "vehicle cancelled the upload at item 2: MAV_MISSION_OPERATION_CANCELLED",
+    ),
     ("early_ack", 2, -1, "vehicle acknowledged after 3 of 5 items"),
     ("duplicate_ack", 0, -1, None),
     ("wrong_mission_type", 0, -1, "with mission_type FENCE (expected mission_type MISSION)"),
@@ -195,6 +201,38 @@ async def test_fleet_report_names_the_failed_vehicle_only() -> None:
             "MISSION upload failed: vehicle refused item 1: MAV_MISSION_ERROR" in reports[4].error
         )
         assert reports[4].items == {}
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize("times", [2, -1])
+async def test_a_fleet_upload_the_vehicle_cancelled_is_sent_again(
+    autopilot: str, times: int
+) -> None:
+    """A vehicle that cancels an upload (ArduPilot's timeout: 8 s without the next item, on a
+    lossy link) gets the whole upload again, UPLOAD_ATTEMPTS in all: cancelled twice, the third
+    arrives; cancelled every time, the report says so after the third."""
+    m = small_mission()
+    async with mock_swarm(m, autopilot=autopilot) as swarm, connected(swarm) as net:
+        swarm.faults(4).set(
+            mission_fault="cancel_item", mission_fault_seq=1, mission_fault_count=times
+        )
+        plans = fallback_plans(net, m.sysids, m, geodesy="flat")
+        async with asyncio.timeout(30):
+            reports = await upload_fleet(net, plans, FAST)
+        assert UPLOAD_ATTEMPTS == 3
+        fired = swarm.counters(4)["mission_faults_fired"]
+        if times > 0:
+            assert all(r.ok for r in reports.values()), reports[4].error
+            assert fired == 2
+            for mtype, items in plans[4].items():
+                assert same_items(stored(swarm, 4, mtype), held_by(swarm, 4, mtype, items))
+        else:
+            assert [s for s, r in reports.items() if not r.ok] == [4]
+            assert fired == UPLOAD_ATTEMPTS
+            assert (
+                "MISSION upload failed: vehicle cancelled the upload at item 1: "
+                "MAV_MISSION_OPERATION_CANCELLED" in reports[4].error
+            )
 
 
 @pytest.mark.parametrize("keep_partial", [False, True])
