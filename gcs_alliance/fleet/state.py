@@ -32,7 +32,7 @@ The default (``None``) is ``"global"`` when an origin is given, ``"local"`` othe
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple
 
@@ -42,6 +42,9 @@ import numpy.typing as npt
 from gcs_alliance.core.geodesy import EARTH_RADIUS_M, Geodesy, to_ned
 from gcs_alliance.core.health import HealthPolicy, LinkHealth, classify, health_masks
 from gcs_alliance.errors import FleetError
+from gcs_alliance.fleet.arrays import BoolArray, FloatArray
+from gcs_alliance.fleet.arrays import FleetArrays as FleetArrays  # re-exported
+from gcs_alliance.fleet.arrays import VehicleKey as VehicleKey  # re-exported
 from gcs_alliance.fleet.guard import VehicleGuard
 from gcs_alliance.fleet.modes import (
     MAV_MODE_FLAG_SAFETY_ARMED,
@@ -50,15 +53,6 @@ from gcs_alliance.fleet.modes import (
 )
 
 Message = Any  # a pymavlink message object
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
-
-
-class VehicleKey(NamedTuple):
-    """A vehicle's identity: the link it is on (its index in the network) and its sysid."""
-
-    link: int
-    sysid: int
 
 
 class NetworkRef(NamedTuple):
@@ -437,31 +431,6 @@ class FleetTable:
         return True
 
 
-@dataclass(frozen=True)
-class FleetArrays:
-    """The fleet as the core wants it, rows in the order of the keys asked for.
-
-    Shapes (n = len(keys)): ``positions`` (n, 2) north, east m in the mission frame;
-    ``velocities`` (n, 2) m/s; ``down`` (n,) m below the origin (NED), ``down_rate`` (n,) m/s;
-    ``yaw`` (n,) rad (ATTITUDE); ``vehicle_time`` (n,) s since the vehicle's boot, of the
-    position message; ``receive_time`` (n,) monotonic s of that message; ``fresh`` (n,) the
-    health is OK (position recent, heartbeat recent); ``alive`` (n,) not LOST; ``armed`` (n,).
-    Rows of vehicles unknown or without position are NaN with ``fresh``/``alive`` False.
-    """
-
-    keys: tuple[VehicleKey | None, ...]
-    positions: FloatArray
-    velocities: FloatArray
-    down: FloatArray
-    down_rate: FloatArray
-    yaw: FloatArray
-    vehicle_time: FloatArray
-    receive_time: FloatArray
-    fresh: BoolArray
-    alive: BoolArray
-    armed: BoolArray
-
-
 class Fleet:
     """Owns every :class:`Vehicle`, keyed by (link, sysid) (no globals; CONTRIBUTING.md rule 5)."""
 
@@ -585,8 +554,25 @@ class Fleet:
         self._rows_cache = (refs_t, keys, rows)
         return keys, rows
 
-    def healths(self, now: float) -> Iterable[tuple[VehicleKey, LinkHealth]]:
-        return [(v.key, v.health(now)) for v in self._vehicles.values()]
+    def healths(self, now: float) -> list[tuple[VehicleKey, LinkHealth]]:
+        """Every vehicle's :meth:`Vehicle.health` at ``now``, from the columns in one pass."""
+        vs = list(self._vehicles.values())
+        rows = np.fromiter((v.row for v in vs), dtype=np.intp, count=len(vs))
+        return list(zip((v.key for v in vs), self._healths(rows, now), strict=True))
+
+    def health_of(self, refs: Sequence[VehicleRef], now: float) -> list[LinkHealth]:
+        """:meth:`Vehicle.health` of each of ``refs`` at ``now`` (LOST if unknown), from the
+        columns in one pass (a sweep of 1000 vehicles costs what one vehicle's did)."""
+        return self._healths(self._rows(refs)[1], now)
+
+    def _healths(self, rows: npt.NDArray[np.intp], now: float) -> list[LinkHealth]:
+        t = self.table
+        alive, fresh = health_masks(now, t.hb_rx[rows], t.pos_rx[rows], self.config.health)
+        return [_BY_MASKS[c] for c in (alive.astype(np.intp) + fresh).tolist()]
+
+
+#: ``alive + fresh`` (fresh implies alive) -> the health, as :func:`classify` names it
+_BY_MASKS = (LinkHealth.LOST, LinkHealth.STALE, LinkHealth.OK)
 
 
 def _ref_text(ref: VehicleRef) -> str:

@@ -539,11 +539,11 @@ class Network:
                 next_expiry = now + PEER_IDLE_S
                 for link in self._links:
                     link.expire_peers()
-            for v in self.fleet:
-                change = self._health.update(v.key, v.health(now))
+            for key, health in self.fleet.healths(now):  # one pass over the columns
+                change = self._health.update(key, health)
                 if change is None:
                     continue
-                log.info("vehicle %d (link %d): %s", v.sysid, v.link, change.event)
+                log.info("vehicle %d (link %d): %s", key.sysid, key.link, change.event)
                 for cb in self._health_callbacks:
                     try:
                         cb(change)

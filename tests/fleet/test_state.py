@@ -74,6 +74,25 @@ def test_health_is_a_query_on_receive_times() -> None:
     assert dict(f.healths(100.0)) == {VehicleKey(0, 1): LinkHealth.OK}
 
 
+def test_the_sweep_over_the_columns_equals_each_vehicles_health() -> None:
+    """``healths`` / ``health_of`` (one pass over the columns, the health watch's and the
+    map's) say what ``Vehicle.health`` says, vehicle by vehicle, OK, STALE and LOST mixed."""
+    f = Fleet(FleetConfig(health=HealthPolicy(stale_after_s=3.0, lost_after_s=5.0)))
+    rng = np.random.default_rng(7)
+    for i in range(60):
+        v = f.add(i % 3, 1 + i, 1, None, 0.0)
+        if i % 7:  # some never send a heartbeat
+            v.record("HEARTBEAT", hb(), 100.0 - float(rng.uniform(0.0, 8.0)))
+        if i % 5:  # some never send a position
+            v.record("LOCAL_POSITION_NED", lpn(i, 0, 0, 0), 100.0 - float(rng.uniform(0.0, 6.0)))
+    now = 100.0
+    each = {v.key: v.health(now) for v in f}
+    assert dict(f.healths(now)) == each
+    assert set(each.values()) == set(LinkHealth)
+    refs = [*reversed(f.keys()), VehicleKey(9, 99)]  # any order; an unknown vehicle is LOST
+    assert f.health_of(refs, now) == [*(each[k] for k in reversed(f.keys())), LinkHealth.LOST]
+
+
 def test_snapshot_local() -> None:
     f = Fleet()
     for sysid, (x, y) in {1: (0.0, 0.0), 2: (10.0, -5.0)}.items():
