@@ -31,7 +31,9 @@ setpoint used (the snapshot's ``receive_time``) to the moment that setpoint was 
 socket (``FlightStats.latency``, from the times ``setpoints.send_batch`` returns; 0.1 ms bins),
 split into the frame's age at the sending snapshot and the rest (snapshot to sent), p50 /
 p99 over every setpoint, the loop's compute time per tick (snapshot to recorded row), CPU (%
-of one core: process CPU time / wall time) and RSS of each process (psutil).
+of one core: process CPU time / wall time) and RSS of each process (psutil), and the ground
+station's garbage collections over the window (``heap.GcPauses``: count and longest per
+generation; the heap is frozen for the flight unless ``--no-freeze-heap``).
 The baseline for this figure is the target itself (0.1 s period, 50 ms p99); the ingest ratio
 against a bare pymavlink ``parse_buffer`` loop in the same run is ``bench_ingest``'s, run at the
 end (``--no-ingest`` to skip).
@@ -76,6 +78,7 @@ from gcs_alliance.fleet import VehicleKey
 from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link.network import Expectation
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
+from gcs_alliance.orchestrator.heap import GcPauses
 from gcs_alliance.orchestrator.latency import DurationHistogram
 from gcs_alliance.orchestrator.options import (
     FlightOptions,
@@ -302,7 +305,12 @@ async def gcs(
         spec = LoopSpec(mission_plan(n, args.altitude), ControlGains(), RATE_HZ, 0.0)
         st = FlightStats(wall_start=time.perf_counter())
         writer = RunWriter(tmp / "run", {"sysids": list(range(1, n + 1))})
-        options = FlightOptions(urls=(), out_dir=tmp, send_on_arrival=not args.at_tick)
+        options = FlightOptions(
+            urls=(),
+            out_dir=tmp,
+            send_on_arrival=not args.at_tick,
+            freeze_heap=not args.no_freeze_heap,
+        )
         loop = ControlLoop(net, spec, keys, writer, st, options, None, None)
         task = asyncio.create_task(loop.run())
         ui = contextlib.AsyncExitStack()
@@ -348,7 +356,8 @@ async def gcs(
         profiler = cProfile.Profile() if n == args.profile else None
         if profiler is not None:
             profiler.enable()
-        await asyncio.sleep(args.seconds)
+        with GcPauses() as pauses:
+            await asyncio.sleep(args.seconds)
         if profiler is not None:
             profiler.disable()
         wall = time.perf_counter() - wall0
@@ -418,6 +427,7 @@ async def gcs(
             "machine_idle": spent.get("idle", 0.0) / busy,
             "machine_softirq": spent.get("softirq", 0.0) / busy,
             "guided": sum(m == "GUIDED" for m in modes),
+            "gc": pauses.summary(),
             "armed": armed,
         }
     return out
@@ -478,6 +488,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         help="FlightOptions.send_on_arrival=False: every setpoint at the tick (the default "
         "sends each when its vehicle's sample arrives)",
     )
+    ap.add_argument(
+        "--no-freeze-heap",
+        action="store_true",
+        help="FlightOptions.freeze_heap=False: the garbage collector sees the whole heap during "
+        "the flight (orchestrator/heap.py)",
+    )
     ap.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile the GCS at N")
     ap.add_argument("--profile-lines", type=int, default=30)
     ap.add_argument("--no-ingest", action="store_true", help="skip bench_ingest at the end")
@@ -492,7 +508,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     logging.getLogger("gcs_alliance").setLevel(logging.ERROR)
     print(
         f"telemetry: {args.telemetry}; send on arrival: {not args.at_tick}; "
-        f"listener-leak fix: {args.fix_listener_leak}; "
+        f"listener-leak fix: {args.fix_listener_leak}; heap frozen: {not args.no_freeze_heap}; "
         f"load average before: {psutil.getloadavg()[0]:.2f} "
         f"on {psutil.cpu_count()} cores"
     )
@@ -531,7 +547,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         )
         print(
             f"    leaked subscribers after preflight: {r['leaked_listeners']}; machine over "
-            f"the window: {r['machine_idle']:.0%} idle, {r['machine_softirq']:.0%} softirq",
+            f"the window: {r['machine_idle']:.0%} idle, {r['machine_softirq']:.0%} softirq; "
+            "GS garbage collections (generation: count, longest ms): "
+            + ", ".join(f"{g}: {c}, {m:.1f}" for g, (c, m) in r["gc"].items()),
             flush=True,
         )
         if r.get("ui_frames_per_s") is not None:

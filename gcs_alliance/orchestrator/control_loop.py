@@ -41,6 +41,7 @@ from gcs_alliance.link.network import Network
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
 from gcs_alliance.orchestrator.fixed_wing import FixedWingRows
+from gcs_alliance.orchestrator.heap import frozen_heap
 from gcs_alliance.orchestrator.lifecycle import Lives
 from gcs_alliance.orchestrator.options import (
     REFRESH_GAP_PERIODS,
@@ -273,8 +274,9 @@ class ControlLoop:
             self.net.on_message(k, self._on_status) for k in ("HEARTBEAT", "EXTENDED_SYS_STATE")
         ]
         try:
-            async with asyncio.TaskGroup() as tg:
-                return await self._loop(tg)
+            with frozen_heap(self.options.freeze_heap):
+                async with asyncio.TaskGroup() as tg:
+                    return await self._loop(tg)
         except BaseExceptionGroup as group:
             # The loop's own error (FleetError) or a mode switch's (CommandError) comes out of
             # the TaskGroup wrapped; report the first one as itself, a one-line message.

@@ -59,6 +59,9 @@ class FlightOptions:
     #: steps once per period. False: every vehicle's setpoint at the tick, on samples up to a
     #: telemetry period old.
     send_on_arrival: bool = True
+    #: the objects made before the flight out of the garbage collector's sight while the loop
+    #: runs (``gc.freeze()``; orchestrator/heap.py): no 60 ms full collection at N = 1000
+    freeze_heap: bool = True
     #: MAVLink 2 signing on every link (docs/signing.md); None: off
     signing_key: SigningKey | None = None
     #: other ground stations every vehicle's traffic is relayed to, and theirs back
