@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING, ModeRole
-from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.fleet.state import Vehicle, VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.load import parse_mission
 from gcs_alliance.mission.model import Mission
@@ -131,6 +131,8 @@ class Operator:
         self.events: list[dict[str, Any]] = []  # every event of the run, as recorded
         self.finished = False
         self._lock = asyncio.Lock()
+        #: per vehicle, the messages its map status was decoded from, and that status
+        self._statuses: dict[VehicleKey, tuple[Any, Any, Any, _Status]] = {}
 
     # --- hooks of the flight ----------------------------------------------------------------
 
@@ -289,6 +291,17 @@ class Operator:
 
     # --- the view ---------------------------------------------------------------------------
 
+    def _status(self, net: Network, key: VehicleKey) -> _Status:
+        """The vehicle's mode, armed state and battery, decoded again only when one of the
+        messages they come from is new (most are not, from one frame to the next)."""
+        v = net.fleet.get(key)
+        last = v.last
+        hb, bs, ss = last.get("HEARTBEAT"), last.get("BATTERY_STATUS"), last.get("SYS_STATUS")
+        seen = self._statuses.get(key)
+        if seen is None or seen[0] is not hb or seen[1] is not bs or seen[2] is not ss:
+            seen = self._statuses[key] = (hb, bs, ss, _decode_status(v))
+        return seen[3]
+
     def view(self) -> dict[str, Any]:
         """The fleet now, as plain data for a user interface: the last tick's snapshot and
         decision (what the run record gets) and each vehicle's mode, armed state, battery and
@@ -305,13 +318,8 @@ class Operator:
         heading = np.degrees(np.arctan2(vel[:, 1], vel[:, 0])) % 360.0
         down = loop.last_down if loop.last_down is not None else np.zeros(len(loop.keys))
         slots = _slots(g.offsets, g.alliance, g.is_leader, snap.positions)
-        status = []
-        for k in loop.keys:
-            v = net.fleet.get(k)
-            volt, pct = v.battery
-            status.append(
-                (v.mode, v.armed, pct, volt, net.health(k).value),
-            )
+        links = net.fleet.health_of(loop.keys, net.now())  # one pass, not one per vehicle
+        status = [self._status(net, k) for k in loop.keys]
         vehicles = {
             "sysid": snap.sysids.tolist(),
             "north": _round(snap.positions[:, 0]),
@@ -328,8 +336,8 @@ class Operator:
             "mode": [s[0] for s in status],
             "armed": [s[1] for s in status],
             "battery_pct": [s[2] for s in status],
-            "battery_v": [None if s[3] is None else round(s[3], 2) for s in status],
-            "link": [s[4] for s in status],
+            "battery_v": [s[3] for s in status],
+            "link": [h.value for h in links],
         }
         state = loop.mission_state
         return {
@@ -353,8 +361,19 @@ class Operator:
         }
 
 
+_Status = tuple[str, bool, float | None, float | None]  # mode, armed, battery %, V (0.01)
+
+
+def _decode_status(v: Vehicle) -> _Status:
+    volt, pct = v.battery
+    return v.mode, v.armed, pct, None if volt is None else round(volt, 2)
+
+
 def _round(a: np.ndarray, digits: int = 1) -> list[float | None]:
-    return [None if not math.isfinite(x) else x for x in np.round(a, digits).tolist()]
+    values = np.round(a, digits)
+    if np.isfinite(values).all():  # the usual case: no pass in Python
+        return values.tolist()  # type: ignore[no-any-return]
+    return [None if not math.isfinite(x) else x for x in values.tolist()]
 
 
 def _slots(
