@@ -4,9 +4,10 @@
 land, the role modes of the Ctrl-C path, message intervals and the telemetry request made on
 discovery).
 
-Acks. Every COMMAND_ACK naming us (target_system 0 or our sysid) goes to the inbox of the
-command waiting for it, matched by (link, sysid, compid, command); the inbox is registered
-before the first send, so an early ack is never lost. Concurrent identical commands to one
+Acks. Every COMMAND_ACK naming us (target_system and target_component each 0 or ours:
+:meth:`VehicleCommands.names_us`) goes to the inbox of the command waiting for it, matched by
+(link, sysid, compid, command); the inbox is registered before the first send, so an early ack
+is never lost. Concurrent identical commands to one
 vehicle are serialised (one lock per key). Commands are named by pymavlink's ``MAV_CMD_*``
 constants, never by number; :func:`~gcs_alliance.link.codec.command_name` names them in errors.
 
@@ -205,9 +206,8 @@ class VehicleCommands:
         return state.result
 
     def _on_ack(self, m: MAVLinkMessage, link: Link) -> None:
-        target = getattr(m, "target_system", 0)
-        if target not in (0, self._net.config.gcs_sysid):
-            return  # an ack for another ground station
+        if not self.names_us(m):
+            return  # an ack for another ground station (QGC beside us, MAVProxy forwarded)
         hdr = m._header
         inbox = self._acks.get((link.id, hdr.srcSystem, hdr.srcComponent, m.command))
         if inbox is None:
@@ -215,6 +215,17 @@ class VehicleCommands:
         if inbox.full():
             inbox.get_nowait()
         inbox.put_nowait(int(m.result))
+
+    def names_us(self, m: MAVLinkMessage) -> bool:
+        """A COMMAND_ACK's MAVLink 2 targets name us: target_system and target_component each 0
+        (a MAVLink 1 ack has neither field: both read 0) or ours. ArduPilot and PX4 answer to
+        the command's sender (ArduCopter 4.7: 255/190 for a command from 255/190), so the ack
+        of another ground station's command, seen here through a shared link or a ``--forward``
+        relay, names that station and never completes ours (docs/mavlink.md "Commands")."""
+        cfg = self._net.config
+        system = int(getattr(m, "target_system", 0) or 0)
+        component = int(getattr(m, "target_component", 0) or 0)
+        return system in (0, cfg.gcs_sysid) and component in (0, cfg.gcs_compid)
 
     def _on_statustext(self, m: MAVLinkMessage, link: Link) -> None:
         if int(m.severity) > MAV_SEVERITY_WARNING:

@@ -4,6 +4,7 @@ in-memory transport (no sockets), timed by a virtual clock the tests step (no wa
 from __future__ import annotations
 
 import asyncio
+import struct
 from collections.abc import AsyncIterator
 
 import pytest
@@ -253,6 +254,72 @@ async def test_ack_for_another_gcs_or_command_is_ignored(rig: RigT) -> None:
     clock.advance(WAIT)
     assert await task == ACCEPTED
     assert len(veh.commands) == 2
+
+
+async def test_acks_naming_another_component_or_system_never_complete_ours(rig: RigT) -> None:
+    """Another ground station beside us (QGC 255/191 here, MAVProxy 255/230, a GCS of another
+    sysid) sends the same command; the vehicle's acks to it (MAVLink 2 targets naming it)
+    reach our link too (a shared port, a --forward relay). None of them is our answer."""
+    net, veh, clock = rig
+    veh.script[ARM] = [None, None]  # the vehicle never answers us itself
+    forged = [
+        veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 255, 191)),
+        veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 255, 230)),
+        veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 0, 230)),
+        veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 200, 190)),
+        veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, 200, 0)),
+    ]
+    async with asyncio.timeout(20):
+        task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+        await clock.waiting(WAIT)  # the first send, unanswered
+        veh.transport.inject(b"".join(forged))  # one of them taken: the command were DENIED
+        # ours (255/190) completes it, on the second try
+        clock.advance(WAIT)
+        await clock.waiting(WAIT)
+        veh.transport.inject(
+            veh.frame(mavlink.MAVLink_command_ack_message(ARM, ACCEPTED, 0, 0, 255, 190))
+        )
+        assert await task == ACCEPTED
+    assert len(veh.commands) == 2 and net.commands.stats["refused"] == 0
+
+
+@pytest.mark.parametrize(
+    ("system", "component"), [(0, 0), (255, 0), (0, 190)], ids=["v1-or-broadcast", "sys", "comp"]
+)
+async def test_an_ack_with_zero_targets_is_ours(rig: RigT, system: int, component: int) -> None:
+    """MAVLink 1 acks carry no targets (they read 0); a target left 0 names anyone."""
+    net, veh, clock = rig
+    veh.script[ARM] = [None]
+    async with asyncio.timeout(20):
+        task = asyncio.create_task(net.commands.command(3, ARM, 1.0, accept=(DENIED,)))
+        await clock.waiting(WAIT)
+        veh.transport.inject(
+            veh.frame(mavlink.MAVLink_command_ack_message(ARM, DENIED, 0, 0, system, component))
+        )
+        assert await task == DENIED
+
+
+def _mavlink1_ack(veh: ScriptedVehicle, command: int, result: int) -> bytes:
+    """A COMMAND_ACK as a MAVLink 1 autopilot sends it: the 3 bytes of its base fields and
+    none of the extensions (pymavlink's own v1 packing would keep them)."""
+    msg = mavlink.MAVLink_command_ack_message(command, result, 0, 0, 0, 0)
+    full = msg.pack(veh.mav, force_mavlink1=True)
+    body = bytes([0xFE, 3]) + full[2:6] + full[6:9]
+    crc = mavlink.x25crc(body[1:])
+    crc.accumulate(bytes([msg.crc_extra]))
+    return body + struct.pack("<H", crc.crc)
+
+
+async def test_a_mavlink1_ack_has_no_targets_and_is_ours(rig: RigT) -> None:
+    """A MAVLink 1 COMMAND_ACK carries no target fields (they decode as 0): it is matched by
+    (link, sysid, compid, command) alone."""
+    net, veh, clock = rig
+    veh.script[ARM] = [None]
+    async with asyncio.timeout(20):
+        task = asyncio.create_task(net.commands.command(3, ARM, 1.0))
+        await clock.waiting(WAIT)
+        veh.transport.inject(_mavlink1_ack(veh, ARM, ACCEPTED))
+        assert await task == ACCEPTED
 
 
 async def test_concurrent_commands_to_one_vehicle(rig: RigT) -> None:
