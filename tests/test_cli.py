@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 
 import pytest
 
@@ -99,3 +100,29 @@ def test_run_without_any_url_is_bad_input(capsys: pytest.CaptureFixture[str]) ->
     mission = Path(__file__).parent / "missionproto" / "small_mission.yaml"
     assert cli.main(["run", "--mission", str(mission)]) == 2
     assert "no connection URL" in capsys.readouterr().err
+
+
+def test_a_command_started_with_sigint_ignored_takes_it_back() -> None:
+    """A background job of a non-interactive shell starts with SIGINT ignored: ``main`` makes
+    it KeyboardInterrupt again (so that asyncio.run installs its Ctrl-C handler), and leaves
+    any other disposition alone."""
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        assert cli.take_back_sigint() is True
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert cli.take_back_sigint() is False  # not ignored now: nothing to do
+
+        def mine(signum: int, frame: object) -> None:
+            pass
+
+        signal.signal(signal.SIGINT, mine)
+        assert cli.take_back_sigint() is False
+        assert signal.getsignal(signal.SIGINT) is mine
+        # and main() does it before anything else (here: the top-level --help)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        with pytest.raises(SystemExit):
+            cli.main(["--help"])
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)

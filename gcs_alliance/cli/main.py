@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 from gcs_alliance import __version__
@@ -64,14 +66,33 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def take_back_sigint() -> bool:
+    """Make SIGINT interrupt us even if we were started with it ignored; True if it was.
+
+    A command started in the background by a non-interactive shell (``cmd &`` in a script,
+    ``nohup``, some CI runners and test harnesses) inherits SIGINT ignored (POSIX). Python then
+    installs no KeyboardInterrupt handler, ``asyncio.run`` none of its own either (it only
+    replaces the default one), and Ctrl-C or ``kill -INT`` does nothing: ``run`` flew its
+    mission to the end and exited 0. An interrupt is how an operator stops a flight (every
+    vehicle brakes), so a ground station must never ignore it (docs/ground-station.md
+    "Ctrl-C"). Only from the main thread (``signal`` allows no other)."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        return False
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    take_back_sigint()
     args_list = attach_negative_values(sys.argv[1:] if argv is None else argv)
     # Import only the module of the command asked for, so that one command's imports never
     # slow down or break another; '--help' on the top level needs none of them.
     first = next((a for a in args_list if not a.startswith("-")), None)
     only = first if first in COMMANDS else "__none__"
-    parser = build_parser(only)
     try:
+        parser = build_parser(only)  # in the try: Ctrl-C during the imports is "interrupted"
         args = parser.parse_args(args_list)
         code: int = args._module.main(args)
         return code

@@ -1,6 +1,7 @@
 """`gcs-alliance run` from the command line: bad URLs, missing vehicles and a refused step
 are one-line errors with the documented exit codes; a mock in another process is reachable by
-the URLs it prints."""
+the URLs it prints; SIGINT interrupts it, even when it was started with SIGINT ignored (as a
+background job of a non-interactive shell is: how the Ctrl-C test once saw a mission fly on)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,36 @@ from tests.e2e.conftest import PAPER
 from tests.sitl.test_mavproxy import read_until
 
 pytestmark = [pytest.mark.network]
+
+SIGINT_BIT = 1 << (signal.SIGINT - 1)  # in /proc/PID/status's SigIgn and SigCgt masks
+
+
+def _ignore_sigint() -> None:
+    """A child's start as a background job of a non-interactive shell: SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _sigint(pid: int) -> str | None:
+    """What process ``pid`` does with SIGINT: "ignored", "caught" (a handler), "default", or
+    None where /proc does not say (not Linux)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    masks = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
+    if int(masks["SigIgn"], 16) & SIGINT_BIT:
+        return "ignored"
+    return "caught" if int(masks["SigCgt"], 16) & SIGINT_BIT else "default"
+
+
+async def _handler_in_place(pid: int, within_s: float = 60.0) -> None:
+    """Wait until ``pid`` has a SIGINT handler installed (the condition for a SIGINT to be
+    Ctrl-C); on a system without /proc, return at once (the caller waited for a line that
+    is printed inside ``asyncio.run`` already)."""
+    async with asyncio.timeout(within_s):
+        while (state := _sigint(pid)) not in (None, "caught"):
+            await asyncio.sleep(0.05)
+    assert state in (None, "caught"), state
 
 
 def _gcs(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -76,6 +107,40 @@ def test_without_a_terminal_run_prints_progress_within_10_s_of_silence(tmp_path:
     progress = [i for i, x in enumerate(lines) if "phase 1/6 preflight" in x]
     failed = next(i for i, x in enumerate(lines) if "not seen" in x)
     assert progress and waiting < progress[0] < failed, p.stderr
+
+
+async def test_sigint_interrupts_run_even_when_started_with_sigint_ignored(
+    tmp_path: Path,
+) -> None:
+    """`run` inherits SIGINT ignored (``cmd &`` in a script): it takes SIGINT back, and a
+    SIGINT while it waits for vehicles is exit 130, "interrupted", long before the 60 s
+    discovery timeout would end it with exit 1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))  # a port where nobody answers
+        port = s.getsockname()[1]
+        gcs = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "gcs_alliance", "run", "--mission", str(PAPER),
+            f"udpout:127.0.0.1:{port}", "--discover-timeout", "60", "--out", str(tmp_path),
+            "--no-ui", "--no-plots",
+            stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
+            preexec_fn=_ignore_sigint,
+        )  # fmt: skip
+        log: list[str] = []
+        try:
+            async with asyncio.timeout(120):
+                assert gcs.stderr is not None
+                await read_until(gcs.stderr, r"waiting for", log)  # inside asyncio.run
+                await _handler_in_place(gcs.pid)
+                gcs.send_signal(signal.SIGINT)
+                _, rest = await gcs.communicate()
+        finally:
+            if gcs.returncode is None:
+                gcs.kill()
+                await gcs.wait()
+    err = "".join(log) + rest.decode(errors="replace")
+    assert gcs.returncode == 130, err
+    assert "gcs-alliance: interrupted" in err and "not seen" not in err, err
+    assert "Traceback" not in err, err
 
 
 @pytest.fixture
@@ -138,7 +203,10 @@ async def test_ctrl_c_says_what_each_vehicle_was_commanded_and_fleet_brings_them
 ) -> None:
     """Issue 12: SIGINT to `run` mid-mission (stderr a pipe): every vehicle brakes, the run
     prints one line per vehicle and the `fleet` command to use next, exits 130; that command,
-    run as printed, puts every vehicle in RTL (exit 0, five accepted)."""
+    run as printed, puts every vehicle in RTL (exit 0, five accepted). `run` starts with
+    SIGINT ignored, as under a background job (the flake this test once showed: the signal
+    ignored, the mission flown to the end, exit 0); the signal is sent once the mission flies
+    and a SIGINT handler is in place."""
     py = (sys.executable, "-m")
     mock = await asyncio.create_subprocess_exec(
         *py, "sitl_mock", "--mission", str(PAPER), "--base-port", "0", "--speedup", "20",
@@ -158,9 +226,11 @@ async def test_ctrl_c_says_what_each_vehicle_was_commanded_and_fleet_brings_them
                 *py, "gcs_alliance", "run", "--mission", str(PAPER), *urls,
                 "--position-source", "local", "--out", str(tmp_path), "--no-ui", "--no-plots",
                 stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
+                preexec_fn=_ignore_sigint,
             )  # fmt: skip
             assert gcs.stderr is not None
             await read_until(gcs.stderr, r"phase 2/6 cruise", log)  # the mission is flying
+            await _handler_in_place(gcs.pid)
             gcs.send_signal(signal.SIGINT)
             _, rest = await gcs.communicate()
             err = "".join(log) + rest.decode(errors="replace")
