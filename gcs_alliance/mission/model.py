@@ -343,6 +343,60 @@ class Failsafe(_Model):
     timeout_s: float = Field(default=5.0, ge=2.0, le=120.0, description="no GCS for this long")
 
 
+#: The flight modes ``reclaim.modes`` may name: every mode of ArduCopter, ArduPlane and PX4 by
+#: its upper-case name (as ``fleet/modes.py`` names them; a test keeps the two equal) except
+#: the modes the mission itself flies a vehicle in (GUIDED, OFFBOARD, TAKEOFF).
+RECLAIM_MODE_NAMES: frozenset[str] = frozenset({
+    "STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "LOITER", "RTL", "CIRCLE", "LAND", "DRIFT",
+    "SPORT", "FLIP", "AUTOTUNE", "POSHOLD", "BRAKE", "THROW", "AVOID_ADSB", "GUIDED_NOGPS",
+    "SMART_RTL", "FLOWHOLD", "FOLLOW", "ZIGZAG", "SYSTEMID", "AUTOROTATE", "AUTO_RTL",
+    "MANUAL", "TRAINING", "FBWA", "FBWB", "CRUISE", "QSTABILIZE", "QHOVER", "QLOITER", "QLAND",
+    "QRTL", "QAUTOTUNE", "QACRO", "THERMAL", "ALTCTL", "POSCTL", "STABILIZED", "RATTITUDE",
+    "READY", "HOLD", "MISSION", "FOLLOW_ME", "PRECLAND",
+})  # fmt: skip
+#: The return and landing modes an autopilot's own failsafe switches to (a fence breach, a
+#: battery or radio failsafe; ArduCopter's fence breach leaves MAV_STATE ACTIVE, so the mode
+#: is all that shows it): ``reclaim`` takes a vehicle back from one only if ``modes`` names it.
+FAILSAFE_MODES: frozenset[str] = frozenset(
+    {"RTL", "SMART_RTL", "AUTO_RTL", "LAND", "QRTL", "QLAND", "PRECLAND"}
+)
+_OUR_MODES = ("GUIDED", "OFFBOARD", "TAKEOFF")
+
+
+class Reclaim(_Model):
+    """Take back a vehicle that someone else switched out of the mission's mode (issue 11,
+    item 1; docs/ground-station.md "Taking a vehicle back"). Without this section (the
+    default) a vehicle that leaves stays with whoever took it."""
+
+    modes: tuple[str, ...] = Field(
+        min_length=1, description="the modes a vehicle is taken back from, by name"
+    )
+    after_s: float = Field(
+        default=5.0, ge=0.0, le=600.0, description="vehicle seconds out before it is taken"
+    )
+    max_times: int = Field(default=1, ge=1, le=100, description="per vehicle, over the run")
+
+    @field_validator("modes")
+    @classmethod
+    def _known_modes(cls, modes: tuple[str, ...]) -> tuple[str, ...]:
+        names = tuple(m.strip().upper() for m in modes)
+        for given, name in zip(modes, names, strict=True):
+            if name in _OUR_MODES:
+                raise ValueError(
+                    f"{given!r} is a mode the mission flies in, not one to take a vehicle back "
+                    "from; name the modes someone else may switch it to (e.g. LOITER, BRAKE)"
+                )
+            if name not in RECLAIM_MODE_NAMES:
+                raise ValueError(
+                    f"{given!r} is not a flight mode of ArduCopter, ArduPlane or PX4 "
+                    "(docs/mission-format.md lists them under reclaim)"
+                )
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate modes: {', '.join(dup)}")
+        return names
+
+
 class Signing(_Model):
     """Where the mission's MAVLink 2 signing key is (docs/signing.md): a key file (relative to
     the mission file) or an environment variable, exactly one; never the key itself."""
@@ -384,6 +438,9 @@ class Mission(_Model):
     geofence: Geofence | None = None
     rally: tuple[Position, ...] = Field(default=(), description="rally points [north, east]")
     failsafe: Failsafe | None = None
+    reclaim: Reclaim | None = Field(
+        default=None, description="take back a vehicle someone else switched out; none: never"
+    )
     obstacles: tuple[Obstacle, ...] = Field(default=(), description="no-fly zones")
     avoidance: Avoidance = Avoidance()
     signing: Signing | None = None

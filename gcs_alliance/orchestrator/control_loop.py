@@ -38,7 +38,7 @@ from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
-from gcs_alliance.mission.model import Mission
+from gcs_alliance.mission.model import Mission, Reclaim
 from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
 from gcs_alliance.orchestrator.fixed_wing import FixedWingRows
 from gcs_alliance.orchestrator.lifecycle import Lives
@@ -50,6 +50,7 @@ from gcs_alliance.orchestrator.options import (
     OnTick,
 )
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
+from gcs_alliance.orchestrator.reclaim import Reclaimer
 from gcs_alliance.record.run import RunWriter
 
 #: a sample more than this many periods past the last tick does not drive the refresh clock,
@@ -96,6 +97,7 @@ class ControlLoop:
         on_event: OnEvent | None,
         on_tick: OnTick | None,
         setpoint_hz: list[float] | None = None,
+        reclaim: Reclaim | None = None,
     ) -> None:
         self.net, self.keys = net, keys
         self.writer, self.stats, self.options = writer, stats, options
@@ -158,6 +160,9 @@ class ControlLoop:
         # vehicle re-admitted is asked for OFFBOARD one second (vehicle time) later.
         self.lives: Lives | None = None
         self._offboard_at: dict[int, float] = {}
+        # The mission's ``reclaim`` (orchestrator/reclaim.py): None, a take-over stands.
+        self._reclaim = reclaim
+        self.reclaimer: Reclaimer | None = None
 
     # --- operator hooks ---------------------------------------------------------------------
 
@@ -318,6 +323,10 @@ class ControlLoop:
             log=self.log_event,
             spawn=tg.create_task,
         )
+        if self._reclaim is not None:
+            self.reclaimer = Reclaimer(
+                self.lives, self._reclaim, log=self.log_event, spawn=tg.create_task
+            )
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:
             return await self._ticks(tg, base)
@@ -361,6 +370,8 @@ class ControlLoop:
             lives = self.lives
             assert lives is not None
             lives.observe_tick(t, mission_t, fleet_t, arrays.fresh)
+            if self.reclaimer is not None:
+                self.reclaimer.tick(t)
             lives.out[sorted(lives.prepared)] = False  # prepared again: re-admitted below
             snap, sample_t = self._snapshot_at(t, base, arrays)
             alive = snap.alive

@@ -57,6 +57,7 @@ from gcs_alliance.orchestrator.options import (
     telemetry_rates,
 )
 from gcs_alliance.orchestrator.preflight import preflight
+from gcs_alliance.orchestrator.reclaim import describe_reclaim
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
 
@@ -244,9 +245,11 @@ async def _fly(
         )
         spec = LoopSpec.from_mission(mission)
         caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]
+        say(describe_reclaim(mission.reclaim))
         loop = ControlLoop(
-            net, spec, keys, writer, stats, options, on_event, on_tick, setpoint_hz=caps
-        )
+            net, spec, keys, writer, stats, options, on_event, on_tick, setpoint_hz=caps,
+            reclaim=mission.reclaim,
+        )  # fmt: skip
         if on_loop is not None:
             on_loop(loop)
         try:

@@ -71,6 +71,9 @@ class Lives:
         self.sample_t = np.full(n, np.nan)
         self.fleet_t = 0.0
         self._status: list[object] = [None] * n  # what on_status last saw of each row
+        #: per row that left: the mission time it left and what telemetry said then (the
+        #: mission's ``reclaim``, orchestrator/reclaim.py, decides on it)
+        self.left_at: dict[int, tuple[float, Reading]] = {}
 
     def _guided(self, i: int, mode: str) -> bool:
         if self.arduplane[i]:
@@ -156,6 +159,8 @@ class Lives:
                 self.states[i] = tr.after
                 if tr.after in (Life.LEFT, Life.LOST, Life.REBOOTED):
                     self.prepared.discard(i)  # out again before re-admission: prepare anew
+                if tr.after is Life.LEFT:
+                    self.left_at[i] = (t, r)
                 sysid = self.keys[i].sysid
                 self._log(
                     Event(

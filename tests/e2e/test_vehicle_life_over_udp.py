@@ -7,7 +7,10 @@ own injecting proxy (tests/e2e/proxy.py) between `run` and the vehicles:
   both 3 and 1 are prepared again, re-admitted and in the final formation;
 - a vehicle switched to RTL by another client mid-task: ``life_left`` at once, the phase
   machine takes it out in the next tick (alliance repaired or short), and no setpoint is sent
-  to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later).
+  to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later);
+- with the mission's ``reclaim`` on (LOITER and RTL named), one vehicle switched to LOITER and
+  another to RTL by another client mid-task are taken back after ``after_s`` of vehicle time,
+  prepared, re-admitted and in the final formation, and the mission completes.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs_alliance.core.phases import Event
 from gcs_alliance.link.tlog import read_records
 from gcs_alliance.mission import Mission, load_mission
-from gcs_alliance.mission.model import Failsafe
+from gcs_alliance.mission.model import Failsafe, Reclaim
 from gcs_alliance.orchestrator import fly_mission
 from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
 from gcs_alliance.record.run import read_run
@@ -162,12 +165,20 @@ def test_bad_frames_a_link_drop_and_a_reboot_mid_mission(tmp_path: Path) -> None
     assert n > 0
 
 
-RTL = 6  # ArduCopter's custom mode
+RTL, LOITER = 6, 5  # ArduCopter's custom modes
+OTHER_GCS = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)  # another ground station
+
+
+def _switch(swarm: Any, sysid: int, custom_mode: int) -> None:
+    """DO_SET_MODE straight to the vehicle's port from a socket of its own, as QGC sends it."""
+    cmd = mavlink.MAV_CMD_DO_SET_MODE
+    msg = mavlink.MAVLink_command_long_message(sysid, 1, cmd, 0, 1, custom_mode, 0, 0, 0, 0, 0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.sendto(msg.pack(OTHER_GCS), (swarm.cfg.host, swarm.ports[sysid]))
 
 
 def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Path) -> None:
     seen: dict[str, Any] = {}
-    other = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)  # another GCS
 
     def rtl(swarm: Any, proxies: dict[int, VehicleProxy], e: Event) -> None:
         if e.kind == "alliance_formed" and e.data["objective"] == "B":
@@ -176,12 +187,7 @@ def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Pa
         if e.kind == "life_left" and "left_t" not in seen:
             seen["left_t"] = e.time
         if e.kind == "task_started" and e.data.get("objective") == "B" and "t" not in seen:
-            v = seen["victim"]
-            cmd = mavlink.MAV_CMD_DO_SET_MODE
-            msg = mavlink.MAVLink_command_long_message(v, 1, cmd, 0, 1, RTL, 0, 0, 0, 0, 0)
-            # straight to the vehicle's port from a socket of its own, as QGC would send it
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-                sock.sendto(msg.pack(other), (swarm.cfg.host, swarm.ports[v]))
+            _switch(swarm, seen["victim"], RTL)
             seen["t"] = e.time
 
     def enough(loop: Any, t: float) -> None:  # 10 s of mission time after it left: stop
@@ -224,3 +230,63 @@ def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Pa
     assert result.summary["min_separation_m"] > 6.0
     # nor did the end of the run command it: whoever switched it to RTL keeps it
     assert swarm.vehicle(victim).mode.name in ("RTL", "LAND")
+
+
+RECLAIM_AFTER_S = 2.0
+
+
+def test_with_reclaim_on_vehicles_switched_to_loiter_and_rtl_are_taken_back(
+    tmp_path: Path,
+) -> None:
+    """Issue 11, item 1 ("put back in guided ... by `run` when the mission says so"): the
+    mission names LOITER and RTL; a member of B (not its leader) is switched to LOITER and a
+    member of A to RTL by another client as each task starts. Each leaves at once, is
+    commanded back to GUIDED ``after_s`` of vehicle time later, prepared, re-admitted, and
+    flies in the final formation; the mission completes with all five."""
+    victims: dict[str, int] = {}
+    switched: dict[int, float] = {}
+    to = {"A": RTL, "B": LOITER}
+
+    def switch(swarm: Any, proxies: dict[int, VehicleProxy], e: Event) -> None:
+        obj = e.data.get("objective")
+        if e.kind == "alliance_formed" and obj in to and obj not in victims:
+            victims[obj] = next(m for m in e.data["members"] if m != e.data["leader"])
+        if e.kind == "task_started" and obj in victims and victims[obj] not in switched:
+            _switch(swarm, victims[obj], to[obj])
+            switched[victims[obj]] = e.time
+
+    reclaim = Reclaim(modes=("LOITER", "RTL"), after_s=RECLAIM_AFTER_S, max_times=1)
+    mission = copters().model_copy(update={"reclaim": reclaim})
+    result, swarm, _ = asyncio.run(_fly(mission, tmp_path, (), switch))
+    assert len(switched) == 2, (victims, switched)
+    s = result.summary
+    assert result.completed and s["mission_completed"], s.get("failure")
+    assert s["min_separation_m"] > 6.0
+    run = read_run(tmp_path)
+    dt = 1.0 / mission.control.rate_hz
+    for obj, victim in victims.items():
+        mode = "LOITER" if to[obj] == LOITER else "RTL"
+        mine = [e for e in run.events if e.get("sysid") == victim]
+        left = next(e for e in mine if e["kind"] == "life_left")
+        assert left["reason"] == f"mode changed to {mode}", left
+        started = next(e for e in mine if e["kind"] == "reclaim_started")
+        # taken back after_s of vehicle time after it left, at the first tick from then
+        out_for = started["time_s"] - left["time_s"]
+        assert RECLAIM_AFTER_S - 1e-6 <= out_for <= RECLAIM_AFTER_S + dt + 1e-6, (left, started)
+        assert f"taking it back from {mode}" in started["message"]
+        kinds = [e["kind"] for e in mine if e["time_s"] >= started["time_s"]]
+        assert "life_back" in kinds and "life_prepared" in kinds, kinds
+        readmitted = [
+            e
+            for e in run.events
+            if (e["kind"] == "vehicle_readmitted" and e.get("sysid") == victim)
+            or (e["kind"] == "alliance_repaired" and e.get("recruited") == [victim])
+        ]
+        assert readmitted and readmitted[0]["time_s"] > started["time_s"], victim
+        assert _kinds(run, victim)[-1] == "life_in_formation", _kinds(run, victim)
+        assert not [e for e in mine if e["kind"] in ("reclaim_failed", "reclaim_refused")]
+    regrouped = next(e for e in run.events if e["kind"] == "regrouped")
+    assert sorted(regrouped["members"]) == [1, 2, 3, 4, 5]
+    # the end of the run (on_done: hold) commanded them with the others: ours again
+    for victim in victims.values():
+        assert swarm.vehicle(victim).mode.name == "GUIDED", victim
