@@ -160,8 +160,7 @@ class ControlLoop:
         # vehicle re-admitted is asked for OFFBOARD one second (vehicle time) later.
         self.lives: Lives | None = None
         self._offboard_at: dict[int, float] = {}
-        # The mission's ``reclaim`` (orchestrator/reclaim.py): None, a take-over stands.
-        self._reclaim = reclaim
+        self._reclaim = reclaim  # the mission's (orchestrator/reclaim.py); None: never
         self.reclaimer: Reclaimer | None = None
 
     # --- operator hooks ---------------------------------------------------------------------
@@ -323,9 +322,9 @@ class ControlLoop:
             log=self.log_event,
             spawn=tg.create_task,
         )
-        if self._reclaim is not None:
+        if (cfg := self._reclaim) is not None:
             self.reclaimer = Reclaimer(
-                self.lives, self._reclaim, log=self.log_event, spawn=tg.create_task
+                self.lives, cfg, self.log_event, tg.create_task, self._released
             )
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:

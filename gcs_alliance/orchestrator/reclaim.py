@@ -9,12 +9,15 @@ OFFBOARD, as at the start). The life cycle then sees it guided and armed (``left
 prepares it again and the loop re-admits it by the core's rule, as for a vehicle the operator
 put back. Events: ``reclaim_started`` (the command), ``reclaim_failed`` (refused or not
 shown), ``reclaim_refused`` (never, for this leave), ``reclaim_waiting`` (once per reason, once
-``after_s`` has passed, while a condition holds it back).
+``after_s`` has passed, while a condition holds it back). A vehicle the operator released (the
+map's or the API's release, hold, land or RTL of one vehicle) is never taken back.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+
+import numpy as np
 
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import GcsAllianceError
@@ -40,9 +43,17 @@ class Reclaimer:
     """The mission's ``reclaim`` over the loop's :class:`Lives`."""
 
     def __init__(
-        self, lives: Lives, cfg: Reclaim, *, log: Callable[[Event], None], spawn: Spawn
+        self,
+        lives: Lives,
+        cfg: Reclaim,
+        log: Callable[[Event], None],
+        spawn: Spawn,
+        released: np.ndarray | None = None,
     ) -> None:
         self.lives, self.cfg = lives, cfg
+        #: (n,) bool, the loop's own: rows the operator released (and perhaps sent to RTL or
+        #: LAND from our own map or API) are theirs, never taken back
+        self.released = np.zeros(len(lives.keys), dtype=bool) if released is None else released
         self._log, self._spawn = log, spawn
         #: per row: how many times it was commanded back
         self.taken = [0] * len(lives.keys)
@@ -57,6 +68,10 @@ class Reclaimer:
             if lives.states[i] is not Life.LEFT or i in self._busy:
                 continue
             if self._decided.get(i) == t_left:
+                continue
+            if self.released[i]:
+                self._decided[i] = t_left
+                self._event(t, "reclaim_refused", "not taken back: the operator released it", i)
                 continue
             d = decide(self.cfg, left, lives.reading(i, now), t - t_left, self.taken[i])
             if d.verdict is Verdict.TAKE:

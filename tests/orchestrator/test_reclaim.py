@@ -154,3 +154,19 @@ def test_describe_says_what_is_on() -> None:
         "reclaim: a vehicle switched to LOITER, RTL (failsafe modes allowed: RTL) by someone "
         "else is taken back after 3 s of vehicle time, at most 2 time(s) each"
     )
+
+
+def test_a_vehicle_the_operator_released_is_never_taken_back() -> None:
+    """Our own map's per-vehicle RTL: released first, then RTL; the life cycle sees it leave
+    like any mode change, and reclaim (RTL named) leaves it to the operator."""
+    net, lives, reclaimer, events, tasks = _rig(Reclaim(modes=("RTL",), after_s=0.0))
+    reclaimer.released[1] = True
+    _telemetry(net, 2, mode=RTL)
+    lives.on_status(1, 2.0)
+    events.clear()
+    reclaimer.tick(3.0)
+    reclaimer.tick(4.0)
+    assert [(e.kind, e.message) for e in events] == [
+        ("reclaim_refused", "vehicle 2: not taken back: the operator released it")
+    ]
+    assert tasks == []
