@@ -25,7 +25,9 @@ class FakeCommands:
     (or the command is refused, when ``refuse`` is set)."""
 
     def __init__(self, net: FakeNet) -> None:
-        self.net, self.calls, self.refuse = net, [], False
+        self.net = net
+        self.calls: list[tuple[int, str]] = []
+        self.refuse = False
 
     async def set_mode(self, key: Any, mode: str) -> None:
         self.calls.append((key.sysid, mode))
