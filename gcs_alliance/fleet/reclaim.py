@@ -17,17 +17,18 @@ A vehicle is taken back only when all of these hold:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 from gcs_alliance.fleet.lifecycle import (
-    MAV_LANDED_STATE_LANDING,
-    MAV_LANDED_STATE_ON_GROUND,
     MAV_STATE_CRITICAL,
     MAV_STATE_EMERGENCY,
     Reading,
+    leave_reason,
 )
 from gcs_alliance.mission.model import FAILSAFE_MODES, Reclaim
+
+MAV_STATE_ACTIVE = 4
 
 
 class Verdict(StrEnum):
@@ -43,14 +44,9 @@ class Decision:
 
 
 def _ended(r: Reading) -> str | None:
-    """Why ``r`` ends the vehicle's flight (so no reclaim), or None."""
-    if not r.armed:
-        return "disarmed"
-    if r.landed_state == MAV_LANDED_STATE_ON_GROUND:
-        return "landed"
-    if r.landed_state == MAV_LANDED_STATE_LANDING:
-        return "landing"
-    return None
+    """Why ``r`` ends the vehicle's flight, so no reclaim (disarmed, landed, landing), or None:
+    the life cycle's own rule (:func:`leave_reason`) with the mode and a failsafe set aside."""
+    return leave_reason(replace(r, guided=True, system_status=MAV_STATE_ACTIVE))
 
 
 def _in_failsafe(r: Reading) -> bool:
