@@ -58,7 +58,7 @@ class Reclaimer:
         #: per row: how many times it was commanded back
         self.taken = [0] * len(lives.keys)
         self._decided: dict[int, float] = {}  # row -> the leave (its time) decided for good
-        self._said: dict[int, tuple[float, str]] = {}  # row -> the leave and reason last logged
+        self._said: set[tuple[int, float, str]] = set()  # (row, leave, reason) logged waiting
         self._busy: set[int] = set()
 
     def tick(self, t: float) -> None:
@@ -83,8 +83,8 @@ class Reclaimer:
             elif d.verdict is Verdict.NEVER:
                 self._decided[i] = t_left
                 self._event(t, "reclaim_refused", f"not taken back: {d.reason}", i)
-            elif t - t_left >= self.cfg.after_s - 1e-9 and self._said.get(i) != (t_left, d.reason):
-                self._said[i] = (t_left, d.reason)
+            elif t - t_left >= self.cfg.after_s - 1e-9 and (i, t_left, d.reason) not in self._said:
+                self._said.add((i, t_left, d.reason))
                 self._event(t, "reclaim_waiting", f"not taken back yet: {d.reason}", i)
 
     def _event(self, t: float, kind: str, what: str, i: int) -> None:
