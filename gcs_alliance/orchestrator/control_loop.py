@@ -38,7 +38,7 @@ from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.codec import setpoint_values
 from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
-from gcs_alliance.mission.model import Mission
+from gcs_alliance.mission.model import Mission, Reclaim
 from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
 from gcs_alliance.orchestrator.fixed_wing import FixedWingRows
 from gcs_alliance.orchestrator.heap import frozen_heap
@@ -51,6 +51,7 @@ from gcs_alliance.orchestrator.options import (
     OnTick,
 )
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
+from gcs_alliance.orchestrator.reclaim import Reclaimer
 from gcs_alliance.record.run import RunWriter
 
 #: a sample more than this many periods past the last tick does not drive the refresh clock,
@@ -97,6 +98,7 @@ class ControlLoop:
         on_event: OnEvent | None,
         on_tick: OnTick | None,
         setpoint_hz: list[float] | None = None,
+        reclaim: Reclaim | None = None,
     ) -> None:
         self.net, self.keys = net, keys
         self.writer, self.stats, self.options = writer, stats, options
@@ -159,6 +161,8 @@ class ControlLoop:
         # vehicle re-admitted is asked for OFFBOARD one second (vehicle time) later.
         self.lives: Lives | None = None
         self._offboard_at: dict[int, float] = {}
+        self._reclaim = reclaim  # the mission's (orchestrator/reclaim.py); None: never
+        self.reclaimer: Reclaimer | None = None
 
     # --- operator hooks ---------------------------------------------------------------------
 
@@ -320,6 +324,10 @@ class ControlLoop:
             log=self.log_event,
             spawn=tg.create_task,
         )
+        if (cfg := self._reclaim) is not None:
+            self.reclaimer = Reclaimer(
+                self.lives, cfg, self.log_event, tg.create_task, self._released
+            )
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:
             return await self._ticks(tg, base)
@@ -363,6 +371,8 @@ class ControlLoop:
             lives = self.lives
             assert lives is not None
             lives.observe_tick(t, mission_t, fleet_t, arrays.fresh)
+            if self.reclaimer is not None:
+                self.reclaimer.tick(t)
             lives.out[sorted(lives.prepared)] = False  # prepared again: re-admitted below
             snap, sample_t = self._snapshot_at(t, base, arrays)
             alive = snap.alive
