@@ -73,10 +73,13 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
             try:
                 ray.init(address=address, **kwargs)
                 break
-            except RuntimeError as exc:
+            except (RuntimeError, ConnectionError) as exc:
                 # Ray's client proxy starts one server per client on a port of its own
                 # (23000 up); that start can fail (the port still held by a server of an
-                # earlier session), and the next attempt gets the next port.
+                # earlier session, or taken by another cluster on the machine), and the next
+                # attempt gets the next port. The client sees the proxy's RuntimeError as a
+                # ConnectionAbortedError ("Initialization failure from server"), a
+                # ConnectionError.
                 if "client server failed" not in str(exc) or attempt == CONNECT_ATTEMPTS:
                     raise
                 ray.shutdown()
