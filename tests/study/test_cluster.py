@@ -49,7 +49,15 @@ def _wait_for_port(port: int, proc: subprocess.Popen[bytes], timeout: float) -> 
 def ray_head() -> Iterator[str]:
     gcs, client, node, obj, metrics, agent, runtime = _free_ports(7)
     temp = tempfile.mkdtemp(prefix="rayhd", dir="/tmp")  # short: Ray's socket paths
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    # On SIGTERM `ray start --block` first asks the GCS to drain the node, and waits up to
+    # RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S (30 s by default) for it; the GCS got the same
+    # SIGTERM (the whole group is signalled), and the teardown took 30.0 s in every run.
+    # Nothing runs on this head by then: there is nothing to drain.
+    env = {
+        **os.environ,
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S": "0",
+    }
     cmd = [
         str(BIN / "ray"), "start", "--head", "--block",
         "--node-ip-address=127.0.0.1", f"--port={gcs}", f"--ray-client-server-port={client}",
