@@ -8,12 +8,15 @@ from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.core.phases import Event
 from gcs_alliance.mission import Mission, load_mission
 from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
+from gcs_alliance.record.run import RunData, read_run
+from gcs_alliance.sim.engine import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"
@@ -62,6 +65,62 @@ async def fly_on_swarm(
             setup=keep,
             on_event=handler,
         )
+
+
+DECISIONS = ("alliance_formed", "task_started", "task_done", "regrouped")
+
+
+def _decisions(run: RunData) -> list[tuple[str, Any, float]]:
+    return [
+        (e["kind"], e.get("objective"), e["time_s"]) for e in run.events if e["kind"] in DECISIONS
+    ]
+
+
+def _alliances(run: RunData) -> list[tuple[str, list[int], int]]:
+    return [
+        (e["objective"], e["members"], e["leader"])
+        for e in run.events
+        if e["kind"] == "alliance_formed"
+    ]
+
+
+def assert_agrees_with_simulate(
+    mission: Mission,
+    run_dir: Path,
+    out: Path,
+    *,
+    event_time_tolerance_s: float,
+    median_deviation_m: float,
+    max_deviation_m: float,
+) -> None:
+    """A flight over MAVLink (its run directory ``run_dir``) against ``simulate`` of the same
+    mission replayed into ``out`` from the state the ground station started the mission in
+    (the first recorded snapshot), as docs/ground-station.md ("Agreement with simulate")
+    describes: the same decisions (events, alliances, leaders) in the same order at vehicle
+    times within ``event_time_tolerance_s``; horizontal positions at equal mission times (the
+    simulation has a row every control period, the ground station may have skipped some) up
+    to the end of the shorter run, with a median and a maximum deviation in metres below the
+    given bounds."""
+    gcs = read_run(run_dir)
+    pos0 = np.stack([gcs.vcol("north_m")[0], gcs.vcol("east_m")[0]], axis=1)
+    vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
+    simulate(mission, out, initial=(pos0, vel0))
+    sim = read_run(out)
+    a, b = _decisions(gcs), _decisions(sim)
+    assert [x[:2] for x in a] == [x[:2] for x in b]
+    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
+        assert abs(ta - tb) <= event_time_tolerance_s, (ta, tb)
+    assert _alliances(gcs) == _alliances(sim)
+    rows = np.rint(gcs.time * mission.control.rate_hz).astype(int)
+    both = rows < sim.time.size
+    g_rows, s_rows = np.flatnonzero(both), rows[both]
+    np.testing.assert_allclose(gcs.time[g_rows], sim.time[s_rows], atol=1e-6)
+    dev = np.hypot(
+        gcs.vcol("north_m")[g_rows] - sim.vcol("north_m")[s_rows],
+        gcs.vcol("east_m")[g_rows] - sim.vcol("east_m")[s_rows],
+    )
+    assert float(np.median(dev)) < median_deviation_m, float(np.median(dev))
+    assert float(dev.max()) < max_deviation_m, float(dev.max())
 
 
 class _Discard(asyncio.DatagramProtocol):

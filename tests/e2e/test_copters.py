@@ -16,10 +16,9 @@ import pytest
 from gcs_alliance.mission import Mission, load_mission
 from gcs_alliance.orchestrator.flight import fly_mission
 from gcs_alliance.orchestrator.options import FlightOptions, FlightResult
-from gcs_alliance.record.run import RunData, read_run
 from gcs_alliance.sim.engine import simulate
 from sitl_mock import Swarm, SwarmConfig
-from tests.e2e.conftest import ROOT, gcs_heartbeats
+from tests.e2e.conftest import ROOT, assert_agrees_with_simulate, gcs_heartbeats
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -115,30 +114,15 @@ def test_mission_meets_simulates_numbers(flight: CopterFlight, sim: dict[str, An
     assert s["final_formation_error_m"] < 2.0
 
 
-def _kinds(run: RunData, kinds: tuple[str, ...]) -> list[tuple[str, Any, float]]:
-    return [(e["kind"], e.get("objective"), e["time_s"]) for e in run.events if e["kind"] in kinds]
-
-
 def test_trajectories_agree_with_simulate(flight: CopterFlight, tmp_path: Path) -> None:
-    gcs = read_run(flight.result.run_dir)
-    pos0 = np.stack([gcs.vcol("north_m")[0], gcs.vcol("east_m")[0]], axis=1)
-    vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
-    simulate(copters(), tmp_path, initial=(pos0, vel0))
-    sim = read_run(tmp_path)
-    kinds = ("alliance_formed", "task_started", "task_done", "regrouped")
-    a, b = _kinds(gcs, kinds), _kinds(sim, kinds)
-    assert [x[:2] for x in a] == [x[:2] for x in b]
-    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
-        assert abs(ta - tb) <= EVENT_TIME_TOLERANCE_S
-    rows = np.rint(gcs.time / 0.1).astype(int)
-    both = rows < sim.time.size
-    g_rows, s_rows = np.flatnonzero(both), rows[both]
-    dev = np.hypot(
-        gcs.vcol("north_m")[g_rows] - sim.vcol("north_m")[s_rows],
-        gcs.vcol("east_m")[g_rows] - sim.vcol("east_m")[s_rows],
+    assert_agrees_with_simulate(
+        copters(),
+        flight.result.run_dir,
+        tmp_path,
+        event_time_tolerance_s=EVENT_TIME_TOLERANCE_S,
+        median_deviation_m=MEDIAN_DEVIATION_M,
+        max_deviation_m=MAX_DEVIATION_M,
     )
-    assert float(np.median(dev)) < MEDIAN_DEVIATION_M
-    assert float(dev.max()) < MAX_DEVIATION_M
 
 
 def test_every_vehicle_still_hovers_armed_40_s_after_the_mission(flight: CopterFlight) -> None:

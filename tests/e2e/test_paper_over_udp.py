@@ -14,9 +14,8 @@ import pytest
 from pymavlink import mavutil
 
 from gcs_alliance.link.tlog import read_records
-from gcs_alliance.record.run import RunData, read_run
-from gcs_alliance.sim.engine import simulate
-from tests.e2e.conftest import fly_on_swarm, paper
+from gcs_alliance.record.run import read_run
+from tests.e2e.conftest import assert_agrees_with_simulate, fly_on_swarm, paper
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -56,43 +55,15 @@ def test_mission_meets_the_papers_numbers(flight: Any) -> None:
     assert 5.0 <= s["gcs"]["control_rate_vehicle_hz"] <= 10.0 + 1e-6
 
 
-def _kinds(run: RunData, kinds: tuple[str, ...]) -> list[tuple[str, Any, float]]:
-    return [(e["kind"], e.get("objective"), e["time_s"]) for e in run.events if e["kind"] in kinds]
-
-
 def test_trajectories_agree_with_simulate(flight: Any, tmp_path: Path) -> None:
-    gcs = read_run(flight.run_dir)
-    pos0 = np.stack([gcs.vcol("north_m")[0], gcs.vcol("east_m")[0]], axis=1)
-    vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
-    simulate(paper(), tmp_path, initial=(pos0, vel0))
-    sim = read_run(tmp_path)
-    # The same decisions at the same vehicle times.
-    kinds = ("alliance_formed", "task_started", "task_done", "regrouped")
-    a, b = _kinds(gcs, kinds), _kinds(sim, kinds)
-    assert [x[:2] for x in a] == [x[:2] for x in b]
-    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
-        assert abs(ta - tb) <= EVENT_TIME_TOLERANCE_S
-
-    def members(run: RunData) -> list[tuple[str, list[int], int]]:
-        return [
-            (e["objective"], e["members"], e["leader"])
-            for e in run.events
-            if e["kind"] == "alliance_formed"
-        ]
-
-    assert members(gcs) == members(sim)
-    # Positions at equal mission times (the sim has a row every period; the ground station
-    # may have skipped some), up to the end of the shorter run.
-    rows = np.rint(gcs.time / 0.1).astype(int)
-    both = rows < sim.time.size
-    g_rows, s_rows = np.flatnonzero(both), rows[both]
-    np.testing.assert_allclose(gcs.time[g_rows], sim.time[s_rows], atol=1e-6)
-    dev = np.hypot(
-        gcs.vcol("north_m")[g_rows] - sim.vcol("north_m")[s_rows],
-        gcs.vcol("east_m")[g_rows] - sim.vcol("east_m")[s_rows],
+    assert_agrees_with_simulate(
+        paper(),
+        flight.run_dir,
+        tmp_path,
+        event_time_tolerance_s=EVENT_TIME_TOLERANCE_S,
+        median_deviation_m=MEDIAN_DEVIATION_M,
+        max_deviation_m=MAX_DEVIATION_M,
     )
-    assert float(np.median(dev)) < MEDIAN_DEVIATION_M
-    assert float(dev.max()) < MAX_DEVIATION_M
 
 
 def test_tlog_opens_and_counts_every_setpoint(flight: Any) -> None:
