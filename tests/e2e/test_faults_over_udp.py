@@ -1,16 +1,24 @@
 """Issue 4 acceptance under faults injected by the mock: a leader killed mid-task, 10 % loss
-with 50 ms latency, and a vehicle that refuses to arm."""
+with 50 ms latency, and a vehicle that refuses to arm. The lossy flight also carries issue 11's
+items 2 and 3 (bad telemetry): mid-mission, vehicle 3's own port sends one frame with a
+forward-jumped time_boot_ms (4e9 ms), 5 inf and 5 NaN positions; the mission completes, no
+non-finite setpoint is sent, min separation > 6 m. (One flight for both: each paper flight is
+~40 s of wall at 20x; the injected frames go out on the vehicle's socket, past the mock's
+loss and latency, so all of them reach the ground station.)"""
 
 from __future__ import annotations
 
 import asyncio
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.core.phases import Event
+from gcs_alliance.link.tlog import read_records
 from gcs_alliance.orchestrator.preflight import PreflightError
 from gcs_alliance.record.run import read_run
 from tests.e2e.conftest import fly_on_swarm, paper
@@ -50,17 +58,57 @@ def test_leader_killed_during_task_is_replaced_and_mission_completes(tmp_path: P
     assert "4" not in s["final_speeds_mps"] and len(s["final_speeds_mps"]) == 4
 
 
-def test_loss_and_latency_mission_completes_with_separation(tmp_path: Path) -> None:
+VICTIM = 3  # of the bad telemetry
+
+
+def _bad_frames() -> list[bytes]:
+    mav = mavlink.MAVLink(None, srcSystem=VICTIM, srcComponent=1)
+    out = [
+        mavlink.MAVLink_local_position_ned_message(4_000_000_000, 0, 0, -50, 0, 0, 0).pack(mav),
+        mavlink.MAVLink_global_position_int_message(
+            4_000_000_000, 470000000, 80000000, 500000, 50000, 0, 0, 0, 0
+        ).pack(mav),
+    ]
+    for bad in [math.inf] * 5 + [math.nan] * 5:
+        out.append(mavlink.MAVLink_local_position_ned_message(1, bad, bad, bad, 0, 0, 0).pack(mav))
+    return out
+
+
+def test_loss_latency_and_bad_telemetry_mission_completes_with_separation(
+    tmp_path: Path,
+) -> None:
     def degrade(swarm: Any) -> None:
         swarm.faults(None).set(loss=0.10, latency_s=0.05)
 
-    result, swarm = asyncio.run(fly_on_swarm(paper(), tmp_path, setup=degrade))
+    injected: dict[str, float] = {}
+
+    def inject(swarm: Any, e: Event) -> None:
+        if e.kind == "task_started" and not injected:
+            i = [v.sysid for v in swarm.vehicles].index(VICTIM)
+            link = swarm._udp_of[i]  # the vehicle's own port: it passes the identity check
+            for frame in _bad_frames():
+                link.send(frame)
+            injected["t"] = e.time
+
+    result, swarm = asyncio.run(fly_on_swarm(paper(), tmp_path, setup=degrade, on_event=inject))
+    assert injected, "no task started"
     s = result.summary
     assert result.completed and s["mission_completed"]
     assert s["min_separation_m"] > 6.0
     assert s["alliance_count_sequence"] == [1, 2, 1]
+    assert str(VICTIM) in s["final_speeds_mps"]
     dropped = sum(swarm.counters(k)["dropped_by_fault"] for k in range(1, 6))
     assert dropped > 1000  # the faults really bit
+    # no non-finite setpoint left the ground station
+    parser = mavlink.MAVLink(None)
+    n = 0
+    for _, frame in read_records(tmp_path / "flight.tlog"):
+        m = parser.decode(bytearray(frame)) if frame[:1] == b"\xfd" else None
+        if m is not None and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            n += 1
+            vals = (m.vx, m.vy, m.vz, m.afx, m.afy, m.afz)
+            assert all(math.isfinite(x) for x in vals)
+    assert n > 0
 
 
 def test_vehicle_that_refuses_to_arm_stops_the_preflight(tmp_path: Path) -> None:
