@@ -79,22 +79,35 @@ def random_mission(seed: int) -> dict[str, Any]:
     }
 
 
+def outcome(mission: Any) -> tuple[float, bool]:
+    """(minimum separation in m over the flight, completed) of ``mission`` flown in process by
+    :func:`gcs_alliance.sim.engine.fly`, the loop of ``simulate``, without ``simulate``'s
+    recording: the two numbers that ``simulate``'s summary gives as ``min_separation_m`` and
+    ``mission_completed`` (the smallest per-step minimum separation; a ``mission_done``
+    event), for ~10 % less work per mission (tests/sim/test_random_missions.py checks that
+    they are the summary's)."""
+    from gcs_alliance.sim.engine import fly
+
+    closest, completed = math.inf, False
+    for step in fly(mission):
+        sep = step.metrics.min_separation_m
+        if math.isfinite(sep):
+            closest = min(closest, sep)
+        completed = completed or any(e.kind == "mission_done" for e in step.tick.events)
+    return closest, completed
+
+
 def fly_and_check(seeds: range) -> None:
     """Fly each seeded mission in process; every one keeps the minimum separation above
     D_wing, and nearly all complete."""
-    import tempfile
-    from pathlib import Path
-
     from gcs_alliance.mission import parse_mission
-    from gcs_alliance.sim.engine import simulate
 
     too_close, completed = [], 0
     for seed in seeds:
         mission = parse_mission(random_mission(seed))
-        with tempfile.TemporaryDirectory() as out:
-            s = simulate(mission, Path(out))
-        if not s["min_separation_m"] > mission.parameters.d_wing_m:
-            too_close.append((seed, s["min_separation_m"]))
-        completed += bool(s["mission_completed"])
+        closest, done = outcome(mission)
+        if not closest > mission.parameters.d_wing_m:
+            too_close.append((seed, closest))
+        completed += done
     assert too_close == []
     assert completed >= 0.95 * len(seeds)
