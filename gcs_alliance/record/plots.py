@@ -229,14 +229,17 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
         ax.plot(t, speed[:, v], label=f"UAV {s}", lw=1)
     cruise = run.meta["cruise_speed_mps"]
     ax.axhline(cruise, color="k", ls=":", lw=0.8, label=f"cruise speed {cruise:g} m/s")
-    ax.legend(fontsize=7, ncol=3)
+    # loc="best" is matplotlib's default; said explicitly, the placement is the same and
+    # matplotlib does not warn "can be slow" when the search took over 1 s of wall time (a
+    # busy machine, a long run), which as a warning-turned-error failed the tests.
+    ax.legend(loc="best", fontsize=7, ncol=3)
     paths.append(_save(fig, out / "speeds.png"))
 
     fig, ax = _time_plot(run, "yaw (deg)", "Yaw angles (Fig. 9)")
     yaw = np.degrees(np.arctan2(run.vcol("ve_mps"), run.vcol("vn_mps")))
     for v, s in enumerate(labels):
         ax.plot(t, yaw[:, v], label=f"UAV {s}", lw=1)
-    ax.legend(fontsize=7, ncol=5)
+    ax.legend(loc="best", fontsize=7, ncol=5)  # explicit: see the speeds figure
     paths.append(_save(fig, out / "yaw.png"))
 
     fig, ax = _time_plot(run, "mean pair error (m)", "Formation error (worst alliance)")
@@ -249,6 +252,6 @@ def plot_all(run: RunData, directory: Path | None = None) -> list[Path]:
     d_wing = run.meta["d_wing_m"]
     ax.axhline(d_wing, color="tab:red", ls="--", lw=0.8, label=f"D_wing = {d_wing:g} m (wing span)")
     _mark_stalls(ax, run, run.time[0] if run.time.size else 0.0)
-    ax.legend(fontsize=8)
+    ax.legend(loc="best", fontsize=8)  # explicit: see the speeds figure
     paths.append(_save(fig, out / "min_separation.png"))
     return paths

@@ -66,7 +66,8 @@ def plot_study(
                 ax.set_xticks(range(len(values)), [str(v) for v in values])
             ax.grid(alpha=0.3)
         if series is not None:
-            panels.flat[0].legend(fontsize="small")
+            # explicit "best" (the default): no load-dependent "can be slow" warning
+            panels.flat[0].legend(loc="best", fontsize="small")
         fig.suptitle(f"{name}: against {axis} (95 % intervals)")
         path = out_dir / f"{axis.replace('/', '_')}.png"
         fig.savefig(path, dpi=110)
