@@ -4,16 +4,15 @@ paper (docs/algorithm.md §10). One simulation, every number checked."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from gcs_alliance.cli.main import main
-from gcs_alliance.mission.load import load_mission
 from gcs_alliance.record.plots import FIGURES
 from gcs_alliance.record.run import read_run
-from gcs_alliance.sim.engine import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"
@@ -99,9 +98,10 @@ def test_plot_redraws_a_run(run_dir: Path, capsys: pytest.CaptureFixture[str]) -
     assert "speeds.png" in capsys.readouterr().out
 
 
-def test_figures_read_at_a_glance(tmp_path: Path) -> None:
+def test_figures_read_at_a_glance(run_dir: Path, tmp_path: Path) -> None:
     """Issue 12, item 7: start labels apart, "regroup" outside its zone, integer ticks and a
-    caption on the communications figure, every reference line in a legend."""
+    caption on the communications figure, every reference line in a legend. (On a copy of
+    the module's run: the figures are drawn again into it.)"""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -109,8 +109,8 @@ def test_figures_read_at_a_glance(tmp_path: Path) -> None:
 
     from gcs_alliance.record import plots
 
-    simulate(load_mission(PAPER), tmp_path)
-    run = read_run(tmp_path)
+    shutil.copytree(run_dir, tmp_path / "run")
+    run = read_run(tmp_path / "run")
     figs: dict[str, Any] = {}
     real_save = plots._save
 
