@@ -8,7 +8,6 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
-import matplotlib.legend
 import pytest
 
 from gcs_alliance.mission.load import load_mission
@@ -25,6 +24,6 @@ def test_a_slow_legend_search_does_not_warn(
     simulate(load_mission(TINY), tmp_path)
     run = read_run(tmp_path)
     clock = itertools.count(0.0, 2.0)
-    monkeypatch.setattr(matplotlib.legend.time, "perf_counter", lambda: next(clock))
+    monkeypatch.setattr("matplotlib.legend.time.perf_counter", lambda: next(clock))
     paths = plot_all(run)  # warnings are errors here (pyproject.toml)
     assert sorted(p.name for p in paths) == sorted(FIGURES)

@@ -32,7 +32,9 @@ def _fake_ray(monkeypatch: pytest.MonkeyPatch, failures: list[BaseException]) ->
         is_initialized=lambda: False, init=init, shutdown=lambda: calls.append("shutdown")
     )
     monkeypatch.setitem(sys.modules, "ray", fake)
-    monkeypatch.setattr(engine.time, "sleep", lambda s: calls.append(f"sleep {s:g}"))
+    monkeypatch.setattr(
+        "gcs_alliance.study.engine.time.sleep", lambda s: calls.append(f"sleep {s:g}")
+    )
     return calls
 
 
