@@ -42,6 +42,14 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         help="telemetry is stale after S seconds (3)",
     )
     parser.add_argument(
+        "--outage-lost-after",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="vehicles of a link gone quiet together are an outage, lost only after S "
+        "seconds of it (30; docs/ground-station.md 'Outages')",
+    )
+    parser.add_argument(
         "--no-fallback",
         action="store_true",
         help="do not upload the fallback routes and failsafe parameters "
@@ -199,6 +207,8 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
     """The options of ``add_flight_arguments`` (and ``extra``) as :class:`FlightOptions`."""
     if not args.command_timeout > 0 or args.command_retries < 0:
         raise UsageError("--command-timeout must be > 0 and --command-retries >= 0")
+    if not args.outage_lost_after > 0 or not args.stale_after > 0 or not args.lost_after > 0:
+        raise UsageError("--outage-lost-after, --stale-after and --lost-after must be > 0")
     return FlightOptions(
         out_dir=out,
         gcs_sysid=args.gcs_sysid,
@@ -206,6 +216,7 @@ def flight_options(args: argparse.Namespace, out: Path, **extra: object) -> Flig
         stale_after_s=args.stale_after,
         lost_after_s=args.lost_after,
         vehicle_lost_after_s=args.lost_after,
+        outage_lost_after_s=args.outage_lost_after,
         upload_fallback=not args.no_fallback,
         default_failsafe=not args.no_failsafe,
         command_timeout_s=args.command_timeout,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -119,7 +120,8 @@ class ControlLoop:
         self._wake_at = 0.0
         self._need = 1
         self._ready: set[tuple[int, int]] = set()
-        self._heard = False
+        self.outage = options.outage_policy()
+        self._outage_from: float | None = None  # an outage of all ended: its mission time
         # Send on arrival: the rows whose fresh sample is due a setpoint (its own sample time
         # at least 0.75 period after the one its last setpoint used) and the newest sample's
         # mission time; the refresher serves them (at most once per REFRESH_GAP_PERIODS).
@@ -220,21 +222,24 @@ class ControlLoop:
             self.on_event(event)
 
     async def _wait_resumed(self, base: np.ndarray) -> None:
-        """While paused: wait, then move every vehicle's clock base on by the vehicle time that
-        went by, so that the mission resumes where it stopped (the mission clock stopped)."""
+        """While paused: wait, then move the mission clock on (:meth:`_clock_stood_still`)."""
         paused_at = self._last_tick_t
         await self._resumed.wait()
         if self.stopped is not None:
             return
         arrays = self.net.fleet.snapshot(self.keys, self.net.now())
-        mission_t = arrays.vehicle_time - base
+        self._clock_stood_still(base, arrays.vehicle_time - base, paused_at)
+
+    def _clock_stood_still(self, base: np.ndarray, mission_t: np.ndarray, since: float) -> None:
+        """The mission clock stood still from mission time ``since`` (a pause, an outage of
+        every vehicle): move every vehicle's clock base on by the vehicle time that went by
+        (the median of ``mission_t``, (n,), the finite ones), so the mission resumes there."""
         ok = np.isfinite(mission_t)
         if np.any(ok):
-            base += max(0.0, float(np.median(mission_t[ok])) - paused_at - self.dt)
+            base += max(0.0, float(np.median(mission_t[ok])) - since - self.dt)
             self._base = base.tolist()
 
     def _poke(self, msg: Any, link: Any) -> None:
-        self._heard = True
         key = (link.id, msg.get_srcSystem())
         row = self._row.get(key)
         if row is None or not self._base:
@@ -287,20 +292,15 @@ class ControlLoop:
 
     async def _wait_for_clock(self, mission_t: float, live: int) -> None:
         """Sleep until ``ceil(live / 2)`` vehicles report positions at mission time
-        ``mission_t`` or later; after ``lost_after_s`` (wall) return anyway so the caller
-        re-counts the live vehicles, unless nothing at all was heard (the fleet is lost)."""
+        ``mission_t`` or later; after the outage watch's quiet time (wall; at most
+        ``lost_after_s``) return anyway so the caller looks again: it re-counts the live
+        vehicles, sees an outage begin, or finds every vehicle lost."""
         self._wake_at, self._need = mission_t, max(1, math.ceil(live / 2))
         self._ready.clear()
         self._telemetry.clear()
-        self._heard = False
-        try:
-            async with asyncio.timeout(self.options.lost_after_s):
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(min(self.options.lost_after_s, self.outage.quiet_s)):
                 await self._telemetry.wait()
-        except TimeoutError:
-            if not self._heard:
-                raise FleetError(
-                    f"no telemetry from any vehicle for {self.options.lost_after_s:g} s: fleet lost"
-                ) from None
 
     async def _loop(self, tg: asyncio.TaskGroup) -> Tick:
         net = self.net
@@ -317,6 +317,7 @@ class ControlLoop:
             climb_timeout_s=o.climb_timeout_s,
             log=self.log_event,
             spawn=tg.create_task,
+            outage=self.outage,
         )
         refresher = tg.create_task(self._refresher(base)) if self.on_arrival else None
         try:
@@ -346,20 +347,30 @@ class ControlLoop:
             arrays = net.fleet.snapshot(self.keys, tick_start)
             self._rebase_rebooted(base, arrays)
             mission_t = arrays.vehicle_time - base
-            ok = np.isfinite(mission_t) & arrays.alive
+            lives = self.lives
+            assert lives is not None
+            if lives.watch_outages(self._last_tick_t, tick_start, mission_t):
+                self._outage_from = self._last_tick_t  # the clock stood still: move it on
+            if self._outage_from is not None:  # once a position from after it came
+                back = mission_t > self._outage_from + 0.5 * self.outage.quiet_s
+                if np.any(back):
+                    self._clock_stood_still(
+                        base, np.where(back, mission_t, np.nan), self._outage_from
+                    )
+                    self._outage_from = None
+                    mission_t = arrays.vehicle_time - base
+            arrays, ok, clock = lives.outage_view(arrays, mission_t)
             if not np.any(ok):
-                raise FleetError("every vehicle is lost")
-            fleet_t = float(np.median(mission_t[ok]))
+                raise FleetError(f"every vehicle is lost{lives.outage_lost}")
+            fleet_t = float(np.median(mission_t[clock]))
             if fleet_t + 1e-9 < next_t:
-                await self._wait_for_clock(next_t, int(np.count_nonzero(ok)))
+                await self._wait_for_clock(next_t, int(np.count_nonzero(clock)))
                 continue
             behind = int((fleet_t - next_t) // dt)
             if behind > 0:  # the loop fell behind the vehicles' clock: skip, and count it
                 self.stats.skipped_ticks += behind
                 next_t += behind * dt
             t = round(next_t, 9)
-            lives = self.lives
-            assert lives is not None
             lives.observe_tick(t, mission_t, fleet_t, arrays.fresh)
             lives.out[sorted(lives.prepared)] = False  # prepared again: re-admitted below
             snap, sample_t = self._snapshot_at(t, base, arrays)
@@ -374,7 +385,7 @@ class ControlLoop:
             (w0, t0), (w1, t1) = self._tick_walls[0], self._tick_walls[-1]
             if t1 > t0 and w1 > w0:  # vehicle seconds per wall second over the last ticks
                 self._gap_wall_s = REFRESH_GAP_PERIODS * dt * (w1 - w0) / (t1 - t0)
-            send = alive
+            send = alive & ~lives.covered  # nothing computed from an outage's stale data
             # a sent-at time ahead of this tick (left by a bogus refresh clock) is forgotten
             np.minimum(self._sent_at, t, out=self._sent_at)
             if self.on_arrival:  # the refresher serves fresh samples; the tick the overdue
@@ -485,6 +496,8 @@ class ControlLoop:
             self.options.vehicle_lost_after_s,
             self.dt,
         )
+        if self.lives is not None and self.lives.covered.any():  # held where last seen
+            alive = alive | (self.lives.covered & np.isfinite(mission_t))
         if self._released.any():
             alive = alive & ~self._released
         if self.lives is not None and self.lives.out.any():
@@ -524,6 +537,8 @@ class ControlLoop:
             )
             send = np.zeros(len(self.keys), dtype=bool)
             send[rows] = True
+            if self.lives is not None:
+                send &= ~self.lives.covered
             self._send(
                 fresh, t, sample_t, arrays.down, arrays.receive_time, send & snap.alive, start,
                 snap,

@@ -6,11 +6,18 @@ Health is the worse of two clocks: the link layer's (heartbeat and position rece
 and the vehicle's own (its last position's mission time behind the fleet's by ``stale_after_s``
 or ``lost_after_s`` of vehicle time), so that a link drop is seen in vehicle time against a
 simulator running 20 times faster as against a real vehicle.
+
+A group of vehicles gone quiet together (a link's, or all of them) is an outage, not as many
+losses (``fleet/outage.py``; docs/ground-station.md "Outages"): :meth:`Lives.watch_outages`
+logs ``outage_start`` / ``outage_end`` / ``outage_lost`` and keeps ``covered``, the rows whose
+silence it explains; their machines read their health as OK meanwhile (nothing happened to the
+vehicles), and the loop keeps them in their alliances and sends them nothing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Coroutine
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,7 +27,8 @@ from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import GcsAllianceError
 from gcs_alliance.fleet.lifecycle import Life, Reading, advance, is_out
 from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
-from gcs_alliance.fleet.state import VehicleKey
+from gcs_alliance.fleet.outage import OutageChange, OutagePolicy, OutageWatch
+from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4, is_ready, prepare_again
 
@@ -42,6 +50,7 @@ class Lives:
         climb_timeout_s: float,
         log: Callable[[Event], None],
         spawn: Spawn,
+        outage: OutagePolicy | None = None,
     ) -> None:
         self.net, self.keys = net, keys
         self.altitude_m, self.climb_timeout_s = altitude_m, climb_timeout_s
@@ -71,6 +80,22 @@ class Lives:
         self.sample_t = np.full(n, np.nan)
         self.fleet_t = 0.0
         self._status: list[object] = [None] * n  # what on_status last saw of each row
+        # outages: each link's vehicles a group, and all of them one more when on several links
+        self._rows = np.array([net.fleet.get(k).row for k in keys], dtype=np.intp)
+        by_link: dict[int, list[int]] = {}
+        for i, k in enumerate(keys):
+            by_link.setdefault(k.link, []).append(i)
+        groups = {
+            f"link {link} ({net.link(link).url})": np.array(rows, dtype=np.intp)
+            for link, rows in by_link.items()
+        }
+        if len(by_link) > 1:
+            groups["all links"] = np.arange(n, dtype=np.intp)
+        self.outages = OutageWatch(groups, n, outage or OutagePolicy())
+        #: rows an outage covers: not lost, not fresh, no setpoints (``fleet/outage.py``)
+        self.covered = self.outages.covered
+        #: which outage outlasted its bound last, for the loop's error ("": none did)
+        self.outage_lost = ""
 
     def _guided(self, i: int, mode: str) -> bool:
         if self.arduplane[i]:
@@ -88,7 +113,9 @@ class Lives:
 
     def _health(self, i: int, now: float) -> LinkHealth:
         """The worse of the link's health (wall) and the vehicle clock's (its last position's
-        age in vehicle time behind the fleet's)."""
+        age in vehicle time behind the fleet's); OK while an outage covers it."""
+        if self.covered[i]:
+            return LinkHealth.OK
         link = self.net.fleet.get(self.keys[i]).health(now)
         age = self.fleet_t - self.sample_t[i]  # NaN before any position: the link's word
         own = LinkHealth.OK
@@ -115,6 +142,53 @@ class Lives:
         rows = set(np.flatnonzero(~flying | ~fresh | behind).tolist()) | set(rebooted)
         if rows:
             self.observe(t, sorted(rows))
+
+    def watch_outages(self, t: float, now: float, mission_t: np.ndarray) -> bool:
+        """Look for outages at receive time ``now`` (the fleet's clock: the last tick's),
+        ``mission_t`` (n,) each row's last position's mission time; log each change as an event
+        at mission time ``t``. True when an outage that covered every vehicle still flown
+        ended now (the mission clock stood still through it: the caller moves it on)."""
+        t_ = self.net.fleet.table
+        hb, pos = t_.hb_rx[self._rows], t_.pos_rx[self._rows]
+        changes = self.outages.update(
+            now, self.fleet_t, np.fmax(hb, pos), np.minimum(hb, pos), mission_t
+        )
+        flown = set(np.flatnonzero(~self.out).tolist()) if changes else set()
+        whole = False
+        for c in changes:
+            self._log(self._outage_event(t, c))
+            if c.kind == "lost":
+                bound = self.outages.policy.lost_after_s
+                self.outage_lost = f" (an outage of {c.group} longer than {bound:g} s)"
+            whole |= c.kind == "end" and set(c.rows) >= flown
+        return whole
+
+    def outage_view(
+        self, arrays: FleetArrays, mission_t: np.ndarray
+    ) -> tuple[FleetArrays, np.ndarray, np.ndarray]:
+        """The snapshot as the loop uses it while outages last: the rows they cover alive (not
+        lost) and not fresh; also the rows with a live clock (``ok``, (n,)) and those that set
+        the fleet's clock (``ok`` less the covered ones, whose clocks stand still, unless that
+        leaves none)."""
+        covered = self.covered
+        if covered.any():
+            alive = arrays.alive | (covered & np.isfinite(mission_t))
+            arrays = replace(arrays, alive=alive, fresh=arrays.fresh & ~covered)
+        ok = np.isfinite(mission_t) & arrays.alive
+        clock = ok & ~covered if np.any(ok & ~covered) else ok
+        return arrays, ok, clock
+
+    def _outage_event(self, t: float, c: OutageChange) -> Event:
+        sysids = [self.keys[i].sysid for i in c.rows]
+        what = {
+            "start": f"outage of {c.group}: {len(sysids)} vehicles quiet together for "
+            f"{c.duration_s:.1f} s, stale (no setpoints), not lost",
+            "end": f"outage of {c.group} over after {c.duration_s:.1f} s: heard again",
+            "lost": f"outage of {c.group} longer than {self.outages.policy.lost_after_s:g} s: "
+            "its vehicles are lost",
+        }[c.kind]
+        data = {"link": c.group, "sysids": sysids, "duration_s": round(c.duration_s, 3)}
+        return Event(t, f"outage_{c.kind}", what, data)
 
     def on_status(self, i: int, t: float) -> None:
         """A HEARTBEAT or EXTENDED_SYS_STATE of row ``i`` came: step it if what the machine reads

@@ -12,6 +12,7 @@ from gcs_alliance.core.phases import (
     Decision,
     Event,
 )
+from gcs_alliance.fleet.outage import OutagePolicy
 from gcs_alliance.link.bandwidth import UNUSED_STREAMS, LinkPlan, plan_link
 from gcs_alliance.link.signing import SigningKey
 from gcs_alliance.mission.model import Mission
@@ -39,6 +40,10 @@ class FlightOptions:
     stale_after_s: float = 3.0
     lost_after_s: float = 5.0
     vehicle_lost_after_s: float = 5.0
+    #: a link's vehicles (or all of them) gone quiet together are an outage, not as many
+    #: losses; they are lost only when it lasts longer than this (s, wall or vehicle time;
+    #: fleet/outage.py, docs/ground-station.md "Outages")
+    outage_lost_after_s: float = 30.0
     end_action: Literal["hold", "land", "rtl"] | None = None  # None: the mission's on_done
     upload_fallback: bool = True  # fallback routes and failsafe parameters before take-off
     #: Without a ``failsafe`` section in the mission file, set each vehicle's GCS-loss
@@ -67,6 +72,17 @@ class FlightOptions:
     #: after a stop (Ctrl-C, a fatal error), also print the ``gcs-alliance fleet`` command to
     #: use next; False where the vehicles end with this process (``demo``'s mock)
     stop_hint: bool = True
+
+    def outage_policy(self) -> OutagePolicy:
+        """The outage watch's thresholds: quiet before anything goes stale (half the stale
+        time, at most 1.5 s, of wall; the stale time of vehicle time), members within 1 s of
+        each other, lost after ``outage_lost_after_s``."""
+        return OutagePolicy(
+            quiet_s=min(1.5, 0.5 * self.stale_after_s),
+            quiet_vehicle_s=self.stale_after_s,
+            window_s=1.0,
+            lost_after_s=self.outage_lost_after_s,
+        )
 
 
 @dataclass

@@ -10,6 +10,7 @@ Everything happens on 127.0.0.1 with ephemeral ports.
 from __future__ import annotations
 
 import asyncio
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -19,11 +20,30 @@ Address = tuple[str, int]
 
 
 class _Side(asyncio.DatagramProtocol):
-    def __init__(self, on: Callable[[bytes, Address], None]) -> None:
-        self.on = on
+    """Hands each datagram on, and the ones queued behind it (asyncio reads one per wake-up of
+    the event loop: too few for a shared port carrying five vehicles at 20x, whose mission
+    uploads then fail on the frames the full socket dropped)."""
+
+    def __init__(self, on: Callable[[bytes, Address], None], sock: socket.socket) -> None:
+        self.on, self.sock = on, sock
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         self.on(data, addr)
+        for _ in range(255):
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            self.on(data, addr)
+
+
+async def _endpoint(on: Callable[[bytes, Address], None]) -> asyncio.DatagramTransport:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+    sock.bind(("127.0.0.1", 0))
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(lambda: _Side(on, sock), sock=sock)
+    return transport
 
 
 class VehicleProxy:
@@ -51,13 +71,8 @@ class VehicleProxy:
         return f"udpout:127.0.0.1:{self._front.get_extra_info('sockname')[1]}"
 
     async def __aenter__(self) -> VehicleProxy:
-        loop = asyncio.get_running_loop()
-        self._front, _ = await loop.create_datagram_endpoint(
-            lambda: _Side(self._from_gcs), local_addr=("127.0.0.1", 0)
-        )
-        self._back, _ = await loop.create_datagram_endpoint(
-            lambda: _Side(self._from_vehicle), local_addr=("127.0.0.1", 0)
-        )
+        self._front = await _endpoint(self._from_gcs)
+        self._back = await _endpoint(self._from_vehicle)
         return self
 
     async def __aexit__(self, *exc: object) -> None:

@@ -64,7 +64,8 @@ def test_cancelled_flight_brakes_every_vehicle(tmp_path: Path, autopilot: str, b
 
 def test_fleet_that_goes_silent_is_a_one_line_error(tmp_path: Path) -> None:
     """Every vehicle dies mid-mission: the loop reports the lost fleet as itself (not wrapped
-    in an exception group), so the CLI prints one line and exits 1."""
+    in an exception group), so the CLI prints one line and exits 1. All quiet together, that
+    is an outage first (docs/ground-station.md "Outages"), lost after its 3 s bound here."""
     from gcs_alliance.errors import FleetError
 
     def kill_all(swarm: object, e: Event) -> None:
@@ -74,5 +75,9 @@ def test_fleet_that_goes_silent_is_a_one_line_error(tmp_path: Path) -> None:
     from tests.e2e.conftest import fly_on_swarm
 
     with pytest.raises(FleetError) as info:
-        asyncio.run(fly_on_swarm(paper(), tmp_path, on_event=kill_all, lost_after_s=2.0))
-    assert "lost" in str(info.value)
+        asyncio.run(
+            fly_on_swarm(
+                paper(), tmp_path, on_event=kill_all, lost_after_s=2.0, outage_lost_after_s=3.0
+            )
+        )
+    assert "every vehicle is lost (an outage of all links longer than 3 s)" in str(info.value)

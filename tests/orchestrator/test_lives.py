@@ -29,6 +29,9 @@ class FakeNet:
     def now(self) -> float:
         return self.t
 
+    def link(self, link_id: int) -> Any:
+        return SimpleNamespace(url=f"udpout:127.0.0.1:{14550 + link_id}")
+
 
 def _telemetry(
     net: FakeNet, sysid: int, mode: int = GUIDED, armed: bool = True, mav_type: int = 2

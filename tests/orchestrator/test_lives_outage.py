@@ -1,0 +1,67 @@
+"""Outages in the life cycle (orchestrator/lifecycle.py ``watch_outages``, fleet/outage.py), no
+sockets: two vehicles of one link quiet together for longer than the loss time are an outage,
+not two losses; heard again, they carry on; an outage past its bound loses them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs_alliance.fleet.lifecycle import Life
+from gcs_alliance.fleet.outage import OutagePolicy
+from tests.orchestrator.test_lives import _flying, _lives, _telemetry
+
+
+def test_a_quiet_link_is_an_outage_and_its_vehicles_carry_on() -> None:
+    net, lives, events, _ = _lives()
+    _flying(net, lives, 0.0)
+    events.clear()
+    net.t += 6.0  # 6 s of silence from both: past the 5 s loss time
+    assert not lives.watch_outages(0.1, net.t, np.array([0.0, 0.0]))
+    assert [e.kind for e in events] == ["outage_start"]
+    start = events[0]
+    assert start.data["sysids"] == [1, 2] and start.data["link"].startswith("link 0 (udpout:")
+    assert start.data["duration_s"] == 6.0
+    assert lives.covered.tolist() == [True, True]
+    lives.observe(0.1, [0, 1])  # their machines see nothing happen
+    assert lives.states == [Life.IN_FORMATION] * 2 and not lives.out.any()
+    arrays, ok, clock = lives.outage_view(net.fleet.snapshot(lives.keys, net.t), np.zeros(2))
+    assert arrays.alive.tolist() == [True, True] and not arrays.fresh.any()
+    assert ok.tolist() == [True, True] and clock.tolist() == [True, True]
+    # both heard again (heartbeat and position): over, the whole fleet's (the clock moves on)
+    net.t += 1.0
+    for s in (1, 2):
+        _telemetry(net, s)
+    assert lives.watch_outages(0.1, net.t, np.array([7.0, 7.0]))
+    assert [e.kind for e in events] == ["outage_start", "outage_end"]
+    assert not lives.covered.any()
+    lives.observe(0.1, [0, 1])
+    assert lives.states == [Life.IN_FORMATION] * 2
+
+
+def test_an_outage_past_its_bound_loses_the_vehicles() -> None:
+    net, lives, events, _ = _lives()
+    lives.outages.policy = OutagePolicy(lost_after_s=10.0)
+    _flying(net, lives, 0.0)
+    events.clear()
+    net.t += 4.0
+    lives.watch_outages(0.1, net.t, np.zeros(2))
+    net.t += 7.0  # 11 s in all
+    lives.watch_outages(0.1, net.t, np.zeros(2))
+    assert [e.kind for e in events] == ["outage_start", "outage_lost"]
+    assert not lives.covered.any()
+    lives.observe(0.1, [0, 1])
+    assert lives.states == [Life.LOST] * 2 and lives.out.all()
+    assert [e.kind for e in events][-2:] == ["life_lost", "life_lost"]
+
+
+def test_one_vehicle_quiet_while_the_other_talks_is_lost_as_before() -> None:
+    net, lives, events, _ = _lives()
+    _flying(net, lives, 0.0)
+    events.clear()
+    for _ in range(6):
+        net.t += 1.0
+        _telemetry(net, 1)
+        assert not lives.watch_outages(0.1, net.t, np.zeros(2))
+    assert not lives.covered.any() and events == []
+    lives.observe(0.1, [0, 1])
+    assert lives.states == [Life.IN_FORMATION, Life.LOST]
