@@ -12,7 +12,12 @@ dispatch table must stay bounded, and the process's RSS growth is reported again
 bound (after a warm-up of 20,000 frames, so that the first allocations of each path are in the
 baseline). A baseline in the same run: the bare ``parse_buffer`` loop over the same frames.
 
-``python -m benchmarks.bench_fuzz [--frames 1000000] [--seed 11]``
+``--live``: the same frames over real UDP into a live ``gcs-alliance status`` process and into a
+live ``gcs-alliance run`` flying copters_five on the mock (``benchmarks/fuzz_live.py``): RSS of
+the ground station's process from /proc, every frame counted in what it shows less the
+kernel's drops for its socket (/proc/net/udp), paced at ``--rate`` frames per second.
+
+``python -m benchmarks.bench_fuzz [--frames 1000000] [--seed 11] [--live [--rate HZ]]``
 """
 
 from __future__ import annotations
@@ -124,11 +129,49 @@ async def run(frames: int, seed: int) -> dict[str, float]:
     return out
 
 
+def live(frames: int, seed: int, rate_hz: float, speedup: float) -> None:
+    """The ``--live`` benchmark: into ``status``, then into ``run``."""
+    import tempfile
+    from pathlib import Path
+
+    from benchmarks.fuzz_live import fuzz_run, fuzz_status
+
+    load = os.getloadavg()
+    print(f"machine: {os.cpu_count()} cores, load {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
+    ok = True
+    for name in ("status", "run"):
+        if name == "status":
+            r = asyncio.run(fuzz_status(frames, seed, rate_hz))
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                r, summary = asyncio.run(
+                    fuzz_run(frames, Path(tmp), seed, rate_hz, speedup=speedup)
+                )
+            print(f"  run: mission completed {summary.get('mission_completed')}")
+        print(f"{name}:")
+        for k, v in r.as_dict().items():
+            print(f"  {k:18s} {v:,.2f}")
+        good = r.accounted and r.rss_growth_mb < RSS_BOUND_MB
+        if r.kernel_drops == 0:  # then each unknown id sent is one counted
+            good &= r.counted["rx_unknown"] == r.unknown_sent
+        print(f"  {'OK' if good else 'FAILED'}: every frame counted (sent = counted + kernel "
+              f"drops), RSS growth < {RSS_BOUND_MB:g} MB")  # fmt: skip
+        ok &= good
+    if not ok:
+        raise SystemExit(1)
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=1_000_000)
     p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--live", action="store_true", help="into live status and run processes")
+    p.add_argument("--rate", type=float, default=25_000.0, help="--live: frames per second")
+    p.add_argument("--speedup", type=float, default=4.0, help="--live: the mock's, for run")
     args = p.parse_args(argv if argv is not None else [])
+    if args.live:
+        live(args.frames, args.seed, args.rate, args.speedup)
+        return
     r = asyncio.run(run(args.frames, args.seed))
     load = os.getloadavg()
     print(f"machine: {os.cpu_count()} cores, load {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")

@@ -6,7 +6,9 @@ NAME=URL``: the same sysid on two networks is two rows), autopilot, mode, armed,
 given, else LOCAL_POSITION_NED), ground speed, battery, and link quality (health, frames per
 second, loss from sequence gaps, age of the last heartbeat). ``--once`` prints one table
 after ``--wait`` seconds and exits;
-``--duration S`` refreshes live for S seconds; otherwise until Ctrl-C.
+``--duration S`` refreshes live for S seconds; otherwise until Ctrl-C. After the table (and
+when the live table ends, Ctrl-C included) one line per link counts every frame it received:
+known, unknown ids, malformed, and the known ones dropped (rejected, impostor, unrouted).
 
 Exit status: 0 when at least one vehicle was seen, 1 when none was, 2 for a bad URL or
 argument (one line on stderr).
@@ -185,6 +187,27 @@ def status_table(net: Network, names: dict[int, str] | None = None) -> Table:
     return table
 
 
+def link_lines(net: Network) -> list[str]:
+    """One line per link: every frame it received, by what became of it (a frame is counted
+    once: a known message, an unknown id, or malformed; rejected, impostor and unrouted frames
+    are known messages dropped afterwards; docs/link-layer.md "Bounds")."""
+    out = []
+    for link in net.links:
+        c = link.counters
+        out.append(
+            f"link {link.id} {link.url.original}: rx {c.rx_frames + c.rx_malformed} frames: "
+            f"{c.rx_frames - c.rx_unknown} known, {c.rx_unknown} unknown ids, "
+            f"{c.rx_malformed} malformed; dropped {c.rx_rejected} rejected, "
+            f"{c.rx_impostor} impostor, {c.rx_unrouted} unrouted"
+        )
+    return out
+
+
+def _print_links(console: Console, net: Network) -> None:
+    for line in link_lines(net):
+        console.print(line, soft_wrap=True, highlight=False, markup=False)
+
+
 async def run_status(args: argparse.Namespace, out: TextIO) -> int:
     """The command's body (async, so tests run it in their own event loop)."""
     _check(args)
@@ -211,14 +234,18 @@ async def run_status(args: argparse.Namespace, out: TextIO) -> int:
         if args.once:
             await asyncio.sleep(args.wait)
             console.print(status_table(net, names))
+            _print_links(console, net)
         else:
             period = 1.0 / args.refresh
             loop = asyncio.get_running_loop()
             end = math.inf if args.duration is None else loop.time() + args.duration
-            with Live(status_table(net, names), console=console, auto_refresh=False) as live:
-                while loop.time() < end:
-                    await asyncio.sleep(min(period, max(end - loop.time(), 0.0)))
-                    live.update(status_table(net, names), refresh=True)
+            try:
+                with Live(status_table(net, names), console=console, auto_refresh=False) as live:
+                    while loop.time() < end:
+                        await asyncio.sleep(min(period, max(end - loop.time(), 0.0)))
+                        live.update(status_table(net, names), refresh=True)
+            finally:  # also on Ctrl-C: what every link received, to the last frame
+                _print_links(console, net)
         seen = len(net.fleet)
     if not seen:
         where = ", ".join([*args.urls, *(u for us in networks.values() for u in us)])

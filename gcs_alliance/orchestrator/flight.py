@@ -60,6 +60,10 @@ from gcs_alliance.orchestrator.preflight import preflight
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
 
+#: the per-link counters of summary.json's ``gcs.links``
+_LINK_KEYS = ("rx_frames", "rx_malformed", "rx_unknown", "rx_rejected", "rx_impostor",
+              "rx_unrouted")  # fmt: skip
+
 #: Up to this many vehicles, one line each as they are seen; a bigger fleet gets a summary.
 MAX_LINES = 20
 
@@ -371,6 +375,11 @@ def _finish(
         },
         "vehicles_guard": counters["guard"],
         "impostors": counters["impostors"],
+        # per link, every frame received by what became of it (status prints the same)
+        "links": {
+            link.url.original: {k: int(counters["links"][link.id][k]) for k in _LINK_KEYS}
+            for link in net.links
+        },
     }
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import io
+import re
 
 import pytest
 
@@ -72,6 +73,14 @@ async def test_table_against_the_mock(mode: tuple[str, ...]) -> None:
     # 20 m east of vehicle 1 (WGS-84 against the mock's sphere: +0.3 %), on the ground
     assert " 20.1 " in row2 and " 0.0 " in row2 and "-0.0" not in row2
     assert "about origin" in text
+    # under the table, every frame each link received (a clean mock: none malformed)
+    for link, url in enumerate(urls):
+        m = re.search(
+            rf"link {link} {re.escape(url)}: rx (\d+) frames: (\d+) known, 0 unknown ids, "
+            "0 malformed",
+            text,
+        )
+        assert m and int(m.group(1)) == int(m.group(2)) > 0, text
 
 
 @pytest.mark.network
