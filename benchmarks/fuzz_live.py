@@ -57,7 +57,10 @@ def udp_socket_state(port: int) -> tuple[int, int]:
         f = line.split()
         if f[1] == want:
             return int(f[4].split(":")[1], 16), int(f[-1])
-    raise RuntimeError(f"no UDP socket on 127.0.0.1:{port} in /proc/net/udp")
+    raise RuntimeError(
+        f"no UDP socket on 127.0.0.1:{port} in /proc/net/udp: the ground station ended (for "
+        "run: before the fuzzing did; a faster --rate or a slower --speedup)"
+    )
 
 
 class _Proto(asyncio.DatagramProtocol):
