@@ -52,6 +52,7 @@ from gcs_alliance.orchestrator.options import (
     OnTick,
 )
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
+from gcs_alliance.orchestrator.reboots import rebase_rebooted
 from gcs_alliance.orchestrator.reclaim import Reclaimer
 from gcs_alliance.record.run import RunWriter
 
@@ -457,41 +458,27 @@ class ControlLoop:
                 tg.create_task(self.net.commands.set_mode(self.keys[i], "OFFBOARD"))
 
     def _rebase_rebooted(self, base: np.ndarray, arrays: FleetArrays) -> None:
-        """A vehicle whose clock guard saw a reboot (its ``time_boot_ms`` started again) gets a
-        new clock base: its new clock at the re-based instant minus the mission time then (the
-        median of the others), so its mission time goes on; its served and sent times are
-        forgotten. The event is logged; what the vehicle's life cycle makes of a reboot is the
-        life cycle's."""
-        guards, seen = self._guards, self._reboots
-        rebooted = [i for i, g in enumerate(guards) if g.reboots != seen[i]]
-        if not rebooted:
-            return
+        """A vehicle whose clock guard saw a reboot gets a new clock base
+        (:func:`~gcs_alliance.orchestrator.reboots.rebase_rebooted`) and its served and sent
+        times are forgotten; the event is logged. What the vehicle's life cycle makes of a
+        reboot is the life cycle's."""
+        rebooted, now_t = rebase_rebooted(
+            self._guards, self._reboots, base, arrays, self.net.now(), self._last_tick_t
+        )
         for i in rebooted:
-            seen[i] = guards[i].reboots
-        others = np.ones(len(base), dtype=bool)
-        others[rebooted] = False
-        mission_t = arrays.vehicle_time - base
-        ok = others & np.isfinite(mission_t) & arrays.alive
-        now_t = float(np.median(mission_t[ok])) if np.any(ok) else self._last_tick_t
-        for i in rebooted:
-            g = guards[i]
-            # the reboot's own instant: the new clock then, at the mission time then
-            vt = g.reboot_vehicle_time
-            rate = g.rate if math.isfinite(g.rate) and g.rate > 0 else 1.0
-            at_t = now_t - rate * max(0.0, self.net.now() - g.reboot_rx)
-            base[i] = vt - at_t if math.isfinite(vt) else arrays.vehicle_time[i] - now_t
             self._served_t[i] = -math.inf
             self._sent_at[i] = -math.inf
+            sysid = int(self.sysids[i])
             self.log_event(
                 Event(
                     now_t,
                     "vehicle_clock_rebased",
-                    f"vehicle {int(self.sysids[i])}: clock restarted (reboot); mission clock "
-                    "re-based",
-                    {"sysid": int(self.sysids[i]), "reboots": g.reboots},
+                    f"vehicle {sysid}: clock restarted (reboot); mission clock re-based",
+                    {"sysid": sysid, "reboots": self._guards[i].reboots},
                 )
             )
-        self._base = base.tolist()
+        if rebooted:
+            self._base = base.tolist()
 
     def _snapshot_at(
         self, t: float, base: np.ndarray, arrays: FleetArrays
