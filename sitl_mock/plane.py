@@ -53,6 +53,8 @@ SPEED_RATE_FRACTION = 0.7
 #: CHANGE_ALTITUDE climbed 80.0 -> 85.9 m in 90 s although p3 asked 2 m/s: the mock's target
 #: altitude moves at this rate (m/s), as recorded, whatever p3 says.
 CHANGE_ALT_RATE = 5.9 / 90.0
+#: CHANGE_HEADING's least p3 (m/s^2): ArduPlane 4.7 source, GCS_Mavlink.cpp, MAX(param3, 0.05).
+HEADING_ACCEL_FLOOR = 0.05
 #: Default airspeed change rate when no CHANGE_SPEED gave one, m/s^2.
 NAV_SPEED_RATE = 1.0
 
@@ -212,7 +214,8 @@ def _guided(v: Vehicle) -> bool:
 
 def cmd_guided_change_heading(v: Vehicle, p: list[float], frame: int) -> int:
     """p1 heading type (0 course over ground, 1 heading, 2 default), p2 deg in [0, 360), p3
-    lateral acceleration m/s^2 the turn may use."""
+    lateral acceleration m/s^2 the turn may use, at least :data:`HEADING_ACCEL_FLOOR` (ArduPlane
+    takes ``MAX(param3, 0.05)``: a p3 of 0 or NaN turns at 0.05 m/s^2, not at once)."""
     if not _guided(v):
         return FAILED
     if not (math.isfinite(p[0]) and int(p[0]) in (0, 1, 2) and p[0] == int(p[0])):
@@ -221,7 +224,7 @@ def cmd_guided_change_heading(v: Vehicle, p: list[float], frame: int) -> int:
         return DENIED
     s = v.ctx.state
     i = v.index
-    accel = p[2] if math.isfinite(p[2]) and p[2] > 0 else 1e3
+    accel = p[2] if math.isfinite(p[2]) and p[2] > HEADING_ACCEL_FLOOR else HEADING_ACCEL_FLOOR
     s.course_cmd[i] = math.radians(p[1])
     s.turn_accel[i] = TURN_FRACTION * accel
     s.ctrl[i] = Ctrl.HEADING
