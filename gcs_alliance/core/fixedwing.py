@@ -30,10 +30,27 @@ BoolArray = npt.NDArray[np.bool_]
 GRAVITY = 9.80665
 #: a commanded velocity slower than this (m/s) has no course: the vehicle's own is kept
 STILL_MPS = 1e-3
-#: the least turn and speed rates asked (m/s^2): a small course or speed error still closes
-#: (0.5 m/s^2 is a 2.9 degree bank, 2.3 degrees/s at 12.5 m/s)
-LATERAL_FLOOR_MPS2 = 0.5
-SPEED_RATE_FLOOR_MPS2 = 0.2
+#: the least turn and speed rates asked (m/s^2). ArduPlane floors CHANGE_HEADING's p3 at 0.05
+#: itself, and a p3 of 0 is "at once" for CHANGE_SPEED, so neither may reach 0; no higher: a
+#: rate above the law's |u| reaches the led course or speed (u T ahead) faster than u would,
+#: which multiplies the law's small-signal gain (a floor of 0.5 m/s^2 made it ~10x for
+#: u < 0.05 m/s^2, and the settled formation kept a 2-8 m oscillation)
+LATERAL_FLOOR_MPS2 = 0.05
+SPEED_RATE_FLOOR_MPS2 = 0.05
+#: the least speed rate (m/s^2) asked of a vehicle outside the speed band (an ArduPlane out of
+#: TAKEOFF at its 22 m/s cruise): the law, whose point mass never leaves the band, may ask
+#: nothing along track, and simulate's clamp brings it in at once; 0.7 m/s^2 was flown
+BAND_RETURN_MPS2 = 1.0
+
+#: how far ahead (s, vehicle time) the fixed-wing guidance takes each vehicle's state: a guided
+#: command is flown from when it lands until the next one, at most twice a second, so on
+#: average a quarter of a second after the state it was computed from, plus the link's delay
+#: (0.1-0.2 s of vehicle time seen at the mock's 20x). The law's formation mode, e'' = -k_v e'
+#: - w^2 e (docs/algorithm.md 8.5; w^2 ~ 1.2 s^-2 in the final zigzag), crosses over at ~1.3
+#: rad/s with ~48 degrees of phase margin, and 0.45 s of delay takes 35 of them: the paper
+#: mission's final formation then never settles. Computed on the state 0.5 s on, the command
+#: is the one due when it is flown (docs/algorithm-extensions.md section 12).
+COMMAND_LEAD_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -123,39 +140,51 @@ def fixed_wing_command(
 
     ``positions``, ``velocities`` ``(n, 2)``: the vehicles now; ``accelerations`` ``(n, 2)``: the
     law's command u (docs/algorithm.md section 8); ``altitude_m`` ``(n,)``: the altitude each is
-    to hold. The law's velocity is carried over the look-ahead time T, v_lead = v + u T: the
-    airspeed is |v_lead| clipped to the speed band, the course that of v_lead, turned from the
-    vehicle's own course by at most what the bank limit allows over T (a_max / V per second).
-    The turn is flown at the law's own lateral acceleration |u x v|/|v| (at least
-    :data:`LATERAL_FLOOR_MPS2`, at most a_max) and the speed changed at its along-track one
-    (at least :data:`SPEED_RATE_FLOOR_MPS2`), so the autopilot flies the law's turn, not a
-    snap to the new course. A vehicle with (nearly) no velocity takes u's direction (or keeps
-    a course of 0 without one). The target is max(V T, 2 R) ahead on the course: never inside
-    the turning circles of a vehicle heading elsewhere, so it is reached without circling it.
+    to hold. u is split along the vehicle's track (a = u . v/|v|) and across it (c, positive to
+    the right), and carried over the look-ahead time T: the airspeed is V + a T clipped to the
+    speed band, and the course leads the vehicle's own by atan(c T / that airspeed), at most
+    what the bank limit allows over T (a_max / V per second). So a turn asks for no speed (the
+    point mass of ``simulate`` turns at c / V and keeps |v + u dt| = V + a dt to first order),
+    and a braking demand below the floor is dropped as ``simulate``'s speed clamp drops it,
+    never turned into a reversal of course. The turn is flown at the law's own lateral
+    acceleration |c| (at least :data:`LATERAL_FLOOR_MPS2`, at most a_max) and the speed changed
+    at |a| (at least :data:`SPEED_RATE_FLOOR_MPS2`; :data:`BAND_RETURN_MPS2` for a vehicle
+    outside the band), so the autopilot flies the law's turn, not a snap to the new course. A
+    vehicle with (nearly) no velocity takes u's direction (or keeps a course of 0 without one)
+    and the airspeed |u T| in the band. The target is max(V T, 2 R)
+    ahead on the course: never inside the turning circles of a vehicle heading elsewhere, so
+    it is reached without circling it.
     """
     pos = np.asarray(positions, dtype=np.float64)
     vel = np.asarray(velocities, dtype=np.float64)
     u = np.asarray(accelerations, dtype=np.float64)
     alt = np.asarray(altitude_m, dtype=np.float64)
     horizon = limits.lookahead_s
-    lead = vel + u * horizon
-    speed_now = np.hypot(vel[:, 0], vel[:, 1])
-    speed_lead = np.hypot(lead[:, 0], lead[:, 1])
-    airspeed = np.clip(speed_lead, limits.v_min_mps, limits.v_max_mps)
     a_max = limits.max_lateral_mps2
+    speed_now = np.hypot(vel[:, 0], vel[:, 1])
     moving = speed_now > STILL_MPS
-    own = course_deg(vel)
-    wanted = np.where(speed_lead > STILL_MPS, course_deg(lead), own)
-    reach = np.degrees(a_max / airspeed * horizon)  # the turn reachable within T
-    turn = np.clip(angle_diff_deg(wanted, own), -reach, reach)
-    course = np.where(moving, wrap360(own + turn), wanted)
-    # the law's acceleration across and along the vehicle's track
+    # the law's acceleration along the vehicle's track and across it (positive to the right)
     safe = np.where(moving, speed_now, 1.0)[:, None]
     along_unit = np.where(moving[:, None], vel / safe, 0.0)
     along = np.sum(u * along_unit, axis=1)
-    across = np.abs(along_unit[:, 0] * u[:, 1] - along_unit[:, 1] * u[:, 0])
-    lateral = np.clip(across, LATERAL_FLOOR_MPS2, a_max)
+    across = along_unit[:, 0] * u[:, 1] - along_unit[:, 1] * u[:, 0]
+    still_lead = u * horizon  # a vehicle with no track yet: the law's direction
+    still_speed = np.hypot(still_lead[:, 0], still_lead[:, 1])
+    airspeed = np.clip(
+        np.where(moving, speed_now + along * horizon, still_speed),
+        limits.v_min_mps,
+        limits.v_max_mps,
+    )
+    own = course_deg(vel)
+    reach = np.degrees(a_max / airspeed * horizon)  # the turn reachable within T
+    lead = np.degrees(np.arctan2(across * horizon, airspeed))
+    turn = np.clip(lead, -reach, reach)
+    still = still_speed > STILL_MPS
+    course = np.where(moving, wrap360(own + turn), np.where(still, course_deg(still_lead), own))
+    lateral = np.clip(np.abs(across), LATERAL_FLOOR_MPS2, a_max)
     speed_rate = np.maximum(np.abs(along), SPEED_RATE_FLOOR_MPS2)
+    outside = (speed_now < limits.v_min_mps) | (speed_now > limits.v_max_mps)
+    speed_rate = np.where(outside, np.maximum(speed_rate, BAND_RETURN_MPS2), speed_rate)
     rad = np.radians(course)
     radius = limits.min_turn_radius_m(airspeed)
     ahead = np.maximum(airspeed * horizon, 2.0 * radius)[:, None]
@@ -169,6 +198,19 @@ def fixed_wing_command(
         turn_radius_m=radius,
         target_m=target,
     )
+
+
+def lead_state(
+    positions: npt.ArrayLike, velocities: npt.ArrayLike, accelerations: npt.ArrayLike, lead_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """Each vehicle's ``(n, 2)`` position and velocity ``lead_s`` seconds on, flying the law's
+    acceleration ``accelerations`` ``(n, 2)`` meanwhile: p + v T + u T^2 / 2, v + u T. What the
+    fixed-wing guidance computes the law on (:data:`COMMAND_LEAD_S`); pure arithmetic, no
+    speed band (the law's own clamp applies to what it is computed from)."""
+    p = np.asarray(positions, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    u = np.asarray(accelerations, dtype=np.float64)
+    return p + v * lead_s + 0.5 * u * lead_s**2, v + u * lead_s
 
 
 def due(
@@ -195,6 +237,8 @@ def due(
 
 
 __all__ = [
+    "BAND_RETURN_MPS2",
+    "COMMAND_LEAD_S",
     "GRAVITY",
     "LATERAL_FLOOR_MPS2",
     "SPEED_RATE_FLOOR_MPS2",
@@ -204,5 +248,6 @@ __all__ = [
     "course_deg",
     "due",
     "fixed_wing_command",
+    "lead_state",
     "wrap360",
 ]

@@ -40,7 +40,7 @@ from gcs_alliance.link.messages import TYPE_MASK_VELOCITY_ACCELERATION
 from gcs_alliance.link.network import Network
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.mission.plan import control_gains, fixed_wing_limits, mission_plan, speed_floor
-from gcs_alliance.orchestrator.fixed_wing import FixedWingRows
+from gcs_alliance.orchestrator.fixed_wing import FixedWingRows, Refresh
 from gcs_alliance.orchestrator.lifecycle import Lives
 from gcs_alliance.orchestrator.options import (
     REFRESH_GAP_PERIODS,
@@ -529,6 +529,11 @@ class ControlLoop:
                 snap,
             )  # fmt: skip
 
+    def _refresh_on(self, tick: Tick) -> Refresh:
+        """``tick``'s control law on another snapshot, for some rows (the fixed-wing lead)."""
+        plan, gains, dt, v_min = self.plan, self.gains, self.dt, self.v_min
+        return lambda snap, rows: control_refresh(plan, gains, tick, snap, dt, v_min, rows=rows)
+
     def _send(
         self,
         tick: Tick,
@@ -557,7 +562,9 @@ class ControlLoop:
         self._sent_at[send] = t
         if self.fw.out is not None:
             fw = self.fw.mask[send]
-            self.stats.setpoints_offered += self.fw.send(tick, t, send[fw], down, snap)
+            self.stats.setpoints_offered += self.fw.send(
+                tick, t, send[fw], down, snap, self._refresh_on(tick)
+            )
             send = send[~fw]
             if not send.size:
                 return

@@ -1,16 +1,21 @@
 """The control loop's fixed-wing vehicles (issue 15): those whose HEARTBEAT says fixed wing get,
 instead of velocity setpoints, the law's acceleration over the look-ahead as course, airspeed,
-altitude, rates and target (core/fixedwing.py), sent as each autopilot takes them: ArduPlane's
-GUIDED_CHANGE_* commands, PX4's look-ahead position setpoints (link/fixed_wing.py). Split out of
-``control_loop.py``."""
+altitude, rates and target (core/fixedwing.py), computed on the fleet as it will be when the
+command is flown, and sent as each autopilot takes them: ArduPlane's GUIDED_CHANGE_* commands,
+PX4's look-ahead position setpoints (link/fixed_wing.py). Split out of ``control_loop.py``."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from gcs_alliance.core.fixedwing import FixedWingLimits, fixed_wing_command
+from gcs_alliance.core.fixedwing import (
+    COMMAND_LEAD_S,
+    FixedWingLimits,
+    fixed_wing_command,
+    lead_state,
+)
 from gcs_alliance.core.phases import FleetSnapshot
 from gcs_alliance.core.tick import Tick
 from gcs_alliance.errors import FleetError
@@ -19,6 +24,9 @@ from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.fixed_wing import FixedWingOutput
 from gcs_alliance.link.network import Network
 from gcs_alliance.orchestrator.preflight import MAV_AUTOPILOT_PX4
+
+#: ``tick``'s control law on another snapshot for some rows (``core/tick.py: control_refresh``)
+Refresh = Callable[[FleetSnapshot, np.ndarray], Tick]
 
 
 class FixedWingRows:
@@ -38,16 +46,27 @@ class FixedWingRows:
             self.out = FixedWingOutput(net, list(keys), limits.max_lateral_mps2)
 
     def send(
-        self, tick: Tick, t: float, rows: np.ndarray, down: np.ndarray, snap: FleetSnapshot
+        self,
+        tick: Tick,
+        t: float,
+        rows: np.ndarray,
+        down: np.ndarray,
+        snap: FleetSnapshot,
+        refresh: Refresh,
     ) -> int:
-        """Commands to the fixed-wing ``rows`` at mission time ``t``; returns how many rows."""
+        """Commands to the fixed-wing ``rows`` at mission time ``t``; returns how many rows.
+
+        The law is computed again (``refresh(snapshot, rows)``: ``tick``'s decision on another
+        snapshot) on the fleet as it will be :data:`COMMAND_LEAD_S` on, when the command is
+        flown (``core/fixedwing.py: lead_state``), and the command made from that state."""
         if not rows.size or self.out is None or self._limits is None:
             return 0
         g = tick.decision.guidance
+        pos, vel = lead_state(snap.positions, snap.velocities, tick.accelerations, COMMAND_LEAD_S)
+        ahead = refresh(FleetSnapshot(t + COMMAND_LEAD_S, snap.sysids, pos, vel, snap.alive), rows)
         command = fixed_wing_command(
-            snap.positions[rows], snap.velocities[rows], tick.accelerations[rows],
-            g.altitude_m[rows], self._limits,
-        )  # fmt: skip
+            pos[rows], vel[rows], ahead.accelerations[rows], g.altitude_m[rows], self._limits
+        )
         px4 = self._px4[rows]
         if (~px4).any():
             self.out.send_ardupilot(rows[~px4], t, command.rows(~px4))

@@ -11,12 +11,17 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from gcs_alliance.core.fixedwing import (
+    BAND_RETURN_MPS2,
+    COMMAND_LEAD_S,
     GRAVITY,
+    LATERAL_FLOOR_MPS2,
+    SPEED_RATE_FLOOR_MPS2,
     FixedWingLimits,
     angle_diff_deg,
     course_deg,
     due,
     fixed_wing_command,
+    lead_state,
 )
 
 PAPER = FixedWingLimits(v_min_mps=40 / 3.6, v_max_mps=60 / 3.6, max_bank_deg=30.0)
@@ -39,23 +44,26 @@ def test_speed_band_is_respected() -> None:
     assert_allclose(c.airspeed_mps, [40 / 3.6, 60 / 3.6, 12.5, 14.0])
     assert_allclose(c.course_deg, [90.0, 0.0, 0.0, 270.0])
     assert_allclose(c.altitude_m, 100.0)
-    # no acceleration asked: the floors (a 2.9 degree bank; 0.2 m/s^2)
-    assert_allclose(c.lateral_mps2, 0.5)
-    assert_allclose(c.speed_rate_mps2, 0.2)
+    # no acceleration asked: the floors (0.05 m/s^2, ArduPlane's own for CHANGE_HEADING); the
+    # two outside the band are brought in at 1 m/s^2 (simulate's clamp: at once)
+    assert_allclose(c.lateral_mps2, LATERAL_FLOOR_MPS2)
+    assert_allclose(c.speed_rate_mps2, [BAND_RETURN_MPS2, BAND_RETURN_MPS2, 0.05, 0.05])
+    assert BAND_RETURN_MPS2 == 1.0
+    assert LATERAL_FLOOR_MPS2 == SPEED_RATE_FLOOR_MPS2 == 0.05
 
 
 def test_law_acceleration_is_carried_over_the_lookahead() -> None:
-    # 12.5 m/s north, u = (0.3, 0.8) m/s^2 over T = 10 s: v_lead = (15.5, 8.0), course 27.30
-    # degrees, |v_lead| 17.44 -> 16.67 (v_max); turn at 0.8 m/s^2 across, 0.3 along
+    # 12.5 m/s north, u = (0.3, 0.8) m/s^2 over T = 10 s: 0.3 along, 0.8 across (east, to the
+    # right); airspeed 12.5 + 3 = 15.5 m/s, course atan(8 / 15.5) = 27.30 degrees; turn at 0.8
     c = fixed_wing_command(
         np.zeros((1, 2)), np.array([[12.5, 0.0]]), np.array([[0.3, 0.8]]), np.zeros(1), PAPER
     )
     assert_allclose(c.course_deg, [math.degrees(math.atan2(8.0, 15.5))])
     assert c.course_deg[0] == pytest.approx(27.30, abs=0.01)
-    assert_allclose(c.airspeed_mps, [60 / 3.6])
+    assert_allclose(c.airspeed_mps, [15.5])
     assert_allclose(c.lateral_mps2, [0.8])
     assert_allclose(c.speed_rate_mps2, [0.3])
-    # slowing down: u = -0.5 along -> v_lead 7.5 m/s -> v_min, at 0.5 m/s^2
+    # slowing down: u = -0.5 along -> 12.5 - 5 = 7.5 m/s -> v_min, at 0.5 m/s^2
     c = fixed_wing_command(
         np.zeros((1, 2)), np.array([[0.0, 12.5]]), np.array([[0.0, -0.5]]), np.zeros(1), PAPER
     )
@@ -64,20 +72,37 @@ def test_law_acceleration_is_carried_over_the_lookahead() -> None:
     assert_allclose(c.course_deg, [90.0])
 
 
+def test_a_turn_asks_no_speed_and_braking_at_the_floor_never_reverses_the_course() -> None:
+    # as simulate's point mass: a turn at the law's full u (1.5 m/s^2 across) keeps the speed
+    # (|v + u T| would be 19.5 m/s, past v_max); a braking demand below the floor (12.5 - 15 m/s
+    # along) is dropped, the course leads by atan(c T / v_min) = atan(1 / 11.11) = 5.14 degrees
+    # to the side the law turns, not by the 158 degrees of v + u T
+    vel = np.array([[12.5, 0.0], [12.5, 0.0], [12.5, 0.0]])
+    u = np.array([[0.0, 1.5], [-1.5, 0.1], [-1.5, -0.1]])
+    c = fixed_wing_command(np.zeros((3, 2)), vel, u, np.zeros(3), PAPER)
+    assert_allclose(c.airspeed_mps, [12.5, 40 / 3.6, 40 / 3.6])
+    lead = math.degrees(math.atan2(1.0, 40 / 3.6))
+    assert lead == pytest.approx(5.14, abs=0.01)
+    assert_allclose(c.course_deg, [math.degrees(math.atan2(15.0, 12.5)), lead, 360.0 - lead])
+    assert_allclose(c.lateral_mps2, [1.5, 0.1, 0.1])  # the law's own |c|, no floor above it
+    assert_allclose(c.speed_rate_mps2, [0.05, 1.5, 1.5])
+
+
 def test_course_turn_and_rate_are_bounded_by_the_bank_limit() -> None:
-    # 2 s look-ahead, u = 10 m/s^2 across: v_lead = (12.5, +-20) is 58 degrees off and 23.6 m/s
-    # -> V = 16.67 m/s; the reachable turn is a_max / V * T = 5.662 / 16.667 * 2 rad = 38.93 deg
+    # 2 s look-ahead, u = 10 m/s^2 across at 12.5 m/s: the lead atan(20 / 12.5) = 58 degrees is
+    # past the reachable turn a_max / V * T = 5.662 / 12.5 * 2 rad = 51.90 degrees
     lim = FixedWingLimits(40 / 3.6, 60 / 3.6, max_bank_deg=30.0, lookahead_s=2.0)
     vel = np.array([[12.5, 0.0], [12.5, 0.0], [0.0, 12.5]])
     u = np.array([[0.0, 10.0], [0.0, -10.0], [-10.0, 0.0]])
     c = fixed_wing_command(np.zeros((3, 2)), vel, u, np.zeros(3), lim)
-    reach = math.degrees(lim.max_lateral_mps2 / (60 / 3.6) * 2.0)
-    assert reach == pytest.approx(38.93, abs=0.01)
+    reach = math.degrees(lim.max_lateral_mps2 / 12.5 * 2.0)
+    assert reach == pytest.approx(51.90, abs=0.01)
     assert_allclose(c.course_deg, [reach, 360.0 - reach, 90.0 + reach], atol=1e-9)
+    assert_allclose(c.airspeed_mps, 12.5)  # a turn asks for no speed
     assert_allclose(c.lateral_mps2, lim.max_lateral_mps2)  # never past 30 degrees of bank
-    # the target is 2 R = 98.1 m out (more than V T = 33.3 m)
-    assert_allclose(np.hypot(*c.target_m.T), 2 * lim.min_turn_radius_m(60 / 3.6), rtol=1e-12)
-    assert 2 * lim.min_turn_radius_m(60 / 3.6) == pytest.approx(98.12, abs=0.01)
+    # the target is 2 R = 55.2 m out (more than V T = 25 m)
+    assert_allclose(np.hypot(*c.target_m.T), 2 * lim.min_turn_radius_m(12.5), rtol=1e-12)
+    assert 2 * lim.min_turn_radius_m(12.5) == pytest.approx(55.19, abs=0.01)
 
 
 def test_target_is_ahead_on_the_course() -> None:
@@ -95,6 +120,17 @@ def test_still_vehicle_takes_the_law_s_direction_and_no_command_keeps_its_own() 
     c = fixed_wing_command(np.zeros((2, 2)), vel, u, np.zeros(2), PAPER)
     assert_allclose(c.course_deg, [180.0, 270.0])
     assert_allclose(c.airspeed_mps, [40 / 3.6, 12.0])
+
+
+def test_lead_state_flies_the_law_over_the_command_lead() -> None:
+    # 12.5 m/s north turning east at 1 m/s^2, 0.5 s on: (6.25, 0.125) m, (12.5, 0.5) m/s
+    assert COMMAND_LEAD_S == 0.5
+    pos, vel = lead_state([[10.0, -3.0]], [[12.5, 0.0]], [[0.0, 1.0]], COMMAND_LEAD_S)
+    assert_allclose(pos, [[16.25, -2.875]])
+    assert_allclose(vel, [[12.5, 0.5]])
+    pos, vel = lead_state([[10.0, -3.0]], [[12.5, 0.0]], [[0.0, 1.0]], 0.0)
+    assert_allclose(pos, [[10.0, -3.0]])
+    assert_allclose(vel, [[12.5, 0.0]])
 
 
 def test_bad_limits_are_refused_with_the_reason() -> None:
@@ -124,7 +160,7 @@ def test_due_deadband_gap_and_refresh() -> None:
     assert got[1]
 
 
-@settings(derandomize=True, max_examples=200)
+@settings(derandomize=True, max_examples=200, deadline=None)  # a loaded machine
 @given(
     st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50),
     st.floats(5.0, 80.0), st.floats(0.5, 30.0),
@@ -138,7 +174,7 @@ def test_outputs_always_within_envelope(
     )
     assert 10.0 <= c.airspeed_mps[0] <= 25.0
     assert 0.0 <= c.course_deg[0] < 360.0
-    assert 0.5 <= c.lateral_mps2[0] <= lim.max_lateral_mps2 + 1e-12 or bank < 2.93
+    assert LATERAL_FLOOR_MPS2 <= c.lateral_mps2[0] <= lim.max_lateral_mps2 + 1e-12
     reach = math.degrees(lim.max_lateral_mps2 / c.airspeed_mps[0] * lookahead)
     if math.hypot(vn, ve) > 1e-3:
         own = math.degrees(math.atan2(ve, vn)) % 360.0

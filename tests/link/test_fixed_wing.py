@@ -64,7 +64,7 @@ async def test_ardupilot_commands_on_change_beyond_deadband_and_refresh() -> Non
         by = {c: m for c, m in got}
         assert by[H].get_type() == "COMMAND_LONG"
         assert (by[H].param1, by[H].param2) == (0.0, pytest.approx(45.0, abs=1e-4))
-        assert by[H].param3 == pytest.approx(0.5 / 0.7)  # the floor, over ArduPlane's response
+        assert by[H].param3 == pytest.approx(0.05 / 0.7)  # the floor, over ArduPlane's response
         assert (by[S].param1, by[S].param2) == (0.0, pytest.approx(13.0, abs=1e-5))
         assert by[A].get_type() == "COMMAND_INT"
         assert by[A].frame == mavlink.MAV_FRAME_GLOBAL
