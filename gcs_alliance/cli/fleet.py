@@ -9,7 +9,10 @@ state its heartbeat shows afterwards.
 
 - ``hold``: what a run's hold is (``fleet/modes.py``): ArduPilot GUIDED plus a position target
   where the vehicle is, PX4 AUTO.LOITER.
-- ``rtl``: the autopilot's RTL mode; ``land``: MAV_CMD_NAV_LAND where the vehicle is.
+- ``rtl``: the autopilot's RTL mode; ``land``: MAV_CMD_NAV_LAND where the vehicle is, but for a
+  fixed wing (HEARTBEAT type 1), which takes no NAV_LAND command and lands only through a
+  landing mission, its mode for the "land" role (``fleet/modes.py``): ArduPlane RTL (it climbs
+  to its RTL altitude and circles home), PX4 LAND, as a run's abort does.
 - ``arm`` / ``disarm``: MAV_CMD_COMPONENT_ARM_DISARM; a flying vehicle refuses a disarm unless
   ``--force`` (which stops its motors: it falls).
 - ``mode NAME``: MAV_CMD_DO_SET_MODE with the autopilot's numbers for NAME.
@@ -38,6 +41,7 @@ from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, CommandError, UsageError
 from gcs_alliance.fleet.modes import (
     ARDUCOPTER_MODES,
     ARDUPLANE_MODES,
+    MAV_TYPE_FIXED_WING,
     NEEDS_PILOT,
     PX4_MODES,
     ModeRole,
@@ -59,7 +63,8 @@ ACCEPTED = "MAV_RESULT_ACCEPTED"
 
 ACTIONS: dict[str, str] = {
     "hold": "hold every vehicle where it is (ArduPilot GUIDED + position target, PX4 AUTO.LOITER)",
-    "land": "land every vehicle where it is (MAV_CMD_NAV_LAND)",
+    "land": "land every vehicle where it is (MAV_CMD_NAV_LAND; a fixed wing, which lands only "
+    "through a landing mission: ArduPlane RTL, PX4 LAND)",
     "rtl": "return every vehicle to launch (the autopilot's RTL mode)",
     "arm": "arm every vehicle (MAV_CMD_COMPONENT_ARM_DISARM)",
     "disarm": "disarm every vehicle (refused in flight unless --force)",
@@ -196,6 +201,9 @@ def _action(
     if what == "land":
 
         async def land(v: Vehicle) -> str:
+            if v.mav_type == MAV_TYPE_FIXED_WING:  # no NAV_LAND: a plane lands by a mission
+                mode = await cmds.enter_role(v.key, "land")
+                return f"MAV_CMD_DO_SET_MODE {mode} (fixed wing: lands only by a mission)"
             await cmds.land(v.key)
             return "MAV_CMD_NAV_LAND"
 

@@ -23,6 +23,7 @@ from gcs_alliance.link import Network, NetworkConfig
 from gcs_alliance.link import messages as msgs
 from gcs_alliance.orchestrator.preflight import preflight
 from sitl_mock import Swarm, SwarmConfig
+from sitl_mock.config import VehicleInit
 from tests.link.fake_vehicle import FakeVehicle
 
 pytestmark = [pytest.mark.network]
@@ -131,6 +132,39 @@ async def test_fleet_land_lands_and_disarms_every_vehicle() -> None:
         drift = np.linalg.norm(st.positions[:, :2] - before[:, :2], axis=1)
         assert drift.max() < 2.0, f"landed {drift.max():.1f} m from where it was"
         assert took < 40.0  # from 20 m
+
+
+async def test_fleet_land_of_an_arduplane_is_rtl_never_nav_land() -> None:
+    """A plane takes no NAV_LAND: it lands only through a landing mission. ``fleet land`` puts
+    the mock's ArduPlane (taken off in TAKEOFF mode, circling at 50 m) in RTL instead, and says
+    so; it climbs to its RTL altitude (100 m) and circles home, still flying."""
+    cfg = SwarmConfig(
+        vehicles=[VehicleInit(1, kind="fixed_wing")], speedup=SPEEDUP, fixed_wing="plane"
+    )
+    async with asyncio.timeout(WALL_S), Swarm(cfg) as swarm:
+        async with Network(NetworkConfig(request_telemetry=True)) as net:
+            await net.add_link(urls(swarm)[0])
+            (v,) = await net.wait_vehicles(list(swarm.keys), timeout=30.0)
+            await until(swarm, lambda s: s.vehicle(1).ready, 30.0, "not ready to arm")
+            await net.commands.set_mode(v.key, "TAKEOFF")
+            await net.commands.arm(v.key, arm=True)
+            await until(swarm, lambda s: -s.true_state().positions[0, 2] >= 45.0, 60.0, "not up")
+        code, out = await fleet("land", *urls(swarm))
+        assert code == 0, out
+        (row,) = rows(out)
+        assert "MAV_CMD_DO_SET_MODE RTL" in row and "MAV_RESULT_ACCEPTED" in row, out
+        assert "NAV_LAND" not in out
+        assert swarm.true_state().modes == ("RTL",)
+
+        def circling_home_at_rtl_altitude(s: Swarm) -> bool:
+            st = s.true_state()
+            return bool(
+                abs(-st.positions[0, 2] - 100.0) < 2.0 and np.hypot(*st.positions[0, :2]) < 200.0
+            )
+
+        await until(swarm, circling_home_at_rtl_altitude, 120.0, "not circling home at 100 m")
+        st = swarm.true_state()
+        assert st.armed[0] and st.airborne[0] and speeds(swarm)[0] > 9.0, st
 
 
 async def test_fleet_rtl_flies_every_vehicle_home() -> None:
