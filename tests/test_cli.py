@@ -99,3 +99,13 @@ def test_run_without_any_url_is_bad_input(capsys: pytest.CaptureFixture[str]) ->
     mission = Path(__file__).parent / "missionproto" / "small_mission.yaml"
     assert cli.main(["run", "--mission", str(mission)]) == 2
     assert "no connection URL" in capsys.readouterr().err
+
+
+def test_demo_flies_the_paper_mission_as_arduplane_by_default() -> None:
+    """``make demo`` (no arguments): the paper's fixed-wing UAVs as the mock's ArduPlane; its
+    flight over UDP is tests/e2e/test_fixed_wing_over_udp.py (``fly_on_mock``, ``plane``)."""
+    parser = cli.build_parser("demo")
+    args = parser.parse_args(["demo"])
+    assert (args.fixed_wing, args.autopilot) == ("plane", "ardupilot")
+    assert args.mission.name == "paper_drones2022.yaml"
+    assert parser.parse_args(["demo", "--fixed-wing", "copter"]).fixed_wing == "copter"

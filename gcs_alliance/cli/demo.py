@@ -24,8 +24,9 @@ PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Start a mock swarm (sitl_mock) for the paper's mission, faster than real time, and fly "
-        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles; show "
-        "live progress and print where the run directory and the figures are."
+        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles (the "
+        "paper's fixed-wing UAVs as ArduPlane, unless --fixed-wing copter); show live progress "
+        "and print where the run directory and the figures are."
     )
     parser.add_argument(
         "--mission",
@@ -46,11 +47,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fixed-wing",
         choices=("plane", "copter"),
-        default="copter",
+        default="plane",
         help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
-        "PX4 fixed wing), flown with course, airspeed and altitude commands (the paper "
-        "mission's final formation does not settle on it yet: docs/ground-station.md); "
-        "'copter' as a multirotor flown with velocity setpoints (copter)",
+        "PX4 fixed wing with --autopilot px4), taken off in TAKEOFF mode and flown with "
+        "course, airspeed and altitude commands; 'copter' as a multirotor flown with velocity "
+        "setpoints (plane)",
     )
     add_flight_arguments(parser)
 
