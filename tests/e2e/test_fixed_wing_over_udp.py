@@ -75,16 +75,15 @@ def test_paper_mission_as_arduplane_meets_simulates_numbers(plane_flight: Any) -
     assert speed[settled].max() <= p.v_max_mps + 0.5, speed[settled].max()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 15: on the mock's ArduPlane the final zigzag does not settle within 2 m in "
-    "600 s (error 30-80 m after the regroup; the in-process model of the same commands settles, "
-    "tests/sim/test_fixed_wing_closed_loop.py); the guidance needs work for formation keeping",
-)
 def test_paper_mission_as_arduplane_completes(plane_flight: Any) -> None:
+    """The final zigzag settles (2 m for 60 s) about when simulate's does (776 s): before the
+    fixed-wing guidance's command lead it wove at 30-80 m for the 600 s allowed
+    (docs/algorithm-extensions.md section 12.1)."""
     s = plane_flight.summary
     assert plane_flight.completed and s["mission_completed"], s.get("failure")
     assert s["final_formation_error_m"] < 2.0
+    reference = list(fly(paper()))[-1].snap.time
+    assert s["mission_time_s"] <= 1.15 * reference, (s["mission_time_s"], reference)
 
 
 def test_arduplane_gets_guided_commands_never_a_velocity_setpoint(plane_flight: Any) -> None:
