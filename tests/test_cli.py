@@ -104,8 +104,15 @@ def test_run_without_any_url_is_bad_input(capsys: pytest.CaptureFixture[str]) ->
 def test_demo_flies_the_paper_mission_as_arduplane_by_default() -> None:
     """``make demo`` (no arguments): the paper's fixed-wing UAVs as the mock's ArduPlane; its
     flight over UDP is tests/e2e/test_fixed_wing_over_udp.py (``fly_on_mock``, ``plane``)."""
+    from gcs_alliance.cli.demo import fixed_wing_personality
+
     parser = cli.build_parser("demo")
     args = parser.parse_args(["demo"])
-    assert (args.fixed_wing, args.autopilot) == ("plane", "ardupilot")
+    assert (fixed_wing_personality(args), args.autopilot) == ("plane", "ardupilot")
     assert args.mission.name == "paper_drones2022.yaml"
-    assert parser.parse_args(["demo", "--fixed-wing", "copter"]).fixed_wing == "copter"
+    copter = parser.parse_args(["demo", "--fixed-wing", "copter"])
+    assert fixed_wing_personality(copter) == "copter"
+    # PX4's fixed-wing personality does not complete the paper mission yet: copters unless asked
+    assert fixed_wing_personality(parser.parse_args(["demo", "--autopilot", "px4"])) == "copter"
+    px4_plane = parser.parse_args(["demo", "--autopilot", "px4", "--fixed-wing", "plane"])
+    assert fixed_wing_personality(px4_plane) == "plane"

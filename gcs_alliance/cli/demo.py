@@ -47,11 +47,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fixed-wing",
         choices=("plane", "copter"),
-        default="plane",
+        default=None,
         help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
         "PX4 fixed wing with --autopilot px4), taken off in TAKEOFF mode and flown with "
         "course, airspeed and altitude commands; 'copter' as a multirotor flown with velocity "
-        "setpoints (plane)",
+        "setpoints (default: plane on ardupilot; copter on px4, whose fixed-wing personality "
+        "does not complete the paper mission yet)",
     )
     add_flight_arguments(parser)
 
@@ -120,6 +121,15 @@ async def fly_on_mock(
     return result, swarm
 
 
+def fixed_wing_personality(args: argparse.Namespace) -> str:
+    """``--fixed-wing``, or its default for ``--autopilot``: ArduPlane for ArduPilot; PX4's
+    fixed-wing personality does not complete the paper mission yet (it timed out at 2000 s,
+    one alliance never reaching the regroup), so PX4 flies copters unless asked."""
+    if args.fixed_wing is not None:
+        return str(args.fixed_wing)
+    return "plane" if args.autopilot == "ardupilot" else "copter"
+
+
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
@@ -132,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
-                fixed_wing=args.fixed_wing,
+                fixed_wing=fixed_wing_personality(args),
                 options=options,
                 say=display.say,
                 on_event=on_event,
