@@ -126,3 +126,20 @@ def test_a_command_started_with_sigint_ignored_takes_it_back() -> None:
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def test_demo_flies_the_paper_mission_as_arduplane_by_default() -> None:
+    """``make demo`` (no arguments): the paper's fixed-wing UAVs as the mock's ArduPlane; its
+    flight over UDP is tests/e2e/test_fixed_wing_over_udp.py (``fly_on_mock``, ``plane``)."""
+    from gcs_alliance.cli.demo import fixed_wing_personality
+
+    parser = cli.build_parser("demo")
+    args = parser.parse_args(["demo"])
+    assert (fixed_wing_personality(args), args.autopilot) == ("plane", "ardupilot")
+    assert args.mission.name == "paper_drones2022.yaml"
+    copter = parser.parse_args(["demo", "--fixed-wing", "copter"])
+    assert fixed_wing_personality(copter) == "copter"
+    # PX4's fixed-wing personality does not complete the paper mission yet: copters unless asked
+    assert fixed_wing_personality(parser.parse_args(["demo", "--autopilot", "px4"])) == "copter"
+    px4_plane = parser.parse_args(["demo", "--autopilot", "px4", "--fixed-wing", "plane"])
+    assert fixed_wing_personality(px4_plane) == "plane"

@@ -24,8 +24,9 @@ PAPER = Path(__file__).resolve().parents[2] / "configs" / "paper_drones2022.yaml
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Start a mock swarm (sitl_mock) for the paper's mission, faster than real time, and fly "
-        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles; show "
-        "live progress and print where the run directory and the figures are."
+        "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles (the "
+        "paper's fixed-wing UAVs as ArduPlane, unless --fixed-wing copter); show live progress "
+        "and print where the run directory and the figures are."
     )
     parser.add_argument(
         "--mission",
@@ -46,11 +47,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fixed-wing",
         choices=("plane", "copter"),
-        default="copter",
+        default=None,
         help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
-        "PX4 fixed wing), flown with course, airspeed and altitude commands (the paper "
-        "mission's final formation does not settle on it yet: docs/ground-station.md); "
-        "'copter' as a multirotor flown with velocity setpoints (copter)",
+        "PX4 fixed wing with --autopilot px4), taken off in TAKEOFF mode and flown with "
+        "course, airspeed and altitude commands; 'copter' as a multirotor flown with velocity "
+        "setpoints (default: plane on ardupilot; copter on px4, whose fixed-wing personality "
+        "does not complete the paper mission yet)",
     )
     add_flight_arguments(parser)
 
@@ -119,6 +121,15 @@ async def fly_on_mock(
     return result, swarm
 
 
+def fixed_wing_personality(args: argparse.Namespace) -> str:
+    """``--fixed-wing``, or its default for ``--autopilot``: ArduPlane for ArduPilot; PX4's
+    fixed-wing personality does not complete the paper mission yet (it timed out at 2000 s,
+    one alliance never reaching the regroup), so PX4 flies copters unless asked."""
+    if args.fixed_wing is not None:
+        return str(args.fixed_wing)
+    return "plane" if args.autopilot == "ardupilot" else "copter"
+
+
 def main(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     out = args.out or default_run_dir(mission.name)
@@ -131,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
                 out,
                 speedup=args.speedup,
                 autopilot=args.autopilot,
-                fixed_wing=args.fixed_wing,
+                fixed_wing=fixed_wing_personality(args),
                 options=options,
                 say=display.say,
                 on_event=on_event,
