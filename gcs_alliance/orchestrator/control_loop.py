@@ -458,10 +458,8 @@ class ControlLoop:
                 tg.create_task(self.net.commands.set_mode(self.keys[i], "OFFBOARD"))
 
     def _rebase_rebooted(self, base: np.ndarray, arrays: FleetArrays) -> None:
-        """A vehicle whose clock guard saw a reboot gets a new clock base
-        (:func:`~gcs_alliance.orchestrator.reboots.rebase_rebooted`) and its served and sent
-        times are forgotten; the event is logged. What the vehicle's life cycle makes of a
-        reboot is the life cycle's."""
+        """A rebooted vehicle: a new clock base (``reboots.rebase_rebooted``), its served and
+        sent times forgotten, the event logged (its life cycle is the life cycle's)."""
         rebooted, now_t = rebase_rebooted(
             self._guards, self._reboots, base, arrays, self.net.now(), self._last_tick_t
         )
