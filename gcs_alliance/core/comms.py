@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gcs_alliance.core.control import ControlGains, Guidance, accelerations
 from gcs_alliance.core.dynamics import FloatArray
-from gcs_alliance.core.kernels import _jit
+from gcs_alliance.core.jit import jit as _jit
 
 IntArray = NDArray[np.intp]
 

@@ -278,14 +278,15 @@ def accelerations(
 
     ``obstacles``: the no-fly zones; their repulsion and the turning-circle guard
     (:func:`obstacle_terms_reference`, docs/obstacles.md) then act on every controlled
-    vehicle after the law above, in a second compiled pass (``kernels.obstacle_step``).
+    vehicle after the law above, in a second compiled pass (``obstacle_kernels.obstacle_step``).
     """
     n = positions.shape[0]
     if n == 0:
         return np.zeros((0, 2))
     if pairs is None:
         pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
-    from gcs_alliance.core import kernels  # numba: imported on first use, not by every command
+    # numba: imported on first use, not by every command
+    from gcs_alliance.core import kernels, obstacle_kernels
 
     # A writable copy: a read-only view (what broadcast_to gives) is another numba signature,
     # compiled again at the first tick instead of by kernels.warm_up.
@@ -318,7 +319,7 @@ def accelerations(
         gains.saturate_output,
     )
     if obstacles is not None and obstacles.count and gains.saturate_output:
-        out, _ = kernels.obstacle_step(
+        out, _ = obstacle_kernels.obstacle_step(
             np.ascontiguousarray(positions, dtype=np.float64),
             np.ascontiguousarray(velocities, dtype=np.float64),
             out,
