@@ -233,7 +233,7 @@ def viewed_accelerations(
     if n == 0:
         return np.zeros((0, 2))
     base, copy_of, pairs = _blocks(n)
-    leader = guidance.leader[copy_of]
+    leader = guidance.law_leader[copy_of]  # an escaping follower navigates in every view
     blocks = Guidance(
         alliance=guidance.alliance[copy_of],
         leader=np.where(leader >= 0, base + leader, -1),

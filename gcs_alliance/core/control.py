@@ -74,7 +74,10 @@ class Guidance:
     ``leader``: index (into the same arrays) of each vehicle's information leader; a leader points
     at itself. ``offsets``: the formation slot p_i in the mission frame (only differences within an
     alliance matter). ``nav_velocity``: the velocity each leader should fly (docs/algorithm.md §8,
-    navigation); ignored for followers. ``altitude_m``: the altitude to hold.
+    navigation); ignored for followers. ``altitude_m``: the altitude to hold. ``navigating``
+    (n,) bool, or empty for none: followers flying their own ``nav_velocity`` this period (a
+    follower's escape, docs/obstacles.md); the law treats them as leaders (``law_leader``)
+    while ``leader`` and ``is_leader`` keep naming the alliance's leader.
     """
 
     alliance: IntArray
@@ -82,10 +85,21 @@ class Guidance:
     offsets: FloatArray
     nav_velocity: FloatArray
     altitude_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    navigating: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def is_leader(self) -> NDArray[np.bool_]:
         out: NDArray[np.bool_] = (self.leader == np.arange(self.leader.size)) & (self.alliance >= 0)
+        return out
+
+    @property
+    def law_leader(self) -> IntArray:
+        """``leader`` as the control law reads it: a navigating follower points at itself."""
+        if not self.navigating.size or not self.navigating.any():
+            return self.leader
+        rows = np.flatnonzero(self.navigating)
+        out = self.leader.copy()
+        out[rows] = rows
         return out
 
 
@@ -120,7 +134,7 @@ def formation_terms(
     """The consensus law of eq. (20) for followers, navigation for leaders (no guard, no
     saturation). ``pairs``: (P, 2) neighbour pairs within d_commu, any alliance."""
     n = positions.shape[0]
-    alliance, leader, offsets = guidance.alliance, guidance.leader, guidance.offsets
+    alliance, leader, offsets = guidance.alliance, guidance.law_leader, guidance.offsets
     same = alliance[pairs[:, 0]] == alliance[pairs[:, 1]]
     same &= alliance[pairs[:, 0]] >= 0
     i, j = pairs[same, 0], pairs[same, 1]
@@ -152,7 +166,7 @@ def formation_terms(
     # Pinning to the leader (ours, docs/algorithm.md §8): -k_0 (x_i - x_L - (p_i - p_L)).
     u -= gains.k_0 * (positions - _rows(positions, lead_idx) - (offsets - _rows(offsets, lead_idx)))
     # Leaders navigate (docs/algorithm.md §8): a saturated velocity-tracking term; no consensus.
-    is_leader = guidance.is_leader
+    is_leader = (leader == np.arange(n)) & controlled
     if np.any(is_leader):
         nav = np.nan_to_num(guidance.nav_velocity[is_leader] - velocities[is_leader])
         u[is_leader] = saturate(gains.nav_gain * nav, gains.u_max)
@@ -296,7 +310,7 @@ def accelerations(
         np.ascontiguousarray(positions, dtype=np.float64),
         np.ascontiguousarray(velocities, dtype=np.float64),
         np.ascontiguousarray(guidance.alliance, dtype=np.intp),
-        np.ascontiguousarray(guidance.leader, dtype=np.intp),
+        np.ascontiguousarray(guidance.law_leader, dtype=np.intp),
         np.ascontiguousarray(guidance.offsets, dtype=np.float64),
         np.ascontiguousarray(guidance.nav_velocity, dtype=np.float64),
         floor,

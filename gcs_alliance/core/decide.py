@@ -3,7 +3,10 @@ guidance the control law flies (docs/algorithm.md section 8.9), from the mission
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+from numpy.typing import NDArray
 
 from gcs_alliance.core.control import Guidance
 from gcs_alliance.core.mission_state import (
@@ -48,6 +51,7 @@ def decide(
     offsets = np.zeros((n, 2))
     nav = np.full((n, 2), np.nan)
     altitude = np.full(n, plan.altitude)
+    navigating: NDArray[np.bool_] | None = None
     fixed = dict(zip(plan.sysids, plan.fixed_wing or (True,) * len(plan.sysids), strict=True))
     for k, a in enumerate(state.alliances):
         rows = [idx.row[m] for m in a.members]
@@ -58,7 +62,16 @@ def decide(
         altitude[rows] = plan.altitude + a.layer * plan.altitude_step
         goal = _goal(plan, a, fixed.get(a.leader, True))
         nav[lead_row] = nav_velocity(goal, snap.positions[lead_row], plan.cruise_speed)
+        for w in a.followers:
+            if w.escape:  # a follower's escape: it flies to its next sub-goal on its own
+                row = idx.row[w.sysid]
+                if navigating is None:
+                    navigating = np.zeros(n, dtype=bool)
+                navigating[row] = True
+                nav[row] = nav_velocity(GoTo(w.escape[0]), snap.positions[row], plan.cruise_speed)
     guidance = Guidance(alliance, leader, offsets, nav, altitude)
+    if navigating is not None:
+        guidance = replace(guidance, navigating=navigating)
     count = sum(1 for a in state.alliances if a.members)
     ids = tuple(a.id for a in state.alliances)
     return Decision(state.phase, guidance, events, count, ids)

@@ -146,6 +146,21 @@ class FleetSnapshot:
 
 
 @dataclass(frozen=True)
+class FollowerWatch:
+    """A follower farther than ``escape_accept`` from its slot (docs/obstacles.md, followers):
+    its best distance to the slot and when it was reached (restarted when its escape's
+    sub-goals are flown or planned again); the last progress before the current stall (None:
+    not stalled); the escape's sub-goals left and the clearance they were planned with."""
+
+    sysid: int
+    best: float
+    since: float
+    stalled_at: float | None = None
+    escape: tuple[tuple[float, float], ...] = ()
+    escape_clearance: float = 0.0
+
+
+@dataclass(frozen=True)
 class Alliance:
     """An alliance: its members (sysids), leader, formation slots, stage."""
 
@@ -167,6 +182,8 @@ class Alliance:
     stalled_at: float | None = None
     escape: tuple[tuple[float, float], ...] = ()
     escape_clearance: float = 0.0
+    # The followers far from their slots, watched the same way (docs/obstacles.md).
+    followers: tuple[FollowerWatch, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import numpy as np
 from gcs_alliance.core.acppa import acppa_partition
 from gcs_alliance.core.decide import decide
 from gcs_alliance.core.escape import escape_route, track_progress
+from gcs_alliance.core.follower_escape import track_followers
 from gcs_alliance.core.metrics import mean_pair_formation_error
 from gcs_alliance.core.mission_state import (
     Alliance,
@@ -507,6 +508,7 @@ def _advance_stages(
             )
         if plan.detect_stalls:
             a = track_progress(plan, a, lead_pos, t, events)
+            a = track_followers(plan, a, idx, lead_pos, t, events)
         alliances.append(a)
     new_alliances, objectives = tuple(alliances), tuple(status)
     if objectives == state.objectives and all(

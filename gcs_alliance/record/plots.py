@@ -13,6 +13,7 @@ stalls are shaded on the two time plots of ours (docs/obstacles.md).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -146,8 +147,8 @@ def _start_labels(ax: Axes, east: np.ndarray, north: np.ndarray, labels: list[st
 
 def _draw_obstacles(ax: Axes, run: RunData) -> None:
     """No-fly zones (filled) with their margins (dotted), and each ``stalled`` (a red cross,
-    with the time) and ``escaped`` event (a green triangle) where the leader was
-    (docs/obstacles.md)."""
+    with the time) and ``escaped`` event (a green triangle) where the vehicle, leader or
+    follower, was (docs/obstacles.md)."""
     for z in run.meta.get("obstacles", ()):
         if "polygon_m" in z:
             pts = [(e, n) for n, e in z["polygon_m"]]
@@ -190,12 +191,13 @@ def _draw_obstacles(ax: Axes, run: RunData) -> None:
 def _mark_stalls(ax: Axes, run: RunData, t0: float) -> None:
     """Shade each stall on a time plot, from its last progress to its escape (or the end)."""
     end = run.time[-1] - t0 if run.time.size else 0.0
-    began: dict[int, float] = {}
+    began: dict[tuple[Any, Any], float] = {}
     for e in run.events:
+        key = (e.get("alliance"), e.get("vehicle", e.get("leader")))
         if e["kind"] == "stalled":
-            began[e["alliance"]] = e["stalled_since"] - t0
-        elif e["kind"] == "escaped" and e["alliance"] in began:
-            ax.axvspan(began.pop(e["alliance"]), e["time_s"] - t0, color="tab:red", alpha=0.12)
+            began[key] = e["stalled_since"] - t0
+        elif e["kind"] == "escaped" and key in began:
+            ax.axvspan(began.pop(key), e["time_s"] - t0, color="tab:red", alpha=0.12)
     for b in began.values():
         ax.axvspan(b, end, color="tab:red", alpha=0.12)
 

@@ -100,19 +100,23 @@ def summarize(run: RunData, wall_time_s: float | None = None) -> dict[str, Any]:
 
 
 def obstacle_summary(run: RunData, end_t: float) -> dict[str, Any]:
-    """``stalls``: each stall (docs/obstacles.md) with where, since when and for how long
-    (until its ``escaped`` event, or the end of the run); ``min_obstacle_clearance_m``: the
+    """``stalls``: each stall (docs/obstacles.md), a leader's or a follower's (``vehicle``,
+    ``role``), with where, since when and for how long (until that vehicle's ``escaped``
+    event, or the end of the run); ``min_obstacle_clearance_m``: the
     smallest signed distance of any live vehicle to any no-fly zone grown by its margin over
     the recorded steps (negative: inside one)."""
     start = run.time[0] if run.time.size else 0.0
     stalls: list[dict[str, Any]] = []
-    open_by_alliance: dict[int, dict[str, Any]] = {}
+    open_by_vehicle: dict[tuple[Any, Any], dict[str, Any]] = {}
     for e in run.events:
+        key = (e.get("alliance"), e.get("vehicle", e.get("leader")))
         if e["kind"] == "stalled":
             entry = {
                 "alliance": e["alliance"],
                 "objective": e.get("objective"),
                 "leader": e["leader"],
+                "vehicle": key[1],
+                "role": e.get("role", "leader"),
                 "position_m": e["position_m"],
                 "distance_m": e["distance_m"],
                 "since_s": e["stalled_since"] - start,
@@ -122,9 +126,9 @@ def obstacle_summary(run: RunData, end_t: float) -> dict[str, Any]:
                 "obstacle": e.get("obstacle"),
             }
             stalls.append(entry)
-            open_by_alliance[e["alliance"]] = entry
-        elif e["kind"] == "escaped" and e["alliance"] in open_by_alliance:
-            entry = open_by_alliance.pop(e["alliance"])
+            open_by_vehicle[key] = entry
+        elif e["kind"] == "escaped" and key in open_by_vehicle:
+            entry = open_by_vehicle.pop(key)
             entry["escaped_at_s"] = e["time_s"] - start
             entry["escaped_position_m"] = e["position_m"]
             entry["duration_s"] = e["stalled_s"]

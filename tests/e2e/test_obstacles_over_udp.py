@@ -3,14 +3,14 @@ sitl_mock. The zone goes up as FENCE exclusion items, the leader stalls in the p
 escapes, the mission completes, and no vehicle enters the zone grown by its margin (the mock,
 with its fence check on, sees no breach).
 
-Why it is still an expected failure (strict=False): over UDP the trajectories differ from run
-to run (the loop's latency, counted in vehicle time, depends on the host's load), and in some
-runs a follower stays behind in the U's pocket when its leader escapes: its slot pulls it
-straight at the U's bottom, the guard holds it circling there, and the final formation never
-settles ("final formation did not settle within 600 s (error 5020 m)" in 1 of 8 flights on
-2026-12-17, buffers of 10, 20 and 30 m; the message of the failure reported before).
-Followers are not watched by the stall detector (docs/obstacles.md, limits); that is the fix,
-not a looser test.
+Followers are watched (docs/obstacles.md, followers): over UDP the trajectories differ from
+run to run (the loop's latency, counted in vehicle time, depends on the host's load), and in
+some runs a follower stayed behind in the U's pocket when its leader escaped, its slot
+pulling it straight at the U's bottom and the guard holding it circling there ("final
+formation did not settle within 600 s (error 5020 m)" in 1 of 8 flights on 2026-12-17,
+before followers were watched). Such a follower now stalls and flies its own sub-goals out
+of the pocket; the one flight measured with it passed (2026-12-17, 235 s of wall time at a
+load average of about 10).
 
 Load-proofing:
 
@@ -45,7 +45,6 @@ WALL_TIMEOUT_S = 900.0
 MAVLINK_BUFFER_M = 30.0
 
 
-@pytest.mark.xfail(strict=False, reason="a follower can stay trapped in the U's pocket (docstring)")
 def test_u_trap_over_udp(tmp_path: Path) -> None:
     mission = load_mission(ROOT / "configs" / "obstacles_u_trap.yaml")
     avoidance = mission.avoidance.model_copy(update={"guard_buffer_m": MAVLINK_BUFFER_M})

@@ -108,16 +108,15 @@ def test_every_mission_ends_within_its_time_bound(outcomes: list[dict[str, Any]]
 
 
 @pytest.mark.xfail(
-    reason="issue 14 acceptance not met yet: 17 to 19 of these 20 fields complete (a clean-clone "
-    "run measured 17 on 2026-12-17); the failures are followers held behind a zone by their "
-    "slot, which the stall detector (it watches leaders) does not see",
+    reason="issue 14 acceptance not met yet: 18 of these 20 fields complete with followers "
+    "watched (2026-12-17); the two failures are not analysed yet (docs/obstacles.md, limits)",
     strict=False,
 )
 def test_completes_in_95_percent_of_fields(outcomes: list[dict[str, Any]]) -> None:
-    """17 to 19 of these 20 complete (19 on the branch that wrote it, 17 in a clean clone of
-    main: the sequence is derandomized, so the spread is not yet explained); an earlier version
-    of this file (another sequence) measured 17 of 20; the failures are followers held
-    behind a zone by their slot, which the detector (it watches leaders) does not see, so
-    the final formation does not settle (docs/obstacles.md, limits)."""
+    """At least 19 of the 20 should complete; 18 do with followers watched (2026-12-17).
+    Before, 17 to 19 did (the sequence hypothesis derandomizes to depends on where the file
+    is: the same generator run from another file gave twenty other fields, all of which
+    complete); the failures then were followers held behind a zone by their slot."""
     done = sum(bool(s["mission_completed"]) for s in outcomes)
-    assert done >= 0.95 * CASES, [(s["mission_completed"], s["failure"]) for s in outcomes]
+    failed = [(s["spec"], s["failure"]) for s in outcomes if not s["mission_completed"]]
+    assert done >= 0.95 * CASES, failed
