@@ -109,7 +109,8 @@ def test_every_mission_ends_within_its_time_bound(outcomes: list[dict[str, Any]]
 
 @pytest.mark.xfail(
     reason="issue 14 acceptance not met yet: 18 of these 20 fields complete with followers "
-    "watched (2026-12-17); the two failures are not analysed yet (docs/obstacles.md, limits)",
+    "watched (2026-12-17); the two fail to settle in the final formation (docs/obstacles.md, "
+    "limits)",
     strict=False,
 )
 def test_completes_in_95_percent_of_fields(outcomes: list[dict[str, Any]]) -> None:
