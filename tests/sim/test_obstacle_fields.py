@@ -114,7 +114,8 @@ def test_every_mission_ends_within_its_time_bound(outcomes: list[dict[str, Any]]
     strict=False,
 )
 def test_completes_in_95_percent_of_fields(outcomes: list[dict[str, Any]]) -> None:
-    """At least 19 of the 20 should complete; 18 do with followers watched (2026-12-17).
+    """At least 19 of the 20 should complete; 18 do with followers watched (2026-12-17, four
+    runs; a fifth of the same commit xpassed: the count is not reproducible, cause unknown).
     Before, 17 to 19 did (the sequence hypothesis derandomizes to depends on where the file
     is: the same generator run from another file gave twenty other fields, all of which
     complete); the failures then were followers held behind a zone by their slot."""
