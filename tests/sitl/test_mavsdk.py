@@ -130,24 +130,7 @@ async def test_mavsdk_flight(autopilot: str) -> None:
             await off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
             await off.stop()
 
-        items = [
-            MissionItem(
-                i,
-                6,
-                16,
-                int(i == 0),
-                1,
-                0.0,
-                2.0,
-                0.0,
-                0.0,
-                473977420 + 1000 * i,
-                85455940 + 700 * i,
-                20.0 + i,
-                0,
-            )
-            for i in range(6)
-        ]
+        items = [_waypoint(i, 473977420 + 1000 * i, 85455940 + 700 * i, 20.0 + i) for i in range(6)]
         async with asyncio.timeout(30):
             await mr.upload_mission(items)
             back = await mr.download_mission()
@@ -157,6 +140,11 @@ async def test_mavsdk_flight(autopilot: str) -> None:
             await act.land()
         assert await first(tel.subscribe_armed(), lambda a: not a, 60) is False
         assert swarm.true_state().positions[1, 2] == 0.0
+
+
+def _waypoint(i: int, lat_e7: int, lon_e7: int, alt_m: float) -> MissionItem:
+    """A MAV_CMD_NAV_WAYPOINT (16) in frame 6 (global, relative altitude), item 0 current."""
+    return MissionItem(i, 6, 16, int(i == 0), 1, 0.0, 2.0, 0.0, 0.0, lat_e7, lon_e7, alt_m, 0)
 
 
 async def test_mavsdk_mission_round_trip_under_loss() -> None:
@@ -169,24 +157,7 @@ async def test_mavsdk_mission_round_trip_under_loss() -> None:
         system = await vehicle_2(m, swarm)
         mr = MissionRawAsync(system)
         swarm.faults(2).set(loss=0.05)
-        items = [
-            MissionItem(
-                i,
-                6,
-                16,
-                int(i == 0),
-                1,
-                0.0,
-                2.0,
-                0.0,
-                0.0,
-                473977420 + 500 * i,
-                85455940,
-                15.0,
-                0,
-            )
-            for i in range(20)
-        ]
+        items = [_waypoint(i, 473977420 + 500 * i, 85455940, 15.0) for i in range(20)]
         async with asyncio.timeout(90):
             # MAVSDK's retry budget runs on the wall clock; on a loaded machine one upload
             # may exhaust it. A client tries again then; the mission must still be whole.
