@@ -86,7 +86,8 @@ class VehicleCommands:
     """Commands and vehicle actions over a network (``net.commands``; the network makes one).
 
     ``timer`` times every wait (see the module's doc). ``stats`` counts ``commands``,
-    ``transmissions``, ``accepted``, ``refused``, ``timeouts`` and
+    ``transmissions``, ``accepted``, ``refused``, ``timeouts``, ``shown`` (a mode or arm
+    change the heartbeat showed before any ack came, :meth:`_run_until_shown`) and
     ``telemetry_requests_failed`` (also in ``net.counters["commands"]``).
     """
 
@@ -97,7 +98,7 @@ class VehicleCommands:
         self._locks: dict[AckKey, asyncio.Lock] = {}
         self.stats: dict[str, int] = {
             "commands": 0, "transmissions": 0, "accepted": 0, "refused": 0, "timeouts": 0,
-            "telemetry_requests_failed": 0, "telemetry_re_requests": 0,
+            "shown": 0, "telemetry_requests_failed": 0, "telemetry_re_requests": 0,
         }  # fmt: skip
         #: (link id, sysid) -> recent (time, text) of its STATUSTEXTs, and a wake-up for each
         self._texts: dict[tuple[int, int], deque[tuple[float, str]]] = {}
@@ -281,7 +282,7 @@ class VehicleCommands:
             )
 
         with net.expecting("HEARTBEAT", shows_mode, ref=v.key) as exp:
-            await self._run(v, msgs.do_set_mode(v.sysid, custom, sub), v.compid)
+            await self._run_until_shown(v, msgs.do_set_mode(v.sysid, custom, sub), exp)
             try:
                 await self._shown(exp, timeout)
             except TimeoutError:
@@ -308,11 +309,31 @@ class VehicleCommands:
             return bool(hb._header.srcComponent == v.compid and armed == arm)
 
         with net.expecting("HEARTBEAT", shows, ref=v.key) as exp:
-            await self._run(v, msgs.arm(v.sysid, arm=arm, force=force), v.compid)
+            await self._run_until_shown(v, msgs.arm(v.sysid, arm=arm, force=force), exp)
             try:
                 await self._shown(exp, timeout)
             except TimeoutError:
                 raise CommandError(v.sysid, name, "NOT_ARMED" if arm else "NOT_DISARMED") from None
+
+    async def _run_until_shown(self, v: Vehicle, message: OutMessage, exp: Expectation) -> None:
+        """Run a mode or arm command whose effect ``exp`` watches for in the heartbeat: the
+        heartbeat showing it before any ack came answers the command too (the resends stop,
+        counted as ``shown``). ArduPilot and PX4 act on the first copy that arrives; on a lossy
+        link each of its acks can still be lost, and a command that took effect is not
+        "unanswered" (docs/mavlink.md "Commands"). A refusal or a timeout raises as from
+        :meth:`command`."""
+        run = asyncio.ensure_future(self._run(v, message, v.compid))
+        try:
+            await asyncio.wait((run, exp.future), return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            if not run.done():
+                run.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await run
+        if not run.cancelled():
+            run.result()  # the ack came first: its verdict (or the timeout)
+            return
+        self.stats["shown"] += 1
 
     async def _shown(self, exp: Expectation, timeout: float | None) -> None:
         """Wait for the heartbeat ``exp`` expects: ``timeout`` s, default ``mode_timeout_s``;

@@ -349,6 +349,36 @@ async def test_set_mode_waits_for_the_heartbeat(rig: RigT) -> None:
     assert net.fleet.get(3).mode == "GUIDED"
 
 
+async def test_a_mode_or_arm_change_shown_by_the_heartbeat_answers_an_unacked_command(
+    rig: RigT,
+) -> None:
+    """All acks lost (30 % loss each way on a busy machine): the vehicle acted on the first
+    copy, its heartbeat shows it, and that ends the command (no resend, not a timeout)."""
+    net, veh, clock = rig
+    veh.script[SET_MODE] = [None]
+    veh.script[ARM] = [None]
+    on_send = veh.transport.on_send
+    assert on_send is not None
+
+    def act_without_ack(m: object) -> None:
+        on_send(m)
+        command = getattr(m, "command", None)
+        if command == SET_MODE:  # GUIDED (4), disarmed
+            asyncio.get_running_loop().call_soon(veh.heartbeat, 1, int(m.param2))  # type: ignore[attr-defined]
+        elif command == ARM:  # armed (flag 128), still GUIDED
+            asyncio.get_running_loop().call_soon(veh.heartbeat, 129, 4)
+
+    veh.transport.on_send = act_without_ack
+    await net.commands.set_mode(3, "GUIDED")
+    await net.commands.arm(3)
+    v = net.fleet.get(3)
+    assert (v.mode, v.armed) == ("GUIDED", True)
+    stats = net.commands.stats
+    assert [c.command for c in veh.commands] == [SET_MODE, ARM]  # one copy each, no resend
+    assert (stats["shown"], stats["timeouts"], stats["accepted"]) == (2, 0, 0)
+    assert clock.now == 0.0  # no timeout ran out
+
+
 async def test_set_mode_not_reached_and_unknown(rig: RigT) -> None:
     net, _veh, clock = rig
     task = asyncio.create_task(net.commands.set_mode(3, "LOITER", timeout=0.1))
