@@ -8,7 +8,8 @@ a short alliance recruits the nearest PAMs):
 
 1. an alliance short of its objective's requirement (transit or task) takes it: of several,
    the one whose objective is nearest to the vehicle; the alliance's formation is laid again
-   about its members and its leader elected (ICCM), event ``alliance_repaired``;
+   about its members, its leader kept (ICCM elects only an alliance whose leader is gone),
+   event ``alliance_repaired``;
 2. else the final formation, laid again (its settling starts over), event ``vehicle_readmitted``;
 3. else the nearest group without an objective (the cruise group), or regrouping (return or
    wait), laid again; else a new cruise group of its own, a PAM for the next partition.
@@ -121,7 +122,10 @@ def _join(
     heading: float | None,
 ) -> Alliance:
     members = (*a.members, sysid)
-    offsets, leader = form(plan, idx, members, spec, heading)
+    offsets, elected = form(plan, idx, members, spec, heading)
+    # the leader flying the alliance stays: ICCM elects on a loss, and a new leader mid-task
+    # swaps places with the old one at the objective (seen: two UAVs 4.3 m apart)
+    leader = a.leader if a.leader in a.members else elected
     return replace(a, members=members, offsets=offsets, leader=leader)
 
 

@@ -33,7 +33,7 @@ def _lose(
     return new
 
 
-def test_a_leader_lost_then_back_rejoins_its_short_alliance_and_iccm_elects() -> None:
+def test_a_leader_lost_then_back_rejoins_its_short_alliance_as_a_follower() -> None:
     plan = _plan(replace(OBJ_A, required=3), replace(OBJ_B, required=1))
     a = _alliance(1, 0, (2, 3, 4), 3, Stage.TASK, 100.0)
     b = _alliance(2, 1, (1,), 1, Stage.TASK, 105.0)
@@ -45,7 +45,9 @@ def test_a_leader_lost_then_back_rejoins_its_short_alliance_and_iccm_elects() ->
     assert 3 not in back.lost
     a2 = _by_objective(back, 0)
     assert sorted(a2.members) == [2, 3, 4] and len(a2.offsets) == 3
-    assert a2.leader == 3  # the middle of the line again, by ICCM
+    # the leader ICCM elected on the loss keeps leading: a switch back to 3 mid-task would
+    # swap their places at the objective (ICCM's pick, 3 the middle of the line, is not taken)
+    assert a2.leader == 2
     assert [e.kind for e in events] == ["alliance_repaired"]
     assert events[0].data["recruited"] == [3] and events[0].data["reason"] == "readmitted"
     assert events[0].time == 120.0
