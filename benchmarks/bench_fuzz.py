@@ -166,8 +166,14 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--frames", type=int, default=1_000_000)
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--live", action="store_true", help="into live status and run processes")
-    p.add_argument("--rate", type=float, default=25_000.0, help="--live: frames per second")
-    p.add_argument("--speedup", type=float, default=4.0, help="--live: the mock's, for run")
+    p.add_argument(
+        "--rate", type=float, default=12_000.0,
+        help="--live: frames per second (12,000: none dropped by the kernel on 2 cores)",
+    )  # fmt: skip
+    p.add_argument(
+        "--speedup", type=float, default=1.0,
+        help="--live: the mock's, for run (the mission must outlast the fuzzing: ~200 s at 1x)",
+    )  # fmt: skip
     args = p.parse_args(argv if argv is not None else [])
     if args.live:
         live(args.frames, args.seed, args.rate, args.speedup)
