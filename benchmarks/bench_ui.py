@@ -148,11 +148,11 @@ def row(n: int, frames: int) -> tuple[dict[str, float], StandIn]:
     out: dict[str, float] = {}
     out["view_ms"] = cpu_ms(view, frames)
     # before: each vehicle's health classified on its own, its status decoded every frame
-    health_of, status = fleet.health_of, op._status
+    health_of, status = fleet.health_of, op._statuses.get
     fleet.health_of = lambda refs, t: [fleet.get(r).health(t) for r in refs]  # type: ignore[method-assign]
-    op._status = lambda net, k: _decode_status(net.fleet.get(k))  # type: ignore[method-assign]
+    op._statuses.get = _decode_status  # type: ignore[method-assign]
     out["view_before_ms"] = cpu_ms(view, frames)
-    fleet.health_of, op._status = health_of, status  # type: ignore[method-assign]
+    fleet.health_of, op._statuses.get = health_of, status  # type: ignore[method-assign]
     frame = op.view()
     text = json.dumps(frame, separators=(",", ":"))
     out["frame_kb"] = len(text) / 1e3

@@ -21,12 +21,19 @@ DEFAULT_UI_PORT = 8765
 T = TypeVar("T")
 
 
-def add_ui_arguments(parser: argparse.ArgumentParser) -> None:
+def add_ui_arguments(
+    parser: argparse.ArgumentParser,
+    *,
+    default: bool = True,
+    what: str = "the live web map and its controls",
+) -> None:
+    """``--ui/--no-ui`` (on by ``default``: ``run`` and ``demo``; ``status`` has it off),
+    ``--ui-host``, ``--ui-port``, ``--ui-tiles``."""
     parser.add_argument(
         "--ui",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="serve the live web map and its controls (default: on; docs/ui.md)",
+        default=default,
+        help=f"serve {what} (default: {'on' if default else 'off'}; docs/ui.md)",
     )
     parser.add_argument(
         "--ui-host",

@@ -10,6 +10,13 @@ after ``--wait`` seconds and exits;
 when the live table ends, Ctrl-C included) one line per link counts every frame it received:
 known, unknown ids, malformed, and the known ones dropped (rejected, impostor, unrouted).
 
+``--ui`` also serves the web map of these vehicles (docs/ui.md "status --ui"; off by default,
+``--ui-host``, ``--ui-port``, ``--ui-tiles`` as for ``run``): each vehicle at its position
+about ``--origin``, else about the first position fix heard, its heading, mode, armed state,
+battery, link health and trail, their life-cycle events, and per vehicle hold, land and RTL
+(``orchestrator/watch.py``). It runs until Ctrl-C (or ``--duration``), which ends it cleanly
+with the exit status below; without ``--ui``, Ctrl-C is "interrupted" (130) as before.
+
 Exit status: 0 when at least one vehicle was seen, 1 when none was, 2 for a bad URL or
 argument (one line on stderr).
 """
@@ -18,8 +25,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import math
+import signal
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TextIO
 
@@ -28,11 +38,14 @@ from rich.live import Live
 from rich.table import Table
 
 from gcs_alliance.cli.common import parse_origin
+from gcs_alliance.cli.seat import add_ui_arguments, ui_options
 from gcs_alliance.errors import EXIT_FAILED, EXIT_OK, UsageError
 from gcs_alliance.fleet.state import Vehicle
 from gcs_alliance.link import Network, NetworkConfig, parse_url
 from gcs_alliance.link.signing import KEY_ENV, load_key
 from gcs_alliance.orchestrator.networks import parse_network_args
+from gcs_alliance.orchestrator.watch import FleetWatch
+from gcs_alliance.ui.seat import fleet_source, serving
 
 STATUS_TELEMETRY_HZ = (
     ("LOCAL_POSITION_NED", 4.0),
@@ -42,12 +55,25 @@ STATUS_TELEMETRY_HZ = (
 )
 
 
+EPILOG = """\
+With --ui the map's URL is printed at start on stderr (with its token, shown only then, for
+any --ui-host beyond loopback); the map and the table run until Ctrl-C (or --duration S),
+which ends them cleanly with the exit status below. --ui and --once exclude each other.
+
+examples:
+  gcs-alliance status udpout:127.0.0.1:14540 udpout:127.0.0.1:14541 --ui
+  gcs-alliance status udpin:0.0.0.0:14550 --ui --origin=-35.363261,149.165230 --ui-port 0
+
+exit status: 0 a vehicle was seen, 1 none was, 2 bad URL or argument"""
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Show a live table of the vehicles reachable at the given connection URLs: sysid, "
-        "autopilot, mode, armed, position, speed, battery and link quality."
+        "autopilot, mode, armed, position, speed, battery and link quality; with --ui, a live "
+        "web map of them too, with per-vehicle hold, land and RTL."
     )
-    parser.epilog = "exit status: 0 a vehicle was seen, 1 none was, 2 bad URL or argument"
+    parser.epilog = EPILOG
     parser.add_argument(
         "urls", nargs="*", metavar="URL", help="connection URL (see gcs-alliance --help)"
     )
@@ -94,9 +120,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help=f"MAVLink 2 signing key (else ${KEY_ENV} if set): sign, refuse unsigned frames",
     )
+    add_ui_arguments(
+        parser,
+        default=False,
+        what="a live web map of these vehicles (positions about --origin, else about the "
+        "first position fix), their events and per-vehicle hold/land/rtl, until Ctrl-C",
+    )
 
 
 def _check(args: argparse.Namespace) -> None:
+    if args.ui and args.once:
+        raise UsageError(
+            "--once prints one table and exits; --ui serves the map until Ctrl-C (or "
+            "--duration S): give one of them"
+        )
     for name in ("wait", "refresh", "duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -208,13 +245,22 @@ def _print_links(console: Console, net: Network) -> None:
         console.print(line, soft_wrap=True, highlight=False, markup=False)
 
 
-async def run_status(args: argparse.Namespace, out: TextIO) -> int:
-    """The command's body (async, so tests run it in their own event loop)."""
+async def run_status(
+    args: argparse.Namespace,
+    out: TextIO,
+    *,
+    announce: Callable[[str], None] | None = None,
+    stop: asyncio.Event | None = None,
+) -> int:
+    """The command's body (async, so tests run it in their own event loop). With ``--ui``
+    the map is served until ``stop`` is set (Ctrl-C sets it), or ``--duration`` ends;
+    ``announce`` gets the map's URL line (default: stderr)."""
     _check(args)
     urls = [parse_url(u) for u in args.urls]  # every URL checked before any is opened
     networks = parse_network_args(args.network)
     if not urls and not networks:
         raise UsageError("give at least one URL or --network NAME=URL")
+    options = ui_options(args)
     cfg = NetworkConfig(
         gcs_sysid=args.gcs_sysid,
         gcs_compid=args.gcs_compid,
@@ -224,34 +270,82 @@ async def run_status(args: argparse.Namespace, out: TextIO) -> int:
         signing_key=load_key(args.signing_key_file),
     )
     console = Console(file=out, width=140 if not out.isatty() else None)
-    async with Network(cfg) as net:
-        for url in urls:
-            await net.add_link(url)
-        names: dict[int, str] = {}
-        for name, net_urls in networks.items():
-            for u in net_urls:
-                names[(await net.add_link(u)).id] = name
-        if args.once:
-            await asyncio.sleep(args.wait)
-            console.print(status_table(net, names))
-            _print_links(console, net)
-        else:
-            period = 1.0 / args.refresh
-            loop = asyncio.get_running_loop()
-            end = math.inf if args.duration is None else loop.time() + args.duration
-            try:
-                with Live(status_table(net, names), console=console, auto_refresh=False) as live:
-                    while loop.time() < end:
-                        await asyncio.sleep(min(period, max(end - loop.time(), 0.0)))
-                        live.update(status_table(net, names), refresh=True)
-            finally:  # also on Ctrl-C: what every link received, to the last frame
+    stop = stop or asyncio.Event()
+    with _sigint_sets(stop) if options is not None else contextlib.nullcontext():
+        async with Network(cfg) as net:
+            names: dict[int, str] = {}
+            watch = None
+            if options is not None:
+                watch = FleetWatch(net, names, cfg.origin)
+                watch.attach()
+            for url in urls:
+                await net.add_link(url)
+            for name, net_urls in networks.items():
+                for u in net_urls:
+                    names[(await net.add_link(u)).id] = name
+            if args.once:
+                await asyncio.sleep(args.wait)
+                console.print(status_table(net, names))
                 _print_links(console, net)
-        seen = len(net.fleet)
+            elif watch is None or options is None:
+                await _live(args, console, net, names, stop)
+            else:
+                source = fleet_source(watch, options)
+                taken_ok = args.ui_port is None  # the default port taken: any other
+                async with serving(source, options, announce, any_port_if_taken=taken_ok):
+                    await _live(args, console, net, names, stop)
+            seen = len(net.fleet)
     if not seen:
         where = ", ".join([*args.urls, *(u for us in networks.values() for u in us)])
         print(f"gcs-alliance: no vehicle seen on {where}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
+
+
+async def _live(
+    args: argparse.Namespace,
+    console: Console,
+    net: Network,
+    names: dict[int, str],
+    stop: asyncio.Event,
+) -> None:
+    """The live table until ``--duration`` ends or ``stop`` is set (else until Ctrl-C)."""
+    period = 1.0 / args.refresh
+    loop = asyncio.get_running_loop()
+    end = math.inf if args.duration is None else loop.time() + args.duration
+    try:
+        with Live(status_table(net, names), console=console, auto_refresh=False) as live:
+            while loop.time() < end and not stop.is_set():
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(min(period, max(end - loop.time(), 0.0))):
+                        await stop.wait()
+                live.update(status_table(net, names), refresh=True)
+    finally:  # also on Ctrl-C: what every link received, to the last frame
+        _print_links(console, net)
+
+
+@contextlib.contextmanager
+def _sigint_sets(stop: asyncio.Event) -> Iterator[None]:
+    """Ctrl-C (SIGINT) ends ``status --ui`` cleanly: the first one sets ``stop`` (the map and
+    the links close, exit 0); one more while it closes interrupts as usual (exit 130). Only
+    where the event loop takes signal handlers (the main thread, not Windows)."""
+    loop = asyncio.get_running_loop()
+    before = signal.getsignal(signal.SIGINT)
+
+    def restore() -> None:
+        if loop.remove_signal_handler(signal.SIGINT):
+            signal.signal(signal.SIGINT, before if before is not None else signal.SIG_DFL)
+
+    def first() -> None:
+        stop.set()
+        restore()
+
+    with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+        loop.add_signal_handler(signal.SIGINT, first)
+    try:
+        yield
+    finally:
+        restore()
 
 
 def main(args: argparse.Namespace) -> int:

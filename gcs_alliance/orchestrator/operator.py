@@ -4,9 +4,10 @@ command line (CONTRIBUTING.md rule 19), and the fleet view they all read.
 Commands are pydantic models told apart by ``kind`` (:data:`Command`, :func:`parse_command`),
 so a request from the page is validated once, at the edge, like a mission file. An
 :class:`Operator` is attached to a flight's control loop (``fly_mission(on_loop=...)``) and
-executes them: it is the one module of the operator's side that talks to the link layer (mode
-changes and LAND through :class:`Network`); a user interface only serializes what
-:meth:`Operator.view` returns and posts commands to :meth:`Operator.execute`.
+executes them: it (and ``orchestrator/watch.py``, the same seat on a fleet flying no mission,
+for ``status --ui``) is where the operator's side talks to the link layer (mode changes and
+LAND through :class:`Network`); a user interface only serializes what :meth:`Operator.view`
+returns and posts commands to :meth:`Operator.execute`.
 
 "Hold" (pause, a vehicle's hold) is the network's ``hold`` role (``fleet/modes.py``):
 ArduPilot GUIDED with a position-hold target at the vehicle's position and altitude, PX4
@@ -131,8 +132,7 @@ class Operator:
         self.events: list[dict[str, Any]] = []  # every event of the run, as recorded
         self.finished = False
         self._lock = asyncio.Lock()
-        #: per vehicle, the messages its map status was decoded from, and that status
-        self._statuses: dict[VehicleKey, tuple[Any, Any, Any, _Status]] = {}
+        self._statuses = StatusCache()
 
     # --- hooks of the flight ----------------------------------------------------------------
 
@@ -180,20 +180,20 @@ class Operator:
                 raise CommandRefused("already paused")
             loop.pause()
             acks = await self._modes(net, loop, active, "hold")
-            return _outcome(f"paused: {len(active)} vehicle(s) hold", acks)
+            return outcome_of(f"paused: {len(active)} vehicle(s) hold", acks)
         if isinstance(c, Resume):
             if not loop.paused:
                 raise CommandRefused("not paused")
             acks = await self._modes(net, loop, active, "guided")
             loop.resume()
-            return _outcome(f"resumed: {len(active)} vehicle(s) guided", acks)
+            return outcome_of(f"resumed: {len(active)} vehicle(s) guided", acks)
         if isinstance(c, Abort):
             loop.pause()  # no more setpoints; execute() stops the loop once this is logged
             if c.action == "land":
                 acks = await self._land(net, loop, loop.keys)
             else:
                 acks = await self._modes(net, loop, loop.keys, "rtl")
-            return _outcome(f"abort: every vehicle {c.action.upper()}", acks)
+            return outcome_of(f"abort: every vehicle {c.action.upper()}", acks)
         if isinstance(c, VehicleCommand):
             key = self._key(loop, c.sysid)
             loop.release(c.sysid)
@@ -203,7 +203,7 @@ class Operator:
                 acks = await self._land(net, loop, [key])
             else:
                 acks = await self._modes(net, loop, [key], c.action)
-            return _outcome(f"vehicle {c.sysid}: {c.action.upper()}", acks)
+            return outcome_of(f"vehicle {c.sysid}: {c.action.upper()}", acks)
         return self._add_objective(loop, c)
 
     def _add_objective(self, loop: ControlLoop, c: AddObjective) -> Outcome:
@@ -272,35 +272,10 @@ class Operator:
 
     @classmethod
     async def _land(cls, net: Network, loop: ControlLoop, keys: list[VehicleKey]) -> dict[int, str]:
-        # a fixed wing takes no NAV_LAND command: its "land" role is RTL (fleet/modes.py)
-        planes = [k for k in keys if net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING]
-        others = [k for k in keys if k not in planes]
-        results = await asyncio.gather(
-            *(net.commands.land(k) for k in others), return_exceptions=True
-        )
         ids = cls._ids(loop)
-        out = {
-            ids[k]: "OK" if not isinstance(r, BaseException) else str(r)
-            for k, r in zip(others, results, strict=True)
-        }
-        if planes:
-            out.update(
-                {ids[k]: r for k, r in (await net.commands.set_role_mode(planes, "land")).items()}
-            )
-        return out
+        return {ids[k]: r for k, r in (await land_vehicles(net, keys)).items()}
 
     # --- the view ---------------------------------------------------------------------------
-
-    def _status(self, net: Network, key: VehicleKey) -> _Status:
-        """The vehicle's mode, armed state and battery, decoded again only when one of the
-        messages they come from is new (most are not, from one frame to the next)."""
-        v = net.fleet.get(key)
-        last = v.last
-        hb, bs, ss = last.get("HEARTBEAT"), last.get("BATTERY_STATUS"), last.get("SYS_STATUS")
-        seen = self._statuses.get(key)
-        if seen is None or seen[0] is not hb or seen[1] is not bs or seen[2] is not ss:
-            seen = self._statuses[key] = (hb, bs, ss, _decode_status(v))
-        return seen[3]
 
     def view(self) -> dict[str, Any]:
         """The fleet now, as plain data for a user interface: the last tick's snapshot and
@@ -319,20 +294,20 @@ class Operator:
         down = loop.last_down if loop.last_down is not None else np.zeros(len(loop.keys))
         slots = _slots(g.offsets, g.alliance, g.is_leader, snap.positions)
         links = net.fleet.health_of(loop.keys, net.now())  # one pass, not one per vehicle
-        status = [self._status(net, k) for k in loop.keys]
+        status = [self._statuses.get(net.fleet.get(k)) for k in loop.keys]
         vehicles = {
             "sysid": snap.sysids.tolist(),
-            "north": _round(snap.positions[:, 0]),
-            "east": _round(snap.positions[:, 1]),
-            "alt": _round(-down),
-            "speed": _round(np.hypot(vel[:, 0], vel[:, 1])),
-            "heading": _round(heading),
+            "north": rounded(snap.positions[:, 0]),
+            "east": rounded(snap.positions[:, 1]),
+            "alt": rounded(-down),
+            "speed": rounded(np.hypot(vel[:, 0], vel[:, 1])),
+            "heading": rounded(heading),
             "alliance": alliance.astype(int).tolist(),
             "leader": g.is_leader.tolist(),
             "alive": snap.alive.tolist(),
             "released": loop.released.tolist(),
-            "slot_north": _round(slots[:, 0]),
-            "slot_east": _round(slots[:, 1]),
+            "slot_north": rounded(slots[:, 0]),
+            "slot_east": rounded(slots[:, 1]),
             "mode": [s[0] for s in status],
             "armed": [s[1] for s in status],
             "battery_pct": [s[2] for s in status],
@@ -364,12 +339,47 @@ class Operator:
 _Status = tuple[str, bool, float | None, float | None]  # mode, armed, battery %, V (0.01)
 
 
+class StatusCache:
+    """Each vehicle's mode, armed state and battery for a user interface's frame, decoded
+    again only when one of the messages they come from is new (most are not, from one frame
+    to the next)."""
+
+    def __init__(self) -> None:
+        #: per vehicle, the messages its status was decoded from, and that status
+        self._seen: dict[VehicleKey, tuple[Any, Any, Any, _Status]] = {}
+
+    def get(self, v: Vehicle) -> _Status:
+        last = v.last
+        hb, bs, ss = last.get("HEARTBEAT"), last.get("BATTERY_STATUS"), last.get("SYS_STATUS")
+        seen = self._seen.get(v.key)
+        if seen is None or seen[0] is not hb or seen[1] is not bs or seen[2] is not ss:
+            seen = self._seen[v.key] = (hb, bs, ss, _decode_status(v))
+        return seen[3]
+
+
 def _decode_status(v: Vehicle) -> _Status:
     volt, pct = v.battery
     return v.mode, v.armed, pct, None if volt is None else round(volt, 2)
 
 
-def _round(a: np.ndarray, digits: int = 1) -> list[float | None]:
+async def land_vehicles(net: Network, keys: list[VehicleKey]) -> dict[VehicleKey, str]:
+    """Land each vehicle where it is (MAV_CMD_NAV_LAND), concurrently; a fixed wing, which
+    takes no NAV_LAND command, in its mode for the "land" role (``fleet/modes.py``: ArduPlane
+    RTL). Never raises: vehicle -> "OK" or the error text."""
+    planes = [k for k in keys if net.fleet.get(k).mav_type == MAV_TYPE_FIXED_WING]
+    others = [k for k in keys if k not in planes]
+    results = await asyncio.gather(*(net.commands.land(k) for k in others), return_exceptions=True)
+    out = {
+        k: "OK" if not isinstance(r, BaseException) else str(r)
+        for k, r in zip(others, results, strict=True)
+    }
+    if planes:
+        out.update(await net.commands.set_role_mode(planes, "land"))
+    return out
+
+
+def rounded(a: np.ndarray, digits: int = 1) -> list[float | None]:
+    """``a`` (n,) rounded to ``digits``, as a JSON list (None for NaN or infinity)."""
     values = np.round(a, digits)
     if np.isfinite(values).all():  # the usual case: no pass in Python
         return values.tolist()  # type: ignore[no-any-return]
@@ -390,7 +400,8 @@ def _slots(
     return out
 
 
-def _outcome(message: str, acks: dict[int, str]) -> Outcome:
+def outcome_of(message: str, acks: dict[int, str]) -> Outcome:
+    """``message``, with the vehicles that did not answer "OK" named; ok if none."""
     bad = {s: r for s, r in acks.items() if r != "OK"}
     if bad:
         message += f"; refused or unanswered by {sorted(bad)}"
@@ -406,6 +417,10 @@ __all__ = [
     "Outcome",
     "Pause",
     "Resume",
+    "StatusCache",
     "VehicleCommand",
+    "land_vehicles",
+    "outcome_of",
     "parse_command",
+    "rounded",
 ]

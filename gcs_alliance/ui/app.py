@@ -3,12 +3,14 @@
     GET  /                 the page (static/index.html)
     GET  /static/...       the page's script, style and the vendored Leaflet
     GET  /api/info         what to draw: the run's meta (origin, fence, objectives, regroup),
-                           live or replay, the tile URL if any, the update rate
+                           live or replay, a mission's or a fleet's (``status --ui``: no
+                           mission layers), the controls, the tile URL if any, the rate
     GET  /api/state        the latest frame (JSON)
     GET  /api/stream       Server-Sent Events: a frame at most every 1 / rate s, the latest
                            one (coalesced), with the events new since the last frame
     GET  /api/recording    replay only: the whole recorded run
-    POST /api/command      a command of orchestrator/operator.py (JSON with "kind")
+    POST /api/command      a command of orchestrator/operator.py (JSON with "kind"),
+                           executed by the source (a run's Operator, status's FleetWatch)
 
 Access (docs/ui.md): with a token (any bind beyond loopback) every /api/ request needs the
 header ``X-GCS-Token``; without one the request is refused with 403. Control requests also

@@ -1,5 +1,6 @@
-"""The app's sources: a live flight (an :class:`Operator`) or a recorded run (a run directory),
-and :func:`serving`, the web server beside whatever the caller runs in the same TaskGroup."""
+"""The app's sources: a live flight (an :class:`Operator`), a fleet flying no mission (a
+:class:`FleetWatch`, ``status --ui``) or a recorded run (a run directory), and
+:func:`serving`, the web server beside whatever the caller runs in the same TaskGroup."""
 
 from __future__ import annotations
 
@@ -7,21 +8,25 @@ import asyncio
 import contextlib
 import math
 import sys
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from gcs_alliance.errors import UsageError
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.orchestrator.operator import Operator
+from gcs_alliance.orchestrator.operator import Operator, Outcome
+from gcs_alliance.orchestrator.watch import ACTIONS as FLEET_ACTIONS
+from gcs_alliance.orchestrator.watch import FleetWatch
 from gcs_alliance.record.run import PHASE_CODES, RunData, mission_meta
 from gcs_alliance.ui.app import UiSource, make_app
 from gcs_alliance.ui.live import UI_RATE_HZ, Publisher
 from gcs_alliance.ui.server import UiServer, new_token
 
 PHASES = [p.value for p in PHASE_CODES]
+#: The page's per-vehicle buttons during a run (``status --ui``: ``watch.ACTIONS``).
+MISSION_ACTIONS = ("release", "hold", "land", "rtl")
 
 
 @dataclass(frozen=True)
@@ -33,18 +38,36 @@ class UiOptions:
 
 
 def live_source(operator: Operator, mission: Mission, options: UiOptions) -> UiSource:
+    """A run: the mission's layers, its controls, per vehicle release / hold / land / rtl."""
+    meta = mission_meta(mission, "gcs")
+    return _live("mission", meta, operator.view, operator.events, operator.execute, options)
+
+
+def fleet_source(watch: FleetWatch, options: UiOptions) -> UiSource:
+    """The page's "no mission" mode (``status --ui``): the vehicles at some links, their
+    events, per vehicle hold / land / rtl; no pause, resume, abort or objectives."""
+    return _live("fleet", watch.meta(), watch.view, watch.events, watch.execute, options)
+
+
+def _live(
+    kind: Literal["mission", "fleet"],
+    meta: dict[str, Any],
+    view: Callable[[], dict[str, Any]],
+    events: list[dict[str, Any]],
+    execute: Callable[[Any], Awaitable[Outcome]],
+    options: UiOptions,
+) -> UiSource:
     info = {
         "mode": "live",
-        "meta": mission_meta(mission, "gcs"),
+        "kind": kind,
+        "meta": meta,
         "tile_url": options.tile_url,
         "rate_hz": options.rate_hz,
+        "vehicle_actions": list(MISSION_ACTIONS if kind == "mission" else FLEET_ACTIONS),
+        "mission_controls": kind == "mission",
     }
-    return UiSource(
-        info,
-        publisher=Publisher(operator.view, options.rate_hz),
-        events=operator.events,
-        execute=operator.execute,
-    )
+    publisher = Publisher(view, options.rate_hz)
+    return UiSource(info, publisher=publisher, events=events, execute=execute)
 
 
 def replay_source(run: RunData, options: UiOptions) -> UiSource:
@@ -86,13 +109,15 @@ def _announce(text: str) -> None:
 async def serving(
     source: UiSource,
     options: UiOptions,
-    announce: Callable[[str], None] = _announce,
+    announce: Callable[[str], None] | None = None,
     *,
     any_port_if_taken: bool = False,
 ) -> AsyncIterator[UiServer]:
     """Serve ``source`` while the body runs (the server and the frame publisher are tasks of a
     TaskGroup of their own, in this event loop); the URL is announced once bound.
-    ``any_port_if_taken``: an ephemeral port if ``options.port`` is taken (the default port)."""
+    ``announce`` (default: a line on stderr) gets the URL line. ``any_port_if_taken``: an
+    ephemeral port if ``options.port`` is taken (the default port)."""
+    announce = announce or _announce
     token = new_token(options.host)
     server = UiServer(make_app(source, token), options.host, options.port)
     try:

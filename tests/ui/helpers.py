@@ -1,13 +1,21 @@
-"""A flight on the mock swarm with the operator's seat attached, for the UI tests."""
+"""A flight on the mock swarm with the operator's seat attached, and ``status --ui`` with a
+client of its map, for the UI tests."""
 
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+import io
+import json
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
+import httpx
+
 from gcs_alliance.cli.demo import fly_on_mock
+from gcs_alliance.cli.main import build_parser
+from gcs_alliance.cli.status import run_status
 from gcs_alliance.core.phases import Event
 from gcs_alliance.mission import Mission
 from gcs_alliance.orchestrator.operator import Operator
@@ -63,3 +71,47 @@ async def fly_seated(
             on_loop=seat.operator.attach,
         )
     return result
+
+
+def status_args(*argv: str) -> Any:
+    return build_parser("status").parse_args(["status", *argv])
+
+
+async def sse(response: httpx.Response) -> AsyncIterator[dict[str, Any]]:
+    """The messages of a Server-Sent Events stream, as the page parses them."""
+    buf = ""
+    async for chunk in response.aiter_text():
+        buf += chunk
+        while "\n\n" in buf:
+            msg, buf = buf.split("\n\n", 1)
+            if msg.startswith("data: "):
+                yield json.loads(msg[6:])
+
+
+@asynccontextmanager
+async def status_map(*argv: str) -> AsyncIterator[httpx.AsyncClient]:
+    """``status URL... --ui --ui-port 0`` in this event loop; a client of its map. On exit
+    the command is stopped (what Ctrl-C does) and must return 0."""
+    url: list[str] = []
+    announced = asyncio.Event()
+
+    def announce(text: str) -> None:
+        url.append(text.split("map at ", 1)[1].split()[0])
+        announced.set()
+
+    stop = asyncio.Event()
+    args = status_args(*argv, "--ui", "--ui-port", "0")
+    task = asyncio.create_task(run_status(args, io.StringIO(), announce=announce, stop=stop))
+    try:
+        async with asyncio.timeout(60):
+            waiter = asyncio.create_task(announced.wait())
+            await asyncio.wait({task, waiter}, return_when=asyncio.FIRST_COMPLETED)
+            waiter.cancel()
+        assert url, f"the map was not announced ({task.result() if task.done() else 'running'})"
+        async with httpx.AsyncClient(base_url=url[0], timeout=60) as client:
+            yield client
+        stop.set()
+        async with asyncio.timeout(60):
+            assert await task == 0
+    finally:
+        task.cancel()

@@ -19,7 +19,7 @@ import pytest
 
 from gcs_alliance.ui.seat import UiOptions, live_source, serving
 from tests.e2e.conftest import paper
-from tests.ui.helpers import Seat, fly_seated
+from tests.ui.helpers import Seat, fly_seated, status_map
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -141,3 +141,54 @@ async def test_the_map_shows_the_flight_and_its_controls_act(tmp_path: Path) -> 
         await asyncio.to_thread(driver.quit)
     kinds = [e.kind for e in seat.events if e.kind == "operator_command"]
     assert len(kinds) == 2
+
+
+def _status_page(driver: Any, url: str, shot: Path) -> dict[str, Any]:
+    from selenium.webdriver.common.by import By
+
+    driver.get(url)
+
+    def placed(d: Any) -> bool:  # three vehicles on the map, framed about the first fix
+        on_map = d.execute_script(
+            "const s = window.gcs.state; return document.querySelectorAll('.veh').length === 3"
+            " && s !== null && s.origin !== null && !s.vehicles.north.includes(null)"
+        )
+        return bool(on_map) and d.find_element(By.ID, "count").text == "3"
+
+    _wait(driver, placed, "3 vehicles on the map")
+    driver.save_screenshot(str(shot))
+    rows = driver.find_elements(By.CSS_SELECTOR, "#vehicles tbody tr")
+    return {
+        "count": driver.find_element(By.ID, "count").text,
+        "rows": [r.find_element(By.CSS_SELECTOR, "td").text for r in rows],
+        "buttons": [
+            [b.get_attribute("data-act") for b in r.find_elements(By.CSS_SELECTOR, "button")]
+            for r in rows
+        ],
+        "controls_shown": driver.find_element(By.ID, "controls").is_displayed(),
+        "events": [e.text for e in driver.find_elements(By.CSS_SELECTOR, "#events li")],
+    }
+
+
+async def test_the_status_map_shows_every_vehicle(tmp_path: Path) -> None:
+    """``status --ui`` on three mock vehicles on the ground: the page's "no mission" mode
+    shows three vehicles, each with hold / land / rtl only, no mission controls."""
+    from sitl_mock import Swarm, SwarmConfig
+
+    _browser_or_skip()
+    profile = tempfile.mkdtemp(prefix="chromium-", dir=tmp_path)
+    driver = await asyncio.to_thread(_driver, profile)
+    try:
+        async with asyncio.timeout(2 * WAIT_S), Swarm(SwarmConfig(count=3, speedup=5.0)) as swarm:
+            urls = [swarm.urls(k)["pymavlink"] for k in swarm.keys]
+            async with status_map(*urls) as client:
+                shot = tmp_path / "status.png"
+                seen = await asyncio.to_thread(_status_page, driver, str(client.base_url), shot)
+    finally:
+        await asyncio.to_thread(driver.quit)
+    assert seen["count"] == "3"
+    assert seen["rows"] == ["0:1", "1:2", "2:3"]
+    assert seen["buttons"] == [["hold", "land", "rtl"]] * 3
+    assert not seen["controls_shown"]
+    assert sum("seen" in e for e in seen["events"]) == 3
+    assert shot.stat().st_size > 5_000

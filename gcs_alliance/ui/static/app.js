@@ -1,5 +1,7 @@
 // The operator's seat (docs/ui.md): a Leaflet map of the mission frame, the fleet live from
 // /api/stream (or a recorded run from /api/recording), and the controls of /api/command.
+// info.kind "fleet" (status --ui) is the page with no mission: no mission layers, no pause,
+// resume, abort or objectives; the origin comes with the frames, the map frames the vehicles.
 "use strict";
 
 const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
@@ -15,7 +17,7 @@ const token = (() => {
 })();
 const headers = (extra) => Object.assign(token ? { "X-GCS-Token": token } : {}, extra || {});
 
-let info, map, origin;
+let info, map, origin, fleet = false, framed = false;
 const vehicles = new Map(); // sysid -> {marker, trail, slot, row}
 const objectives = new Map(); // name -> {zone, label}
 window.gcs = { frames: 0, state: null, events: [] };
@@ -37,18 +39,37 @@ async function main() {
   if (!r.ok) { $("conn").textContent = `refused (${r.status}): open the URL with its #token`; return; }
   info = await r.json();
   origin = info.meta.origin || { lat_deg: 0, lon_deg: 0, alt_m: 0 };
+  fleet = info.kind === "fleet";
   $("title").textContent = `${info.meta.mission} (${info.mode})`;
-  drawMission();
-  if (info.mode === "live") { $("controls").hidden = false; bindControls(); stream(); }
+  if (fleet) {
+    $("status").innerHTML = '<b id="count">0</b> vehicle(s) · t = <b id="time">-</b> s';
+    $("vehicles").tHead.rows[0].cells[1].textContent = "life";
+    setupMap(); map.setView([0, 0], 2);
+  } else drawMission();
+  if (info.mode === "live") {
+    if (info.mission_controls !== false) $("controls").hidden = false;
+    bindControls(); stream();
+  }
   else { document.querySelectorAll(".live-only").forEach((e) => e.remove()); replay(); }
 }
 
 // --- the mission frame -------------------------------------------------------------------
 
-function drawMission() {
+function setupMap() {
   map = L.map("map", { zoomSnap: 0.25, attributionControl: !!info.tile_url });
   if (info.tile_url) L.tileLayer(info.tile_url, { maxZoom: 19 }).addTo(map);
   L.control.scale({ imperial: false }).addTo(map);
+  const coords = L.control({ position: "bottomleft" });
+  coords.onAdd = () => { const d = L.DomUtil.create("div", "coords"); d.id = "coords"; return d; };
+  coords.addTo(map);
+  map.on("mousemove", (ev) => {
+    const [n, e] = ne(ev.latlng);
+    $("coords").textContent = `N ${n.toFixed(0)} m  E ${e.toFixed(0)} m  ·  ${ev.latlng.lat.toFixed(6)}°, ${ev.latlng.lng.toFixed(6)}°`;
+  });
+}
+
+function drawMission() {
+  setupMap();
   const m = info.meta;
   const pts = [[0, 0], m.regroup.position_m, ...m.objectives.map((o) => o.position_m)];
   if (m.fence_m) pts.push(...m.fence_m);
@@ -62,13 +83,23 @@ function drawMission() {
   L.circle(ll(...g.position_m), { radius: g.radius_m, color: "#2e7d32", dashArray: "3 5", fill: false }).addTo(map);
   label(ll(g.position_m[0] - g.radius_m, g.position_m[1]), "regroup", "#2e7d32");
   m.objectives.forEach((o) => objective(o));
-  const coords = L.control({ position: "bottomleft" });
-  coords.onAdd = () => { const d = L.DomUtil.create("div", "coords"); d.id = "coords"; return d; };
-  coords.addTo(map);
-  map.on("mousemove", (ev) => {
-    const [n, e] = ne(ev.latlng);
-    $("coords").textContent = `N ${n.toFixed(0)} m  E ${e.toFixed(0)} m  ·  ${ev.latlng.lat.toFixed(6)}°, ${ev.latlng.lng.toFixed(6)}°`;
-  });
+}
+
+// no mission (status --ui): once the frames bring an origin and a position, the map frames the
+// vehicles (a margin of a quarter of their spread around them, at least FLEET_PAD_M) and draws
+// its grid there
+const FLEET_PAD_M = 100;
+function frameFleet(st) {
+  const f = st.vehicles;
+  const ix = f.north.map((n, i) => i).filter((i) => f.north[i] !== null && f.east[i] !== null);
+  if (framed || !st.origin || !ix.length) return;
+  framed = true; origin = st.origin;
+  const ns = ix.map((i) => f.north[i]), es = ix.map((i) => f.east[i]);
+  const spread = Math.max(Math.max(...ns) - Math.min(...ns), Math.max(...es) - Math.min(...es));
+  const pad = Math.max(FLEET_PAD_M, spread / 4);
+  const box = [Math.min(...ns) - pad, Math.min(...es) - pad, Math.max(...ns) + pad, Math.max(...es) + pad];
+  map.fitBounds([ll(box[0], box[1]), ll(box[2], box[3])]);
+  drawGrid(box);
 }
 
 function drawGrid(box) {
@@ -102,8 +133,11 @@ function objective(o) {
 // --- vehicles ----------------------------------------------------------------------------
 
 // a vehicle's name for people: its sysid, or "network/sysid" when the mission spans several
-// networks (meta.labels, by the vehicle's id in meta.sysids)
+// networks (meta.labels, by the vehicle's id in meta.sysids); without a mission, the label of
+// the latest frame ("link:sysid" or "network/sysid", as status's table)
+const labels = new Map();
 function vehicleName(id) {
+  if (labels.has(id)) return labels.get(id);
   const m = info.meta, i = (m.sysids || []).indexOf(id);
   return m.labels && i >= 0 ? m.labels[i] : `${id}`;
 }
@@ -145,7 +179,8 @@ function row(s, i, f) {
   const v = vehicle(s);
   const cells = [
     `${vehicleName(s)}${f.leader[i] ? " ★" : ""}`,
-    `<span class="swatch" style="background:${colour(f.alliance[i])}"></span> ${f.alliance[i] >= 0 ? f.alliance[i] : "–"}`,
+    fleet ? (f.life ? f.life[i] : "") // no alliances: the vehicle's life-cycle state
+      : `<span class="swatch" style="background:${colour(f.alliance[i])}"></span> ${f.alliance[i] >= 0 ? f.alliance[i] : "–"}`,
     f.mode ? f.mode[i] : "", f.armed ? (f.armed[i] ? "yes" : "no") : "",
     f.battery_pct && f.battery_pct[i] !== null ? `${f.battery_pct[i]}%` : (f.battery_v && f.battery_v[i] ? `${f.battery_v[i]} V` : ""),
     f.link ? f.link[i] : (f.alive[i] ? "" : "lost"),
@@ -154,20 +189,27 @@ function row(s, i, f) {
   const html = cells.map((c) => `<td>${c}</td>`).join("");
   if (v.cells !== html) {
     v.cells = html;
-    v.row.innerHTML = html + (info.mode === "live" ? `<td>${["release", "hold", "land", "rtl"].map((a) => `<button data-act="${a}" data-sysid="${s}">${a}</button>`).join("")}</td>` : "");
+    const acts = info.vehicle_actions || ["release", "hold", "land", "rtl"];
+    v.row.innerHTML = html + (info.mode === "live" ? `<td>${acts.map((a) => `<button data-act="${a}" data-sysid="${s}">${a}</button>`).join("")}</td>` : "");
   }
   v.row.className = f.alive[i] ? "" : "lost";
 }
 
 function showFrame(st) {
-  $("phase").textContent = st.phase; $("time").textContent = st.time_s.toFixed(1);
-  $("alliances").textContent = st.alliance_count; $("paused").hidden = !st.paused;
-  (st.objectives || []).forEach((o) => objective(o));
   const f = st.vehicles;
+  if (fleet) {
+    (f.label || []).forEach((l, i) => labels.set(f.sysid[i], l));
+    frameFleet(st);
+    $("count").textContent = f.sysid.length; $("time").textContent = st.time_s.toFixed(1);
+  } else {
+    $("phase").textContent = st.phase; $("time").textContent = st.time_s.toFixed(1);
+    $("alliances").textContent = st.alliance_count; $("paused").hidden = !st.paused;
+  }
+  (st.objectives || []).forEach((o) => objective(o));
   f.sysid.forEach((s, i) => {
     showVehicle(s, i, f); row(s, i, f);
     const v = vehicles.get(s);
-    if (f.north[i] !== null) {
+    if (f.north[i] !== null && (framed || !fleet)) {
       const pts = v.trail.getLatLngs(); pts.push(ll(f.north[i], f.east[i]));
       if (pts.length > TRAIL_POINTS) pts.splice(0, pts.length - TRAIL_POINTS);
       v.trail.setLatLngs(pts);
@@ -257,7 +299,8 @@ function bindControls() {
     const b = ev.target.closest("button[data-act]");
     if (!b) return;
     const s = Number(b.dataset.sysid), a = b.dataset.act;
-    ask(`Vehicle ${vehicleName(s)}: ${a} (it leaves the formation).`, { kind: "vehicle", sysid: s, action: a });
+    const why = fleet ? "" : " (it leaves the formation)";
+    ask(`Vehicle ${vehicleName(s)}: ${a}${why}.`, { kind: "vehicle", sysid: s, action: a });
   });
 }
 
