@@ -28,7 +28,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "study": ("gcs_alliance.cli.study", "run a robustness study (trials over a grid) on Ray"),
     "run": ("gcs_alliance.cli.run", "fly a mission on a fleet over MAVLink"),
     "demo": ("gcs_alliance.cli.demo", "fly the paper's mission on a mock swarm"),
-    "status": ("gcs_alliance.cli.status", "live table of the vehicles at some URLs"),
+    "status": (
+        "gcs_alliance.cli.status",
+        "live table (--ui: and web map) of the vehicles at some URLs",
+    ),
     "fleet": ("gcs_alliance.cli.fleet", "hold, land, rtl, arm, disarm or mode NAME every vehicle"),
     "signing": ("gcs_alliance.cli.signing", "provision a MAVLink 2 signing key (SETUP_SIGNING)"),
     "sitl": ("sitl_mock.cli", "run a MAVLink point-mass swarm (mock SITL)"),
