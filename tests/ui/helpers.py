@@ -11,7 +11,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2 as httpx
 
 from gcs_alliance.cli.demo import fly_on_mock
 from gcs_alliance.cli.main import build_parser
