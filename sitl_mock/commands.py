@@ -83,6 +83,8 @@ def _command(v: Vehicle, msg: Any, command: int, params: list[float], frame: int
     handler: CommandHandler | None = None
     if plane.is_arduplane(v):
         handler = plane.PLANE_COMMANDS.get(command)
+    elif v.p.plane:
+        handler = plane.PX4_PLANE_COMMANDS.get(command)
     if handler is None:
         handler = COMMANDS.get(command)
     v.after_ack.clear()

@@ -279,8 +279,9 @@ PX4 = Personality(
 )
 
 #: PX4 fixed-wing (v1.15, docs/sitl-mock.md): the same modes and offboard rules as PX4, flown
-#: as a plane: position setpoints are flown to and circled at NAV_LOITER_RAD, velocity
-#: setpoints give the course and airspeed, AUTO.TAKEOFF climbs out along the heading.
+#: as a plane: position setpoints are flown straight at (and overflown, never circled) at
+#: FW_AIRSPD_TRIM, velocity setpoints are not flown, AUTO.TAKEOFF climbs out along the heading
+#: (sitl_mock/plane.py).
 PX4_FW = replace(PX4, plane=True, param_table="px4_fw")
 
 PERSONALITIES: MappingProxyType[str, Personality] = MappingProxyType(

@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from gcs_alliance.core.dynamics import FloatArray, norms, saturate, step_point_mass
+from gcs_alliance.core.plane_dynamics import K_COURSE
 
 #: Vertical acceleration limit, m/s^2.
 AZ_MAX = 3.0
@@ -97,6 +98,7 @@ class FleetState:
     alt_goal: FloatArray = field(init=False)  # NaN: none; else hold_z slews to it
     alt_slew: FloatArray = field(init=False)  # m/s
     fly_through: BoolArray = field(init=False)  # plane GOTO: a mission waypoint, no circling
+    course_gain: FloatArray = field(init=False)  # 1/s, course error to turn rate (planes)
 
     def __post_init__(self) -> None:
         n = self.n
@@ -124,6 +126,7 @@ class FleetState:
         self.alt_goal = np.full(n, np.nan)
         self.alt_slew = _zeros(n)
         self.fly_through = np.zeros(n, dtype=bool)
+        self.course_gain = np.full(n, K_COURSE)
 
     @property
     def airborne(self) -> BoolArray:

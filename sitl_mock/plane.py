@@ -1,5 +1,6 @@
 """ArduPlane's guidance on the wire, as ArduPlane 4.7 SITL answered it (docs/sitl-mock.md,
-"Fixed-wing personalities"; the recordings are tests/data/ardupilot/plane_*.tlog).
+"Fixed-wing personalities"; the recordings are tests/data/ardupilot/plane_*.tlog), and PX4
+fixed-wing offboard as PX4's source has it (v1.14-v1.16, ``fw_pos_control``; at the end).
 
 - SET_POSITION_TARGET_LOCAL_NED: only frame LOCAL_OFFSET_NED with z is used (a climb or
   descent by -z, ``Change alt to ...``); anything else, velocity included, is ignored without
@@ -273,6 +274,49 @@ def cmd_change_speed(v: Vehicle, p: list[float], frame: int) -> int:
         s.cruise[v.index] = min(max(speed, s.v_min[v.index]), s.v_max[v.index])
     return ACCEPTED
 
+
+# -- PX4 fixed wing ------------------------------------------------------------------------------
+#: PX4 slews its airspeed setpoint at ASPD_SP_SLEW_RATE, 1 m/s^2 (FixedwingPositionControl.hpp)
+PX4_AIRSPEED_SLEW = 1.0
+
+
+def px4_offboard_position(v: Vehicle, n: float, e: float, d: float) -> None:
+    """A PX4 fixed wing's offboard position setpoint: flown straight at, with no loiter circle.
+    PX4 rebuilds its setpoint from every offboard one as a plain position (SETPOINT_TYPE_POSITION)
+    with no previous waypoint and no cruising speed, and its guidance flies the line from where
+    the aircraft is to the point; one that is reached is overflown and flown back to (the
+    "flower-like pattern" of PX4's offboard documentation; the mock's pursuit, turning at its
+    bank limit, ends up circling the point at its tightest turn, ~19 m at 15 m/s). The
+    airspeed is FW_AIRSPD_TRIM: a DO_CHANGE_SPEED lasts only until the next setpoint
+    (:func:`cmd_px4_change_speed`). Not modelled: the loiter PX4 falls into within its
+    acceptance radius while the altitude is more than NAV_FW_ALT_RAD off, and the path tangent
+    of a position with a velocity."""
+    s = v.ctx.state
+    i = v.index
+    v.goto(n, e, d)
+    s.fly_through[i] = True
+    s.cruise[i] = min(max(v.params.values["cruise_speed"], s.v_min[i]), s.v_max[i])
+    s.speed_rate[i] = PX4_AIRSPEED_SLEW
+
+
+def cmd_px4_change_speed(v: Vehicle, p: list[float], frame: int) -> int:
+    """PX4's DO_CHANGE_SPEED on a fixed wing (p1 0/1 airspeed, p2 m/s): acked by its navigator
+    whatever the mode; flown in the modes the navigator drives (Hold, Mission, Return: until
+    the next mode change, in the mock). In OFFBOARD it is not flown: the position controller
+    takes it, and the next offboard setpoint (10 Hz) replaces it by FW_AIRSPD_TRIM."""
+    speed = p[1]
+    if not math.isfinite(speed) or speed <= 0:
+        return DENIED
+    if v.mode.behaviour != Behaviour.GUIDED:
+        s = v.ctx.state
+        s.cruise[v.index] = min(max(speed, s.v_min[v.index]), s.v_max[v.index])
+        v.guided_speed = True
+    return ACCEPTED
+
+
+PX4_PLANE_COMMANDS: Final[dict[int, Callable[[Vehicle, list[float], int], int]]] = {
+    mavlink.MAV_CMD_DO_CHANGE_SPEED: cmd_px4_change_speed,
+}
 
 PLANE_COMMANDS: Final[dict[int, Callable[[Vehicle, list[float], int], int]]] = {
     mavlink.MAV_CMD_NAV_TAKEOFF: cmd_takeoff,

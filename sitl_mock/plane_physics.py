@@ -4,18 +4,21 @@ altitude command for :func:`gcs_alliance.core.plane_dynamics.step_plane`.
 A plane (``FleetState.plane``, the ArduPlane and PX4 fixed-wing personalities) never hovers:
 
 - ``HOLD``: circles ``hold_xy`` at ``loiter_radius`` (clockwise unless ``loiter_ccw``);
-- ``GOTO`` / ``TRACK``: flies to ``target_pos``, then circles it at ``loiter_radius`` (a
-  mission waypoint, ``fly_through``, is flown over: the mission advances on arrival);
+- ``GOTO`` / ``TRACK``: flies to ``target_pos``, then circles it at ``loiter_radius`` (with
+  ``fly_through``, a mission waypoint or a PX4 offboard point, it is flown straight at and
+  over: the mission advances on arrival);
 - ``HEADING``: turns to ``course_cmd`` with lateral acceleration ``turn_accel`` and flies
   straight on (a guided heading; ArduPlane has no timeout for it);
-- ``VELOCITY``: the course and speed of ``target_vel`` (PX4 fixed-wing offboard);
+- ``VELOCITY``: the course and speed of ``target_vel`` (no plane personality sets it: PX4
+  fixed-wing offboard flies positions);
 - ``TAKEOFF``: a take-off run along its heading at full throttle, lift-off at
   :data:`ROTATE_FRACTION` of cruise, a climb at up to :data:`TAKEOFF_CLIMB` m/s to ``hold_z``;
 - ``LAND``: straight on, sinking at ``descent_rate``.
 
 Turns use at most the bank limit (``bank_limit_deg``), airspeed changes at ``speed_rate``
 and the target altitude ``hold_z`` slews toward ``alt_goal`` at ``alt_slew`` when one is set.
-The numbers are ArduPlane 4.7 SITL's (docs/sitl-mock.md, "Fixed-wing personalities").
+The numbers are ArduPlane 4.7 SITL's (docs/sitl-mock.md, "Fixed-wing personalities"); the
+course error turns the aircraft at ``course_gain`` (PX4's own for the PX4 fixed wing).
 """
 
 from __future__ import annotations
@@ -138,7 +141,7 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
 
     cmd = PlaneCommand(course=want_course, rate_ff=rate_ff, lat_accel=lat, airspeed=airspeed,
                        airspeed_rate=speed_rate, down=down, climb_max=climb, sink_max=sink,
-                       k_alt=k_alt)  # fmt: skip
+                       k_alt=k_alt, k_course=s.course_gain[rows])  # fmt: skip
     new_pos, new_course, new_speed, vz = step_plane(
         pos, course, speed, vel[:, 2], cmd, v_min, s.v_max[rows], dt
     )

@@ -178,7 +178,8 @@ def apply_setpoint(v: Vehicle, msg: Any) -> None:
     v.ctx.sp_deadline[i] = v.ctx.now() + v.params.values["setpoint_timeout"]
     if v.p.plane:  # PX4 fixed-wing: positions only (a velocity keeps OFFBOARD alive, no more)
         if use_pos_xy and v.airborne:
-            plane.loiter_at(v, target[0], target[1], target[2] if use_pos_z else float(s.hold_z[i]))
+            z = target[2] if use_pos_z else float(s.hold_z[i])
+            plane.px4_offboard_position(v, target[0], target[1], z)
         else:
             v.counters["setpoints_ignored"] += 1
         return

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs_alliance.core.plane_dynamics import PX4_COURSE_GAIN
 from sitl_mock import commands, failsafes, mission_exec, params, plane, setpoints, telemetry
 from sitl_mock import missions as ms
 from sitl_mock.ap_missions import ArduPilotMissionServer
@@ -125,6 +126,8 @@ class Vehicle:
         s.hold_xy[i] = init.start_ned[:2]
         s.fixed_wing[i] = init.kind == "fixed_wing"
         s.plane[i] = self.p.plane
+        if self.p.plane and self.p.name == "px4":  # PX4's NPFG course loop (sitl_mock/plane.py)
+            s.course_gain[i] = PX4_COURSE_GAIN
         s.yaw[i] = math.radians(init.heading_deg)
         cfg = ctx.cfg
         s.v_min[i] = cfg.v_min if init.kind == "fixed_wing" else 0.0

@@ -15,6 +15,7 @@ Pure numpy (CONTRIBUTING.md rule 1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,12 @@ from gcs_alliance.core.dynamics import FloatArray
 G = 9.80665
 #: Gain from course error to turn rate, 1/s.
 K_COURSE = 1.2
+#: PX4's fixed-wing course loop: its path-following guidance (NPFG, PX4 v1.14-v1.16,
+#: ``lib/npfg``) turns at p_gain x sin(course error) rad/s, p_gain = 4 pi NPFG_DAMPING /
+#: NPFG_PERIOD: 0.88 1/s at PX4's defaults (0.7, 10 s). A guidance that streams PX4 a position
+#: to fly straight at leads the course by asin(c / (p_gain V)) to turn at c / V
+#: (core/fixedwing.py); the mock's PX4 fixed wing turns at this gain (linear in the error).
+PX4_COURSE_GAIN = 4.0 * math.pi * 0.7 / 10.0
 #: Gain from altitude error to climb rate, 1/s (a first-order climb with a ~5 s time
 #: constant, as ArduPlane's TECS flew a 20 m step in the recordings).
 K_ALT = 0.2
@@ -78,7 +85,8 @@ class PlaneCommand:
     ``course`` rad and ``rate_ff`` rad/s (feed-forward turn rate); ``lat_accel`` m/s^2 the
     lateral acceleration the turn may use (bank limit, or a commanded turn rate); ``airspeed``
     m/s and ``airspeed_rate`` m/s^2; ``down`` m the target altitude (NED down), with climb and
-    sink limits ``climb_max``/``sink_max`` m/s and the gain ``k_alt`` 1/s.
+    sink limits ``climb_max``/``sink_max`` m/s and the gain ``k_alt`` 1/s; ``k_course`` 1/s the
+    gain from course error to turn rate (None: :data:`K_COURSE`; PX4's NPFG: 0.88).
     """
 
     course: FloatArray
@@ -90,6 +98,7 @@ class PlaneCommand:
     climb_max: FloatArray
     sink_max: FloatArray
     k_alt: FloatArray
+    k_course: FloatArray | None = None
 
 
 def step_plane(
@@ -105,7 +114,7 @@ def step_plane(
     """One step of ``dt`` s: new (pos (k, 3), course, airspeed, down_rate).
 
     Airspeed moves toward ``clip(cmd.airspeed, v_min, v_max)`` at ``cmd.airspeed_rate``; the
-    turn rate is the course error times :data:`K_COURSE` plus the feed-forward, limited to
+    turn rate is the course error times ``cmd.k_course`` plus the feed-forward, limited to
     ``cmd.lat_accel / airspeed``; the climb rate follows the altitude error within the climb
     limits and :data:`AZ_MAX`. Pass ``v_min = 0`` for a plane still on its take-off run.
     """
@@ -113,7 +122,8 @@ def step_plane(
     dv = np.clip(target_speed - airspeed, -cmd.airspeed_rate * dt, cmd.airspeed_rate * dt)
     speed = np.clip(airspeed + dv, v_min, v_max)
     rate_max = cmd.lat_accel / np.maximum(speed, 1.0)
-    rate = np.clip(K_COURSE * wrap_angle(cmd.course - course) + cmd.rate_ff, -rate_max, rate_max)
+    k_course = K_COURSE if cmd.k_course is None else cmd.k_course
+    rate = np.clip(k_course * wrap_angle(cmd.course - course) + cmd.rate_ff, -rate_max, rate_max)
     new_course = wrap_angle(course + rate * dt)
     vz_want = np.clip(cmd.k_alt * (cmd.down - pos[:, 2]), -cmd.climb_max, cmd.sink_max)
     vz = down_rate + np.clip(vz_want - down_rate, -AZ_MAX * dt, AZ_MAX * dt)

@@ -118,3 +118,21 @@ def test_turn_rate_never_exceeds_the_lateral_limit(
     turned = abs(float(wrap_angle(c - course)[0]))
     assert turned <= lat / max(float(v[0]), 1.0) * DT + 1e-9
     assert 10.0 <= float(v[0]) <= 30.0
+
+
+def test_course_gain_is_per_vehicle() -> None:
+    """``k_course``: PX4's NPFG gain (0.88 1/s) instead of K_COURSE (1.2): a 10 degree course
+    error turns at 0.88 x 0.1745 = 0.1536 rad/s, not 0.2094, well inside the bank limit."""
+    from gcs_alliance.core.plane_dynamics import K_COURSE, PX4_COURSE_GAIN
+
+    err = math.radians(10.0)
+    px4 = command(1, course=err)
+    px4 = PlaneCommand(**{**px4.__dict__, "k_course": np.array([PX4_COURSE_GAIN])})
+    pos = np.array([[0.0, 0.0, -100.0]])
+    for cmd, gain in ((command(1, course=err), K_COURSE), (px4, PX4_COURSE_GAIN)):
+        _, c, _, _ = step_plane(
+            pos, np.zeros(1), np.array([20.0]), np.zeros(1), cmd, np.array([10.0]),
+            np.array([30.0]), DT,
+        )  # fmt: skip
+        assert math.isclose(float(c[0]), gain * err * DT, rel_tol=1e-12)
+    assert math.isclose(PX4_COURSE_GAIN, 4 * math.pi * 0.7 / 10, rel_tol=1e-15)
