@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from gcs_alliance.core.plane_dynamics import PX4_COURSE_GAIN
+
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
@@ -51,6 +53,17 @@ BAND_RETURN_MPS2 = 1.0
 #: mission's final formation then never settles. Computed on the state 0.5 s on, the command
 #: is the one due when it is flown (docs/algorithm-extensions.md section 12).
 COMMAND_LEAD_S = 0.5
+#: the same for PX4's streamed position setpoint (s): it is flown from when it lands until the
+#: next one, 0.1 s later at the loop rate, so on average 0.05 s after the state plus the link's
+#: delay (0.05-0.1 s at the mock's 20x). Too long a lead turns more than the law asks: the led
+#: course already holds the turn over the lead, so PX4's course loop (gain K) turns at
+#: c / V (1 + K (lead - delay)) (docs/algorithm-extensions.md 12.2)
+PX4_COMMAND_LEAD_S = 0.15
+#: PX4 changes airspeed at its own rate (ASPD_SP_SLEW_RATE, 1 m/s^2), not one we give: its
+#: FW_AIRSPD_TRIM is set to the speed due one command gap (0.5 s) after the state, V + a (lead +
+#: this), reached within that gap for |a| <= 1 m/s^2: the law's acceleration on average. A
+#: longer horizon (the 10 s of the look-ahead) makes every small a a 1 m/s^2 step
+PX4_SPEED_HORIZON_S = 0.35
 
 
 @dataclass(frozen=True)
@@ -101,14 +114,6 @@ class FixedWingCommand:
     turn_radius_m: FloatArray
     target_m: FloatArray
 
-    def rows(self, mask: npt.NDArray[np.bool_]) -> FixedWingCommand:
-        """The command of the vehicles ``mask`` selects."""
-        return FixedWingCommand(
-            self.course_deg[mask], self.airspeed_mps[mask], self.altitude_m[mask],
-            self.lateral_mps2[mask], self.speed_rate_mps2[mask], self.turn_radius_m[mask],
-            self.target_m[mask],
-        )  # fmt: skip
-
 
 def wrap360(deg: npt.ArrayLike) -> FloatArray:
     """Degrees into [0, 360) (``np.mod`` alone gives 360.0 for a tiny negative angle)."""
@@ -134,6 +139,9 @@ def fixed_wing_command(
     accelerations: npt.ArrayLike,
     altitude_m: npt.ArrayLike,
     limits: FixedWingLimits,
+    *,
+    course_gain: float | None = None,
+    speed_horizon_s: float | None = None,
 ) -> FixedWingCommand:
     """The course, airspeed, altitude, turn and speed rates and look-ahead target for each
     vehicle (docs/algorithm.md section 12).
@@ -154,6 +162,13 @@ def fixed_wing_command(
     and the airspeed |u T| in the band. The target is max(V T, 2 R)
     ahead on the course: never inside the turning circles of a vehicle heading elsewhere, so
     it is reached without circling it.
+
+    ``course_gain`` (1/s): for an autopilot that flies its own course loop toward a position
+    setpoint (PX4, :data:`PX4_COURSE_GAIN`) instead of turning at a rate it is given: the course
+    then leads the vehicle's own by asin(c / (K V)), the error at which that loop turns at the
+    law's rate c / V, at most the bank limit's a_max / (K V). ``speed_horizon_s``: the horizon
+    the airspeed leads by (V + a T_s) instead of T, for an autopilot that changes airspeed at its
+    own rate (PX4: 1 m/s^2) rather than the rate asked.
     """
     pos = np.asarray(positions, dtype=np.float64)
     vel = np.asarray(velocities, dtype=np.float64)
@@ -170,14 +185,19 @@ def fixed_wing_command(
     across = along_unit[:, 0] * u[:, 1] - along_unit[:, 1] * u[:, 0]
     still_lead = u * horizon  # a vehicle with no track yet: the law's direction
     still_speed = np.hypot(still_lead[:, 0], still_lead[:, 1])
+    speed_horizon = horizon if speed_horizon_s is None else speed_horizon_s
     airspeed = np.clip(
-        np.where(moving, speed_now + along * horizon, still_speed),
+        np.where(moving, speed_now + along * speed_horizon, still_speed),
         limits.v_min_mps,
         limits.v_max_mps,
     )
     own = course_deg(vel)
-    reach = np.degrees(a_max / airspeed * horizon)  # the turn reachable within T
-    lead = np.degrees(np.arctan2(across * horizon, airspeed))
+    if course_gain is None:
+        reach = np.degrees(a_max / airspeed * horizon)  # the turn reachable within T
+        lead = np.degrees(np.arctan2(across * horizon, airspeed))
+    else:  # the course error at which the autopilot's own loop turns at c / V (at most a_max)
+        reach = np.degrees(np.arcsin(np.minimum(a_max / (course_gain * airspeed), 1.0)))
+        lead = np.degrees(np.arcsin(np.clip(across / (course_gain * airspeed), -1.0, 1.0)))
     turn = np.clip(lead, -reach, reach)
     still = still_speed > STILL_MPS
     course = np.where(moving, wrap360(own + turn), np.where(still, course_deg(still_lead), own))
@@ -241,6 +261,9 @@ __all__ = [
     "COMMAND_LEAD_S",
     "GRAVITY",
     "LATERAL_FLOOR_MPS2",
+    "PX4_COMMAND_LEAD_S",
+    "PX4_COURSE_GAIN",
+    "PX4_SPEED_HORIZON_S",
     "SPEED_RATE_FLOOR_MPS2",
     "FixedWingCommand",
     "FixedWingLimits",

@@ -13,11 +13,14 @@ own superseded stream (an unsent older one is dropped and counted); nobody waits
 acks in the control loop: they are counted here (``accepted``, ``refused`` per command), so a
 refusal (the vehicle left GUIDED, a value out of range) is visible in the run's counters.
 
-PX4 fixed-wing offboard (PX4 v1.14 user guide, "Offboard Mode", fixed-wing section) follows a
-position setpoint: SET_POSITION_TARGET_LOCAL_NED, position only, MAV_FRAME_LOCAL_NED, streamed
-at the loop rate (offboard needs > 2 Hz). The target is the guidance's look-ahead point, put in
-the vehicle's own local frame by the offset between its LOCAL_POSITION_NED and its position in
-the mission frame. Its airspeed: MAV_CMD_DO_CHANGE_SPEED (178) on the cadence of CHANGE_SPEED.
+PX4 fixed-wing offboard (PX4 v1.14-v1.16 source, ``fw_pos_control``; docs/mavlink.md "Fixed-wing
+guidance") flies a position setpoint straight at it: SET_POSITION_TARGET_LOCAL_NED, position only,
+MAV_FRAME_LOCAL_NED, streamed at the loop rate (offboard needs > 2 Hz). The target is the
+guidance's look-ahead point on a course led for PX4's own course loop, put in the vehicle's own
+local frame by the offset between its LOCAL_POSITION_NED and its position in the mission frame.
+Its airspeed in offboard is FW_AIRSPD_TRIM (PX4 rebuilds its setpoint from every offboard one
+with no cruising speed, so a DO_CHANGE_SPEED lasts until the next setpoint): it goes as a
+PARAM_SET of FW_AIRSPD_TRIM on its own cadence, and the PARAM_VALUE echo is counted.
 """
 
 from __future__ import annotations
@@ -44,9 +47,9 @@ HEADING, SPEED, ALTITUDE = (
     mavlink.MAV_CMD_GUIDED_CHANGE_SPEED,
     mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
 )
-#: PX4's airspeed command (it has no GUIDED_CHANGE_*): p1 0 airspeed, p2 m/s, p3 -1 throttle
-CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
-NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude", CHANGE_SPEED: "speed"}
+NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude"}
+#: PX4 fixed wing's airspeed in offboard: this parameter (m/s)
+PX4_AIRSPEED_PARAM = "FW_AIRSPD_TRIM"
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,9 @@ CADENCE: dict[int, Cadence] = {
     SPEED: Cadence(0.5),
     ALTITUDE: Cadence(2.0),
 }
+#: PX4's FW_AIRSPD_TRIM: the value leads by PX4_SPEED_HORIZON_S only (core/fixedwing.py), so
+#: a finer deadband than CHANGE_SPEED's (m/s; docs/algorithm-extensions.md 12.2)
+PX4_SPEED_CADENCE = Cadence(0.1)
 #: CHANGE_HEADING is also re-sent when the turn rate it asks (p3) moved past this (m/s^2)
 LATERAL_DEADBAND_MPS2 = 0.25
 #: ArduPlane flies less than it is asked (recorded, ArduPlane 4.7 SITL: CHANGE_HEADING p3 = 5
@@ -91,13 +97,25 @@ class FixedWingOutput:
         self._last_t = {c: np.full(n, -np.inf) for c in CADENCE}
         self._last_v = {c: np.full(n, np.nan) for c in CADENCE}
         self._last_lateral = np.full(n, np.nan)
+        self._trim_t, self._trim_v = np.full(n, -np.inf), np.full(n, np.nan)
         self.sent = {NAMES[c]: 0 for c in CADENCE}
         self.acks = {f"{NAMES[c]}_{r}": 0 for c in CADENCE for r in ("accepted", "refused")}
         self.position_setpoints = 0
-        self._unsubscribe = net.on_message("COMMAND_ACK", self._on_ack)
+        self.trim_sent = self.trim_echoed = 0
+        self._sysids = {k.sysid for k in self._keys}
+        self._unsubscribe = [
+            net.on_message("COMMAND_ACK", self._on_ack),
+            net.on_message("PARAM_VALUE", self._on_param),
+        ]
 
     def close(self) -> None:
-        self._unsubscribe()
+        for unsubscribe in self._unsubscribe:
+            unsubscribe()
+
+    def _on_param(self, m: MAVLinkMessage, link: Link) -> None:
+        name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else ""
+        if name == PX4_AIRSPEED_PARAM and m.get_srcSystem() in self._sysids:
+            self.trim_echoed += 1
 
     def _on_ack(self, m: MAVLinkMessage, link: Link) -> None:
         name = NAMES.get(int(m.command))
@@ -172,24 +190,25 @@ class FixedWingOutput:
         """The look-ahead target as a position-only SET_POSITION_TARGET_LOCAL_NED to the PX4
         vehicles of ``rows``, in each one's local frame (``positions`` ``(len(rows), 2)`` its
         mission-frame position now, ``altitude_now_m`` its altitude above the origin); a
-        vehicle with no LOCAL_POSITION_NED yet gets none. The airspeed as DO_CHANGE_SPEED when
-        due at mission time ``t``. Returns how many setpoints were sent."""
+        vehicle with no LOCAL_POSITION_NED yet gets none. The airspeed as a PARAM_SET of
+        FW_AIRSPD_TRIM when due at mission time ``t`` (:data:`PX4_SPEED_CADENCE`). Returns how
+        many setpoints were sent."""
         net = self._net
-        cadence, last_t, last_v = CADENCE[SPEED], self._last_t[SPEED], self._last_v[SPEED]
+        cadence = PX4_SPEED_CADENCE
         speed = command.airspeed_mps
         go = due(
-            t, last_t[rows], last_v[rows], speed, deadband=cadence.deadband,
+            t, self._trim_t[rows], self._trim_v[rows], speed, deadband=cadence.deadband,
             min_gap_s=cadence.min_gap_s, refresh_s=cadence.refresh_s,
         )  # fmt: skip
         for j in np.flatnonzero(go & np.isfinite(speed)):
             row = int(rows[j])
             v = net.fleet.get(self._keys[row])
-            m = msgs.command_long(
-                v.sysid, CHANGE_SPEED, (0.0, float(speed[j]), -1.0), target_component=v.compid
+            m = msgs.param_set(
+                v.sysid, PX4_AIRSPEED_PARAM, float(speed[j]), target_component=v.compid
             )
-            net.link(v.link).offer((v.sysid, "FW_SPEED"), m, v.peer)
-            last_t[row], last_v[row] = t, speed[j]
-            self.sent["speed"] += 1
+            net.link(v.link).offer((v.sysid, "FW_TRIM"), m, v.peer)
+            self._trim_t[row], self._trim_v[row] = t, speed[j]
+            self.trim_sent += 1
         sent = 0
         for k, i in enumerate(rows):
             v = net.fleet.get(self._keys[int(i)])
@@ -211,6 +230,8 @@ class FixedWingOutput:
             **{f"{k}_sent": n for k, n in self.sent.items()},
             **self.acks,
             "position_setpoints": self.position_setpoints,
+            "airspeed_trim_sent": self.trim_sent,
+            "airspeed_trim_echoed": self.trim_echoed,
         }
 
 
@@ -226,6 +247,8 @@ __all__ = [
     "ARDUPLANE_SPEED_RESPONSE",
     "ARDUPLANE_TURN_RESPONSE",
     "CADENCE",
+    "PX4_AIRSPEED_PARAM",
+    "PX4_SPEED_CADENCE",
     "Cadence",
     "FixedWingOutput",
     "arduplane_turn_rate",

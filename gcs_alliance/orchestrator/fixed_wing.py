@@ -12,6 +12,10 @@ import numpy as np
 
 from gcs_alliance.core.fixedwing import (
     COMMAND_LEAD_S,
+    PX4_COMMAND_LEAD_S,
+    PX4_COURSE_GAIN,
+    PX4_SPEED_HORIZON_S,
+    FixedWingCommand,
     FixedWingLimits,
     fixed_wing_command,
     lead_state,
@@ -57,23 +61,47 @@ class FixedWingRows:
         """Commands to the fixed-wing ``rows`` at mission time ``t``; returns how many rows.
 
         The law is computed again (``refresh(snapshot, rows)``: ``tick``'s decision on another
-        snapshot) on the fleet as it will be :data:`COMMAND_LEAD_S` on, when the command is
-        flown (``core/fixedwing.py: lead_state``), and the command made from that state."""
+        snapshot) on the fleet as it will be when the command is flown (``core/fixedwing.py:
+        lead_state``): :data:`COMMAND_LEAD_S` on for ArduPlane's held commands,
+        :data:`PX4_COMMAND_LEAD_S` for PX4's streamed setpoint, whose course leads for PX4's own
+        course loop and whose airspeed for its own slew (docs/algorithm-extensions.md 12.2)."""
         if not rows.size or self.out is None or self._limits is None:
             return 0
-        g = tick.decision.guidance
-        pos, vel = lead_state(snap.positions, snap.velocities, tick.accelerations, COMMAND_LEAD_S)
-        ahead = refresh(FleetSnapshot(t + COMMAND_LEAD_S, snap.sysids, pos, vel, snap.alive), rows)
-        command = fixed_wing_command(
-            pos[rows], vel[rows], ahead.accelerations[rows], g.altitude_m[rows], self._limits
-        )
         px4 = self._px4[rows]
         if (~px4).any():
-            self.out.send_ardupilot(rows[~px4], t, command.rows(~px4))
+            ap = rows[~px4]
+            self.out.send_ardupilot(
+                ap, t, self._command(tick, t, ap, snap, refresh, COMMAND_LEAD_S)
+            )
         if px4.any():
-            alt_now = -np.nan_to_num(down[rows[px4]])
-            self.out.send_px4(rows[px4], t, command.rows(px4), snap.positions[rows[px4]], alt_now)
+            p = rows[px4]
+            command = self._command(
+                tick, t, p, snap, refresh, PX4_COMMAND_LEAD_S,
+                course_gain=PX4_COURSE_GAIN, speed_horizon_s=PX4_SPEED_HORIZON_S,
+            )  # fmt: skip
+            alt_now = -np.nan_to_num(down[p])
+            self.out.send_px4(p, t, command, snap.positions[p], alt_now)
         return int(rows.size)
+
+    def _command(
+        self,
+        tick: Tick,
+        t: float,
+        rows: np.ndarray,
+        snap: FleetSnapshot,
+        refresh: Refresh,
+        lead_s: float,
+        **autopilot: float,
+    ) -> FixedWingCommand:
+        """The command of ``rows`` from the law on the fleet ``lead_s`` on."""
+        assert self._limits is not None
+        g = tick.decision.guidance
+        pos, vel = lead_state(snap.positions, snap.velocities, tick.accelerations, lead_s)
+        ahead = refresh(FleetSnapshot(t + lead_s, snap.sysids, pos, vel, snap.alive), rows)
+        return fixed_wing_command(
+            pos[rows], vel[rows], ahead.accelerations[rows], g.altitude_m[rows], self._limits,
+            **autopilot,
+        )  # fmt: skip
 
     def close(self) -> dict[str, int]:
         """Stop listening for acks; the counters of what was sent and answered."""

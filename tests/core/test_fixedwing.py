@@ -181,3 +181,32 @@ def test_outputs_always_within_envelope(
         assert abs(angle_diff_deg(c.course_deg, own)[0]) <= min(reach, 180.0) + 1e-9
     dist = math.hypot(*c.target_m[0])
     assert dist >= 2 * lim.min_turn_radius_m(c.airspeed_mps[0]) - 1e-9
+
+
+def test_px4_course_leads_for_its_own_course_loop() -> None:
+    # PX4 steers at p_gain sin(error), p_gain = 4 pi 0.7 / 10 = 0.8796 1/s: to turn at the
+    # law's c / V the bearing leads by asin(c / (0.8796 V)): 2.585 degrees for c = 0.5 m/s^2 at
+    # 12.605 m/s (V + a 0.35 s: the airspeed leads by 0.35 s only), not ArduPlane's
+    # atan(c T / V) = 21.6
+    from gcs_alliance.core.fixedwing import PX4_COURSE_GAIN, PX4_SPEED_HORIZON_S
+
+    assert_allclose(PX4_COURSE_GAIN, 0.87965, atol=1e-5)
+    vel = np.array([[12.5, 0.0], [12.5, 0.0], [12.5, 0.0]])
+    u = np.array([[0.3, 0.5], [0.0, -20.0], [0.0, 0.0]])
+    c = fixed_wing_command(
+        np.zeros((3, 2)), vel, u, np.zeros(3), PAPER,
+        course_gain=PX4_COURSE_GAIN, speed_horizon_s=PX4_SPEED_HORIZON_S,
+    )  # fmt: skip
+    assert_allclose(c.course_deg[0], math.degrees(math.asin(0.5 / (PX4_COURSE_GAIN * 12.605))))
+    assert_allclose(c.course_deg[0], 2.5846, atol=1e-4)
+    assert_allclose(c.airspeed_mps, [12.5 + 0.3 * 0.35, 12.5, 12.5])
+    # the hardest turn: the bank limit's a_max = 5.66 m/s^2 -> asin(5.66 / 11.0) = 30.99 deg left
+    assert_allclose(c.course_deg[1], 360.0 - 30.9923, atol=1e-4)
+    assert c.course_deg[2] == 0.0
+    # the target is on that course, max(V T, 2 R) ahead: 126.05 m for the first
+    assert_allclose(np.hypot(*c.target_m[0]), 126.05, atol=1e-9)
+    rad = math.radians(c.course_deg[0])
+    assert_allclose(c.target_m[0], 126.05 * np.array([math.cos(rad), math.sin(rad)]), atol=1e-9)
+    # flown by a course loop of that gain (error in rad -> turn rate), it turns at c / V
+    rate = PX4_COURSE_GAIN * math.sin(rad)
+    assert_allclose(rate * c.airspeed_mps[0], 0.5, rtol=1e-12)

@@ -1,7 +1,8 @@
 """Issue 15 over UDP: the paper mission flown as fixed wing on the mock's ArduPlane personality
-(course, airspeed and altitude commands, never a velocity setpoint) against `simulate`'s
-numbers, and a mixed fleet (3 ArduPlane + 2 ArduCopter) in which each vehicle gets what its
-own autopilot takes."""
+(course, airspeed and altitude commands, never a velocity setpoint) and on its PX4 fixed-wing
+personality (look-ahead position setpoints and FW_AIRSPD_TRIM) against `simulate`'s numbers,
+and a mixed fleet (3 ArduPlane + 2 ArduCopter) in which each vehicle gets what its own
+autopilot takes."""
 
 from __future__ import annotations
 
@@ -55,35 +56,92 @@ def plane_flight(tmp_path_factory: pytest.TempPathFactory) -> Any:
     return result
 
 
-def test_paper_mission_as_arduplane_meets_simulates_numbers(plane_flight: Any) -> None:
-    s = plane_flight.summary
+@pytest.fixture(scope="module")
+def px4_flight(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    out = tmp_path_factory.mktemp("px4_fw") / "run"
+    result, swarm = asyncio.run(
+        fly_on_swarm(paper(), out, autopilot="px4", fixed_wing="plane", timeout_s=FLIGHT_TIMEOUT_S)
+    )
+    assert all(swarm.vehicle(k).p.plane for k in (1, 2, 3, 4, 5))
+    return result
+
+
+def _meets_simulates_numbers(flight: Any) -> None:
+    """The alliance sequence, alliances and leaders of `simulate`, both tasks and the regroup,
+    more than 6 m between aircraft, speeds in the 40-60 km/h band once flown in (ArduPlane
+    comes out of TAKEOFF at its 22 m/s cruise; ~0.7 m/s^2 brings it down in ~15 s), and the
+    final zigzag settled (2 m for 60 s) about when simulate's does (776 s)."""
+    s = flight.summary
     assert s["alliance_count_sequence"] == [1, 2, 1]
     ref = [e for step in fly(paper()) for e in step.tick.events if e.kind == "alliance_formed"]
     want = [(e.data["objective"], sorted(e.data["members"]), e.data["leader"]) for e in ref]
     got = [(a["objective"], sorted(a["members"]), a["leader"]) for a in s["alliances"]]
     assert sorted(got) == sorted(want)
-    run = read_run(plane_flight.run_dir)
+    run = read_run(flight.run_dir)
     kinds = [e["kind"] for e in run.events]
     assert kinds.count("task_done") == 2 and "regrouped" in kinds
     assert s["min_separation_m"] > 6.0
-    # speeds in the 40-60 km/h band once the first CHANGE_SPEED has been flown (the planes
-    # come out of TAKEOFF at ArduPlane's cruise, 22 m/s; ~0.7 m/s^2 brings them down in ~15 s)
     speed = np.hypot(run.vcol("vn_mps"), run.vcol("ve_mps"))
     settled = run.time >= 30.0
     p = paper().parameters
     assert speed[settled].min() >= p.v_min_mps - 0.5, speed[settled].min()
     assert speed[settled].max() <= p.v_max_mps + 0.5, speed[settled].max()
-
-
-def test_paper_mission_as_arduplane_completes(plane_flight: Any) -> None:
-    """The final zigzag settles (2 m for 60 s) about when simulate's does (776 s): before the
-    fixed-wing guidance's command lead it wove at 30-80 m for the 600 s allowed
-    (docs/algorithm-extensions.md section 12.1)."""
-    s = plane_flight.summary
-    assert plane_flight.completed and s["mission_completed"], s.get("failure")
+    assert flight.completed and s["mission_completed"], s.get("failure")
     assert s["final_formation_error_m"] < 2.0
     reference = list(fly(paper()))[-1].snap.time
     assert s["mission_time_s"] <= 1.15 * reference, (s["mission_time_s"], reference)
+    print(
+        f"done at {s['mission_time_s']:.1f} s (simulate {reference:.1f} s), final error "
+        f"{s['final_formation_error_m']:.2f} m, min separation {s['min_separation_m']:.1f} m, "
+        f"speeds {speed[settled].min():.2f}-{speed[settled].max():.2f} m/s"
+    )
+
+
+def test_paper_mission_as_arduplane_meets_simulates_numbers(plane_flight: Any) -> None:
+    """Before the fixed-wing guidance's command lead the final zigzag wove at 30-80 m for the
+    600 s allowed (docs/algorithm-extensions.md section 12.1)."""
+    _meets_simulates_numbers(plane_flight)
+
+
+def test_paper_mission_as_px4_fixed_wing_meets_simulates_numbers(px4_flight: Any) -> None:
+    """Before the PX4 fixes (docs/algorithm-extensions.md section 12.2) the mock circled the
+    look-ahead point and one alliance never reached the regroup in 2000 s."""
+    _meets_simulates_numbers(px4_flight)
+
+
+def test_px4_fixed_wing_gets_position_setpoints_and_trim(px4_flight: Any) -> None:
+    """PX4 fixed wing: AUTO.TAKEOFF, then OFFBOARD on position-only setpoints at the loop rate,
+    and the airspeed as FW_AIRSPD_TRIM (no DO_CHANGE_SPEED, which PX4 does not fly there)."""
+    tlog = px4_flight.run_dir / "flight.tlog"
+    sent = _sent(tlog)
+    mlog = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    masks, offboard, trims = set(), set(), Counter[int]()
+    kinds = ["SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT", "PARAM_SET"]
+    while (m := mlog.recv_match(type=kinds)) is not None:
+        if m.get_type() == "HEARTBEAT":
+            if m.get_srcSystem() != 255 and (m.custom_mode >> 16) & 0xFF == 6:  # OFFBOARD
+                offboard.add(m.get_srcSystem())
+        elif m.get_srcSystem() != 255:
+            continue
+        elif m.get_type() == "PARAM_SET":
+            if m.param_id == "FW_AIRSPD_TRIM":
+                trims[m.target_system] += 1
+        else:
+            masks.add(int(m.type_mask))
+    mlog.close()
+    assert offboard == {1, 2, 3, 4, 5}
+    assert masks == {0x0DF8}  # position only: PX4 fixed wing flies no velocity
+    t = px4_flight.summary["mission_time_s"]
+    for k in (1, 2, 3, 4, 5):
+        assert sent[("SET_POSITION_TARGET_LOCAL_NED", k)] >= 0.8 * 10 * t
+        assert 0 < trims[k] < t, (k, trims[k])  # under one parameter write a second
+        assert sent[("CMD_178", k)] == 0 and all(sent[(f"CMD_{c}", k)] == 0 for c in GUIDED_CHANGE)
+    fw = px4_flight.summary["gcs"]["fixed_wing"]
+    # offered = written to the tlog but for one superseded before its turn (rare: 0.5 s apart);
+    # echoes are counted, not awaited: nearly every one is answered
+    assert 0.95 * fw["airspeed_trim_sent"] - 2 <= sum(trims.values()) <= fw["airspeed_trim_sent"]
+    assert fw["airspeed_trim_echoed"] >= 0.9 * fw["airspeed_trim_sent"] - 5
+    print(f"FW_AIRSPD_TRIM: {sum(trims.values()) / (5 * t):.2f} a second per vehicle")
 
 
 def test_arduplane_gets_guided_commands_never_a_velocity_setpoint(plane_flight: Any) -> None:
@@ -149,30 +207,3 @@ def _fly_for(mission: Any, out: Path, autopilot: str, seconds: float) -> tuple[A
     result, swarm = asyncio.run(go())
     assert loops and loops[0].stopped == f"test: {seconds:g} s flown"
     return result, swarm
-
-
-def test_px4_fixed_wing_follows_lookahead_position_setpoints(tmp_path: Path) -> None:
-    """PX4 fixed wing: AUTO.TAKEOFF, then OFFBOARD on position-only setpoints at the loop rate
-    and DO_CHANGE_SPEED on change; 60 s of mission time."""
-    result, swarm = _fly_for(paper(), tmp_path, "px4", 60.0)
-    assert all(swarm.vehicle(k).p.plane for k in (1, 2, 3, 4, 5))
-    sent = _sent(tmp_path / "flight.tlog")
-    mlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"), dialect="ardupilotmega")
-    masks, offboard = set(), set()
-    while (m := mlog.recv_match(type=["SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT"])) is not None:
-        if m.get_type() == "HEARTBEAT":
-            if m.get_srcSystem() != 255 and (m.custom_mode >> 16) & 0xFF == 6:  # OFFBOARD
-                offboard.add(m.get_srcSystem())
-        elif m.get_srcSystem() == 255:
-            masks.add(int(m.type_mask))
-    mlog.close()
-    assert offboard == {1, 2, 3, 4, 5}
-    assert masks == {0x0DF8}  # position only: PX4 fixed wing ignores velocity
-    for s in (1, 2, 3, 4, 5):
-        assert sent[("SET_POSITION_TARGET_LOCAL_NED", s)] >= 0.8 * 10 * 60
-        assert sent[("CMD_178", s)] > 0  # DO_CHANGE_SPEED
-        assert all(sent[(f"CMD_{c}", s)] == 0 for c in GUIDED_CHANGE)
-    assert result.summary["min_separation_m"] > 6.0
-    run = read_run(result.run_dir)
-    speed = np.hypot(run.vcol("vn_mps"), run.vcol("ve_mps"))[run.time >= 30.0]
-    print(f"PX4 fixed wing: speeds {speed.min():.2f}-{speed.max():.2f} m/s after 30 s")

@@ -106,20 +106,29 @@ async def test_px4_gets_the_lookahead_target_in_its_local_frame() -> None:
         cmd = fixed_wing_command(pos, v, np.zeros((1, 2)), np.array([100.0]), LIMITS)
         assert out.send_px4(np.array([0]), 0.0, cmd, pos, np.array([85.0])) == 1
         (sp,) = await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", timeout=10.0)
-        (speed,) = await fake.wait_for("COMMAND_LONG", timeout=10.0)  # DO_CHANGE_SPEED
-        assert (speed.command, speed.param1, speed.param2, speed.param3) == (
-            mavlink.MAV_CMD_DO_CHANGE_SPEED,
-            0.0,
-            pytest.approx(12.5),
-            -1.0,
-        )
+        # the airspeed: FW_AIRSPD_TRIM (PX4 flies no DO_CHANGE_SPEED in offboard)
+        (trim,) = await fake.wait_for("PARAM_SET", timeout=10.0)
+        assert (trim.target_system, trim.param_id, trim.param_value) == (
+            3, "FW_AIRSPD_TRIM", pytest.approx(12.5)
+        )  # fmt: skip
+        assert not fake.of_type("COMMAND_LONG")
         # 0.1 s later: the position again (a stream), the speed not (unchanged, under the gap)
         assert out.send_px4(np.array([0]), 0.1, cmd, pos, np.array([85.0])) == 1
         await fake.wait_for("SET_POSITION_TARGET_LOCAL_NED", count=2, timeout=10.0)
+        # the echo is counted, and only of that parameter from that vehicle
+        fake.send(3, mavlink.MAVLink_param_value_message(b"FW_AIRSPD_TRIM", 12.5, 9, 100, 7))
+        fake.send(3, mavlink.MAVLink_param_value_message(b"FW_AIRSPD_MIN", 10.0, 9, 100, 6))
         async with asyncio.timeout(10.0):
-            while out.acks["speed_accepted"] < 1:
+            while out.trim_echoed < 1:
                 await asyncio.sleep(0.01)
-        assert len(fake.of_type("COMMAND_LONG")) == 1
+        # 0.6 s on, 0.15 m/s faster (past the 0.1 m/s deadband): the trim again
+        faster = fixed_wing_command(pos, v * 1.012, np.zeros((1, 2)), np.array([100.0]), LIMITS)
+        assert out.send_px4(np.array([0]), 0.7, faster, pos, np.array([85.0])) == 1
+        trims = await fake.wait_for("PARAM_SET", count=2, timeout=10.0)
+        assert trims[-1].param_value == pytest.approx(12.65, abs=1e-3)
+        c = out.counters()
+        assert (c["airspeed_trim_sent"], c["airspeed_trim_echoed"]) == (2, 1)
+        assert len(fake.of_type("PARAM_SET")) == 2
         assert sp.type_mask == TYPE_MASK_POSITION and sp.coordinate_frame == 1
         # 125 m ahead north in the mission frame -> local (10 + 125, 20); 15 m higher
         assert (sp.x, sp.y, sp.z) == (
