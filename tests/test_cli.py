@@ -139,7 +139,7 @@ def test_demo_flies_the_paper_mission_as_arduplane_by_default() -> None:
     assert args.mission.name == "paper_drones2022.yaml"
     copter = parser.parse_args(["demo", "--fixed-wing", "copter"])
     assert fixed_wing_personality(copter) == "copter"
-    # PX4's fixed-wing personality does not complete the paper mission yet: copters unless asked
-    assert fixed_wing_personality(parser.parse_args(["demo", "--autopilot", "px4"])) == "copter"
-    px4_plane = parser.parse_args(["demo", "--autopilot", "px4", "--fixed-wing", "plane"])
-    assert fixed_wing_personality(px4_plane) == "plane"
+    # PX4 fixed wing completes the paper mission too (issue 15): planes unless asked
+    assert fixed_wing_personality(parser.parse_args(["demo", "--autopilot", "px4"])) == "plane"
+    px4_copter = parser.parse_args(["demo", "--autopilot", "px4", "--fixed-wing", "copter"])
+    assert fixed_wing_personality(px4_copter) == "copter"

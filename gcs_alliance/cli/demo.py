@@ -25,7 +25,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Start a mock swarm (sitl_mock) for the paper's mission, faster than real time, and fly "
         "the mission on it over UDP on 127.0.0.1 exactly as 'run' flies real vehicles (the "
-        "paper's fixed-wing UAVs as ArduPlane, unless --fixed-wing copter); show live progress "
+        "paper's fixed-wing UAVs as ArduPlane, or PX4 fixed wing with --autopilot px4, unless "
+        "--fixed-wing copter); show live progress "
         "and print where the run directory and the figures are."
     )
     parser.add_argument(
@@ -48,11 +49,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--fixed-wing",
         choices=("plane", "copter"),
         default=None,
-        help="how the mock presents the mission's fixed-wing vehicles: 'plane' as ArduPlane (or "
-        "PX4 fixed wing with --autopilot px4), taken off in TAKEOFF mode and flown with "
-        "course, airspeed and altitude commands; 'copter' as a multirotor flown with velocity "
-        "setpoints (default: plane on ardupilot; copter on px4, whose fixed-wing personality "
-        "does not complete the paper mission yet)",
+        help="how the mock presents the mission's fixed-wing vehicles: 'plane' (the default) as "
+        "ArduPlane, taken off in TAKEOFF mode and flown with course, airspeed and altitude "
+        "commands, or with --autopilot px4 as PX4 fixed wing, taken off in AUTO.TAKEOFF and "
+        "flown with look-ahead position setpoints and FW_AIRSPD_TRIM; 'copter' as a multirotor "
+        "flown with velocity setpoints",
     )
     add_flight_arguments(parser)
 
@@ -122,12 +123,10 @@ async def fly_on_mock(
 
 
 def fixed_wing_personality(args: argparse.Namespace) -> str:
-    """``--fixed-wing``, or its default for ``--autopilot``: ArduPlane for ArduPilot; PX4's
-    fixed-wing personality does not complete the paper mission yet (it timed out at 2000 s,
-    one alliance never reaching the regroup), so PX4 flies copters unless asked."""
-    if args.fixed_wing is not None:
-        return str(args.fixed_wing)
-    return "plane" if args.autopilot == "ardupilot" else "copter"
+    """``--fixed-wing``, or its default: the mission's fixed wings as planes (ArduPlane, or PX4
+    fixed wing with ``--autopilot px4``; both complete the paper mission:
+    tests/e2e/test_fixed_wing_over_udp.py)."""
+    return "plane" if args.fixed_wing is None else str(args.fixed_wing)
 
 
 def main(args: argparse.Namespace) -> int:
