@@ -8,7 +8,9 @@ Exit codes (documented in the README and in ``--help``):
 - 0: success
 - 1: the run failed (mission not completed, a vehicle lost for good, a refused command)
 - 2: bad input (a mission file, a URL, a command-line argument)
-- 130: interrupted by Ctrl-C
+- 130: interrupted by Ctrl-C (SIGINT; 128 + 2, as a shell reports it)
+- 143: terminated by SIGTERM (128 + 15: what a shell, systemd or a container runtime reports
+  for a process that SIGTERM ended, so a supervisor's log reads the same as for a kill)
 """
 
 from __future__ import annotations
@@ -20,6 +22,17 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+#: The message a SIGTERM cancels a flight's task with (``cli/signals.py``): the flight records
+#: its stop as "terminated" rather than "interrupted" (``orchestrator/flight.py``).
+TERMINATED = "terminated"
+
+
+class Terminated(BaseException):
+    """SIGTERM stopped a command that flies (``run``, ``demo``) after it had put every vehicle
+    in its safe hold and written the record: exit :data:`EXIT_TERMINATED`. A BaseException,
+    as KeyboardInterrupt is, so that no ``except Exception`` swallows it."""
 
 
 class GcsAllianceError(Exception):

@@ -128,6 +128,43 @@ def test_a_command_started_with_sigint_ignored_takes_it_back() -> None:
         signal.signal(signal.SIGINT, before)
 
 
+def test_sigterm_cancels_the_flight_with_its_reason_then_raises_terminated() -> None:
+    """cli/signals.py: a SIGTERM while a flight runs cancels its task with the message
+    "terminated" (the flight records it: orchestrator/flight.py), lets its clean-up await,
+    then raises Terminated (exit 143); the process's SIGTERM disposition is put back."""
+    import asyncio
+    import os
+
+    from gcs_alliance.cli.signals import stop_on_sigterm
+    from gcs_alliance.errors import Terminated
+    from gcs_alliance.orchestrator.flight import _abort_reason
+
+    seen: list[str] = []
+
+    async def flight() -> None:
+        try:
+            async with asyncio.timeout(60):
+                os.kill(os.getpid(), signal.SIGTERM)
+                await asyncio.Event().wait()
+        except asyncio.CancelledError as exc:
+            seen.append(_abort_reason(exc))
+            await asyncio.sleep(0)  # the safe hold awaits its acks
+            os.kill(os.getpid(), signal.SIGTERM)  # a second one: ignored, the hold finishes
+            await asyncio.sleep(0.01)
+            seen.append("held")
+            raise
+
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        with pytest.raises(Terminated):
+            asyncio.run(stop_on_sigterm(flight()))
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    assert seen == ["terminated", "held"]
+    assert _abort_reason(asyncio.CancelledError()) == "interrupted"  # Ctrl-C, as before
+
+
 def test_demo_flies_the_paper_mission_as_arduplane_by_default() -> None:
     """``make demo`` (no arguments): the paper's fixed-wing UAVs as the mock's ArduPlane; its
     flight over UDP is tests/e2e/test_fixed_wing_over_udp.py (``fly_on_mock``, ``plane``)."""

@@ -3,7 +3,8 @@
 Each subcommand lives in the module of its layer, which exposes ``configure(parser)`` to add
 its arguments and ``main(args) -> int`` to run it; this module only dispatches, and turns
 every :class:`~gcs_alliance.errors.GcsAllianceError` into a one-line message and its exit code
-(0 ok, 1 run failed, 2 bad input, 130 interrupted), never a traceback.
+(0 ok, 1 run failed, 2 bad input, 130 interrupted, 143 terminated by SIGTERM), never a
+traceback.
 """
 
 from __future__ import annotations
@@ -17,7 +18,13 @@ from collections.abc import Sequence
 
 from gcs_alliance import __version__
 from gcs_alliance.argv import attach_negative_values
-from gcs_alliance.errors import EXIT_BAD_INPUT, EXIT_INTERRUPTED, GcsAllianceError
+from gcs_alliance.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    GcsAllianceError,
+    Terminated,
+)
 
 # name -> (module, one-line help). Modules are imported only when their command runs.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -36,7 +43,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 EPILOG = """\
 exit status: 0 success, 1 the run failed, 2 bad input (mission file, URL, argument),
-130 interrupted. Run 'gcs-alliance COMMAND --help' for a command's options.
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM: run and demo hold every vehicle first, as
+on Ctrl-C). Run 'gcs-alliance COMMAND --help' for a command's options.
 Connection URLs: udpin:HOST:PORT, udpout:HOST:PORT, udp:, tcp:HOST:PORT, tcpin:HOST:PORT,
 /dev/ttyUSB0[,BAUD] (pymavlink) or udpin://HOST:PORT, udpout://, udp://, tcp://, tcpout://,
 serial:///dev/ttyUSB0:BAUD (MAVSDK)."""
@@ -111,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("gcs-alliance: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print("gcs-alliance: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except BrokenPipeError:
         return EXIT_BAD_INPUT
 

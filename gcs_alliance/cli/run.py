@@ -113,10 +113,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "in its guided mode (ArduCopter GUIDED, PX4 OFFBOARD), arm, take off to the alliance "
         "altitude, then run the alliance algorithms at the mission's control rate in vehicle "
         "time, streaming velocity and acceleration setpoints. The run directory gets a .tlog "
-        "of every frame, the states and events, summary.json and the figures. Ctrl-C or a "
-        "fatal error commands every vehicle to brake/hold first. There is no speedup flag: the "
+        "of every frame, the states and events, summary.json and the figures. Ctrl-C, SIGTERM or "
+        "a fatal error commands every vehicle to brake/hold first. There is no speedup flag: the "
         "loop follows the vehicles' clock. Exit 0 when the mission is done, 1 if it failed or "
-        "a vehicle refused a step, 2 for a bad file or URL."
+        "a vehicle refused a step, 2 for a bad file or URL, 130 on Ctrl-C, 143 on SIGTERM."
     )
     parser.add_argument("--mission", metavar="FILE", required=True, help="mission YAML file")
     parser.add_argument(

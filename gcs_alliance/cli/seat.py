@@ -8,6 +8,7 @@ import asyncio
 from collections.abc import Awaitable, Callable
 from typing import TypeVar
 
+from gcs_alliance.cli.signals import stop_on_sigterm
 from gcs_alliance.core.phases import Event
 from gcs_alliance.errors import UsageError
 from gcs_alliance.mission.model import Mission
@@ -105,7 +106,10 @@ def run_with_seat(
     fly: Callable[[Operator | None, OnEvent], Awaitable[T]],
     beside: Callable[[], Awaitable[None]] | None = None,
 ) -> T:
+    """The flight of ``run`` or ``demo`` in its own event loop; SIGTERM stops it as Ctrl-C
+    does (``cli/signals.py``)."""
     options = ui_options(args)
-    return asyncio.run(
-        with_seat(mission, options, on_event, fly, default_port=args.ui_port is None, beside=beside)
+    seat = with_seat(
+        mission, options, on_event, fly, default_port=args.ui_port is None, beside=beside
     )
+    return asyncio.run(stop_on_sigterm(seat))

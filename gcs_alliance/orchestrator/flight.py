@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 
 from gcs_alliance.core import kernels
-from gcs_alliance.errors import FleetError
+from gcs_alliance.errors import TERMINATED, FleetError
 from gcs_alliance.fleet.lifecycle import Life
 from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING, role_mode
 from gcs_alliance.fleet.state import GeoOrigin, VehicleKey, VehicleRef
@@ -321,6 +321,10 @@ def _ours(keys: list[VehicleKey], loop: ControlLoop | None) -> list[VehicleKey]:
 
 
 def _abort_reason(exc: BaseException) -> str:
+    """summary.json's ``failure``: "terminated" for a SIGTERM (the task cancelled with that
+    message: cli/signals.py), "interrupted" for Ctrl-C (or any other cancellation)."""
+    if isinstance(exc, asyncio.CancelledError) and exc.args[:1] == (TERMINATED,):
+        return TERMINATED
     if isinstance(exc, KeyboardInterrupt | asyncio.CancelledError):
         return "interrupted"
     return f"failed: {type(exc).__name__}: {exc}"

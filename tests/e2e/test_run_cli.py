@@ -1,17 +1,20 @@
 """`gcs-alliance run` from the command line: bad URLs, missing vehicles and a refused step
 are one-line errors with the documented exit codes; a mock in another process is reachable by
 the URLs it prints; SIGINT interrupts it, even when it was started with SIGINT ignored (as a
-background job of a non-interactive shell is: how the Ctrl-C test once saw a mission fly on)."""
+background job of a non-interactive shell is: how the Ctrl-C test once saw a mission fly on);
+SIGTERM stops it as SIGINT does (every vehicle brakes, the record says "terminated"), exit 143."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import json
 import re
 import signal
 import socket
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 
 import pytest
@@ -21,33 +24,33 @@ from tests.sitl.test_mavproxy import read_until
 
 pytestmark = [pytest.mark.network]
 
-SIGINT_BIT = 1 << (signal.SIGINT - 1)  # in /proc/PID/status's SigIgn and SigCgt masks
-
 
 def _ignore_sigint() -> None:
     """A child's start as a background job of a non-interactive shell: SIGINT ignored."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _sigint(pid: int) -> str | None:
-    """What process ``pid`` does with SIGINT: "ignored", "caught" (a handler), "default", or
+def _disposition(pid: int, sig: int) -> str | None:
+    """What process ``pid`` does with ``sig``: "ignored", "caught" (a handler), "default", or
     None where /proc does not say (not Linux)."""
     try:
         status = Path(f"/proc/{pid}/status").read_text()
     except OSError:
         return None
     masks = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
-    if int(masks["SigIgn"], 16) & SIGINT_BIT:
+    bit = 1 << (sig - 1)  # in /proc/PID/status's SigIgn and SigCgt masks
+    if int(masks["SigIgn"], 16) & bit:
         return "ignored"
-    return "caught" if int(masks["SigCgt"], 16) & SIGINT_BIT else "default"
+    return "caught" if int(masks["SigCgt"], 16) & bit else "default"
 
 
-async def _handler_in_place(pid: int, within_s: float = 60.0) -> None:
-    """Wait until ``pid`` has a SIGINT handler installed (the condition for a SIGINT to be
-    Ctrl-C); on a system without /proc, return at once (the caller waited for a line that
-    is printed inside ``asyncio.run`` already)."""
+async def _handler_in_place(pid: int, sig: int = signal.SIGINT, within_s: float = 60.0) -> None:
+    """Wait until ``pid`` has a handler of ``sig`` installed (the condition for a SIGINT to be
+    Ctrl-C, for a SIGTERM to stop the flight rather than kill the process); on a system
+    without /proc, return at once (the caller waited for a line that is printed inside
+    ``asyncio.run`` already)."""
     async with asyncio.timeout(within_s):
-        while (state := _sigint(pid)) not in (None, "caught"):
+        while (state := _disposition(pid, sig)) not in (None, "caught"):
             await asyncio.sleep(0.05)
     assert state in (None, "caught"), state
 
@@ -207,50 +210,103 @@ async def test_ctrl_c_says_what_each_vehicle_was_commanded_and_fleet_brings_them
     SIGINT ignored, as under a background job (the flake this test once showed: the signal
     ignored, the mission flown to the end, exit 0); the signal is sent once the mission flies
     and a SIGINT handler is in place."""
-    py = (sys.executable, "-m")
-    mock = await asyncio.create_subprocess_exec(
-        *py, "sitl_mock", "--mission", str(PAPER), "--base-port", "0", "--speedup", "20",
+    async with _run_flying(tmp_path) as (gcs, log):
+        await _handler_in_place(gcs.pid)
+        gcs.send_signal(signal.SIGINT)
+        _, rest = await gcs.communicate()
+        err = "".join(log) + rest.decode(errors="replace")
+        assert gcs.returncode == 130, err
+        for s in range(1, 6):
+            assert f"stopped: vehicle {s}: commanded BRAKE, now BRAKE, armed" in err, err
+        m = re.search(r"next: gcs-alliance fleet rtl ((?:udpout:\S+ ?){5})", err)
+        assert m, err
+        assert "gcs-alliance: interrupted" in err and "Traceback" not in err
+        fleet = await asyncio.create_subprocess_exec(
+            *PY, "gcs_alliance", "fleet", "rtl", *m.group(1).split(),
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+        )  # fmt: skip
+        out, ferr = await fleet.communicate()
+        text = out.decode() + ferr.decode()
+        assert fleet.returncode == 0, text
+        assert "5 of 5 vehicle(s) accepted" in text
+        assert text.count("MAV_RESULT_ACCEPTED") == 5
+
+
+async def test_sigterm_stops_run_as_ctrl_c_does_and_exits_143(tmp_path: Path) -> None:
+    """SIGTERM (systemd, ``docker stop``, plain ``kill``) to `run` mid-mission: every vehicle
+    brakes as on Ctrl-C, summary.json says "terminated" with each vehicle's ack, stderr names
+    the run directory, exit 143 (128 + 15). Before, Python's default for SIGTERM killed the
+    process on the spot: no brake, no summary, the vehicles on their last setpoint. Sent once
+    the mission flies and a SIGTERM handler is in place (the event loop's)."""
+    async with _run_flying(tmp_path) as (gcs, log):
+        await _handler_in_place(gcs.pid, signal.SIGTERM)
+        gcs.send_signal(signal.SIGTERM)
+        _, rest = await gcs.communicate()
+    err = "".join(log) + rest.decode(errors="replace")
+    assert gcs.returncode == 143, err
+    for s in range(1, 6):
+        assert f"stopped: vehicle {s}: commanded BRAKE, now BRAKE, armed" in err, err
+    assert f"run terminated; run directory: {tmp_path}" in err, err
+    assert "gcs-alliance: terminated (SIGTERM)" in err and "Traceback" not in err, err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["failure"] == "terminated" and not summary["mission_completed"], summary
+    assert summary["aborted"]["commanded"] == {str(s): "OK" for s in range(1, 6)}, summary
+
+
+PY = (sys.executable, "-m")
+
+
+async def _mock() -> asyncio.subprocess.Process:
+    """The paper's five vehicles in a mock of their own process, at 20x."""
+    return await asyncio.create_subprocess_exec(
+        *PY, "sitl_mock", "--mission", str(PAPER), "--base-port", "0", "--speedup", "20",
         "--quiet", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.DEVNULL,
     )  # fmt: skip
+
+
+async def _mock_urls(mock: asyncio.subprocess.Process) -> list[str]:
+    assert mock.stdout is not None
+    urls: list[str] = []
+    while len(urls) < 5:
+        urls += re.findall(r"pymavlink (udpout:\S+)", (await mock.stdout.readline()).decode())
+    return urls
+
+
+@contextlib.asynccontextmanager
+async def _run_flying(
+    out: Path,
+) -> AsyncIterator[tuple[asyncio.subprocess.Process, list[str]]]:
+    """The paper's mission flown by `run` (its stderr so far in the list) on a mock of its
+    own, both in processes of their own, within 240 s of wall; both killed at the end if they
+    still run."""
+    mock = await _mock()
     gcs = None
     log: list[str] = []
     try:
         async with asyncio.timeout(240):
-            assert mock.stdout is not None
-            urls: list[str] = []
-            while len(urls) < 5:
-                urls += re.findall(
-                    r"pymavlink (udpout:\S+)", (await mock.stdout.readline()).decode()
-                )
-            gcs = await asyncio.create_subprocess_exec(
-                *py, "gcs_alliance", "run", "--mission", str(PAPER), *urls,
-                "--position-source", "local", "--out", str(tmp_path), "--no-ui", "--no-plots",
-                stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
-                preexec_fn=_ignore_sigint,
-            )  # fmt: skip
-            assert gcs.stderr is not None
-            await read_until(gcs.stderr, r"phase 2/6 cruise", log)  # the mission is flying
-            await _handler_in_place(gcs.pid)
-            gcs.send_signal(signal.SIGINT)
-            _, rest = await gcs.communicate()
-            err = "".join(log) + rest.decode(errors="replace")
-            assert gcs.returncode == 130, err
-            for s in range(1, 6):
-                assert f"stopped: vehicle {s}: commanded BRAKE, now BRAKE, armed" in err, err
-            m = re.search(r"next: gcs-alliance fleet rtl ((?:udpout:\S+ ?){5})", err)
-            assert m, err
-            assert "gcs-alliance: interrupted" in err and "Traceback" not in err
-            fleet = await asyncio.create_subprocess_exec(
-                *py, "gcs_alliance", "fleet", "rtl", *m.group(1).split(),
-                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
-            )  # fmt: skip
-            out, ferr = await fleet.communicate()
-            text = out.decode() + ferr.decode()
-            assert fleet.returncode == 0, text
-            assert "5 of 5 vehicle(s) accepted" in text
-            assert text.count("MAV_RESULT_ACCEPTED") == 5
+            gcs = await _run_on(await _mock_urls(mock), out, log)
+            yield gcs, log
     finally:
         for p in (gcs, mock):
             if p is not None and p.returncode is None:
                 p.kill()
                 await p.wait()
+
+
+async def _run_on(urls: list[str], out: Path, log: list[str]) -> asyncio.subprocess.Process:
+    """`run` of the paper's mission on ``urls`` (started with SIGINT ignored, as a background
+    job is), returned once its mission flies (its stderr lines so far in ``log``)."""
+    gcs = await asyncio.create_subprocess_exec(
+        *PY, "gcs_alliance", "run", "--mission", str(PAPER), *urls,
+        "--position-source", "local", "--out", str(out), "--no-ui", "--no-plots",
+        stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE,
+        preexec_fn=_ignore_sigint,
+    )  # fmt: skip
+    assert gcs.stderr is not None
+    try:
+        await read_until(gcs.stderr, r"phase 2/6 cruise", log)  # the mission is flying
+    except BaseException:
+        gcs.kill()
+        await gcs.wait()
+        raise
+    return gcs
