@@ -14,6 +14,13 @@ each is heard again (both a heartbeat and a position since the outage began) or 
 lasted ``lost_after_s`` (then the normal rule applies and they are lost). A member the others
 came back without is left to the normal rule ``rejoin_s`` after the group's first frame.
 
+One silence is one outage: a vehicle is a member of one outage at most (the groups are looked
+at in order, each link's before "all links", so a whole fleet gone quiet on two links is an
+outage of each link, not a third of all of them with every vehicle in two), and a vehicle's
+silence is reported once: one not heard since an outage it was a member of began is in no new
+outage (the members an outage ended without, or one that lasted too long, are left to the loss
+rule; no second outage, of their group or another, starts on the silence the first reported).
+
 Silence is counted on two clocks, either will do: receive time (wall) and the fleet's vehicle
 clock (the mission time of each vehicle's last position behind the fleet's), so that an outage
 of one link among several is seen as early against a mock at 20x as against real vehicles;
@@ -103,11 +110,12 @@ class OutageWatch:
     policy: OutagePolicy = field(default_factory=OutagePolicy)
     covered: BoolArray = field(init=False)
     _active: dict[str, _Outage] = field(default_factory=dict, init=False)
-    #: per group, the start of its last outage that lasted too long: that silence is spent
-    _spent: dict[str, float] = field(default_factory=dict, init=False)
+    #: per row, the last frame before the last outage it was in: a silence reported once
+    _spent: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
         self.covered = np.zeros(self.n, dtype=bool)
+        self._spent = np.full(self.n, -np.inf)
         # a group too small for an outage is never looked at (1000 links of one vehicle each
         # leave one group to watch per tick: all of them)
         small = [g for g, rows in self.groups.items() if rows.size < self.policy.min_vehicles]
@@ -147,7 +155,6 @@ class OutageWatch:
                 changes.append(OutageChange("end", name, _t(o.rows), max(wall, vehicle)))
             if max(wall, vehicle) > p.lost_after_s and o.ended_wall is None:
                 changes.append(OutageChange("lost", name, _t(o.rows), max(wall, vehicle)))
-                self._spent[name] = o.wall0
                 del self._active[name]
                 continue
             if o.ended_wall is not None:  # wall only: the vehicle clock may jump at the end
@@ -177,9 +184,17 @@ class OutageWatch:
             quiet = ((now - heard) >= p.quiet_s) | ((fleet_t - samples) >= p.quiet_vehicle_s)
         if not np.any(quiet & np.isfinite(heard)):
             return None
+        # not looked at: other outages' members (theirs), and the rows not heard since an
+        # outage they were in began (that silence was reported)
+        with np.errstate(invalid="ignore"):
+            free = ~(heard <= self._spent[rows])
+        if self._active:
+            free &= ~self._taken()[rows]
+        if not np.all(free):
+            rows, heard, samples, quiet = rows[free], heard[free], samples[free], quiet[free]
+            if not np.any(quiet & np.isfinite(heard)):
+                return None
         last = float(np.nanmax(np.where(quiet, heard, np.nan)))
-        if last <= self._spent.get(name, -np.inf):
-            return None
         with np.errstate(invalid="ignore"):
             together = quiet & (last - heard <= p.window_s)
             talking = heard >= last - p.window_s  # heard then: quiet together, or still
@@ -191,8 +206,16 @@ class OutageWatch:
         newest = float(np.nanmax(ms)) if np.any(np.isfinite(ms)) else fleet_t
         o = _Outage(members, last, min(newest, fleet_t))
         self._active[name] = o
+        self._spent[members] = last
         changes.append(OutageChange("start", name, _t(members), max(now - last, fleet_t - newest)))
         return o
+
+    def _taken(self) -> BoolArray:
+        """The rows some active outage has as members, (n,)."""
+        taken = np.zeros(self.n, dtype=bool)
+        for o in self._active.values():
+            taken[o.rows] = True
+        return taken
 
 
 def _t(rows: npt.NDArray[np.intp]) -> tuple[int, ...]:

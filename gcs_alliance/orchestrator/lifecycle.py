@@ -99,6 +99,10 @@ class Lives:
         self.covered = self.outages.covered
         #: which outage outlasted its bound last, for the loop's error ("": none did)
         self.outage_lost = ""
+        # outages cover every vehicle flown (the mission clock stands still) since the last
+        # look; and such a silence whose end the loop has not been told of yet
+        self._every_covered = False
+        self._standstill = False
 
     def _guided(self, i: int, mode: str) -> bool:
         if self.arduplane[i]:
@@ -149,21 +153,28 @@ class Lives:
     def watch_outages(self, t: float, now: float, mission_t: np.ndarray) -> bool:
         """Look for outages at receive time ``now`` (the fleet's clock: the last tick's),
         ``mission_t`` (n,) each row's last position's mission time; log each change as an event
-        at mission time ``t``. True when an outage that covered every vehicle still flown
-        ended now (the mission clock stood still through it: the caller moves it on)."""
+        at mission time ``t``. True, once per such silence, when outages covered every vehicle
+        still flown (one outage, or one per link) and one of them ended now (the mission clock
+        stood still through it: the caller moves it on)."""
         t_ = self.net.fleet.table
         hb, pos = t_.hb_rx[self._rows], t_.pos_rx[self._rows]
         changes = self.outages.update(
             now, self.fleet_t, np.fmax(hb, pos), np.minimum(hb, pos), mission_t
         )
-        flown = set(np.flatnonzero(~self.out).tolist()) if changes else set()
-        whole = False
+        ended = False
         for c in changes:
             self._log(self._outage_event(t, c))
             if c.kind == "lost":
                 bound = self.outages.policy.lost_after_s
                 self.outage_lost = f" (an outage of {c.group} longer than {bound:g} s)"
-            whole |= c.kind == "end" and set(c.rows) >= flown
+            ended |= c.kind == "end"
+        whole = ended and self._standstill
+        if whole:
+            self._standstill = False
+        every = bool(self.covered.any() and self.covered[~self.out].all())
+        if every and not self._every_covered:  # the mission clock stands still from now
+            self._standstill = True
+        self._every_covered = every
         return whole
 
     def outage_view(

@@ -115,3 +115,66 @@ def test_policy_values_are_checked() -> None:
     w = OutageWatch({"g": np.array([0, 1])}, 2)
     never = np.array([NAN, NAN])
     assert w.update(100.0, 0.0, never, never, never) == []  # never heard: nothing to say
+
+
+def _two_links() -> OutageWatch:
+    """Two links of two vehicles each, and the group of all of them (orchestrator/lifecycle.py
+    adds it when the fleet is on several links)."""
+    groups = {
+        "link 0": np.array([0, 1], dtype=np.intp),
+        "link 1": np.array([2, 3], dtype=np.intp),
+        "all links": np.arange(4, dtype=np.intp),
+    }
+    return OutageWatch(groups, 4)
+
+
+def test_every_link_quiet_together_is_one_outage_per_link_not_one_more_for_all() -> None:
+    """Before, one silence of the whole fleet on two links was three outages: each link's and
+    "all links" again, each vehicle in two of them, every start, end and loss logged twice."""
+    w = _two_links()
+    heard = [100.0, 100.1, 100.0, 100.2]
+    assert _look(w, 102.0, heard) == ["start link 0 [0, 1]", "start link 1 [2, 3]"]
+    assert w.covered.all()
+    assert _look(w, 103.0, heard) == []
+    heard = [103.5] * 4
+    assert _look(w, 103.6, heard) == ["end link 0 [0, 1]", "end link 1 [2, 3]"]
+    assert not w.covered.any() and w.active == []
+
+
+def test_a_second_link_going_quiet_later_is_its_own_outage_once() -> None:
+    """Link 0 in an outage, link 1 quiet 1.9 s later (beyond the 1 s window): link 1's outage,
+    not one of "all links" with link 1's vehicles in it besides (before: "start all links
+    [2, 3]" too, and its end and loss as well)."""
+    w = _two_links()
+    heard = [100.0, 100.0, 101.9, 101.9]
+    assert _look(w, 102.0, heard) == ["start link 0 [0, 1]"]
+    assert _look(w, 103.5, heard) == ["start link 1 [2, 3]"]
+    assert _look(w, 104.0, heard) == []
+    assert w.covered.all()
+    assert _look(w, 131.0, heard) == ["lost link 0 [0, 1]"]
+    assert _look(w, 133.0, heard) == ["lost link 1 [2, 3]"]
+    assert _look(w, 134.0, heard) == [] and not w.covered.any()
+
+
+def test_the_members_not_heard_again_start_no_second_outage_on_the_same_silence() -> None:
+    """An outage of ten ends with one heard again; the nine others are left to the loss rule
+    ``rejoin_s`` later. Their silence is the one the outage reported: before, the next look
+    started a second outage on it (nine of ten quiet together)."""
+    w = OutageWatch({"link 0": np.arange(10, dtype=np.intp)}, 10)
+    heard = np.full(10, 100.0)
+    samples = np.full(10, 10.0)
+
+    def look(now: float) -> list[str]:
+        return [c.kind for c in w.update(now, 10.0, heard, heard, samples)]
+
+    assert look(102.0) == ["start"]
+    heard[0] = 103.0
+    assert look(103.1) == ["end"]
+    for now in (104.0, 105.0, 105.2, 106.0, 107.0):
+        heard[0] = now  # vehicle 0 talks on
+        assert look(now + 0.05) == [], now
+    assert not w.covered.any()
+    # the nine heard again, then quiet together again: that is a new outage
+    heard[:] = 108.0
+    assert look(108.1) == []
+    assert look(110.0) == ["start"]

@@ -44,12 +44,16 @@ def _telemetry(
     v.record("LOCAL_POSITION_NED", lp, net.t)
 
 
-def _lives(mav_type: int = 2, mode: int = GUIDED) -> tuple[FakeNet, Lives, list[Event], list[Any]]:
-    """Two vehicles of MAV_TYPE ``mav_type`` (2 quadrotor) in custom mode ``mode``, armed."""
+def _lives(
+    mav_type: int = 2, mode: int = GUIDED, links: tuple[tuple[int, ...], ...] = ((1, 2),)
+) -> tuple[FakeNet, Lives, list[Event], list[Any]]:
+    """Vehicles of MAV_TYPE ``mav_type`` (2 quadrotor) in custom mode ``mode``, armed;
+    ``links``: the sysids on each link (link 0, 1, ...), two on one by default."""
     net = FakeNet()
-    for s in (1, 2):
-        net.fleet.add(0, s, 1, ("127.0.0.1", 5760 + s), net.t)
-        _telemetry(net, s, mode, mav_type=mav_type)
+    for link, sysids in enumerate(links):
+        for s in sysids:
+            net.fleet.add(link, s, 1, ("127.0.0.1", 5760 + s), net.t)
+            _telemetry(net, s, mode, mav_type=mav_type)
     events: list[Event] = []
     spawned: list[Any] = []
 
@@ -57,7 +61,7 @@ def _lives(mav_type: int = 2, mode: int = GUIDED) -> tuple[FakeNet, Lives, list[
         spawned.append(coro)
         coro.close()  # not run: the test checks only that it was started
 
-    keys = [net.fleet.get(s).key for s in (1, 2)]
+    keys = [net.fleet.get(s).key for sysids in links for s in sysids]
     lives = Lives(
         net,  # type: ignore[arg-type]
         keys,

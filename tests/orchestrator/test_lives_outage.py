@@ -65,3 +65,39 @@ def test_one_vehicle_quiet_while_the_other_talks_is_lost_as_before() -> None:
     assert not lives.covered.any() and events == []
     lives.observe(0.1, [0, 1])
     assert lives.states == [Life.IN_FORMATION, Life.LOST]
+
+
+def test_a_whole_fleet_on_two_links_gone_quiet_is_one_outage_per_link() -> None:
+    """Four vehicles, two links: all quiet together is an outage of each link, not a third of
+    "all links" with each vehicle in two (issue 11: each start, end and loss was logged
+    twice); the loop is told once that the silence of every vehicle ended (it moves the
+    mission clock on once), at the first link heard again."""
+    net, lives, events, _ = _lives(links=((1, 2), (3, 4)))
+    assert list(lives.outages.groups) == [
+        "link 0 (udpout:127.0.0.1:14550)",
+        "link 1 (udpout:127.0.0.1:14551)",
+        "all links",
+    ]
+    lives.observe_tick(0.0, np.zeros(4), 0.0, np.ones(4, dtype=bool))
+    lives.in_formation[:] = True
+    lives.observe(0.0)
+    events.clear()
+    net.t += 6.0
+    assert not lives.watch_outages(0.1, net.t, np.zeros(4))
+    assert [(e.kind, e.data["sysids"]) for e in events] == [
+        ("outage_start", [1, 2]),
+        ("outage_start", [3, 4]),
+    ]
+    assert lives.covered.all()
+    net.t += 1.0
+    assert not lives.watch_outages(0.1, net.t, np.zeros(4))  # still quiet: nothing new
+    for s in (1, 2):
+        _telemetry(net, s)
+    assert lives.watch_outages(0.1, net.t, np.array([7.0, 7.0, 0.0, 0.0]))  # link 0 back
+    net.t += 0.5
+    for s in (3, 4):
+        _telemetry(net, s)
+    assert not lives.watch_outages(0.1, net.t, np.full(4, 7.5))  # told once, not twice
+    assert [e.kind for e in events] == ["outage_start"] * 2 + ["outage_end"] * 2
+    assert [e.data["link"][:6] for e in events] == ["link 0", "link 1"] * 2
+    assert not lives.covered.any()
