@@ -47,7 +47,8 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
         default=30.0,
         metavar="S",
         help="vehicles of a link gone quiet together are an outage, lost only after S "
-        "seconds of it (30; docs/ground-station.md 'Outages')",
+        "seconds of it; during preflight a step waits up to S for such a link to be heard "
+        "again (30; docs/ground-station.md 'Outages')",
     )
     parser.add_argument(
         "--no-fallback",

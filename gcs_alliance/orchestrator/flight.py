@@ -31,7 +31,6 @@ from gcs_alliance.link.link import Link
 from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from gcs_alliance.mission.model import Mission
-from gcs_alliance.missionproto.protocol import prepare_failsafe
 from gcs_alliance.missionproto.transaction import Policy
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
 from gcs_alliance.orchestrator.failsafe import (
@@ -57,6 +56,7 @@ from gcs_alliance.orchestrator.options import (
     telemetry_rates,
 )
 from gcs_alliance.orchestrator.preflight import preflight
+from gcs_alliance.orchestrator.preflight_outage import prepare_failsafe_riding_out
 from gcs_alliance.orchestrator.reclaim import describe_reclaim
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
 from gcs_alliance.record.summary import summarize, write_summary
@@ -218,11 +218,11 @@ async def _fly(
     if options.upload_fallback:
         # Issue 5: every vehicle can finish safely on its own if the ground link dies.
         say("uploading fallback routes" + (" and failsafe parameters" if mission.failsafe else ""))
-        reports = await prepare_failsafe(
+        reports = await prepare_failsafe_riding_out(
             net,
-            mission.sysids,
             mission,
-            refs=keys,
+            keys,
+            options.outage_policy(),
             policy=param_policy(options),
             geodesy=options.geodesy,
             earth_radius_m=net.config.earth_radius_m,
@@ -246,6 +246,7 @@ async def _fly(
             climb_timeout_s=options.climb_timeout_s,
             gcs_loss=(fs.on_gcs_loss, fs.timeout_s) if fs is not None else ("rtl", 5.0),
             policy=param_policy(options),
+            outage=options.outage_policy(),
         )
         spec = LoopSpec.from_mission(mission)
         caps = [plans[k.link].setpoint_hz if k.link in plans else math.inf for k in keys]

@@ -9,7 +9,9 @@ GUIDED again once it has climbed out (docs/mavlink.md "Fixed-wing guidance"). A 
 vehicle refuses stops the preflight before the next step for every vehicle: if arming fails,
 the vehicles already armed are disarmed and none takes off. A command whose ack is lost
 counts as done when the telemetry shows its effect (the mode in the heartbeat, the armed bit,
-the climb), since its retry is refused by a vehicle already doing it.
+the climb), since its retry is refused by a vehicle already doing it. A link gone quiet
+meanwhile is waited out up to the outage bound, then fails its vehicles with a message naming
+the link (``preflight_outage.py``).
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ from collections.abc import Awaitable, Callable, Sequence
 
 from gcs_alliance.errors import CommandError, FleetError, GcsAllianceError, MissionProtocolError
 from gcs_alliance.fleet.modes import MAV_TYPE_FIXED_WING
+from gcs_alliance.fleet.outage import OutagePolicy
 from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.missionproto.protocol import ParamSetting, fixed_wing_failsafe, set_param
 from gcs_alliance.missionproto.transaction import Policy
+from gcs_alliance.orchestrator.preflight_outage import ride_out, wait_riding_out, wait_until
 
 MAV_AUTOPILOT_PX4 = 12
 
@@ -51,11 +55,15 @@ async def _each(
     done: Callable[[VehicleKey], bool] | None = None,
     say: Say | None = None,
     what: str = "",
+    outage: OutagePolicy | None = None,
+    doing: str = "",
 ) -> list[tuple[VehicleKey, BaseException]]:
     """Run ``step`` on every vehicle, :data:`MAX_IN_FLIGHT` at a time; the failures, except
     those whose effect ``done(key)`` shows in the telemetry anyway (the command went through,
     its ack was lost, and the retry was refused because the vehicle was already doing it).
-    Over :data:`PROGRESS_ABOVE` vehicles, ``say`` gets ``what: k/n`` as they finish."""
+    Over :data:`PROGRESS_ABOVE` vehicles, ``say`` gets ``what: k/n`` as they finish. With
+    ``outage``, failures on a link gone quiet are waited out and sent again once
+    (``preflight_outage.ride_out``; ``doing`` names the step in its error)."""
     gate = asyncio.Semaphore(MAX_IN_FLIGHT)
     n = len(keys)
     every = max(1, n // 10) if say is not None and n > PROGRESS_ABOVE else 0
@@ -80,6 +88,12 @@ async def _each(
             ):
                 raise r
             failures.append((k, r))
+    if failures and outage is not None:
+
+        async def again(ks: list[VehicleKey]) -> list[tuple[VehicleKey, BaseException]]:
+            return await _each(net, ks, step, done)
+
+        failures = await ride_out(net, keys, failures, again, outage, doing or what)
     if done is None or not failures:
         return failures
     errors = dict(failures)
@@ -88,7 +102,9 @@ async def _each(
 
 
 def _describe(failures: list[tuple[VehicleKey, BaseException]]) -> str:
-    return "; ".join(str(e) or f"vehicle {k.sysid}: {type(e).__name__}" for k, e in failures)
+    """Each failure's words once (a link's outage is one error shared by its vehicles)."""
+    lines = (str(e) or f"vehicle {k.sysid}: {type(e).__name__}" for k, e in failures)
+    return "; ".join(dict.fromkeys(lines))
 
 
 async def preflight(
@@ -100,23 +116,26 @@ async def preflight(
     climb_timeout_s: float = 120.0,
     gcs_loss: tuple[str, float] = ("rtl", 5.0),
     policy: Policy | None = None,
+    outage: OutagePolicy | None = None,
 ) -> None:
     """Guided mode, arm, take off to ``altitude_m`` above the origin; wait until every vehicle
     is within 10 % of it. Raises :class:`PreflightError` naming the vehicle and the MAV_RESULT.
     ``climb_timeout_s`` is wall time. ``gcs_loss``: the fixed wings' failsafe (action, timeout
-    s; :func:`~gcs_alliance.missionproto.protocol.fixed_wing_failsafe`), set per ``policy``."""
-    await _wait_ready(net, keys, climb_timeout_s, say)
+    s; :func:`~gcs_alliance.missionproto.protocol.fixed_wing_failsafe`), set per ``policy``.
+    ``outage``: a link gone quiet is waited out up to its bound (``preflight_outage.py``)."""
+    await _wait_ready(net, keys, climb_timeout_s, say, outage)
     planes = [k for k in keys if is_fixed_wing(net, k)]
     if planes:
         await _prepare_planes(net, planes, altitude_m, gcs_loss, say, policy)
     ardupilot = [k for k in keys if net.fleet.get(k).autopilot != MAV_AUTOPILOT_PX4]
     if ardupilot:
         say(f"guided mode: {_sysids(ardupilot)} -> GUIDED")
-        await _guided(net, ardupilot, "no vehicle was armed", say)
+        await _guided(net, ardupilot, "no vehicle was armed", say, outage)
     say(f"arming {len(keys)} vehicle(s)")
     failures = await _each(
-        net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed), say, "armed"
-    )
+        net, keys, net.commands.arm, lambda k: bool(net.fleet.get(k).armed), say, "armed",
+        outage, "arming",
+    )  # fmt: skip
     if failures:
         refused = {k for k, _ in failures}
         armed = [k for k in keys if k not in refused]
@@ -135,17 +154,23 @@ async def preflight(
         lambda k: _climbing(net, k),
         say,
         "take-off commanded",
+        outage,
+        "take-off",
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; the fleet is holding")
-    await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say)
+    await _wait_altitude(net, keys, altitude_m, climb_timeout_s, say, outage)
     if ap_planes:  # climbed out: from TAKEOFF (which loiters at TKOFF_ALT) to GUIDED
         say(f"climbed out: {_sysids(ap_planes)} -> GUIDED")
-        await _guided(net, ap_planes, "it keeps loitering in TAKEOFF", say)
+        await _guided(net, ap_planes, "it keeps loitering in TAKEOFF", say, outage)
 
 
 async def _guided(
-    net: Network, keys: Sequence[VehicleKey], otherwise: str, say: Say | None = None
+    net: Network,
+    keys: Sequence[VehicleKey],
+    otherwise: str,
+    say: Say | None = None,
+    outage: OutagePolicy | None = None,
 ) -> None:
     """Every one of ``keys`` to GUIDED (ArduPilot); PreflightError ``...; otherwise``."""
     failures = await _each(
@@ -155,6 +180,8 @@ async def _guided(
         lambda k: net.fleet.get(k).mode == "GUIDED",
         say,
         "GUIDED",
+        outage,
+        "the switch to GUIDED",
     )
     if failures:
         raise PreflightError(f"{_describe(failures)}; {otherwise}")
@@ -215,37 +242,6 @@ def is_ready(net: Network, key: VehicleKey) -> bool:
     return gps is None or gps.fix_type >= GPS_3D_FIX
 
 
-TELEMETRY = ("HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
-
-
-async def wait_until(
-    net: Network, keys: Sequence[VehicleKey], ok: Callable[[VehicleKey], bool], timeout_s: float
-) -> list[VehicleKey]:
-    """Wait, woken by each telemetry message, until ``ok(key)`` holds for every vehicle or
-    ``timeout_s`` (wall) has passed; returns the vehicles for which it still does not."""
-    waiting = [k for k in keys if not ok(k)]
-    if not waiting:
-        return []
-    event = asyncio.Event()
-
-    def poke(*_: object) -> None:
-        event.set()
-
-    unsubscribe = [net.on_message(t, poke) for t in TELEMETRY]
-    try:
-        async with asyncio.timeout(timeout_s):
-            while waiting:
-                event.clear()
-                await event.wait()
-                waiting = [k for k in waiting if not ok(k)]
-    except TimeoutError:
-        pass
-    finally:
-        for u in unsubscribe:
-            u()
-    return waiting
-
-
 def _sysids(keys: Sequence[VehicleKey]) -> str:
     """The vehicles for a message: each sysid up to :data:`NAMED_UP_TO`, else how many."""
     if len(keys) > NAMED_UP_TO:
@@ -253,10 +249,21 @@ def _sysids(keys: Sequence[VehicleKey]) -> str:
     return ", ".join(str(k.sysid) for k in keys)
 
 
-async def _wait_ready(net: Network, keys: Sequence[VehicleKey], timeout_s: float, say: Say) -> None:
+async def _wait_ready(
+    net: Network,
+    keys: Sequence[VehicleKey],
+    timeout_s: float,
+    say: Say,
+    outage: OutagePolicy | None = None,
+) -> None:
     if not all(is_ready(net, k) for k in keys):
         say(f"waiting for position and pre-arm checks: {_sysids(keys)}")
-    waiting = await wait_until(net, keys, lambda k: is_ready(net, k), timeout_s)
+    try:
+        waiting = await wait_riding_out(
+            net, keys, lambda k: is_ready(net, k), timeout_s, outage, "the pre-arm checks"
+        )
+    except FleetError as exc:
+        raise PreflightError(f"{exc}; no vehicle was armed") from None
     if waiting:
         raise PreflightError(
             f"vehicle(s) {_sysids(waiting)} not ready to fly (pre-arm checks or GPS fix) "
@@ -265,12 +272,20 @@ async def _wait_ready(net: Network, keys: Sequence[VehicleKey], timeout_s: float
 
 
 async def _wait_altitude(
-    net: Network, keys: Sequence[VehicleKey], altitude_m: float, timeout_s: float, say: Say
+    net: Network,
+    keys: Sequence[VehicleKey],
+    altitude_m: float,
+    timeout_s: float,
+    say: Say,
+    outage: OutagePolicy | None = None,
 ) -> None:
     def high(k: VehicleKey) -> bool:
         return bool(-net.fleet.snapshot([k], net.now()).down[0] >= 0.9 * altitude_m)
 
-    low = await wait_until(net, keys, high, timeout_s)
+    try:
+        low = await wait_riding_out(net, keys, high, timeout_s, outage, "the climb")
+    except FleetError as exc:
+        raise PreflightError(f"{exc}; the fleet is holding") from None
     if low:
         raise PreflightError(
             f"vehicle(s) {_sysids(low)} did not reach {0.9 * altitude_m:.0f} m "
