@@ -10,12 +10,14 @@ own injecting proxy (tests/e2e/proxy.py) between `run` and the vehicles:
   to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later);
 - with the mission's ``reclaim`` on (LOITER and RTL named), one vehicle switched to LOITER and
   another to RTL by another client mid-task are taken back after ``after_s`` of vehicle time,
-  prepared, re-admitted and in the final formation, and the mission completes.
+  prepared, re-admitted and in the final formation, and the mission completes; on the mock's
+  PX4 personality the same with POSCTL and RTL, taken back by HOLD, then OFFBOARD.
 """
 
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import math
 import socket
@@ -27,6 +29,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.core.phases import Event
+from gcs_alliance.fleet.modes import mode_request
 from gcs_alliance.link.tlog import read_records
 from gcs_alliance.mission import Mission, load_mission
 from gcs_alliance.mission.model import Failsafe, Reclaim
@@ -53,11 +56,13 @@ async def _fly(
     proxied: tuple[int, ...],
     on_event: OnEvent,
     on_tick: Callable[[Any, float], None] | None = None,
+    autopilot: str = "ardupilot",
 ) -> tuple[FlightResult, Any, dict[int, VehicleProxy]]:
-    """Fly ``mission`` on the mock, the vehicles of ``proxied`` through a proxy each;
-    ``on_event(swarm, proxies, event)`` sees every event, ``on_tick(loop, t)`` every tick."""
+    """Fly ``mission`` on the mock (``autopilot``: its personality), the vehicles of
+    ``proxied`` through a proxy each; ``on_event(swarm, proxies, event)`` sees every event,
+    ``on_tick(loop, t)`` every tick."""
     loops: list[Any] = []
-    cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot="ardupilot", base_port=0)
+    cfg = SwarmConfig.from_mission(mission, speedup=SPEEDUP, autopilot=autopilot, base_port=0)
     async with (
         asyncio.timeout(FLIGHT_TIMEOUT_S),
         Swarm(cfg) as swarm,
@@ -165,14 +170,18 @@ def test_bad_frames_a_link_drop_and_a_reboot_mid_mission(tmp_path: Path) -> None
     assert n > 0
 
 
-RTL, LOITER = 6, 5  # ArduCopter's custom modes
+RTL = 6  # ArduCopter's custom mode
 OTHER_GCS = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)  # another ground station
 
 
-def _switch(swarm: Any, sysid: int, custom_mode: int) -> None:
-    """DO_SET_MODE straight to the vehicle's port from a socket of its own, as QGC sends it."""
+def _switch(swarm: Any, sysid: int, mode: str) -> None:
+    """DO_SET_MODE to ``mode`` (a name, of the swarm's autopilot) straight to the vehicle's port
+    from a socket of its own, as QGC sends it."""
+    px4 = swarm.cfg.autopilot == "px4"
+    autopilot = mavlink.MAV_AUTOPILOT_PX4 if px4 else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    main, sub = mode_request(autopilot, mavlink.MAV_TYPE_QUADROTOR, mode)
     cmd = mavlink.MAV_CMD_DO_SET_MODE
-    msg = mavlink.MAVLink_command_long_message(sysid, 1, cmd, 0, 1, custom_mode, 0, 0, 0, 0, 0)
+    msg = mavlink.MAVLink_command_long_message(sysid, 1, cmd, 0, 1, main, sub, 0, 0, 0, 0)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.sendto(msg.pack(OTHER_GCS), (swarm.cfg.host, swarm.ports[sysid]))
 
@@ -187,7 +196,7 @@ def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Pa
         if e.kind == "life_left" and "left_t" not in seen:
             seen["left_t"] = e.time
         if e.kind == "task_started" and e.data.get("objective") == "B" and "t" not in seen:
-            _switch(swarm, seen["victim"], RTL)
+            _switch(swarm, seen["victim"], "RTL")
             seen["t"] = e.time
 
     def enough(loop: Any, t: float) -> None:  # 10 s of mission time after it left: stop
@@ -235,17 +244,29 @@ def test_a_vehicle_switched_to_rtl_by_another_client_leaves_at_once(tmp_path: Pa
 RECLAIM_AFTER_S = 2.0
 
 
-def test_with_reclaim_on_vehicles_switched_to_loiter_and_rtl_are_taken_back(
-    tmp_path: Path,
+@pytest.mark.parametrize(
+    ("autopilot", "pilot_mode", "end_mode", "min_separation_m"),
+    [
+        ("ardupilot", "LOITER", "GUIDED", 6.0),
+        # the mission's own bound (d_wing_m, 1 m), as tests/e2e/test_copters.py for PX4: this
+        # run's closest pass, 2.6 m (2026-12-17), is two vehicles crossing into the final
+        # zigzag 100 s after the reclaim (7.2 m on PX4 without one, 7.0 m on ArduPilot with)
+        ("px4", "POSCTL", "HOLD", 1.0),
+    ],
+)
+def test_with_reclaim_on_vehicles_switched_to_a_pilot_mode_and_rtl_are_taken_back(
+    tmp_path: Path, autopilot: str, pilot_mode: str, end_mode: str, min_separation_m: float
 ) -> None:
     """Issue 11, item 1 ("put back in guided ... by `run` when the mission says so"): the
-    mission names LOITER and RTL; a member of B (not its leader) is switched to LOITER and a
-    member of A to RTL by another client as each task starts. Each leaves at once, is
-    commanded back to GUIDED ``after_s`` of vehicle time later, prepared, re-admitted, and
-    flies in the final formation; the mission completes with all five."""
+    mission names a pilot's mode (ArduCopter LOITER, PX4 POSCTL) and RTL; a member of B (not
+    its leader) is switched to the pilot's mode and a member of A to RTL by another client as
+    each task starts. Each leaves at once, is commanded back ``after_s`` of vehicle time later
+    (ArduPilot GUIDED; PX4 HOLD, then OFFBOARD once re-admitted and its setpoints stream),
+    prepared, re-admitted, and flies in the final formation; the mission completes with all
+    five, and the end of the run (``on_done: hold``) holds them with the others."""
     victims: dict[str, int] = {}
     switched: dict[int, float] = {}
-    to = {"A": RTL, "B": LOITER}
+    to = {"A": "RTL", "B": pilot_mode}
 
     def switch(swarm: Any, proxies: dict[int, VehicleProxy], e: Event) -> None:
         obj = e.data.get("objective")
@@ -255,17 +276,17 @@ def test_with_reclaim_on_vehicles_switched_to_loiter_and_rtl_are_taken_back(
             _switch(swarm, victims[obj], to[obj])
             switched[victims[obj]] = e.time
 
-    reclaim = Reclaim(modes=("LOITER", "RTL"), after_s=RECLAIM_AFTER_S, max_times=1)
+    reclaim = Reclaim(modes=(pilot_mode, "RTL"), after_s=RECLAIM_AFTER_S, max_times=1)
     mission = copters().model_copy(update={"reclaim": reclaim})
-    result, swarm, _ = asyncio.run(_fly(mission, tmp_path, (), switch))
+    result, swarm, _ = asyncio.run(_fly(mission, tmp_path, (), switch, autopilot=autopilot))
     assert len(switched) == 2, (victims, switched)
     s = result.summary
     assert result.completed and s["mission_completed"], s.get("failure")
-    assert s["min_separation_m"] > 6.0
+    assert s["min_separation_m"] > min_separation_m
     run = read_run(tmp_path)
     dt = 1.0 / mission.control.rate_hz
     for obj, victim in victims.items():
-        mode = "LOITER" if to[obj] == LOITER else "RTL"
+        mode = to[obj]
         mine = [e for e in run.events if e.get("sysid") == victim]
         left = next(e for e in mine if e["kind"] == "life_left")
         assert left["reason"] == f"mode changed to {mode}", left
@@ -285,8 +306,20 @@ def test_with_reclaim_on_vehicles_switched_to_loiter_and_rtl_are_taken_back(
         assert readmitted and readmitted[0]["time_s"] > started["time_s"], victim
         assert _kinds(run, victim)[-1] == "life_in_formation", _kinds(run, victim)
         assert not [e for e in mine if e["kind"] in ("reclaim_failed", "reclaim_refused")]
+        if autopilot == "px4":  # HOLD was ours only until OFFBOARD: it flew in OFFBOARD again
+            back = next(e for e in mine if e["kind"] == "life_back")
+            assert back["reason"] == "HOLD and armed again", back
     regrouped = next(e for e in run.events if e["kind"] == "regrouped")
     assert sorted(regrouped["members"]) == [1, 2, 3, 4, 5]
+    if autopilot == "px4":  # OFFBOARD asked of each victim again, after its re-admission
+        offboard = collections.Counter(
+            m.target_system
+            for _, m in _setpoints(tmp_path / "flight.tlog")
+            if m.get_type() == "COMMAND_LONG"
+            and m.command == mavlink.MAV_CMD_DO_SET_MODE
+            and int(m.param2) == 6  # PX4's main mode OFFBOARD
+        )
+        assert all(offboard[v] >= 2 for v in victims.values()), (offboard, victims)
     # the end of the run (on_done: hold) commanded them with the others: ours again
     for victim in victims.values():
-        assert swarm.vehicle(victim).mode.name == "GUIDED", victim
+        assert swarm.vehicle(victim).mode.name == end_mode, victim
