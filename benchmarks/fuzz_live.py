@@ -34,6 +34,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from benchmarks.bench_fuzz import SYSID, fuzzed
+from sitl_mock.loopback import LoopbackPeer
 
 Address = tuple[str, int]
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,7 +73,7 @@ class _Proto(asyncio.DatagramProtocol):
 
 
 @dataclass
-class FakeVehicle:
+class FakeVehicle(LoopbackPeer):
     """A vehicle that only talks: it learns the ground station's address from its first datagram
     and sends it a heartbeat and fuzzed frames."""
 
@@ -81,15 +82,6 @@ class FakeVehicle:
     heard: asyncio.Event = field(default_factory=asyncio.Event)
     sent: int = 0  # datagrams sent to the ground station, the heartbeats included
     received: int = 0
-
-    @property
-    def port(self) -> int:
-        assert self.transport is not None
-        return int(self.transport.get_extra_info("sockname")[1])
-
-    @property
-    def url(self) -> str:
-        return f"udpout:127.0.0.1:{self.port}"
 
     async def __aenter__(self) -> FakeVehicle:
         loop = asyncio.get_running_loop()

@@ -15,6 +15,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sitl_mock.loopback import LoopbackPeer
+
 
 @dataclass
 class FakeSystem:
@@ -28,7 +30,7 @@ class FakeSystem:
 
 
 @dataclass
-class FakeVehicle(asyncio.DatagramProtocol):
+class FakeVehicle(LoopbackPeer, asyncio.DatagramProtocol):
     systems: dict[int, FakeSystem] = field(default_factory=dict)
     gcs_addr: tuple[str, int] | None = None
     results: dict[int, list[int | None]] = field(default_factory=dict)
@@ -59,15 +61,6 @@ class FakeVehicle(asyncio.DatagramProtocol):
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = transport  # type: ignore[assignment]
-
-    @property
-    def port(self) -> int:
-        assert self.transport is not None
-        return int(self.transport.get_extra_info("sockname")[1])
-
-    @property
-    def url(self) -> str:
-        return f"udpout:127.0.0.1:{self.port}"
 
     def close(self) -> None:
         if self.transport is not None:

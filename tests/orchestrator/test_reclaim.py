@@ -63,6 +63,18 @@ def _kinds(events: list[Any]) -> list[str]:
     return [e.kind for e in events]
 
 
+def _said_at_two_ticks(
+    reclaimer: Reclaimer, events: list[Any], tasks: list[Any], t: float
+) -> list[tuple[str, str]]:
+    """What the reclaimer says at mission times ``t`` and ``t + 1`` (the events before are
+    cleared); it started no command."""
+    events.clear()
+    reclaimer.tick(t)
+    reclaimer.tick(t + 1.0)
+    assert tasks == []
+    return [(e.kind, e.message) for e in events]
+
+
 def test_a_vehicle_switched_to_loiter_is_taken_back_after_the_delay_once() -> None:
     net, lives, reclaimer, events, tasks = _rig(Reclaim(modes=("LOITER",), after_s=5.0))
     _telemetry(net, 2, mode=LOITER)  # another GCS: LOITER at mission time 3.2
@@ -106,13 +118,9 @@ def test_one_that_left_disarmed_is_never_taken_back() -> None:
     assert lives.states[1] is Life.LEFT
     _telemetry(net, 2, mode=LOITER)  # armed again in LOITER: still the same leave
     lives.on_status(1, 4.0)
-    events.clear()
-    reclaimer.tick(10.0)
-    reclaimer.tick(11.0)
-    assert [(e.kind, e.message) for e in events] == [
+    assert _said_at_two_ticks(reclaimer, events, tasks, 10.0) == [
         ("reclaim_refused", "vehicle 2: not taken back: it left disarmed")
     ]
-    assert tasks == []
 
 
 def test_a_mode_not_named_waits_and_is_said_once_then_taken_when_it_is() -> None:
@@ -165,10 +173,6 @@ def test_a_vehicle_the_operator_released_is_never_taken_back() -> None:
     reclaimer.released[1] = True
     _telemetry(net, 2, mode=RTL)
     lives.on_status(1, 2.0)
-    events.clear()
-    reclaimer.tick(3.0)
-    reclaimer.tick(4.0)
-    assert [(e.kind, e.message) for e in events] == [
+    assert _said_at_two_ticks(reclaimer, events, tasks, 3.0) == [
         ("reclaim_refused", "vehicle 2: not taken back: the operator released it")
     ]
-    assert tasks == []
