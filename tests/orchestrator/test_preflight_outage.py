@@ -174,3 +174,66 @@ async def test_every_link_quiet_together_is_one_group_all_links() -> None:
     msg = str(info.value)
     assert msg.startswith("all links: vehicle(s) 1, 2, 3, 4 silent for "), msg
     assert "during the switch to GUIDED" in msg and msg.endswith("; no vehicle was armed"), msg
+
+
+async def _upload(back_after_s: float | None, monkeypatch: pytest.MonkeyPatch) -> list[list[int]]:
+    """The fallback upload of the four vehicles (``prepare_failsafe`` faked: link 1 goes quiet
+    during the first one and its two uploads fail "no answer"); the sysids of each call."""
+    from gcs_alliance.missionproto.protocol import UploadReport
+    from gcs_alliance.orchestrator import preflight_outage
+
+    net = FakeNet("never", back_after_s=None)
+    calls: list[list[int]] = []
+
+    async def prepare(_: Any, sysids: Any, __: Any, *, refs: Any, **kw: Any) -> Any:
+        calls.append(list(sysids))
+        first = len(calls) == 1
+        if first:
+            net.quiet.add(1)
+            if back_after_s is not None:
+                asyncio.get_running_loop().call_later(back_after_s, net.quiet.discard, 1)
+            await asyncio.sleep(0.4)  # the items' retries, shortened
+        return {
+            k: UploadReport(k, s, ok=not (first and k.link == 1), error="no MISSION_REQUEST")
+            for k, s in zip(refs, sysids, strict=True)
+        }
+
+    monkeypatch.setattr(preflight_outage, "prepare_failsafe", prepare)
+    feed = asyncio.ensure_future(net.run())
+    try:
+        async with asyncio.timeout(30):
+            while not all(net.fleet.get(k).rx for k in net.keys):  # discovered, as in a run
+                await asyncio.sleep(TELEMETRY_S)
+            reports = await preflight_outage.prepare_failsafe_riding_out(
+                net,  # type: ignore[arg-type]
+                SimpleNamespace(sysids=(1, 2, 3, 4)),  # type: ignore[arg-type]
+                net.keys,
+                POLICY,
+                policy=None,  # type: ignore[arg-type]
+                geodesy="flat",
+                earth_radius_m=6371e3,
+            )
+    finally:
+        feed.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await feed
+    assert sorted(k.sysid for k, r in reports.items() if r.ok) == [1, 2, 3, 4]
+    return calls
+
+
+async def test_a_fallback_upload_on_a_quiet_link_is_sent_again_once_it_is_heard(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    assert await _upload(0.8, monkeypatch) == [[1, 2, 3, 4], [3, 4]]
+
+
+async def test_a_fallback_upload_on_a_link_quiet_past_the_bound_names_the_link(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from gcs_alliance.errors import FleetError
+
+    with pytest.raises(FleetError) as info:
+        await _upload(None, monkeypatch)
+    msg = str(info.value)
+    assert msg.startswith("fallback not ready on 2 vehicle(s): link 1 (udpout:127.0.0.1:14551)")
+    assert "vehicle(s) 3, 4 silent for" in msg and "during the fallback upload" in msg, msg
