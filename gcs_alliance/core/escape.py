@@ -21,6 +21,7 @@ from gcs_alliance.core.mission_state import (
     obj_name,
 )
 from gcs_alliance.core.obstacles import (
+    ObstacleField,
     clearance,
     plan_path_graded,
     segment_clearance,
@@ -171,6 +172,20 @@ def advance_escape(
     return replace(a, escape=tuple(route))
 
 
+def escape_clearances(plan: MissionPlan, obs: ObstacleField) -> tuple[float, ...]:
+    """The clearances the escape plans its sub-goals with, largest first: the repulsion's
+    range rho_0, half of it, twice the guard's buffer b, b; none below the clearance a
+    vehicle at cruise speed needs beside a zone, R + b (R = ``plan.cruise_turn_radius``),
+    which is then the last grade. A leg with less passes between two zones closer than
+    2 (R + b), where no turning circle at that speed is free (docs/obstacles.md, the
+    guard): the guard turns the vehicle away from the gap, and it circles before it for
+    ever (a leader in a pocket of three zones did, 2026-12-17)."""
+    c, b = obs.influence_m, obs.buffer_m
+    floor = plan.cruise_turn_radius + b
+    grades = tuple(g for g in (c, 0.5 * c, 2.0 * b, b) if g > floor)
+    return (*grades, floor)
+
+
 def escape_route(
     plan: MissionPlan,
     lead: FloatArray,
@@ -191,8 +206,7 @@ def escape_route(
     if obs is not None and obs.count:
         straight = segment_clearance(lead[None], g[None], obs)[0]
         if straight < obs.buffer_m:
-            c = obs.influence_m
-            found = plan_path_graded(lead, g, obs, (c, 0.5 * c, 2.0 * obs.buffer_m, obs.buffer_m))
+            found = plan_path_graded(lead, g, obs, escape_clearances(plan, obs), strict_ends=True)
             if found is not None and len(found[0]) > 1:
                 return found[0][:-1], found[1]
     course = g - lead

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.escape import escape_clearances
 from gcs_alliance.core.mission_state import (
     Alliance,
     Event,
@@ -109,12 +110,12 @@ def _watch(
     if w.stalled_at is None:
         if not held:
             return w  # far and slow, but no zone is in its way: the law's own business
-        route = follower_route(obs, pos, slot, lead) if plan.escape else None
+        route = follower_route(plan, obs, pos, slot, lead) if plan.escape else None
         events.append(_stalled(plan, obs, a, w, pos, d, t, route))
         w = replace(w, stalled_at=w.since, since=t)
     else:
         # Still no progress stall_time after its sub-goals were flown (or none was found).
-        route = follower_route(obs, pos, slot, lead) if plan.escape and held else None
+        route = follower_route(plan, obs, pos, slot, lead) if plan.escape and held else None
         if route:
             events.append(
                 event(
@@ -133,16 +134,15 @@ def _watch(
 
 
 def follower_route(
-    obs: ObstacleField, pos: FloatArray, slot: FloatArray, lead: FloatArray
+    plan: MissionPlan, obs: ObstacleField, pos: FloatArray, slot: FloatArray, lead: FloatArray
 ) -> tuple[tuple[tuple[float, float], ...], float] | None:
     """The sub-goals from a follower at ``pos`` to its slot, without the slot, and their
-    clearance (the leader's grades: the repulsion's range, half of it, twice the guard's
-    buffer, the buffer); to its leader at ``lead`` instead when the slot is inside a zone
-    grown by the buffer (the formation straddles it). None when the straight line is the
+    clearance (the leader's grades, :func:`gcs_alliance.core.escape.escape_clearances`); to
+    its leader at ``lead`` instead when the slot is inside a zone grown by the buffer (the
+    formation straddles it). None when the straight line is the
     path or there is none. No side step: only a zone makes a follower's stall."""
-    c = obs.influence_m
     goal = slot if float(clearance(slot[None], obs)[0]) >= obs.buffer_m else lead
-    found = plan_path_graded(pos, goal, obs, (c, 0.5 * c, 2.0 * obs.buffer_m, obs.buffer_m))
+    found = plan_path_graded(pos, goal, obs, escape_clearances(plan, obs), strict_ends=True)
     if found is None or len(found[0]) < 2:
         return None
     return found[0][:-1], found[1]

@@ -128,6 +128,9 @@ class MissionPlan:
     stall_progress: float = 50.0
     escape_accept: float = 150.0  # a sub-goal within this is reached
     escape_detour: float = 300.0  # side step of a detour when no obstacle blocks the goal
+    # cruise_speed^2 / u_max: the tightest turn at cruise speed (m); the escape plans no leg
+    # nearer a zone than this plus the guard's buffer (escape.escape_clearances); 0: unknown
+    cruise_turn_radius: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -266,12 +266,16 @@ def plan_path(
     goal: ArrayLike,
     obstacles: ObstacleField,
     clearance_m: float,
+    strict_ends: bool = False,
 ) -> tuple[tuple[float, float], ...] | None:
     """The shortest path start -> goal whose straight legs keep ``clearance_m`` from every
     keep-out zone (the visibility graph of the zones grown by the clearance, Lozano-Perez and
     Wesley 1979; docs/obstacles.md), as its waypoints after ``start`` (the last is ``goal``);
     None when there is none at that clearance. The start and the goal themselves need only be
-    outside the keep-out zones: the first and the last leg are checked for a clearance of 0."""
+    outside the keep-out zones: the first and the last leg are checked for a clearance of 0;
+    with ``strict_ends`` for ``clearance_m`` too, or, from (to) an end nearer a zone than
+    that, for the end's own clearance (the escapes: a first leg through a gap narrower than
+    the clearance is a gap the vehicle cannot fly, however clear its start)."""
     s = np.asarray(start, dtype=np.float64).reshape(2)
     g = np.asarray(goal, dtype=np.float64).reshape(2)
     if obstacles.count == 0:
@@ -283,8 +287,15 @@ def plan_path(
     m = pts.shape[0]
     i, j = np.triu_indices(m, 1)
     clear = segment_clearance(pts[i], pts[j], obstacles)
-    # Legs from the start or to the goal: outside the keep-out zones is enough.
-    need = np.where((i <= 1) | (j <= 1), 0.0, clearance_m)
+    # Legs from the start or to the goal: outside the keep-out zones is enough, or as clear
+    # as the end they touch (strict_ends).
+    if strict_ends:
+        own = np.clip(clearance(pts[:2], obstacles), 0.0, clearance_m) - 1e-6
+        need = np.full(i.shape, clearance_m)
+        need = np.where(i <= 1, np.minimum(need, own[np.minimum(i, 1)]), need)
+        need = np.where(j <= 1, np.minimum(need, own[np.minimum(j, 1)]), need)
+    else:
+        need = np.where((i <= 1) | (j <= 1), 0.0, clearance_m)
     ok = clear >= need
     if ok[0] and clear[0] >= 0.0:  # the straight line
         return ((float(g[0]), float(g[1])),)
@@ -324,15 +335,16 @@ def plan_path_graded(
     obstacles: ObstacleField,
     clearances: Sequence[float],
     slack: float = 1.25,
+    strict_ends: bool = False,
 ) -> tuple[tuple[tuple[float, float], ...], float] | None:
     """:func:`plan_path` at each clearance of ``clearances`` (largest first): the path of the
     largest clearance that is at most ``slack`` times as long as the shortest found (a wide
     berth is worth a little length, not a detour round the whole field), and that clearance;
-    None if no clearance has a path."""
+    None if no clearance has a path. ``strict_ends`` as in :func:`plan_path`."""
     s = np.asarray(start, dtype=np.float64).reshape(2)
     found: list[tuple[tuple[tuple[float, float], ...], float, float]] = []
     for c in clearances:
-        path = plan_path(start, goal, obstacles, c)
+        path = plan_path(start, goal, obstacles, c, strict_ends)
         if path is not None:
             pts = np.concatenate([s[None], np.asarray(path)])
             found.append((path, c, float(np.hypot(*np.diff(pts, axis=0).T).sum())))

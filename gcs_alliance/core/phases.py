@@ -526,7 +526,9 @@ def _merge_or_finish(
         return state
     stages = {a.stage for a in state.alliances}
     all_done = all(s is ObjectiveStatus.DONE for s in state.objectives)
-    if all_done and stages == {Stage.WAIT}:
+    # The escape waits for followers still far behind a zone (only with zones): docs/obstacles.md
+    waiting = plan.escape and any(a.followers for a in state.alliances)
+    if all_done and stages == {Stage.WAIT} and not waiting:
         members = tuple(sorted(m for a in state.alliances for m in a.members))
         f = plan.final_formation
         offsets, leader = form(plan, idx, members, f, None)

@@ -77,6 +77,7 @@ def mission_plan(m: Mission) -> MissionPlan:
         stall_progress=m.avoidance.stall_progress_m,
         escape_accept=m.avoidance.escape_accept_m,
         escape_detour=m.avoidance.detour_m,
+        cruise_turn_radius=p.cruise_speed_mps**2 / p.u_max_mps2,
     )
 
 
