@@ -57,6 +57,36 @@ def _sd_polygon(
 
 
 @_jit
+def _sd_circle(px: float, py: float, circles: Any, k: int) -> tuple[float, float, float]:
+    """Signed distance of (px, py) to keep-out circle k and the outward unit normal ((1, 0)
+    at the centre)."""
+    r0 = px - circles[k, 0]
+    r1 = py - circles[k, 1]
+    d = math.sqrt(r0 * r0 + r1 * r1)
+    if d > _TINY:
+        return d - circles[k, 2], r0 / d, r1 / d
+    return d - circles[k, 2], 1.0, 0.0
+
+
+@_jit
+def _bound_gap(px: float, py: float, bounds: Any, margins: Any, k: int) -> float:
+    """No more than the signed distance of (px, py) to keep-out polygon k: the distance to its
+    bounding circle grown by the margin (the cheap test before ``_sd_polygon``)."""
+    b0 = px - bounds[k, 0]
+    b1 = py - bounds[k, 1]
+    gap: float = math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k]
+    return gap
+
+
+@_jit
+def _firas(sd: float, gain: float, influence: float) -> float:
+    """The magnitude of Khatib's FIRAS repulsion at signed distance ``sd`` (floored at 1 m)
+    from a zone within ``influence``."""
+    rho = max(sd, 1.0)
+    return gain * (1.0 / rho - 1.0 / influence) / (rho * rho)
+
+
+@_jit
 def _nearest_obstacle(
     px: float, py: float, circles: Any, verts: Any, starts: Any, margins: Any, bounds: Any,
     cap: float, cc: Any, nc: int, pc: Any, np_: int,
@@ -68,24 +98,14 @@ def _nearest_obstacle(
     n0 = 1.0
     n1 = 0.0
     for c in range(nc):
-        k = cc[c]
-        r0 = px - circles[k, 0]
-        r1 = py - circles[k, 1]
-        d = math.sqrt(r0 * r0 + r1 * r1)
-        sd = d - circles[k, 2]
+        sd, m0, m1 = _sd_circle(px, py, circles, cc[c])
         if sd < best:
             best = sd
-            if d > _TINY:
-                n0 = r0 / d
-                n1 = r1 / d
-            else:
-                n0 = 1.0
-                n1 = 0.0
+            n0 = m0
+            n1 = m1
     for c in range(np_):
         k = pc[c]
-        b0 = px - bounds[k, 0]
-        b1 = py - bounds[k, 1]
-        if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] >= best:
+        if _bound_gap(px, py, bounds, margins, k) >= best:
             continue
         sd, m0, m1 = _sd_polygon(px, py, verts, starts[k], starts[k + 1], margins[k])
         if sd < best:
@@ -141,9 +161,7 @@ def obstacle_step(
                 nc += 1
         np_ = 0
         for k in range(bounds.shape[0]):
-            b0 = px - bounds[k, 0]
-            b1 = py - bounds[k, 1]
-            if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] < reach:
+            if _bound_gap(px, py, bounds, margins, k) < reach:
                 pc[np_] = k
                 np_ += 1
         if nc + np_ == 0:
@@ -160,29 +178,18 @@ def obstacle_step(
             f0 = 0.0
             f1 = 0.0
             for c in range(nc):
-                k = cc[c]
-                r0 = px - circles[k, 0]
-                r1 = py - circles[k, 1]
-                d = math.sqrt(r0 * r0 + r1 * r1)
-                sd = d - circles[k, 2]
+                sd, m0, m1 = _sd_circle(px, py, circles, cc[c])
                 if sd < influence:
-                    rho = max(sd, 1.0)
-                    mag = gain * (1.0 / rho - 1.0 / influence) / (rho * rho)
-                    if d > _TINY:
-                        f0 += mag * r0 / d
-                        f1 += mag * r1 / d
-                    else:
-                        f0 += mag
+                    mag = _firas(sd, gain, influence)
+                    f0 += mag * m0
+                    f1 += mag * m1
             for c in range(np_):
                 k = pc[c]
-                b0 = px - bounds[k, 0]
-                b1 = py - bounds[k, 1]
-                if math.sqrt(b0 * b0 + b1 * b1) - bounds[k, 2] - margins[k] >= influence:
+                if _bound_gap(px, py, bounds, margins, k) >= influence:
                     continue
                 sd, m0, m1 = _sd_polygon(px, py, verts, starts[k], starts[k + 1], margins[k])
                 if sd < influence:
-                    rho = max(sd, 1.0)
-                    mag = gain * (1.0 / rho - 1.0 / influence) / (rho * rho)
+                    mag = _firas(sd, gain, influence)
                     f0 += mag * m0
                     f1 += mag * m1
             a0 += f0
