@@ -134,15 +134,16 @@ class LoopClocks:
             self.gap_wall_s = REFRESH_GAP_PERIODS * self.dt * (w1 - w0) / (t1 - t0)
 
     def due_at_tick(self, t: float, alive: BoolArray, covered: BoolArray) -> BoolArray:
-        """(n,) bool: whom the tick at mission time ``t`` sends to, of the ``alive`` rows: with
-        send on arrival the overdue (no setpoint for 1.5 periods; the refresher serves fresh
-        samples), else all but those an outage ``covers`` (nothing computed from its stale
-        data)."""
+        """(n,) bool: whom the tick at mission time ``t`` sends to, of the ``alive`` rows but
+        those an outage ``covers`` (nothing computed from its stale data): with send on
+        arrival only the overdue (no setpoint for 1.5 periods; the refresher serves fresh
+        samples), else all of them."""
         # a sent-at time ahead of this tick (left by a bogus refresh clock) is forgotten
         np.minimum(self.sent_at, t, out=self.sent_at)
+        send = alive & ~covered
         if self.on_arrival:
-            return alive & (t - self.sent_at >= 1.5 * self.dt - 1e-9)
-        return alive & ~covered
+            send &= t - self.sent_at >= 1.5 * self.dt - 1e-9
+        return send
 
     def poke(self, msg: Any, link: Any) -> None:
         """A position message (LOCAL_POSITION_NED, GLOBAL_POSITION_INT) of ``link``."""

@@ -110,9 +110,10 @@ def test_the_tick_sends_to_the_overdue_and_forgets_sent_times_ahead_of_it() -> N
     assert clocks.due_at_tick(1.0, alive, none).tolist() == [False, True, False, False]
     assert clocks.sent_at.tolist() == [0.95, 0.8, 1.0, 0.0]
     assert clocks.due_at_tick(1.15, alive, none).tolist() == [True, True, True, False]
-    # sending at the tick: every alive row but those an outage covers
-    at_tick = _clocks(4, on_arrival=False)
+    # never one an outage covers (overdue as it is: it gets no refresh), in either mode
     covered = np.array([False, True, False, False])
+    assert clocks.due_at_tick(1.3, alive, covered).tolist() == [True, False, True, False]
+    at_tick = _clocks(4, on_arrival=False)
     assert at_tick.due_at_tick(1.0, alive, covered).tolist() == [True, False, True, False]
 
 
