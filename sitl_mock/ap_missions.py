@@ -151,6 +151,10 @@ class ArduPilotMissionServer(ms.MissionServer):
                 self._upload = None
                 self._on_changed(mtype)
                 return [self._ack(peer, mtype, result)]
+        if self._active(ms.MissionFaultKind.SILENT_ITEM, msg.seq):
+            self._upload = None
+            self._on_changed(mtype)
+            return []
         self._write(item)
         up.items.append(item)
         up.last_activity = now

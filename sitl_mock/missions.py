@@ -70,6 +70,9 @@ class MissionFaultKind(StrEnum):
     NACK_ITEM = "nack_item"  # answer item ``seq`` with MISSION_ACK(MAV_MISSION_ERROR)
     # answer item ``seq`` with MISSION_ACK(OPERATION_CANCELLED), as ArduPilot's upload timeout
     CANCEL_ITEM = "cancel_item"
+    # at item ``seq`` drop the upload without a word (a cancel lost on the way): the items
+    # sent after it go unanswered
+    SILENT_ITEM = "silent_item"
     EARLY_ACK = "early_ack"  # MISSION_ACK(ACCEPTED) right after item ``seq``, before the end
     DUPLICATE_ACK = "duplicate_ack"  # the final MISSION_ACK sent twice
     WRONG_MISSION_TYPE = "wrong_mission_type"  # answers carry (mission_type + 1) % 3
@@ -296,6 +299,9 @@ class MissionServer:
         if self._active(MissionFaultKind.CANCEL_ITEM, msg.seq):
             self._upload = None
             return [self._ack(peer, mtype, OPERATION_CANCELLED)]
+        if self._active(MissionFaultKind.SILENT_ITEM, msg.seq):
+            self._upload = None
+            return []
         up.items.append(item)
         up.last_activity = now
         up.resends = 0

@@ -236,7 +236,8 @@ async def after_failed_upload(
 
 #: Uploads of one mission type to one vehicle: a vehicle that cancels an upload itself
 #: (MISSION_ACK OPERATION_CANCELLED: ArduPilot does 8 s after the last item it got, on a lossy
-#: link or when we were late) is sent the whole upload again; any other failure is final.
+#: link or when we were late), or that went silent part-way (it had asked for items: its
+#: cancel was lost too), is sent the whole upload again; any other failure is final.
 UPLOAD_ATTEMPTS = 3
 
 
@@ -267,7 +268,8 @@ async def _upload_vehicle(
             tx = await run_transaction(net, v.key, first, policy, progress)
             resends += tx.resends
             ignored += sum(n for _, n in tx.ignored)
-            if tx.result != tr.MAV_MISSION_OPERATION_CANCELLED:
+            silent = not tx.ok and tx.result is None and tx.asked >= 0  # went quiet part-way
+            if tx.result != tr.MAV_MISSION_OPERATION_CANCELLED and not silent:
                 break
         if not tx.ok:
             held, cleared, said = await after_failed_upload(

@@ -76,6 +76,32 @@ def _decisions(run: RunData) -> list[tuple[str, Any, float]]:
     ]
 
 
+def _same_decisions(
+    a: list[tuple[str, Any, float]], b: list[tuple[str, Any, float]], tolerance_s: float
+) -> None:
+    """The same decisions (kind, objective), the k-th of each in one run paired with the k-th
+    in the other, at times within ``tolerance_s``, in the same order but for ties: two
+    decisions may come in either order only if they are within ``tolerance_s`` of each other
+    (two alliances reaching their zones in the same second)."""
+    assert sorted(x[:2] for x in a) == sorted(x[:2] for x in b)
+    seen: dict[tuple[str, Any], int] = {}
+    times_b: dict[tuple[str, Any, int], float] = {}
+    for kind, subject, t in b:
+        k = seen[(kind, subject)] = seen.get((kind, subject), -1) + 1
+        times_b[(kind, subject, k)] = t
+    seen.clear()
+    pairs = []
+    for kind, subject, t in a:
+        k = seen[(kind, subject)] = seen.get((kind, subject), -1) + 1
+        pairs.append((t, times_b[(kind, subject, k)], (kind, subject)))
+    for ta, tb, what in pairs:
+        assert abs(ta - tb) <= tolerance_s, (what, ta, tb)
+    for i, (ta, tb, what) in enumerate(pairs):
+        for ta2, tb2, what2 in pairs[i + 1 :]:
+            if tb2 < tb:  # the other run has them the other way round: only a tie may
+                assert ta2 - ta <= tolerance_s, (what, what2, ta, ta2, tb, tb2)
+
+
 def _alliances(run: RunData) -> list[tuple[str, list[int], int]]:
     return [
         (e["objective"], e["members"], e["leader"])
@@ -106,11 +132,8 @@ def assert_agrees_with_simulate(
     vel0 = np.stack([gcs.vcol("vn_mps")[0], gcs.vcol("ve_mps")[0]], axis=1)
     simulate(mission, out, initial=(pos0, vel0))
     sim = read_run(out)
-    a, b = _decisions(gcs), _decisions(sim)
-    assert [x[:2] for x in a] == [x[:2] for x in b]
-    for (_, _, ta), (_, _, tb) in zip(a, b, strict=True):
-        assert abs(ta - tb) <= event_time_tolerance_s, (ta, tb)
-    assert _alliances(gcs) == _alliances(sim)
+    _same_decisions(_decisions(gcs), _decisions(sim), event_time_tolerance_s)
+    assert sorted(_alliances(gcs)) == sorted(_alliances(sim))
     rows = np.rint(gcs.time * mission.control.rate_hz).astype(int)
     both = rows < sim.time.size
     g_rows, s_rows = np.flatnonzero(both), rows[both]

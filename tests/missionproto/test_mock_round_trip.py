@@ -203,19 +203,26 @@ async def test_fleet_report_names_the_failed_vehicle_only() -> None:
         assert reports[4].items == {}
 
 
+GAVE_UP = {
+    "cancel_item": "vehicle cancelled the upload at item 1: MAV_MISSION_OPERATION_CANCELLED",
+    "silent_item": "no answer from the vehicle: waited for a MISSION_REQUEST or MISSION_ACK "
+    "after item 1 of",
+}
+
+
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 @pytest.mark.parametrize("times", [2, -1])
-async def test_a_fleet_upload_the_vehicle_cancelled_is_sent_again(
-    autopilot: str, times: int
+@pytest.mark.parametrize("fault", sorted(GAVE_UP))
+async def test_a_fleet_upload_the_vehicle_gave_up_is_sent_again(
+    autopilot: str, times: int, fault: str
 ) -> None:
-    """A vehicle that cancels an upload (ArduPilot's timeout: 8 s without the next item, on a
-    lossy link) gets the whole upload again, UPLOAD_ATTEMPTS in all: cancelled twice, the third
-    arrives; cancelled every time, the report says so after the third."""
+    """A vehicle that gives up an upload (ArduPilot's timeout: 8 s without the next item, on a
+    lossy link), saying so or with its cancel lost (silent after it had asked for items), gets
+    the whole upload again, UPLOAD_ATTEMPTS in all: twice, the third arrives; every time, the
+    report says so after the third."""
     m = small_mission()
     async with mock_swarm(m, autopilot=autopilot) as swarm, connected(swarm) as net:
-        swarm.faults(4).set(
-            mission_fault="cancel_item", mission_fault_seq=1, mission_fault_count=times
-        )
+        swarm.faults(4).set(mission_fault=fault, mission_fault_seq=1, mission_fault_count=times)
         plans = fallback_plans(net, m.sysids, m, geodesy="flat")
         async with asyncio.timeout(30):
             reports = await upload_fleet(net, plans, FAST)
@@ -229,10 +236,7 @@ async def test_a_fleet_upload_the_vehicle_cancelled_is_sent_again(
         else:
             assert [s for s, r in reports.items() if not r.ok] == [4]
             assert fired == UPLOAD_ATTEMPTS
-            assert (
-                "MISSION upload failed: vehicle cancelled the upload at item 1: "
-                "MAV_MISSION_OPERATION_CANCELLED" in reports[4].error
-            )
+            assert f"MISSION upload failed: {GAVE_UP[fault]}" in reports[4].error
 
 
 @pytest.mark.parametrize("keep_partial", [False, True])
