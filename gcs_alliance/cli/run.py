@@ -115,7 +115,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "altitude, then run the alliance algorithms at the mission's control rate in vehicle "
         "time, streaming velocity and acceleration setpoints. The run directory gets a .tlog "
         "of every frame, the states and events, summary.json and the figures. Ctrl-C, SIGTERM or "
-        "a fatal error commands every vehicle to brake/hold first. There is no speedup flag: the "
+        "a fatal error commands every vehicle to brake/hold first. A PX4 fixed wing's "
+        "FW_AIRSPD_TRIM (its airspeed in offboard) is read before the flight and put back at "
+        "its end, however it ends. There is no speedup flag: the "
         "loop follows the vehicles' clock. Exit 0 when the mission is done, 1 if it failed or "
         "a vehicle refused a step, 2 for a bad file or URL, 130 on Ctrl-C, 143 on SIGTERM."
     )

@@ -20,7 +20,8 @@ guidance's look-ahead point on a course led for PX4's own course loop, put in th
 local frame by the offset between its LOCAL_POSITION_NED and its position in the mission frame.
 Its airspeed in offboard is FW_AIRSPD_TRIM (PX4 rebuilds its setpoint from every offboard one
 with no cruising speed, so a DO_CHANGE_SPEED lasts until the next setpoint): it goes as a
-PARAM_SET of FW_AIRSPD_TRIM on its own cadence, and the PARAM_VALUE echo is counted.
+PARAM_SET of FW_AIRSPD_TRIM on its own cadence, and the PARAM_VALUE echo is counted. The value
+the vehicle had is read before the run and put back at its end (``orchestrator/airspeed_trim.py``).
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ HEADING, SPEED, ALTITUDE = (
 NAMES = {HEADING: "heading", SPEED: "speed", ALTITUDE: "altitude"}
 #: PX4 fixed wing's airspeed in offboard: this parameter (m/s)
 PX4_AIRSPEED_PARAM = "FW_AIRSPD_TRIM"
+#: the superseded stream its writes go out on (``Network.stream``'s name): a later write of the
+#: same vehicle, the end of the run's restore too, replaces one still queued
+PX4_TRIM_STREAM = "FW_TRIM"
 
 
 @dataclass(frozen=True)
@@ -206,7 +210,7 @@ class FixedWingOutput:
             m = msgs.param_set(
                 v.sysid, PX4_AIRSPEED_PARAM, float(speed[j]), target_component=v.compid
             )
-            net.link(v.link).offer((v.sysid, "FW_TRIM"), m, v.peer)
+            net.link(v.link).offer((v.sysid, PX4_TRIM_STREAM), m, v.peer)
             self._trim_t[row], self._trim_v[row] = t, speed[j]
             self.trim_sent += 1
         sent = 0
@@ -249,6 +253,7 @@ __all__ = [
     "CADENCE",
     "PX4_AIRSPEED_PARAM",
     "PX4_SPEED_CADENCE",
+    "PX4_TRIM_STREAM",
     "Cadence",
     "FixedWingOutput",
     "arduplane_turn_rate",

@@ -1,6 +1,7 @@
 """Fly a mission over MAVLink: discover the fleet, preflight, run the control loop in vehicle
 time driving the core's phase machine and control law (:func:`control_tick`, the very code
-``simulate`` runs), stream setpoints, record, and leave every vehicle holding.
+``simulate`` runs), stream setpoints, record, and leave every vehicle holding, with a PX4 fixed
+wing's FW_AIRSPD_TRIM as the run found it (``airspeed_trim.py``), however the run ends.
 
 Time is vehicle time (docs/algorithm.md section 2): a tick happens when the fleet's telemetry
 clock (``time_boot_ms`` of the position messages, each vehicle's own, counted from the mission
@@ -32,6 +33,7 @@ from gcs_alliance.link.network import Network, NetworkConfig
 from gcs_alliance.link.urls import LinkUrl, parse_url
 from gcs_alliance.mission.model import Mission
 from gcs_alliance.missionproto.transaction import Policy
+from gcs_alliance.orchestrator.airspeed_trim import TrimRestore, read_trims, restore_trims
 from gcs_alliance.orchestrator.control_loop import ControlLoop, LoopSpec
 from gcs_alliance.orchestrator.failsafe import (
     PACE_WAIT_S,
@@ -236,8 +238,21 @@ async def _fly(
     writer = RunWriter(options.out_dir, mission_meta(mission, "gcs"))
     completed = False
     loop: ControlLoop | None = None
+    # PX4 fixed wings' FW_AIRSPD_TRIM, read before the loop writes it, put back at the end
+    trims: dict[VehicleKey, float] = {}
+    restored: TrimRestore | None = None
+
+    async def put_back() -> TrimRestore:
+        nonlocal restored
+        if restored is None:
+            restored = await asyncio.shield(restore_trims(net, trims))
+            for line in restored.lines():
+                say(line)
+        return restored
+
     try:
         fs = mission.failsafe
+        trims.update(await read_trims(net, keys, param_policy(options), say))
         await preflight(
             net,
             keys,
@@ -264,7 +279,8 @@ async def _fly(
                 on_loop(None)
         if loop.stopped is not None:  # the operator commanded the vehicles already
             say(f"mission stopped by the operator: {loop.stopped}")
-            return _finish(net, options, stats, writer, completed=False)
+            trim = await put_back()
+            return _finish(net, options, stats, writer, completed=False, trim=trim)
         completed = last.decision.phase.value == "done"
         action = options.end_action or mission.flight.on_done
         say(
@@ -274,6 +290,7 @@ async def _fly(
         await _end(net, _ours(keys, loop), action if completed else "hold")
         if note := after_run_note(mission, action if completed else "hold"):
             say(note)
+        await put_back()
     except BaseException as exc:
         # Ctrl-C, a refused step, a lost fleet, a bug: never leave vehicles on a stale setpoint.
         commanded: dict[VehicleKey, str] = {}
@@ -281,26 +298,28 @@ async def _fly(
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
                 commanded = await asyncio.shield(net.commands.set_role_mode(ours, "brake"))
+        with contextlib.suppress(Exception):  # bounded; its failures are in the report
+            await put_back()
         lines = stop_report(net, keys, commanded, options.urls, ours)
         for line in lines[:-2]:
             say(line)
         # The record survives (issue 11, item 8): the reason, what each vehicle was told.
         reason = _abort_reason(exc)
         try:
-            _finish(net, options, stats, writer, False, failure=reason, commanded=commanded)
+            _finish(
+                net, options, stats, writer, False, failure=reason, commanded=commanded,
+                trim=restored,
+            )  # fmt: skip
         except Exception:  # nothing recorded yet (a preflight refusal): the reason alone
             with contextlib.suppress(Exception):
                 aborted = {
                     "reason": reason,
                     "commanded": {str(k.sysid): a for k, a in commanded.items()},
                 }
-                (options.out_dir / "summary.json").write_text(
-                    json.dumps(
-                        {"mission_completed": False, "failure": reason, "aborted": aborted},
-                        indent=2,
-                    )
-                    + "\n"
-                )
+                alone = {"mission_completed": False, "failure": reason, "aborted": aborted}
+                if restored is not None and restored.original:
+                    alone["airspeed_trim"] = restored.as_dict()
+                (options.out_dir / "summary.json").write_text(json.dumps(alone, indent=2) + "\n")
         say(f"run {reason}; run directory: {options.out_dir} (summary.json has the reason)")
         say(f"next: gcs-alliance plot {options.out_dir}  (figures), gcs-alliance status URL")
         for line in lines[-2:] if options.stop_hint else ():
@@ -309,7 +328,7 @@ async def _fly(
     finally:
         stats.wall_end = time.perf_counter()
         writer.close()
-    return _finish(net, options, stats, writer, completed)
+    return _finish(net, options, stats, writer, completed, trim=restored)
 
 
 def _ours(keys: list[VehicleKey], loop: ControlLoop | None) -> list[VehicleKey]:
@@ -340,9 +359,11 @@ def _finish(
     *,
     failure: str | None = None,
     commanded: dict[VehicleKey, str] | None = None,
+    trim: TrimRestore | None = None,
 ) -> FlightResult:
     """Close the record and write its summary with the ground station's own figures;
-    ``failure``: why the run stopped early, ``commanded``: what each vehicle was told then."""
+    ``failure``: why the run stopped early, ``commanded``: what each vehicle was told then,
+    ``trim``: the PX4 fixed wings' FW_AIRSPD_TRIM put back (summary.json's ``airspeed_trim``)."""
     stats.wall_end = stats.wall_end or time.perf_counter()
     writer.close()
     run = read_run(options.out_dir)
@@ -389,6 +410,8 @@ def _finish(
             for link in net.links
         },
     }
+    if trim is not None and trim.original:
+        summary["airspeed_trim"] = trim.as_dict()
     write_summary(run, summary)
     return FlightResult(summary, options.out_dir, completed)
 

@@ -59,10 +59,23 @@ def plane_flight(tmp_path_factory: pytest.TempPathFactory) -> Any:
 @pytest.fixture(scope="module")
 def px4_flight(tmp_path_factory: pytest.TempPathFactory) -> Any:
     out = tmp_path_factory.mktemp("px4_fw") / "run"
+    before: dict[int, float] = {}
+
+    def own_trims(swarm: Any) -> None:
+        before.update({k: swarm.vehicle(k).params.values["cruise_speed"] for k in (1, 2, 3, 4, 5)})
+
     result, swarm = asyncio.run(
-        fly_on_swarm(paper(), out, autopilot="px4", fixed_wing="plane", timeout_s=FLIGHT_TIMEOUT_S)
-    )
+        fly_on_swarm(
+            paper(), out, autopilot="px4", fixed_wing="plane", timeout_s=FLIGHT_TIMEOUT_S,
+            setup=own_trims,
+        )
+    )  # fmt: skip
     assert all(swarm.vehicle(k).p.plane for k in (1, 2, 3, 4, 5))
+    # the completed run put every aircraft's own FW_AIRSPD_TRIM back (issue 15)
+    after = {k: swarm.vehicle(k).params.values["cruise_speed"] for k in (1, 2, 3, 4, 5)}
+    assert after == before == dict.fromkeys((1, 2, 3, 4, 5), 15.0)
+    assert result.summary["airspeed_trim"]["restored"] == dict.fromkeys("12345", 15.0)
+    assert result.summary["airspeed_trim"]["failed"] == {}
     return result
 
 
@@ -137,9 +150,15 @@ def test_px4_fixed_wing_gets_position_setpoints_and_trim(px4_flight: Any) -> Non
         assert 0 < trims[k] < t, (k, trims[k])  # under one parameter write a second
         assert sent[("CMD_178", k)] == 0 and all(sent[(f"CMD_{c}", k)] == 0 for c in GUIDED_CHANGE)
     fw = px4_flight.summary["gcs"]["fixed_wing"]
-    # offered = written to the tlog but for one superseded before its turn (rare: 0.5 s apart);
+    # offered = written to the tlog but for one superseded before its turn (rare: 0.5 s apart),
+    # and the end's restore: a streamed copy and a PARAM_SET per vehicle (none lost on loopback);
     # echoes are counted, not awaited: nearly every one is answered
-    assert 0.95 * fw["airspeed_trim_sent"] - 2 <= sum(trims.values()) <= fw["airspeed_trim_sent"]
+    restore = 2 * 5
+    assert (
+        0.95 * fw["airspeed_trim_sent"] - 2 + restore
+        <= sum(trims.values())
+        <= fw["airspeed_trim_sent"] + restore
+    )
     assert fw["airspeed_trim_echoed"] >= 0.9 * fw["airspeed_trim_sent"] - 5
     print(f"FW_AIRSPD_TRIM: {sum(trims.values()) / (5 * t):.2f} a second per vehicle")
 
