@@ -1,6 +1,7 @@
 """Issue 15: the ground station sets a PX4 fixed wing's airspeed by writing FW_AIRSPD_TRIM (PX4
 autosaves it); at the end of the run every aircraft's own value is written back, here after
-a short flight on the mock's PX4 fixed-wing personality ended by Ctrl-C or by the operator
+a short flight on the mock's PX4 fixed-wing personality ended by Ctrl-C, SIGTERM (the task
+cancelled as cli/signals.py does) or by the operator
 (the completed paper flight is checked in test_fixed_wing_over_udp.py)."""
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 import pytest
 
 from gcs_alliance.cli.demo import fly_on_mock
+from gcs_alliance.errors import TERMINATED
 from gcs_alliance.orchestrator.control_loop import ControlLoop
 from gcs_alliance.orchestrator.options import FlightOptions
 from tests.e2e.conftest import SPEEDUP, paper
@@ -31,7 +33,7 @@ def _trims(swarm: Any) -> dict[int, float]:
     return {k: swarm.vehicle(k).params.values["cruise_speed"] for k in SYSIDS}
 
 
-@pytest.mark.parametrize("how", ["ctrl-c", "operator"])
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "operator"])
 def test_own_trim_put_back_after_a_stopped_flight(tmp_path: Path, how: str) -> None:
     swarms: list[Any] = []
     loops: list[ControlLoop] = []
@@ -69,8 +71,9 @@ def test_own_trim_put_back_after_a_stopped_flight(tmp_path: Path, how: str) -> N
             await asyncio.wait({flight, waiter}, return_when=asyncio.FIRST_COMPLETED)
             assert reached.is_set(), flight.exception() if flight.done() else "not reached"
             waiter.cancel()
-            if how == "ctrl-c":
-                flight.cancel()  # what asyncio.run does on Ctrl-C
+            if how != "operator":
+                # what asyncio.run does on Ctrl-C; cli/signals.py on SIGTERM
+                flight.cancel(TERMINATED if how == "sigterm" else None)
                 with pytest.raises(asyncio.CancelledError):
                     await flight
             else:
@@ -94,5 +97,5 @@ def test_own_trim_put_back_after_a_stopped_flight(tmp_path: Path, how: str) -> N
     assert trim["failed"] == {}
     assert trim["restored"] == {str(k): pytest.approx(OWN_TRIM) for k in SYSIDS}
     assert summary["gcs"]["fixed_wing"]["airspeed_trim_sent"] > 0
-    if how == "ctrl-c":
-        assert summary["failure"] == "interrupted"
+    failure = {"ctrl-c": "interrupted", "sigterm": TERMINATED}.get(how)
+    assert summary.get("failure") == failure
