@@ -52,14 +52,17 @@ class LoopSpec:
     """What the control loop flies, in the core's terms: the plan (its ``sysids`` are the
     loop's vehicles, in the order of its keys), the gains, the rate and each vehicle's minimum
     speed, and the fixed-wing envelope (for the vehicles whose HEARTBEAT says fixed wing:
-    docs/algorithm.md §12). :meth:`from_mission` for a mission file; the benchmark builds one
-    directly (a file stops at 255 sysids)."""
+    docs/algorithm.md §12); each vehicle's name for people in the order of the plan's sysids
+    (``net2/4`` over several networks; empty: its id), for the events of its life.
+    :meth:`from_mission` for a mission file; the benchmark builds one directly (a file stops
+    at 255 sysids)."""
 
     plan: MissionPlan
     gains: ControlGains
     rate_hz: float
     v_min: np.ndarray | float = 0.0
     fixed_wing: FixedWingLimits | None = None
+    labels: tuple[str, ...] = ()
 
     @classmethod
     def from_mission(cls, mission: Mission) -> LoopSpec:
@@ -69,6 +72,7 @@ class LoopSpec:
             mission.control.rate_hz,
             np.asarray(speed_floor(mission)),
             fixed_wing_limits(mission),
+            mission.labels(),
         )
 
 
@@ -99,7 +103,10 @@ class ControlLoop:
         self.gains = spec.gains
         self.dt = 1.0 / spec.rate_hz
         self.v_min = spec.v_min
+        # per row of ``keys``: the vehicle's id in the mission (the plan's; ``1000 k + sysid``
+        # on the k-th network) and its label; every event names a vehicle by these
         self.sysids = np.asarray(spec.plan.sysids, dtype=np.int64)
+        self.labels = spec.labels or tuple(str(s) for s in spec.plan.sysids)
         self.px4 = [k for k in keys if net.fleet.get(k).autopilot == MAV_AUTOPILOT_PX4]
         self.outage = options.outage_policy()
         self.on_arrival = options.send_on_arrival
@@ -243,6 +250,8 @@ class ControlLoop:
             log=log,
             spawn=tg.create_task,
             outage=self.outage,
+            ids=self.sysids.tolist(),
+            labels=self.labels,
         )
         self.roster = Roster(
             net, self.keys, self.sysids, self.lives, self._released, self.px4, log, tg.create_task,
@@ -277,7 +286,9 @@ class ControlLoop:
             arrays = net.fleet.snapshot(self.keys, tick_start)
             rebooted, now_t = clocks.after_reboots(arrays, net.now())
             for i in rebooted:
-                self.journal.rebooted(now_t, int(self.sysids[i]), clocks.guards[i].reboots)
+                self.journal.rebooted(
+                    now_t, int(self.sysids[i]), clocks.guards[i].reboots, self.labels[i]
+                )
             mission_t = arrays.vehicle_time - clocks.base
             if lives.watch_outages(clocks.last_tick_t, tick_start, mission_t):
                 clocks.outage_from = clocks.last_tick_t  # the clock stood still: move it on

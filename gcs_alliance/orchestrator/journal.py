@@ -36,13 +36,14 @@ class Journal:
         if self.on_event is not None:
             self.on_event(event)
 
-    def rebooted(self, t: float, sysid: int, reboots: int) -> None:
-        """A vehicle's clock restarted and its mission clock was re-based (``clocks.py``)."""
+    def rebooted(self, t: float, sysid: int, reboots: int, label: str | None = None) -> None:
+        """A vehicle's clock restarted and its mission clock was re-based (``clocks.py``);
+        ``sysid`` its id in the mission, ``label`` its name for people (default: the id)."""
         self.event(
             Event(
                 t,
                 "vehicle_clock_rebased",
-                f"vehicle {sysid}: clock restarted (reboot); mission clock re-based",
+                f"vehicle {label or sysid}: clock restarted (reboot); mission clock re-based",
                 {"sysid": sysid, "reboots": reboots},
             )
         )

@@ -12,11 +12,15 @@ losses (``fleet/outage.py``; docs/ground-station.md "Outages"): :meth:`Lives.wat
 logs ``outage_start`` / ``outage_end`` / ``outage_lost`` and keeps ``covered``, the rows whose
 silence it explains; their machines read their health as OK meanwhile (nothing happened to the
 vehicles), and the loop keeps them in their alliances and sends them nothing.
+
+Every event names a vehicle by its id in the mission (``ids``: ``1000 k + sysid`` on the
+mission's k-th network) and its label, as the phase machine's events do; never by its sysid on
+its own network, which another network may use too (issues 11/13).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -51,8 +55,20 @@ class Lives:
         log: Callable[[Event], None],
         spawn: Spawn,
         outage: OutagePolicy | None = None,
+        ids: Sequence[int] | None = None,
+        labels: Sequence[str] | None = None,
     ) -> None:
         self.net, self.keys = net, keys
+        #: per row, the vehicle's id in the mission (its sysid on one network, ``1000 k +
+        #: sysid`` on the k-th: ``mission.ids``) and its name for people (``net2/4``): every
+        #: event names a vehicle by these, as the phase machine's do, never by its sysid on
+        #: its own network (two networks may share sysids). Default: the keys' sysids.
+        self.ids = [int(s) for s in ids] if ids is not None else [k.sysid for k in keys]
+        self.labels = list(labels) if labels else [str(s) for s in self.ids]
+        if len(self.ids) != len(keys) or len(self.labels) != len(keys):
+            raise ValueError(
+                f"{len(keys)} vehicles but {len(self.ids)} ids and {len(self.labels)} labels"
+            )
         self.altitude_m, self.climb_timeout_s = altitude_m, climb_timeout_s
         self.stale_after_s, self.lost_after_s = stale_after_s, lost_after_s
         self._log, self._spawn = log, spawn
@@ -193,7 +209,7 @@ class Lives:
         return arrays, ok, clock
 
     def _outage_event(self, t: float, c: OutageChange) -> Event:
-        sysids = [self.keys[i].sysid for i in c.rows]
+        sysids = [self.ids[i] for i in c.rows]
         what = {
             "start": f"outage of {c.group}: {len(sysids)} vehicles quiet together for "
             f"{c.duration_s:.1f} s, stale (no setpoints), not lost",
@@ -246,13 +262,12 @@ class Lives:
                     self.prepared.discard(i)  # out again before re-admission: prepare anew
                 if tr.after is Life.LEFT:
                     self.left_at[i] = (t, r)
-                sysid = self.keys[i].sysid
                 self._log(
                     Event(
                         t,
                         f"life_{tr.after.value}",
-                        f"vehicle {sysid}: {tr.after.value} ({tr.reason})",
-                        {"sysid": sysid, "from": tr.before.value, "reason": tr.reason},
+                        f"vehicle {self.labels[i]}: {tr.after.value} ({tr.reason})",
+                        {"sysid": self.ids[i], "from": tr.before.value, "reason": tr.reason},
                     )
                 )
             state = self.states[i]
@@ -273,7 +288,7 @@ class Lives:
         self.observe(t, [i])
 
     async def _prepare(self, i: int) -> None:
-        key = self.keys[i]
+        key, vid, name = self.keys[i], self.ids[i], self.labels[i]
         try:
             steps = await prepare_again(
                 self.net, key, self.altitude_m, climb_timeout_s=self.climb_timeout_s
@@ -284,8 +299,8 @@ class Lives:
                 Event(
                     self.fleet_t,
                     "life_left",
-                    f"vehicle {key.sysid}: left (preparation failed: {exc})",
-                    {"sysid": key.sysid, "from": "back", "reason": f"preparation failed: {exc}"},
+                    f"vehicle {name}: left (preparation failed: {exc})",
+                    {"sysid": vid, "from": "back", "reason": f"preparation failed: {exc}"},
                 )
             )
             return
@@ -298,7 +313,7 @@ class Lives:
                 Event(
                     self.fleet_t,
                     "life_prepared",
-                    f"vehicle {key.sysid}: prepared again ({what})",
-                    {"sysid": key.sysid, "steps": steps},
+                    f"vehicle {name}: prepared again ({what})",
+                    {"sysid": vid, "steps": steps},
                 )
             )

@@ -88,13 +88,13 @@ class Reclaimer:
                 self._event(t, "reclaim_waiting", f"not taken back yet: {d.reason}", i)
 
     def _event(self, t: float, kind: str, what: str, i: int) -> None:
-        sysid = self.lives.keys[i].sysid
+        lives = self.lives  # the vehicle by its id in the mission (orchestrator/lifecycle.py)
         self._log(
             Event(
                 t,
                 kind,
-                f"vehicle {sysid}: {what}",
-                {"sysid": sysid, "reason": what, "times": self.taken[i]},
+                f"vehicle {lives.labels[i]}: {what}",
+                {"sysid": lives.ids[i], "reason": what, "times": self.taken[i]},
             )
         )
 

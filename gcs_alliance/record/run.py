@@ -159,12 +159,24 @@ class RunWriter:
     def write_events(self, events: tuple[Event, ...] | list[Event]) -> None:
         for e in events:
             rec = {"time_s": e.time, "kind": e.kind, "message": e.message, **e.data}
-            who = self._identity.get(rec.get("sysid", -1)) if self._identity else None
-            if who is not None:
-                rec.update(who)
+            if self._identity:
+                self._name(rec)
             self._events.write(json.dumps(rec, default=_json_default) + "\n")
         if events:
             self._events.flush()
+
+    def _name(self, rec: dict[str, Any]) -> None:
+        """An event about a vehicle (``sysid``: its id) gains its network, its sysid there and
+        its label; one about several (``sysids``: an outage's) gains their labels,
+        ``vehicles``."""
+        who = self._identity.get(rec.get("sysid", -1))
+        if who is not None:
+            rec.update(who)
+        group = rec.get("sysids")
+        if isinstance(group, list):
+            rec["vehicles"] = [
+                self._identity[s]["vehicle"] if s in self._identity else str(s) for s in group
+            ]
 
     def close(self) -> None:
         self._states.close()

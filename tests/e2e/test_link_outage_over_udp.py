@@ -154,10 +154,12 @@ def test_one_link_of_two_gone_quiet_is_its_outage_and_the_others_fly_on(tmp_path
     run, url = _completed(tmp_path, mission, cut_sim_s=20.0)
     outages = [e for e in run.events if e["kind"].startswith("outage")]
     port = url.rsplit(":", 1)[1]
-    # every outage is net2's link's, of its two vehicles (their sysids on it, 4 and 5; ids 1004
-    # and 1005 in the mission): none of net1's, none of "all links"
+    # every outage is net2's link's, of its two vehicles, named by their ids in the mission
+    # (1004 and 1005; sysids 4 and 5 on net2) and their labels: none of net1's, none of "all
+    # links"
     assert outages, "no outage"
-    assert all(port in e["link"] and e["sysids"] == [4, 5] for e in outages), outages
+    assert all(port in e["link"] and e["sysids"] == [1004, 1005] for e in outages), outages
+    assert all(e["vehicles"] == ["net2/4", "net2/5"] for e in outages), outages
     # one start and one end per outage (the cut's; a loaded machine may add a short one: at
     # 20x, 75 ms of lag on one port are the 1.5 s of vehicle time that make it quiet)
     kinds = [e["kind"] for e in outages]

@@ -75,3 +75,8 @@ async def test_two_networks_of_twenty_fly_the_mission(tmp_path: Path) -> None:
     events = [json.loads(ln) for ln in (tmp_path / "events.jsonl").read_text().splitlines()]
     named = [e for e in events if "sysid" in e and e["sysid"] >= 1000]
     assert all(e["network"] == "net2" and e["vehicle"].startswith("net2/") for e in named)
+    # each vehicle's life under its own id (sysids 1..20 on both networks): all 40 vehicles
+    # in formation, net2's as 1001..1020, each with its own label
+    flown = [e for e in events if e["kind"] == "life_in_formation"]
+    assert {e["sysid"] for e in flown} == set(run.meta["sysids"]), flown
+    assert all(e["vehicle"] == run.labels[run.meta["sysids"].index(e["sysid"])] for e in flown)

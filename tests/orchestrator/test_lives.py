@@ -3,6 +3,7 @@ that moves a vehicle, when it is out, and that a vehicle back is prepared exactl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from types import SimpleNamespace
 from typing import Any
 
@@ -11,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_alliance.core.phases import Event
 from gcs_alliance.fleet.lifecycle import Life
-from gcs_alliance.fleet.state import Fleet, FleetConfig
+from gcs_alliance.fleet.state import Fleet, FleetConfig, VehicleKey, VehicleRef
 from gcs_alliance.orchestrator.lifecycle import Lives
 
 GUIDED, RTL = 4, 6  # ArduCopter custom modes
@@ -34,8 +35,9 @@ class FakeNet:
 
 
 def _telemetry(
-    net: FakeNet, sysid: int, mode: int = GUIDED, armed: bool = True, mav_type: int = 2
+    net: FakeNet, sysid: VehicleRef, mode: int = GUIDED, armed: bool = True, mav_type: int = 2
 ) -> None:
+    """Telemetry of one vehicle (a sysid, or its key when two links share the sysid)."""
     v = net.fleet.get(sysid)
     hb = mavlink.MAVLink_heartbeat_message(mav_type, 3, ARMED if armed else 0, mode, 4, 3)
     v.record("HEARTBEAT", hb, net.t)
@@ -45,15 +47,20 @@ def _telemetry(
 
 
 def _lives(
-    mav_type: int = 2, mode: int = GUIDED, links: tuple[tuple[int, ...], ...] = ((1, 2),)
+    mav_type: int = 2,
+    mode: int = GUIDED,
+    links: tuple[tuple[int, ...], ...] = ((1, 2),),
+    ids: Sequence[int] | None = None,
+    labels: Sequence[str] | None = None,
 ) -> tuple[FakeNet, Lives, list[Event], list[Any]]:
     """Vehicles of MAV_TYPE ``mav_type`` (2 quadrotor) in custom mode ``mode``, armed;
-    ``links``: the sysids on each link (link 0, 1, ...), two on one by default."""
+    ``links``: the sysids on each link (link 0, 1, ...), two on one by default; ``ids`` and
+    ``labels``: each row's id in the mission and its label (default: the sysids)."""
     net = FakeNet()
     for link, sysids in enumerate(links):
         for s in sysids:
-            net.fleet.add(link, s, 1, ("127.0.0.1", 5760 + s), net.t)
-            _telemetry(net, s, mode, mav_type=mav_type)
+            net.fleet.add(link, s, 1, ("127.0.0.1", 5760 + 100 * link + s), net.t)
+            _telemetry(net, VehicleKey(link, s), mode, mav_type=mav_type)
     events: list[Event] = []
     spawned: list[Any] = []
 
@@ -61,7 +68,7 @@ def _lives(
         spawned.append(coro)
         coro.close()  # not run: the test checks only that it was started
 
-    keys = [net.fleet.get(s).key for sysids in links for s in sysids]
+    keys = [VehicleKey(link, s) for link, sysids in enumerate(links) for s in sysids]
     lives = Lives(
         net,  # type: ignore[arg-type]
         keys,
@@ -71,6 +78,8 @@ def _lives(
         climb_timeout_s=10.0,
         log=events.append,
         spawn=spawn,
+        ids=ids,
+        labels=labels,
     )
     return net, lives, events, spawned
 

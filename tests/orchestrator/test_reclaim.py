@@ -33,13 +33,14 @@ class FakeCommands:
         self.calls.append((key.sysid, mode))
         if self.refuse:
             raise CommandError(key.sysid, "MAV_CMD_DO_SET_MODE", "MAV_RESULT_DENIED")
-        _telemetry(self.net, key.sysid, mode=MODES[mode])
+        _telemetry(self.net, key, mode=MODES[mode])
 
 
 def _rig(
-    cfg: Reclaim,
+    cfg: Reclaim, **lives_kw: Any
 ) -> tuple[FakeNet, Lives, Reclaimer, list[Any], list[Coroutine[Any, Any, None]]]:
-    net, lives, events, _ = _lives()
+    """A reclaimer over :func:`_lives` (``lives_kw``: its links, ids, labels), both flying."""
+    net, lives, events, _ = _lives(**lives_kw)
     commands = FakeCommands(net)
     net.commands = commands  # type: ignore[attr-defined]
     tasks: list[Coroutine[Any, Any, None]] = []
