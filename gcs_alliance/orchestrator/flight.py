@@ -18,7 +18,7 @@ import contextlib
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from gcs_alliance.core import kernels
 from gcs_alliance.errors import TERMINATED, FleetError
@@ -281,19 +281,22 @@ async def _fly(
         with contextlib.suppress(Exception):  # the error in flight is the one to report
             async with asyncio.timeout(10.0):
                 commanded = await asyncio.shield(net.commands.set_role_mode(ours, "brake"))
-        lines = stop_report(net, keys, commanded, options.urls, ours)
+        lines = stop_report(net, keys, commanded, options.urls, ours, labels)
+        # each vehicle by its id in the mission (two networks may share a sysid)
+        told = {
+            str(vid): commanded[k]
+            for k, vid in zip(keys, mission.ids, strict=True)
+            if k in commanded
+        }
         for line in lines[:-2]:
             say(line)
         # The record survives (issue 11, item 8): the reason, what each vehicle was told.
         reason = _abort_reason(exc)
         try:
-            _finish(net, options, stats, writer, False, failure=reason, commanded=commanded)
+            _finish(net, options, stats, writer, False, failure=reason, commanded=told)
         except Exception:  # nothing recorded yet (a preflight refusal): the reason alone
             with contextlib.suppress(Exception):
-                aborted = {
-                    "reason": reason,
-                    "commanded": {str(k.sysid): a for k, a in commanded.items()},
-                }
+                aborted = {"reason": reason, "commanded": told}
                 (options.out_dir / "summary.json").write_text(
                     json.dumps(
                         {"mission_completed": False, "failure": reason, "aborted": aborted},
@@ -339,10 +342,11 @@ def _finish(
     completed: bool,
     *,
     failure: str | None = None,
-    commanded: dict[VehicleKey, str] | None = None,
+    commanded: dict[str, str] | None = None,
 ) -> FlightResult:
     """Close the record and write its summary with the ground station's own figures;
-    ``failure``: why the run stopped early, ``commanded``: what each vehicle was told then."""
+    ``failure``: why the run stopped early, ``commanded``: what each vehicle (by its id in the
+    mission) was told then."""
     stats.wall_end = stats.wall_end or time.perf_counter()
     writer.close()
     run = read_run(options.out_dir)
@@ -352,7 +356,7 @@ def _finish(
         summary["failure"] = failure
         summary["aborted"] = {
             "reason": failure,
-            "commanded": {str(k.sysid): ack for k, ack in (commanded or {}).items()},
+            "commanded": dict(commanded or {}),
         }
     counters = net.counters
     summary["gcs"] = {
@@ -399,16 +403,19 @@ def stop_report(
     results: dict[VehicleKey, str],
     urls: tuple[str, ...],
     ours: list[VehicleKey] | None = None,
+    labels: Sequence[str] | None = None,
 ) -> list[str]:
-    """What the stop (Ctrl-C, a fatal error) commanded each vehicle, a line each, then two
-    lines of hint: the command that brings them back once the ground station has exited
-    (``gcs-alliance fleet``). A vehicle not in ``ours`` had left the formation (the life
-    cycle) and was not commanded."""
+    """What the stop (Ctrl-C, a fatal error) commanded each vehicle, a line each (``labels``:
+    each key's name for people, ``net2/4``; default its sysid), then two lines of hint: the
+    command that brings them back once the ground station has exited (``gcs-alliance
+    fleet``). A vehicle not in ``ours`` had left the formation (the life cycle) and was not
+    commanded."""
     lines = []
-    for k in keys:
+    names = list(labels) if labels else [str(k.sysid) for k in keys]
+    for k, name in zip(keys, names, strict=True):
         v = net.fleet.get(k)
         if ours is not None and k not in ours:
-            lines.append(f"stopped: vehicle {v.sysid}: not commanded (it left), now {v.mode}")
+            lines.append(f"stopped: vehicle {name}: not commanded (it left), now {v.mode}")
             continue
         try:
             mode = role_mode(v.autopilot, "brake", v.mav_type)
@@ -417,7 +424,7 @@ def stop_report(
         outcome = results.get(k, "no answer before the ground station stopped")
         if outcome == "OK":
             outcome = f"now {v.mode}, {'armed' if v.armed else 'disarmed'}"
-        lines.append(f"stopped: vehicle {v.sysid}: commanded {mode}, {outcome}")
+        lines.append(f"stopped: vehicle {name}: commanded {mode}, {outcome}")
     where = " ".join(urls) or " ".join(str(link.url) for link in net.links)
     lines.append(f"the vehicles stay where they stopped; next: gcs-alliance fleet rtl {where}")
     lines.append("(or fleet land | hold | mode NAME with the same URLs, --sysid N for one vehicle)")

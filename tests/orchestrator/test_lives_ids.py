@@ -20,6 +20,7 @@ from gcs_alliance.fleet.state import VehicleKey
 from gcs_alliance.mission.load import parse_mission
 from gcs_alliance.mission.model import Mission, Reclaim
 from gcs_alliance.orchestrator.control_loop import LoopSpec
+from gcs_alliance.orchestrator.flight import stop_report
 from gcs_alliance.orchestrator.lifecycle import Lives
 from gcs_alliance.orchestrator.reclaim import Reclaimer
 from gcs_alliance.record.run import RunWriter, mission_meta, read_run
@@ -168,3 +169,24 @@ def test_one_network_events_and_record_are_as_before(tmp_path: Path) -> None:
         "duration_s": 6.0,
     }
     assert all("vehicle" not in e and "network" not in e for e in recorded)
+
+
+def test_the_stop_report_names_each_vehicle_by_its_label() -> None:
+    """Ctrl-C's report (orchestrator/flight.py) on two networks sharing sysid 4: one line per
+    vehicle, each by its own label (both said "vehicle 4" before)."""
+    mission = _shared_sysids()
+    net, lives, _, _ = _lives(links=LINKS, ids=list(mission.ids), labels=mission.labels())
+    told = {k: "OK" for k in lives.keys[:4]}
+    lines = stop_report(
+        net,  # type: ignore[arg-type]
+        lives.keys,
+        told,
+        ("udpout:127.0.0.1:9",),
+        lives.keys[:4],
+        mission.labels(),
+    )
+    assert lines[2:5] == [
+        "stopped: vehicle net1/4: commanded BRAKE, now GUIDED, armed",
+        "stopped: vehicle net2/4: commanded BRAKE, now GUIDED, armed",
+        "stopped: vehicle net2/5: not commanded (it left), now GUIDED",
+    ]
