@@ -72,8 +72,10 @@ CADENCE: dict[int, Cadence] = {
     ALTITUDE: Cadence(2.0),
 }
 #: PX4's FW_AIRSPD_TRIM: the value leads by PX4_SPEED_HORIZON_S only (core/fixedwing.py), so
-#: a finer deadband than CHANGE_SPEED's (m/s; docs/algorithm-extensions.md 12.2)
-PX4_SPEED_CADENCE = Cadence(0.1)
+#: a finer deadband than CHANGE_SPEED's (m/s; docs/algorithm-extensions.md 12.2), and at most
+#: one write a second: PX4 autosaves every parameter it is sent (a CI run under load wrote it
+#: 1.2 times a second to one vehicle at the 0.5 s gap the guided commands use)
+PX4_SPEED_CADENCE = Cadence(0.1, min_gap_s=1.0)
 #: CHANGE_HEADING is also re-sent when the turn rate it asks (p3) moved past this (m/s^2)
 LATERAL_DEADBAND_MPS2 = 0.25
 #: ArduPlane flies less than it is asked (recorded, ArduPlane 4.7 SITL: CHANGE_HEADING p3 = 5

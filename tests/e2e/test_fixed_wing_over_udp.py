@@ -16,6 +16,7 @@ import pytest
 from pymavlink import mavutil
 
 from gcs_alliance.cli.demo import fly_on_mock
+from gcs_alliance.link.fixed_wing import PX4_SPEED_CADENCE
 from gcs_alliance.mission.model import VehicleKind
 from gcs_alliance.orchestrator.control_loop import ControlLoop
 from gcs_alliance.orchestrator.options import FlightOptions
@@ -147,7 +148,8 @@ def test_px4_fixed_wing_gets_position_setpoints_and_trim(px4_flight: Any) -> Non
     t = px4_flight.summary["mission_time_s"]
     for k in (1, 2, 3, 4, 5):
         assert sent[("SET_POSITION_TARGET_LOCAL_NED", k)] >= 0.8 * 10 * t
-        assert 0 < trims[k] < t, (k, trims[k])  # under one parameter write a second
+        # at most one parameter write a second in flight, and the end's restore (1 to 3)
+        assert 0 < trims[k] <= t / PX4_SPEED_CADENCE.min_gap_s + 3, (k, trims[k])
         assert sent[("CMD_178", k)] == 0 and all(sent[(f"CMD_{c}", k)] == 0 for c in GUIDED_CHANGE)
     fw = px4_flight.summary["gcs"]["fixed_wing"]
     # offered = written to the tlog but for one superseded before its turn (rare: 0.5 s apart),

@@ -167,7 +167,7 @@ def test_parts_have_one_schema_when_a_batch_has_no_failure(tmp_path: Path) -> No
 
 @pytest.mark.parametrize(
     ("name", "cells", "trials"),
-    [("study_comms.yaml", 25, 75)],
+    [("study_comms.yaml", 25, 1500)],
 )
 def test_shipped_study_files_are_valid(name: str, cells: int, trials: int) -> None:
     """The shipped studies load: their grid (loss x latency) and trial count as documented."""
