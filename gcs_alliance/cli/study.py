@@ -47,7 +47,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="run at most N trials now, then stop (run again to go on)",
+        help="fly at most N trials now, then stop (run again to go on)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
@@ -141,7 +141,13 @@ def main(args: argparse.Namespace) -> int:
     stored = len(rep.rows)
     print(f"study directory: {out}")
     print(
-        f"{result.ran} trial(s) run now, {result.already} already stored; "
+        f"{result.ran} trial(s) run now"
+        + (
+            f" ({result.flown} flown, the others copies of a flight whose faults draw nothing)"
+            if result.flown != result.ran
+            else ""
+        )
+        + f", {result.already} already stored; "
         f"{stored}/{result.total} stored"
         + ("" if stored == result.total else " (run the same command again to go on)")
     )

@@ -66,6 +66,12 @@ class LinkFaults:
                 raise ValueError(f"{name} must be >= 0, got {d}")
 
     @property
+    def draws(self) -> bool:
+        """Whether the faults depend on the generator's draws: some loss or jitter. Without,
+        every trial flies the same (the draws are made and never change a message)."""
+        return self.loss > 0.0 or self.jitter_s > 0.0 or (self.setpoint_loss or 0.0) > 0.0
+
+    @property
     def setpoint(self) -> LinkFaults:
         """The setpoint channel's faults, as a neighbour channel's."""
         loss, latency = self.setpoint_loss, self.setpoint_latency_s

@@ -6,6 +6,15 @@ The trial function (:func:`gcs_alliance.study.trial.run_trial`) knows nothing of
 stores the row that comes back. At most a window of trials (twice the cluster's CPUs) is in
 flight, so an interrupted study loses at most that many; finished rows are written every
 ``flush_rows`` rows or ``flush_s`` seconds, and on the way out.
+
+Two rules make a long study cheaper and its partial results useful (docs/studies.md):
+
+- The trials are run trial index first (trial 0 of every cell and seed, then trial 1, ...), so
+  a study stopped part-way has every cell at about the same count, not the first cells full
+  and the last empty.
+- The trials of a cell whose faults draw nothing (no loss, no jitter: ``LinkFaults.draws``)
+  are all the same flight, so one per seed and mission is flown and its row stored for each
+  of them, with ``wall_s`` 0 and ``worker`` ``"copy of trial K"``.
 """
 
 from __future__ import annotations
@@ -30,12 +39,14 @@ Report = Callable[[int, int], None]  # (trials stored for this study, trials in 
 
 @dataclass(frozen=True)
 class StudyRun:
-    """What one invocation did: trials run now, stored before, in the study, interrupted."""
+    """What one invocation did: trials stored now, stored before, in the study, interrupted,
+    and the flights made now (fewer than ``ran`` where a flight's row was copied)."""
 
     ran: int
     already: int
     total: int
     interrupted: bool
+    flown: int = 0
 
 
 def timed_trial(
@@ -47,6 +58,27 @@ def timed_trial(
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
+
+
+def jobs_of(trials: list[TrialSpec]) -> list[list[TrialSpec]]:
+    """The flights to make for ``trials``, in the order to make them: each job is the trials
+    one flight answers (its first is flown; more than one only where the faults draw nothing),
+    ordered by trial index, then seed, then the study's order of the cells."""
+    jobs: dict[Any, list[TrialSpec]] = {}
+    for order, t in enumerate(trials):
+        same = t.faults is None or not t.faults.draws
+        key = (t.mission_index, t.faults, t.seed) if same else order
+        jobs.setdefault(key, []).append(t)
+    return sorted(jobs.values(), key=lambda job: (job[0].trial, job[0].seed))
+
+
+def copies(job: list[TrialSpec], result: dict[str, Any]) -> list[dict[str, Any]]:
+    """The stored rows of one job's flight: the flown trial's, then its copies'."""
+    first = job[0]
+    out = [row_of(first, result)]
+    copy = {**result, "wall_s": 0.0, "worker": f"copy of trial {first.trial}"}
+    out += [row_of(t, copy) for t in job[1:]]
+    return out
 
 
 def row_of(spec: TrialSpec, result: dict[str, Any]) -> dict[str, Any]:
@@ -107,50 +139,52 @@ def run_study(
     flush_s: float = 10.0,
 ) -> StudyRun:
     """Run the trials of ``study`` not yet stored in ``out_dir``; Ctrl-C stops cleanly, keeping
-    every finished row. ``max_trials``: run at most that many now (then stop, resumable)."""
+    every finished row. ``max_trials``: fly at most that many now (then stop, resumable)."""
     import ray
 
     store = RowStore(out_dir)
     stored = store.keys()
     wanted = {t.key for t in study.trials}
     already = len(stored & wanted)
-    todo = [t for t in study.trials if t.key not in stored]
+    jobs = jobs_of([t for t in study.trials if t.key not in stored])
     if max_trials is not None:
-        todo = todo[:max_trials]
+        jobs = jobs[:max_trials]
     total = len(study.trials)
     if report is not None:
         report(already, total)
-    if not todo:
+    if not jobs:
         return StudyRun(0, already, total, False)
     started = connect(address, num_cpus)
     remote = ray.remote(num_cpus=1)(timed_trial)
-    pending: dict[Any, TrialSpec] = {}
+    pending: dict[Any, list[TrialSpec]] = {}
     buffer: list[dict[str, Any]] = []
-    ran = 0
+    ran = flown = 0
     interrupted = False
     last_flush = time.monotonic()
     try:
-        missions = {i: ray.put(study.missions[i]) for i in {t.mission_index for t in todo}}
+        missions = {i: ray.put(study.missions[i]) for i in {j[0].mission_index for j in jobs}}
         window = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
-        queue = iter(todo)
+        queue = iter(jobs)
         exhausted = False
         while True:
             while not exhausted and len(pending) < window:
-                spec = next(queue, None)
-                if spec is None:
+                job = next(queue, None)
+                if job is None:
                     exhausted = True
                     break
+                spec = job[0]
                 ref = remote.remote(
                     missions[spec.mission_index], spec.faults, spec.seed, spec.trial
                 )
-                pending[ref] = spec
+                pending[ref] = job
             if not pending:
                 break
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in ready:
-                spec = pending.pop(ref)
-                buffer.append(row_of(spec, ray.get(ref)))
-                ran += 1
+                job = pending.pop(ref)
+                buffer += copies(job, ray.get(ref))
+                ran += len(job)
+                flown += 1
                 if report is not None:
                     report(already + ran, total)
             if len(buffer) >= flush_rows or time.monotonic() - last_flush >= flush_s:
@@ -163,9 +197,10 @@ def run_study(
             ray.cancel(ref, force=True)
     finally:
         store.append(buffer)
+        store.compact()
         if started:
             ray.shutdown()
-    return StudyRun(ran, already, total, interrupted)
+    return StudyRun(ran, already, total, interrupted, flown)
 
 
 def local_loop(study: Study, trials: list[TrialSpec] | None = None) -> list[dict[str, Any]]:

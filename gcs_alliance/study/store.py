@@ -3,7 +3,9 @@ per trial, so that an interrupted study resumes with the trials it has not store
 
 A batch is written to a temporary name and renamed into place, so a part is either whole or
 absent; a trial whose row was not written yet when the process died is run again, and a row is
-never stored twice (the keys already stored are skipped when the study starts).
+never stored twice (the keys already stored are skipped when the study starts). When a run
+ends, its parts are merged into one (:meth:`RowStore.compact`), so a study directory kept
+under version control gains one file per run, not one per batch.
 """
 
 from __future__ import annotations
@@ -65,3 +67,24 @@ class RowStore:
         pq.write_table(_typed(pa.Table.from_pylist(list(rows))), tmp)
         os.replace(tmp, path)
         return path
+
+    def compact(self) -> Path | None:
+        """Merge every part into one new part, one row per key (the first stored), then remove
+        the old parts; returns the merged part (None when there was nothing to merge). Dying
+        part-way leaves the old parts, or the merged one beside some of them: readers keep one
+        row per key, so either way nothing is lost or counted twice."""
+        parts = self.parts()
+        if len(parts) < 2:
+            return None
+        table = self.read()
+        assert table is not None
+        seen: set[str] = set()
+        keep = []
+        for i, key in enumerate(table.column("key").to_pylist()):
+            if key not in seen:
+                seen.add(key)
+                keep.append(i)
+        merged = self.append(table.take(keep).to_pylist())
+        for p in parts:
+            p.unlink()
+        return merged

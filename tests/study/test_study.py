@@ -15,6 +15,7 @@ from gcs_alliance.cli.main import main
 from gcs_alliance.core.comms import LinkFaults
 from gcs_alliance.errors import StudyFileError
 from gcs_alliance.mission.load import load_mission
+from gcs_alliance.study.engine import jobs_of
 from gcs_alliance.study.spec import load_study
 from gcs_alliance.study.stats import mean_ci, wilson
 from gcs_alliance.study.trial import run_trial
@@ -105,6 +106,35 @@ def test_a_bad_study_file_is_one_clear_error_and_exit_2(
     assert message in capsys.readouterr().err
 
 
+def test_jobs_fly_trial_zero_of_every_cell_first_and_draw_free_cells_once(
+    tmp_path: Path,
+) -> None:
+    study = load_study(_write(tmp_path, SMALL.replace("trials: 2", "trials: 3")))
+    jobs = jobs_of(list(study.trials))
+    assert sum(len(j) for j in jobs) == len(study.trials) == 12
+    # loss 0: one flight answers a cell's three trials; loss 0.3: one flight per trial
+    assert sorted(len(j) for j in jobs) == [1] * 6 + [3, 3]
+    assert [j[0].trial for j in jobs] == [0, 0, 0, 0, 1, 1, 2, 2]
+    assert {dict(j[0].cell)["loss"] for j in jobs if len(j) == 3} == {0.0}
+    assert not LinkFaults(latency_s=1.0).draws and LinkFaults(jitter_s=0.1).draws
+    assert LinkFaults(setpoint_loss=0.1).draws and LinkFaults(loss=0.1).draws
+
+
+def test_a_run_leaves_one_part_with_one_row_per_key(tmp_path: Path) -> None:
+    from gcs_alliance.study.store import RowStore
+
+    store = RowStore(tmp_path)
+    assert store.compact() is None
+    store.append([{"key": "a", "x": 1.0}, {"key": "b", "x": 2.0}])
+    store.append([{"key": "c", "x": 3.0}])
+    store.append([{"key": "a", "x": 9.0}])  # as if a merge had died before removing parts
+    merged = store.compact()
+    assert store.parts() == [merged]
+    rows = pq.read_table(merged).to_pylist()
+    assert [(r["key"], r["x"]) for r in rows] == [("a", 1.0), ("b", 2.0), ("c", 3.0)]
+    assert store.compact() is None and store.keys() == {"a", "b", "c"}
+
+
 def test_intervals() -> None:
     low, high = wilson(10, 10)
     assert high == pytest.approx(1.0) and 0.69 < low < 0.73
@@ -131,13 +161,18 @@ def test_study_runs_on_ray_resumes_without_repeating_and_draws(
     path = _write(tmp_path, SMALL)
     out = tmp_path / "out"
     argv = ["study", str(path), "--out", str(out), "--quiet"]
-    # Interrupted after 3 trials (as if stopped), then resumed.
+    # Interrupted after 3 flights (as if stopped), then resumed. Trial 0 of each cell comes
+    # first; the loss-free cells fly once and store that row for both trials: 5 rows.
     assert main([*argv, "--max-trials", "3"]) == 0
-    assert "3 trial(s) run now, 0 already stored; 3/8 stored" in capsys.readouterr().out
+    assert (
+        "5 trial(s) run now (3 flown, the others copies of a flight whose faults draw "
+        "nothing), 0 already stored; 5/8 stored" in capsys.readouterr().out
+    )
     assert main(argv) == 0
-    assert "5 trial(s) run now, 3 already stored; 8/8 stored" in capsys.readouterr().out
+    assert "3 trial(s) run now, 5 already stored; 8/8 stored" in capsys.readouterr().out
     assert main(argv) == 0
     assert "0 trial(s) run now, 8 already stored" in capsys.readouterr().out
+    assert len(list((out / "rows").glob("part-*.parquet"))) == 1  # merged at each run's end
     table = pq.read_table(out / "rows")
     keys = table.column("key").to_pylist()
     assert len(keys) == 8 and len(set(keys)) == 8
@@ -149,6 +184,12 @@ def test_study_runs_on_ray_resumes_without_repeating_and_draws(
     r = next(r for r in rows if r["loss"] == 0.3 and r["latency_s"] == 0.0 and r["trial"] == 1)
     mine = run_trial(load_mission(TINY), LinkFaults(loss=0.3), (7, 1))
     assert {k: r[k] for k in mine} == mine
+    # A copied row is the row its own flight gives (no loss, no jitter: nothing drawn).
+    copy = next(r for r in rows if r["latency_s"] == 0.6 and r["loss"] == 0.0 and r["trial"] == 1)
+    assert copy["worker"] == "copy of trial 0" and copy["wall_s"] == 0.0
+    mine = run_trial(load_mission(TINY), LinkFaults(latency_s=0.6), (7, 1))
+    assert {k: copy[k] for k in mine} == mine
+    assert sum(r["worker"].startswith("copy") for r in rows) == 2
     for name in ("loss.png", "latency_s.png", "summary.csv", "summary.md", "study.json"):
         assert (out / name).stat().st_size > 0
     assert (out / "summary.md").read_text().count("\n") == 2 + 4
