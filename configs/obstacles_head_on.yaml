@@ -1,9 +1,12 @@
 # Beyond the paper (issue 14): two alliances whose routes cross head-on. Alliance A serves
 # objective A to the east and returns west to the regroup point; the cruise group, sent west
 # first, is called back east to objective B when it activates, so the two meet nose to nose
-# on the same line. Multirotors, abreast formations, every vehicle on a collision course
-# with one of the other alliance. Measured (docs/obstacles.md): the separation guard's
-# sideways dodge already lets them pass, with or without the escape; no stall is detected.
+# on one line: the leaders (2 and 5) fly exactly along north = 0 to goals on it. Multirotors.
+# Measured (docs/obstacles.md): with the escape off the separation guard pushes the two
+# leaders apart along the line of centres, as a plain repulsion does, and they stop facing
+# each other 20 m apart (a saddle of the field: only rounding noise ends it, after 24-30 s);
+# ours dodges sideways and they pass at speed. The stall detector's window is 20 s here
+# (45 s by default) to record a stop that short.
 name: obstacles_head_on
 description: six multirotors in two alliances meeting head-on
 seed: 14
@@ -11,12 +14,12 @@ seed: 14
 origin: {lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0}
 
 fleet:
-  - {sysid: 1, start_m: [-150, 100], kind: multirotor}
-  - {sysid: 2, start_m: [-50, 100], kind: multirotor}
-  - {sysid: 3, start_m: [50, 100], kind: multirotor}
-  - {sysid: 4, start_m: [-150, -100], kind: multirotor}
-  - {sysid: 5, start_m: [-50, -100], kind: multirotor}
-  - {sysid: 6, start_m: [50, -100], kind: multirotor}
+  - {sysid: 1, start_m: [-100, 100], kind: multirotor}
+  - {sysid: 2, start_m: [0, 100], kind: multirotor}
+  - {sysid: 3, start_m: [100, 100], kind: multirotor}
+  - {sysid: 4, start_m: [-100, -100], kind: multirotor}
+  - {sysid: 5, start_m: [0, -100], kind: multirotor}
+  - {sysid: 6, start_m: [100, -100], kind: multirotor}
 
 parameters:
   d_wing_m: 6.0
@@ -56,4 +59,6 @@ regroup:
   settle_time_s: 30
   formation_tolerance_m: 3.0
 
-max_time_s: 1500
+avoidance: {stall_time_s: 20, stall_progress_m: 20}
+
+max_time_s: 1800

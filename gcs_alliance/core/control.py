@@ -54,6 +54,10 @@ class ControlGains:
     velocity_consensus: Literal["leader", "neighbours"] = "leader"
     separation_guard: bool = True
     saturate_output: bool = True
+    #: A pair on a dead-on collision course is pushed sideways (True, ours: the escape from the
+    #: head-on saddle, docs/obstacles.md) or along the line of centres (False: the paper's
+    #: law with escape off, as a plain repulsion pushes; the two formations stop nose to nose)
+    guard_dodge: bool = True
 
     @property
     def guard_horizon_s(self) -> float:
@@ -223,8 +227,12 @@ def separation_guard(
     direction = np.empty_like(c)
     sep = d_ca > 1e-3
     direction[sep] = c[sep] / d_ca[sep, None]
-    # Dead-on collision course: dodge sideways, perpendicular to the relative velocity.
-    perp = np.stack([-w[~sep, 1], w[~sep, 0]], axis=1)
+    # Dead-on collision course: dodge sideways, perpendicular to the relative velocity (or,
+    # without the dodge, along the line of centres: ControlGains.guard_dodge).
+    if gains.guard_dodge:
+        perp = np.stack([-w[~sep, 1], w[~sep, 0]], axis=1)
+    else:
+        perp = _rows(positions, j[~sep]) - _rows(positions, i[~sep])
     pn = norms(perp)
     perp[pn < _TINY] = (1.0, 0.0)
     direction[~sep] = perp / np.maximum(norms(perp), _TINY)[:, None]
@@ -331,6 +339,7 @@ def accelerations(
         gains.velocity_consensus == "neighbours",
         gains.separation_guard,
         gains.saturate_output,
+        gains.guard_dodge,
     )
     if obstacles is not None and obstacles.count and gains.saturate_output:
         out, _ = obstacle_kernels.obstacle_step(

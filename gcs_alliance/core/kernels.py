@@ -75,6 +75,7 @@ def control_step(
     neighbour_consensus: bool,
     guard_on: bool,
     saturate_output: bool,
+    guard_dodge: bool,
 ) -> Any:
     """The accelerations of :func:`gcs_alliance.core.control.accelerations`, (n, 2)."""
     n = x.shape[0]
@@ -141,9 +142,12 @@ def control_step(
             if d_ca > 1e-3:
                 e0 = c0 / d_ca
                 e1 = c1 / d_ca
-            else:  # dead-on collision course: sideways, perpendicular to the relative velocity
-                e0 = -w1
-                e1 = w0
+            else:
+                # dead-on collision course: sideways, perpendicular to the relative velocity
+                # (the escape from the head-on saddle); without the dodge, along the line of
+                # centres, as a plain repulsion pushes (control.separation_guard)
+                e0 = -w1 if guard_dodge else r0
+                e1 = w0 if guard_dodge else r1
                 pn = math.sqrt(e0 * e0 + e1 * e1)
                 if pn < _TINY:
                     e0 = 1.0
@@ -314,6 +318,7 @@ def warm_up() -> None:
     control_step(
         x, x, ids, ids, x, x, np.zeros(2), pairs,
         290.0, 348.0, 0.2, 0.5, 5.0, 4.0, 1.0, 0.1, 1.5, 16.7, 6.0, 18.0, 0.5, False, True, True,
+        True,
     )  # fmt: skip
     step_metrics(x, ids, ids, x, np.ones(2, dtype=np.bool_), pairs, 348.0, 1)
     # The obstacle pass too: compiling it at the first tick of a mission with no-fly zones

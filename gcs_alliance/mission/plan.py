@@ -128,6 +128,7 @@ def control_gains(m: Mission) -> ControlGains:
         d_safe=p.d_safe,
         nav_gain=p.nav_gain_per_s,
         velocity_consensus=p.velocity_consensus,
+        guard_dodge=m.avoidance.escape,
     )
 
 

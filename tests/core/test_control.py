@@ -3,11 +3,14 @@ vehicles apart."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs_alliance.core.control import ControlGains, Guidance, accelerations
+from gcs_alliance.core.control import ControlGains, Guidance, accelerations, accelerations_reference
 from gcs_alliance.core.dynamics import norms, step_point_mass
 from gcs_alliance.core.metrics import energy
 
@@ -93,6 +96,52 @@ def test_head_on_pair_is_kept_apart_by_the_guard() -> None:
         closest = min(closest, float(np.linalg.norm(pos[0] - pos[1])))
     assert closest > GAINS.d_wing
     assert closest > 0.8 * GAINS.d_safe
+
+
+def _head_on_multirotors(gains: ControlGains, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """Two leaders of two alliances, on one line, each navigating to the other's side at
+    12.5 m/s (multirotors: no speed floor); returns the positions and speeds, (steps, ...)."""
+    pos = np.array([[0.0, 0.0], [1000.0, 0.0]])
+    vel = np.array([[12.5, 0.0], [-12.5, 0.0]])
+    nav = vel.copy()
+    g = Guidance(np.array([0, 1], dtype=np.intp), np.array([0, 1], dtype=np.intp),
+                 np.zeros((2, 2)), nav)  # fmt: skip
+    track, speed = [], []
+    for _ in range(int(seconds * 10)):
+        u = accelerations(pos, vel, g, gains)
+        pos, vel = step_point_mass(pos, vel, u, 0.1, 0.0, gains.v_max, gains.u_max)
+        track.append(pos.copy())
+        speed.append(np.linalg.norm(vel, axis=1))
+    return np.array(track), np.array(speed)
+
+
+def test_head_on_without_the_dodge_stops_nose_to_nose_and_with_it_passes() -> None:
+    """The head-on saddle (docs/obstacles.md): pushed along the line of centres the pair stops
+    facing each other and stays stopped (exactly on the line, nothing breaks the symmetry);
+    pushed sideways (ours) it passes at speed."""
+    track, speed = _head_on_multirotors(replace(GAINS, guard_dodge=False), 200.0)
+    gap = track[:, 1, 0] - track[:, 0, 0]
+    assert gap.min() > GAINS.d_wing and (gap > 0).all()  # never past each other
+    assert (speed[-1000:] < 0.5).all()  # the last 100 s: stopped
+    assert np.all(track[:, :, 1] == 0.0)  # on the line throughout
+    assert GAINS.d_wing < gap[-1] < GAINS.d_safe
+    track, speed = _head_on_multirotors(GAINS, 200.0)
+    assert track[-1, 0, 0] > track[-1, 1, 0] + 1000.0  # passed, and far on
+    closest = np.linalg.norm(track[:, 0] - track[:, 1], axis=1).min()
+    assert closest > 0.8 * GAINS.d_safe and speed.min() > 5.0
+
+
+@pytest.mark.parametrize("dodge", [True, False])
+def test_dead_on_push_is_the_same_in_both_passes(dodge: bool) -> None:
+    pos = np.array([[0.0, 0.0], [30.0, 0.0], [500.0, 40.0]])
+    vel = np.array([[10.0, 0.0], [-10.0, 0.0], [0.0, 5.0]])
+    g = Guidance(np.array([0, 1, 1], dtype=np.intp), np.array([0, 1, 1], dtype=np.intp),
+                 np.zeros((3, 2)), vel.copy())  # fmt: skip
+    gains = replace(GAINS, guard_dodge=dodge)
+    fast = accelerations(pos, vel, g, gains)
+    np.testing.assert_allclose(fast, accelerations_reference(pos, vel, g, gains), atol=1e-9)
+    # the first vehicle is pushed sideways with the dodge, straight back without it
+    assert (abs(fast[0, 1]) > 0.5) == dodge and (fast[0, 0] < -0.5) == (not dodge)
 
 
 @settings(max_examples=25, deadline=None, derandomize=True)

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from gcs_alliance.mission import Mission, load_mission
@@ -69,15 +70,29 @@ def test_no_run_enters_a_zone(runs: dict[tuple[str, bool], dict[str, Any]], esca
         assert runs[name, escape]["min_obstacle_clearance_m"] > 0.0
 
 
-def test_head_on_alliances_pass_each_other(runs: dict[tuple[str, bool], dict[str, Any]]) -> None:
-    """Measured, not the issue's expectation: the separation guard's sideways dodge lets two
-    alliances meeting nose to nose pass without a stall, escape on or off (docs/obstacles.md)."""
-    for escape in (False, True):
-        s = runs["obstacles_head_on", escape]
-        assert s["mission_completed"], s["failure"]
-        assert s["events"]["task_done"] == 2
-        assert s["min_separation_m"] > D_WING
-        assert s.get("stalls", []) == []  # no zones: no stalls key unless one stalled
+def test_head_on_the_papers_law_stops_nose_to_nose_and_ours_passes(
+    runs: dict[tuple[str, bool], dict[str, Any]],
+) -> None:
+    """The head-on saddle (docs/obstacles.md): with the escape off the guard pushes the two
+    leaders apart along the line of centres and both stop facing each other (the record says
+    where and for how long) until rounding noise ends it; ours dodges sideways and passes."""
+    off, ours = runs["obstacles_head_on", False], runs["obstacles_head_on", True]
+    window = load_mission(ROOT / "configs" / "obstacles_head_on.yaml").avoidance.stall_time_s
+    stalls = sorted(off["stalls"], key=lambda st: st["leader"])
+    assert [(st["leader"], st["objective"]) for st in stalls] == [(2, "A"), (5, "B")]
+    for st in stalls:
+        assert st["obstacle"] is None and st["distance_m"] > 1000.0  # not at its goal
+        assert abs(st["position_m"][0]) < 0.1  # on the line
+        assert st["duration_s"] >= window and st["escaped_at_s"] is not None
+    a, b = (np.array(st["position_m"]) for st in stalls)
+    assert D_WING < float(np.linalg.norm(a - b)) < 25.0  # nose to nose, apart
+    assert abs(stalls[0]["since_s"] - stalls[1]["since_s"]) < 2.0  # the same stop
+    # Ours: no stop, every objective served, done sooner, apart.
+    assert ours["mission_completed"], ours["failure"]
+    assert ours.get("stalls", []) == []
+    assert ours["events"]["task_done"] == 2 and ours["min_separation_m"] > D_WING
+    assert off["mission_completed"] and ours["mission_time_s"] < off["mission_time_s"] - 20.0
+    assert off["min_separation_m"] > D_WING
     run = read_run(runs["obstacles_head_on", True]["dir"])
     formed = [e for e in run.events if e["kind"] == "alliance_formed"]
     assert [e["objective"] for e in formed] == ["A", "B"]
