@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 
 SLOWEST = Path(__file__).with_name("slowest.txt")
+FLIGHT_DIRS = ("tests/e2e/", "tests/ui/")
+E2E_TIMEOUT_S = 900.0
 
 
 def slowest_files(path: Path = SLOWEST) -> dict[str, float]:
@@ -46,3 +48,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return (1, 0.0) if name in slow_files else (2, 0.0)
 
     items.sort(key=rank)  # stable: a file's tests keep their order
+    for item in items:
+        # Flights over loopback wait up to FLIGHT_TIMEOUT_S (tests/e2e/conftest.py, 480 s of
+        # wall time on a busy machine), past pyproject's 300 s per test.
+        name = item.nodeid.split("::")[0]
+        if name.startswith(FLIGHT_DIRS) and item.get_closest_marker("timeout") is None:
+            item.add_marker(pytest.mark.timeout(E2E_TIMEOUT_S))

@@ -21,7 +21,11 @@ from gcs_alliance.sim.engine import simulate
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper_drones2022.yaml"
 SPEEDUP = 20.0
-FLIGHT_TIMEOUT_S = 240.0  # wall; the paper mission takes ~30-45 s at 20x
+#: wall; the paper mission takes ~30-45 s at 20x on a quiet machine. 240 s was too short once:
+#: a suite run with the cores shared three ways (40 min instead of 14) took longer for the
+#: faults and the signing flights. The e2e and UI tests get a 900 s pytest timeout to match
+#: (tests/conftest.py), unless they set their own.
+FLIGHT_TIMEOUT_S = 480.0
 
 
 def paper() -> Mission:

@@ -24,7 +24,7 @@ pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 COPTERS = ROOT / "configs" / "copters_five.yaml"
 SPEEDUP = 20.0  # ~190 s of mission + take-off + 40 s of hold: ~15 s of wall time each
-FLIGHT_TIMEOUT_S = 240.0  # wall, generous for a loaded machine
+FLIGHT_TIMEOUT_S = 480.0  # wall, generous for a loaded machine (as tests/e2e/conftest.py)
 HOLD_S = 40.0  # vehicle time after the mission completes (issue 10, acceptance)
 ALTITUDE_TOLERANCE_M = 3.0
 # Tolerances of the comparison with simulate: the events' as tests/e2e/test_paper_over_udp.py;

@@ -152,7 +152,7 @@ def test_px4_fixed_wing_gets_position_setpoints_and_trim(px4_flight: Any) -> Non
         assert 0 < trims[k] <= t / PX4_SPEED_CADENCE.min_gap_s + 3, (k, trims[k])
         assert sent[("CMD_178", k)] == 0 and all(sent[(f"CMD_{c}", k)] == 0 for c in GUIDED_CHANGE)
     fw = px4_flight.summary["gcs"]["fixed_wing"]
-    # offered = written to the tlog but for one superseded before its turn (rare: 0.5 s apart),
+    # offered = written to the tlog but for one superseded before its turn (rare: 1 s apart),
     # and the end's restore: a streamed copy and a PARAM_SET per vehicle (none lost on loopback);
     # echoes are counted, not awaited: nearly every one is answered
     restore = 2 * 5

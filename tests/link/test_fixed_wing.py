@@ -121,9 +121,11 @@ async def test_px4_gets_the_lookahead_target_in_its_local_frame() -> None:
         async with asyncio.timeout(10.0):
             while out.trim_echoed < 1:
                 await asyncio.sleep(0.01)
-        # 0.6 s on, 0.15 m/s faster (past the 0.1 m/s deadband): the trim again
+        # 0.15 m/s faster (past the 0.1 m/s deadband): not within the 1 s gap, then the trim
         faster = fixed_wing_command(pos, v * 1.012, np.zeros((1, 2)), np.array([100.0]), LIMITS)
         assert out.send_px4(np.array([0]), 0.7, faster, pos, np.array([85.0])) == 1
+        assert out.trim_sent == 1
+        assert out.send_px4(np.array([0]), 1.0, faster, pos, np.array([85.0])) == 1
         trims = await fake.wait_for("PARAM_SET", count=2, timeout=10.0)
         assert trims[-1].param_value == pytest.approx(12.65, abs=1e-3)
         c = out.counters()
