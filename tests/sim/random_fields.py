@@ -1,13 +1,16 @@
-"""Seeded random no-fly-zone fields for the issue 14 property test
-(tests/sim/test_obstacle_fields.py): 1-5 circles and rectangles between three UAVs and their
-objective, each field with a free path at the repulsion's full berth.
+"""Random no-fly-zone fields for the issue 14 property test (tests/sim/test_obstacle_fields.py):
+1-5 circles and rectangles between three UAVs and their objective, each field with a free path
+at the repulsion's full berth.
 
-Drawn from numpy generators and not from hypothesis: hypothesis (6.1xx) mixes into its float
-and integer draws, with a small probability, literals it collects from the project's modules
-that happen to be imported (not the tests'), so even derandomized, with a fixed ``@seed`` and
-no database, the fields it generated depended on what else the process had loaded (the file
-alone, or after other test files on an xdist worker) and on every number in the package's
-source. A completion count over the sample must be over the same sample every time.
+Hypothesis draws a field's seed (:data:`SEED_RANGE`); the field is drawn from a numpy generator
+seeded by it. Hypothesis (6.1xx) mixes into its integer draws, with a small probability,
+literals it collects from the project's modules that happen to be imported (not the tests')
+and from a fixed pool of its own, so when it drew the zones' numbers itself, even derandomized,
+the fields depended on what else the process had loaded and on every number in the package's
+source. It only mixes in literals that the strategy permits, and no literal lies in
+:data:`SEED_RANGE` (``test_no_literal_lies_in_the_seed_range`` checks, with every module of the
+package imported), so the sample is the same in every process. A completion count over the
+sample must be over the same sample every time.
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ from gcs_alliance.mission.plan import obstacle_field
 
 FIELDS = 20
 SEED = 14  # issue 14; fixed before any field was flown, not chosen by outcome
+#: the seeds hypothesis draws a field's from: a range no literal of the project's or of
+#: hypothesis's pool falls in (chosen before any field was flown)
+SEED_RANGE = (3 * 10**12 + 7, 3 * 10**12 + 10**9)
 OBJECTIVE = (2800.0, 0.0)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -78,16 +84,3 @@ def field_mission(spec: list[Zone]) -> Mission | None:
     if plan_path((0.0, 0.0), OBJECTIVE, field, field.influence_m) is None:
         return None
     return m
-
-
-def fields(count: int = FIELDS) -> list[tuple[int, list[Zone], Mission]]:
-    """The first ``count`` candidates that are fields of the property: (k, spec, mission)."""
-    out: list[tuple[int, list[Zone], Mission]] = []
-    k = 0
-    while len(out) < count:
-        spec = candidate(k)
-        m = field_mission(spec)
-        if m is not None:
-            out.append((k, spec, m))
-        k += 1
-    return out
