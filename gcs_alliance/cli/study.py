@@ -99,7 +99,7 @@ def main(args: argparse.Namespace) -> int:
         json.dumps(
             {
                 "name": study.name,
-                "file": str(Path(args.file).resolve()),
+                "file": str(args.file),  # as given: no machine path in a shared study directory
                 "fingerprint": study.fingerprint,
                 "axes": study.axes,
                 "trials": len(study.trials),
