@@ -19,11 +19,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Protocol
+from typing import Final, Protocol
 
 import numpy as np
 
-from gcs_alliance.core.dynamics import FloatArray, norms, saturate, step_point_mass
+from gcs_alliance.core.dynamics import FloatArray, clip, norms, saturate, step_point_mass
 from gcs_alliance.core.plane_dynamics import K_COURSE
 
 #: Vertical acceleration limit, m/s^2.
@@ -54,6 +54,27 @@ class Ctrl(IntEnum):
     TRACK = 7  # follow a moving target: target_vel + K_POS (target_pos - pos), ff target_acc
     LAND = 6  # descend at descent_rate; disarms on touchdown
     HEADING = 8  # plane: fly course_cmd (a guided heading), straight on once there
+
+
+class C:
+    """:class:`Ctrl`'s members as plain ints, for the step's array comparisons: numpy compares
+    an int8 array with a plain int about 5x faster than with an IntEnum member (1.8 against
+    9.7 us for 5 vehicles, measured; an int subclass takes its slow path), and the step makes
+    some twenty such comparisons 50 times a simulated second."""
+
+    GROUND: Final = int(Ctrl.GROUND)
+    TAKEOFF: Final = int(Ctrl.TAKEOFF)
+    HOLD: Final = int(Ctrl.HOLD)
+    VELOCITY: Final = int(Ctrl.VELOCITY)
+    ACCEL: Final = int(Ctrl.ACCEL)
+    GOTO: Final = int(Ctrl.GOTO)
+    TRACK: Final = int(Ctrl.TRACK)
+    LAND: Final = int(Ctrl.LAND)
+    HEADING: Final = int(Ctrl.HEADING)
+
+
+_N_CTRL = max(int(c) for c in Ctrl) + 1
+_NONE = np.zeros(0, dtype=np.intp)
 
 
 def _zeros(n: int, *shape: int) -> FloatArray:
@@ -130,7 +151,7 @@ class FleetState:
 
     @property
     def airborne(self) -> BoolArray:
-        out: BoolArray = self.ctrl != Ctrl.GROUND
+        out: BoolArray = self.ctrl != C.GROUND
         return out
 
 
@@ -160,7 +181,7 @@ def loiter_velocity(
     u[ok] = r[ok] / dist[ok, None]
     u[~ok, 0] = 1.0
     tangent = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    radial = np.clip((radius - dist) / np.maximum(radius, 1.0), -1.0, 1.0)
+    radial = clip((radius - dist) / np.maximum(radius, 1.0), -1.0, 1.0)
     d = tangent + 2.0 * radial[:, None] * u
     return d / np.maximum(norms(d), 1e-9)[:, None] * speed[:, None]
 
@@ -178,8 +199,20 @@ def _approach_velocity(
     return out
 
 
-def desired_horizontal(s: FleetState) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per vehicle: desired velocity (N, 2), feed-forward acceleration (N, 2), gain (N,)."""
+def modes_present(s: FleetState) -> np.ndarray:
+    """How many vehicles are in each :class:`Ctrl` mode, indexed by its value: the step
+    builds a mode's mask only when some vehicle flies it (numpy's cost at small N is per call,
+    not per vehicle)."""
+    return np.bincount(s.ctrl, minlength=_N_CTRL)
+
+
+def desired_horizontal(
+    s: FleetState, present: np.ndarray | None = None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per vehicle: desired velocity (N, 2), feed-forward acceleration (N, 2), gain (N,).
+    ``present``: :func:`modes_present` of ``s``, if the caller has it."""
+    if present is None:
+        present = modes_present(s)
     n = s.n
     pxy = s.pos[:, :2]
     vd = np.zeros((n, 2))
@@ -187,69 +220,83 @@ def desired_horizontal(s: FleetState) -> tuple[FloatArray, FloatArray, FloatArra
     kv = np.full(n, K_VEL)
     ctrl = s.ctrl
     fw = s.fixed_wing
-    fw_speed = np.maximum(s.v_min, np.minimum(s.cruise, s.v_max))
 
-    m = ctrl == Ctrl.HOLD
-    mr = m & ~fw
-    if mr.any():
-        vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
-    mf = m & fw
-    if mf.any():
-        vd[mf] = loiter_velocity(pxy[mf], s.hold_xy[mf], s.loiter_radius[mf], s.v_min[mf])
+    if present[C.HOLD]:
+        m = ctrl == C.HOLD
+        mr = m & ~fw
+        if mr.any():
+            vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
+        mf = m & fw
+        if mf.any():
+            vd[mf] = loiter_velocity(pxy[mf], s.hold_xy[mf], s.loiter_radius[mf], s.v_min[mf])
 
-    m = ctrl == Ctrl.VELOCITY
-    if m.any():
+    if present[C.VELOCITY]:
+        m = ctrl == C.VELOCITY
         vd[m] = s.target_vel[m, :2]
         ff = m & s.use_acc_ff
         aff[ff] = s.target_acc[ff, :2]
 
-    m = ctrl == Ctrl.ACCEL
-    if m.any():
+    if present[C.ACCEL]:
+        m = ctrl == C.ACCEL
         aff[m] = s.target_acc[m, :2]
         kv[m] = 0.0
 
-    m = ctrl == Ctrl.GOTO
-    if m.any():
+    if present[C.GOTO]:
+        m = ctrl == C.GOTO
         mr = m & ~fw
         vd[mr] = _approach_velocity(pxy[mr], s.target_pos[mr, :2], s.cruise[mr], s.u_max[mr])
         mf = m & fw
         if mf.any():
+            fw_speed = np.maximum(s.v_min[mf], np.minimum(s.cruise[mf], s.v_max[mf]))
             d = s.target_pos[mf, :2] - pxy[mf]
             dist = norms(d)
             far = dist > s.loiter_radius[mf]
-            v_far = d / np.maximum(dist, 1e-9)[:, None] * fw_speed[mf, None]
+            v_far = d / np.maximum(dist, 1e-9)[:, None] * fw_speed[:, None]
             v_near = loiter_velocity(
                 pxy[mf], s.target_pos[mf, :2], s.loiter_radius[mf], s.v_min[mf]
             )
             vd[mf] = np.where(far[:, None], v_far, v_near)
 
-    m = ctrl == Ctrl.TRACK
-    if m.any():
+    if present[C.TRACK]:
+        m = ctrl == C.TRACK
         vd[m] = s.target_vel[m, :2] + K_POS * (s.target_pos[m, :2] - pxy[m])
         ff = m & s.use_acc_ff
         aff[ff] = s.target_acc[ff, :2]
 
     # Takeoff and landing: a multirotor holds its spot, a fixed-wing flies its heading.
-    m = (ctrl == Ctrl.TAKEOFF) | (ctrl == Ctrl.LAND)
-    mr = m & ~fw
-    if mr.any():
-        vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
-    mf = m & fw
-    if mf.any():
-        vd[mf] = _unit_heading(s.yaw[mf]) * s.v_min[mf, None]
-        # gather speed at full acceleration (a runway run in the air, docs/algorithm.md has no
-        # ground roll)
-        kv[mf] = np.where(s.flying_fw[mf], K_VEL, 1e3)
+    if present[C.TAKEOFF] or present[C.LAND]:
+        m = (ctrl == C.TAKEOFF) | (ctrl == C.LAND)
+        mr = m & ~fw
+        if mr.any():
+            vd[mr] = _approach_velocity(pxy[mr], s.hold_xy[mr], s.cruise[mr], s.u_max[mr])
+        mf = m & fw
+        if mf.any():
+            vd[mf] = _unit_heading(s.yaw[mf]) * s.v_min[mf, None]
+            # gather speed at full acceleration (a runway run in the air, docs/algorithm.md has
+            # no ground roll)
+            kv[mf] = np.where(s.flying_fw[mf], K_VEL, 1e3)
     return vd, aff, kv
 
 
-def desired_climb(s: FleetState) -> FloatArray:
-    """Desired vertical speed (N,), m/s down-positive (NED)."""
-    vz = np.clip(K_ALT * (s.hold_z - s.pos[:, 2]), -s.climb_rate, s.descent_rate)
-    vz = np.where(s.use_vz & (s.ctrl == Ctrl.VELOCITY), s.target_vel[:, 2], vz)
-    vz = np.where(s.ctrl == Ctrl.LAND, s.descent_rate, vz)
-    vz = np.where((s.ctrl == Ctrl.HOLD) & (s.pilot_down > 0), s.pilot_down, vz)
-    return np.where(s.ctrl == Ctrl.GROUND, 0.0, vz)
+def desired_climb(s: FleetState, present: np.ndarray | None = None) -> FloatArray:
+    """Desired vertical speed (N,), m/s down-positive (NED). ``present``: as for
+    :func:`desired_horizontal`."""
+    if present is None:
+        present = modes_present(s)
+    ctrl = s.ctrl
+    vz = np.minimum(np.maximum(K_ALT * (s.hold_z - s.pos[:, 2]), -s.climb_rate), s.descent_rate)
+    if present[C.VELOCITY]:
+        m = s.use_vz & (ctrl == C.VELOCITY)
+        vz[m] = s.target_vel[m, 2]
+    if present[C.LAND]:
+        m = ctrl == C.LAND
+        vz[m] = s.descent_rate[m]
+    if present[C.HOLD]:
+        m = (ctrl == C.HOLD) & (s.pilot_down > 0)
+        vz[m] = s.pilot_down[m]
+    if present[C.GROUND]:
+        vz[ctrl == C.GROUND] = 0.0
+    return vz
 
 
 class PlaneRows(Protocol):
@@ -266,30 +313,34 @@ def step(
     before the step, and their rows written over the point mass's.
     """
     planes = fly_planes(s, dt) if fly_planes is not None and s.plane.any() else None
-    ground = s.ctrl == Ctrl.GROUND
-    vd, aff, kv = desired_horizontal(s)
+    present = modes_present(s)
+    on_ground = bool(present[C.GROUND])
+    ground = s.ctrl == C.GROUND
+    vd, aff, kv = desired_horizontal(s, present)
     vxy = s.vel[:, :2]
     a = saturate(aff + kv[:, None] * (vd - vxy), s.u_max)
     v_min_eff = np.where(s.fixed_wing & s.flying_fw & ~ground, s.v_min, 0.0)
     pxy, vxy_new = step_point_mass(s.pos[:, :2], vxy, a, dt, v_min_eff, s.v_max, s.u_max)
 
-    vz_des = desired_climb(s)
+    vz_des = desired_climb(s, present)
     vz = s.vel[:, 2]
-    vz_new = vz + np.clip(vz_des - vz, -AZ_MAX * dt, AZ_MAX * dt)
+    dvz_max = AZ_MAX * dt
+    vz_new = vz + np.minimum(np.maximum(vz_des - vz, -dvz_max), dvz_max)
     z_new = s.pos[:, 2] + vz_new * dt
     # the ground: z = 0 is the take-off level (the mission origin's altitude)
     below = z_new > 0.0
-    z_new[below] = 0.0
-    vz_new[below] = np.minimum(vz_new[below], 0.0)
+    vz_new = np.where(below, np.minimum(vz_new, 0.0), vz_new)
+    z_new = np.minimum(z_new, 0.0)
 
-    a_full = np.zeros_like(s.acc)
+    a_full = np.empty_like(s.acc)
     a_full[:, :2] = (vxy_new - vxy) / dt
     a_full[:, 2] = (vz_new - vz) / dt
-    pxy[ground] = s.pos[ground, :2]
-    vxy_new[ground] = 0.0
-    vz_new[ground] = 0.0
-    z_new[ground] = s.pos[ground, 2]
-    a_full[ground] = 0.0
+    if on_ground:
+        pxy[ground] = s.pos[ground, :2]
+        vxy_new[ground] = 0.0
+        vz_new[ground] = 0.0
+        z_new[ground] = s.pos[ground, 2]
+        a_full[ground] = 0.0
 
     s.pos[:, :2] = pxy
     s.pos[:, 2] = z_new
@@ -308,13 +359,17 @@ def step(
 
     if planes is not None:
         planes.write(s)
-    takeoff_done = np.flatnonzero(
-        (s.ctrl == Ctrl.TAKEOFF)
-        & (s.pos[:, 2] <= s.hold_z + TAKEOFF_TOLERANCE_M)
-        & (~s.fixed_wing | s.flying_fw)
-    )
-    descending = (s.ctrl == Ctrl.LAND) | ((s.ctrl == Ctrl.HOLD) & (s.pilot_down > 0))
-    touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (s.vel[:, 2] >= 0))
+    takeoff_done = _NONE
+    if present[C.TAKEOFF]:
+        takeoff_done = np.flatnonzero(
+            (s.ctrl == C.TAKEOFF)
+            & (s.pos[:, 2] <= s.hold_z + TAKEOFF_TOLERANCE_M)
+            & (~s.fixed_wing | s.flying_fw)
+        )
+    touched_down = _NONE
+    if present[C.LAND] or present[C.HOLD]:
+        descending = (s.ctrl == C.LAND) | ((s.ctrl == C.HOLD) & (s.pilot_down > 0))
+        touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (s.vel[:, 2] >= 0))
     return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
 
 

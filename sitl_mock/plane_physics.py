@@ -27,14 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.dynamics import FloatArray, clip
 from gcs_alliance.core.plane_dynamics import (
     PlaneCommand,
     lateral_accel_limit,
     loiter_course,
     step_plane,
 )
-from sitl_mock.physics import Ctrl, FleetState
+from sitl_mock.physics import C, FleetState
 
 #: Take-off run: acceleration on the ground (m/s^2; 12.6 m/s after 2 s recorded), lift-off at
 #: this fraction of the cruise airspeed, climb rate up to TAKEOFF_CLIMB (9.8 m/s recorded at
@@ -74,7 +74,7 @@ class PlaneStep:
 
 def step_planes(s: FleetState, dt: float) -> PlaneStep:
     """One step of every airborne plane, from the state before the step (not written)."""
-    rows = np.flatnonzero(s.plane & (s.ctrl != Ctrl.GROUND))
+    rows = np.flatnonzero(s.plane & (s.ctrl != C.GROUND))
     ctrl = s.ctrl[rows]
     pos = s.pos[rows]
     vel = s.vel[rows]
@@ -84,7 +84,7 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
     goal = s.alt_goal[rows]
     slewing = np.isfinite(goal)
     if slewing.any():
-        step = np.clip(goal - hold_z, -s.alt_slew[rows] * dt, s.alt_slew[rows] * dt)
+        step = clip(goal - hold_z, -s.alt_slew[rows] * dt, s.alt_slew[rows] * dt)
         hold_z = np.where(slewing, hold_z + np.where(slewing, step, 0.0), hold_z)
     radius = s.loiter_radius[rows]
     ccw = s.loiter_ccw[rows]
@@ -103,12 +103,12 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
     k_alt = np.full(n, 0.2)
     v_min = np.where(s.flying_fw[rows], s.v_min[rows], 0.0)
 
-    loiter = (ctrl == Ctrl.HOLD) | (ctrl == Ctrl.ACCEL)
+    loiter = (ctrl == C.HOLD) | (ctrl == C.ACCEL)
     if loiter.any():
         c, ff = loiter_course(pos[loiter, :2], s.hold_xy[rows][loiter], radius[loiter],
                               speed[loiter], ccw[loiter])  # fmt: skip
         want_course[loiter], rate_ff[loiter] = c, ff
-    goto = (ctrl == Ctrl.GOTO) | (ctrl == Ctrl.TRACK)
+    goto = (ctrl == C.GOTO) | (ctrl == C.TRACK)
     if goto.any():
         tgt = s.target_pos[rows][goto, :2]
         d = tgt - pos[goto, :2]
@@ -117,16 +117,16 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
         c, ff = loiter_course(pos[goto, :2], tgt, radius[goto], speed[goto], ccw[goto])
         want_course[goto] = np.where(far, np.arctan2(d[:, 1], d[:, 0]), c)
         rate_ff[goto] = np.where(far, 0.0, ff)
-    heading = ctrl == Ctrl.HEADING
+    heading = ctrl == C.HEADING
     if heading.any():
         want_course[heading] = s.course_cmd[rows][heading]
         lat[heading] = np.minimum(s.turn_accel[rows][heading], bank[heading])
-    velocity = ctrl == Ctrl.VELOCITY
+    velocity = ctrl == C.VELOCITY
     if velocity.any():
         tv = s.target_vel[rows][velocity]
         want_course[velocity] = np.arctan2(tv[:, 1], tv[:, 0])
         airspeed[velocity] = np.hypot(tv[:, 0], tv[:, 1])
-    takeoff = ctrl == Ctrl.TAKEOFF
+    takeoff = ctrl == C.TAKEOFF
     if takeoff.any():
         speed_rate[takeoff] = TAKEOFF_ACCEL
         lifted = speed[takeoff] >= ROTATE_FRACTION * cruise[takeoff]
@@ -134,7 +134,7 @@ def step_planes(s: FleetState, dt: float) -> PlaneStep:
         climb[takeoff] = TAKEOFF_CLIMB
         k_alt[takeoff] = TAKEOFF_K_ALT
         lat[takeoff] = 0.0  # wings level on the run and the climb
-    land = ctrl == Ctrl.LAND
+    land = ctrl == C.LAND
     if land.any():
         down[land] = 1.0  # below the ground: sink at descent_rate until touchdown
         k_alt[land] = 1e3

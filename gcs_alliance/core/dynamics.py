@@ -23,6 +23,14 @@ def norms(vectors: FloatArray) -> FloatArray:
     return out
 
 
+def clip(x: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> FloatArray:
+    """``np.clip(x, lo, hi)`` by its definition, ``minimum(maximum(x, lo), hi)``, without its
+    Python wrapper: 2 against 6 us at five vehicles, and the mock's step clips a dozen times
+    50 times a simulated second."""
+    out: FloatArray = np.minimum(np.maximum(x, lo), hi)
+    return out
+
+
 def saturate(vectors: FloatArray, limit: ArrayLike) -> FloatArray:
     """Scale each row of ``vectors`` (n, dim) down to norm ``limit`` (scalar or (n,)) if larger.
 
@@ -46,10 +54,9 @@ def clamp_speed(
     ``heading_hint`` (n, dim) when given, else north.
     """
     speed = norms(velocities)
-    lo = np.asarray(v_min, dtype=np.float64)
-    target = np.clip(speed, lo, np.asarray(v_max, dtype=np.float64))
+    target = clip(speed, v_min, v_max)
     stopped = speed <= _TINY
-    if not np.any(stopped & (target > 0.0)):
+    if not (stopped & (target > 0.0)).any():
         out: FloatArray = velocities * (target / np.maximum(speed, _TINY))[:, None]
         return out
     direction = velocities / np.maximum(speed, _TINY)[:, None]

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs_alliance.core.dynamics import FloatArray
+from gcs_alliance.core.dynamics import FloatArray, clip
 
 #: Standard gravity, m/s^2.
 G = 9.80665
@@ -47,7 +47,7 @@ def wrap_angle(a: FloatArray) -> FloatArray:
 
 def lateral_accel_limit(bank_deg: FloatArray) -> FloatArray:
     """Lateral acceleration (k,) m/s^2 of a coordinated turn at bank ``bank_deg`` (k,) deg."""
-    out: FloatArray = G * np.tan(np.radians(np.clip(bank_deg, 0.0, 89.0)))
+    out: FloatArray = G * np.tan(np.radians(clip(bank_deg, 0.0, 89.0)))
     return out
 
 
@@ -72,7 +72,7 @@ def loiter_course(
     bearing_out = np.arctan2(r[:, 1], r[:, 0])
     sign = np.where(ccw, -1.0, 1.0)
     tangent = bearing_out + sign * (np.pi / 2.0)
-    err = np.clip((dist - radius) / np.maximum(radius, 1.0), -1.0, 1.0)
+    err = clip((dist - radius) / np.maximum(radius, 1.0), -1.0, 1.0)
     course = tangent + sign * err * (np.pi / 3.0)
     rate_ff = sign * speed / np.maximum(radius, 1.0) * (dist < 2.0 * radius)
     return wrap_angle(course), rate_ff
@@ -118,15 +118,15 @@ def step_plane(
     ``cmd.lat_accel / airspeed``; the climb rate follows the altitude error within the climb
     limits and :data:`AZ_MAX`. Pass ``v_min = 0`` for a plane still on its take-off run.
     """
-    target_speed = np.clip(cmd.airspeed, v_min, v_max)
-    dv = np.clip(target_speed - airspeed, -cmd.airspeed_rate * dt, cmd.airspeed_rate * dt)
-    speed = np.clip(airspeed + dv, v_min, v_max)
+    target_speed = clip(cmd.airspeed, v_min, v_max)
+    dv = clip(target_speed - airspeed, -cmd.airspeed_rate * dt, cmd.airspeed_rate * dt)
+    speed = clip(airspeed + dv, v_min, v_max)
     rate_max = cmd.lat_accel / np.maximum(speed, 1.0)
     k_course = K_COURSE if cmd.k_course is None else cmd.k_course
-    rate = np.clip(k_course * wrap_angle(cmd.course - course) + cmd.rate_ff, -rate_max, rate_max)
+    rate = clip(k_course * wrap_angle(cmd.course - course) + cmd.rate_ff, -rate_max, rate_max)
     new_course = wrap_angle(course + rate * dt)
-    vz_want = np.clip(cmd.k_alt * (cmd.down - pos[:, 2]), -cmd.climb_max, cmd.sink_max)
-    vz = down_rate + np.clip(vz_want - down_rate, -AZ_MAX * dt, AZ_MAX * dt)
+    vz_want = clip(cmd.k_alt * (cmd.down - pos[:, 2]), -cmd.climb_max, cmd.sink_max)
+    vz = down_rate + clip(vz_want - down_rate, -AZ_MAX * dt, AZ_MAX * dt)
     mid = course + 0.5 * wrap_angle(new_course - course)
     out = pos.copy()
     out[:, 0] += speed * np.cos(mid) * dt
