@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from gcs_alliance.core.dynamics import clip, finite
+
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
@@ -35,9 +37,9 @@ def extrapolate_to(
     ok = np.isfinite(sample_t) & alive
     age = t - sample_t
     live = ok & (age <= max_age_s)
-    lead = np.clip(np.nan_to_num(age), 0.0, max_lead_s)[:, None]
-    vel = np.nan_to_num(velocities)
-    pos = np.nan_to_num(positions) + vel * lead
+    lead = clip(finite(age), 0.0, max_lead_s)[:, None]
+    vel = finite(velocities)
+    pos = finite(positions) + vel * lead
     return pos, vel, live
 
 
@@ -50,5 +52,5 @@ def vertical_velocity(
     """The NED vertical velocity (m/s, positive down) that brings each vehicle from ``down``
     to its ``target_altitude_m`` (up above the origin): proportional, bounded by ``max_mps``.
     An unknown ``down`` (NaN) is taken as the origin's height."""
-    error_down = -np.asarray(target_altitude_m, dtype=np.float64) - np.nan_to_num(down, nan=0.0)
-    return np.clip(gain_per_s * error_down, -max_mps, max_mps)
+    error_down = -np.asarray(target_altitude_m, dtype=np.float64) - finite(down)
+    return clip(gain_per_s * error_down, -max_mps, max_mps)

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from gcs_alliance.core.dynamics import finite
 from gcs_alliance.core.fixedwing import (
     COMMAND_LEAD_S,
     PX4_COMMAND_LEAD_S,
@@ -79,7 +80,7 @@ class FixedWingRows:
                 tick, t, p, snap, refresh, PX4_COMMAND_LEAD_S,
                 course_gain=PX4_COURSE_GAIN, speed_horizon_s=PX4_SPEED_HORIZON_S,
             )  # fmt: skip
-            alt_now = -np.nan_to_num(down[p])
+            alt_now = -finite(down[p])
             self.out.send_px4(p, t, command, snap.positions[p], alt_now)
         return int(rows.size)
 

@@ -81,7 +81,8 @@ class SetpointOut:
         if not send.size:
             return
         # Each vehicle's own sample time (mission time) that this setpoint used.
-        self._served_t[send] = np.nan_to_num(sample_t[send], nan=t)
+        served = sample_t[send]
+        self._served_t[send] = np.where(np.isnan(served), t, served)
         self._sent_at[send] = t
         if self.fw.out is not None:
             fw = self.fw.mask[send]

@@ -24,7 +24,7 @@ from gcs_alliance.link import messages as msgs
 from gcs_alliance.orchestrator.preflight import preflight
 from sitl_mock import Swarm, SwarmConfig
 from sitl_mock.config import VehicleInit
-from tests.link.fake_vehicle import FakeVehicle
+from tests.link.fake_vehicle import FakeVehicle, close_leftover_fakes  # noqa: F401 (autouse)
 
 pytestmark = [pytest.mark.network]
 

@@ -10,9 +10,11 @@ it (or to ``gcs_addr`` if given).
 from __future__ import annotations
 
 import asyncio
+from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import pytest_asyncio
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock.loopback import LoopbackPeer
@@ -57,6 +59,7 @@ class FakeVehicle(LoopbackPeer, asyncio.DatagramProtocol):
             )
         loop = asyncio.get_running_loop()
         await loop.create_datagram_endpoint(lambda: fake, local_addr=("127.0.0.1", 0))
+        _OPEN.append((fake, loop))
         return fake
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
@@ -65,6 +68,7 @@ class FakeVehicle(LoopbackPeer, asyncio.DatagramProtocol):
     def close(self) -> None:
         if self.transport is not None:
             self.transport.close()
+        _OPEN[:] = [(f, loop) for f, loop in _OPEN if f is not self]
 
     # --- sending -----------------------------------------------------------------------------
 
@@ -149,3 +153,23 @@ class FakeVehicle(LoopbackPeer, asyncio.DatagramProtocol):
                 self.got.clear()
                 await self.got.wait()
         return self.of_type(msg_type)
+
+
+#: Every started fake not yet closed, with the event loop it runs in.
+_OPEN: list[tuple[FakeVehicle, asyncio.AbstractEventLoop]] = []
+
+
+@pytest_asyncio.fixture(autouse=True)
+async def close_leftover_fakes() -> AsyncIterator[None]:
+    """After each test, in its own event loop, close the fakes it left open. A test that fails
+    before its ``close()`` would otherwise leave the socket to the garbage collector, whose
+    ResourceWarning (an error in this suite) then fails whichever later test on the same worker
+    happens to be running; seen once as two such knock-on failures. Autouse where imported:
+    tests/link/conftest.py, tests/orchestrator/conftest.py, tests/e2e/test_fleet_cli.py."""
+    yield
+    here = asyncio.get_running_loop()
+    for fake, loop in list(_OPEN):
+        if loop is here:
+            fake.close()
+        elif loop.is_closed():  # started under an asyncio.run() of its own: out of reach
+            _OPEN[:] = [(f, lp) for f, lp in _OPEN if f is not fake]

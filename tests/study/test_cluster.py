@@ -16,7 +16,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from tests.study.test_study import SMALL
+from tests.study.test_study import SMALL, WORKERS_AT_NICE_0
 
 pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent
@@ -57,6 +57,7 @@ def ray_head() -> Iterator[str]:
         **os.environ,
         "RAY_USAGE_STATS_ENABLED": "0",
         "RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S": "0",
+        WORKERS_AT_NICE_0[0]: WORKERS_AT_NICE_0[1],
     }
     cmd = [
         str(BIN / "ray"), "start", "--head", "--block",

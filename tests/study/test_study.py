@@ -4,6 +4,7 @@ without repeating a row, summary and figures."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -40,12 +41,19 @@ def _write(tmp_path: Path, text: str, name: str = "study.yaml") -> Path:
     return path
 
 
+#: Ray starts its workers at nice 15 (its `worker_niceness`), so on a busy machine they get only
+#: what the processes at nice 0 leave: beside two busy loops this file's Ray test took 220 s,
+#: against ~30 s on a quiet machine. The tests run them at the suite's own priority.
+WORKERS_AT_NICE_0 = ("RAY_worker_niceness", "0")
+
+
 @pytest.fixture(scope="module")
 def ray_session() -> Iterator[None]:
     """One local Ray of 2 CPUs for the module (start-up is slow); loopback only."""
     ray = pytest.importorskip("ray")
     mp = pytest.MonkeyPatch()
     mp.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    mp.setenv(*WORKERS_AT_NICE_0)
     ray.init(
         num_cpus=2,
         include_dashboard=False,
@@ -153,6 +161,16 @@ def test_a_trial_is_a_pure_function_of_mission_faults_and_seed() -> None:
     plain = run_trial(mission, None, (7, 0))
     assert plain["completed"] and plain["min_separation_m"] == pytest.approx(51.4, abs=0.1)
     assert np.isfinite(a["final_formation_error_m"])
+
+
+def test_the_ray_workers_run_at_the_suites_priority(ray_session: None) -> None:
+    import ray
+
+    @ray.remote
+    def niceness() -> int:
+        return os.nice(0)
+
+    assert ray.get(niceness.remote(), timeout=120) == os.nice(0)
 
 
 def test_study_runs_on_ray_resumes_without_repeating_and_draws(
