@@ -261,3 +261,9 @@ def test_setpoint_frames_become_these_targets(
     assert s.ctrl[1] == physics.Ctrl.TRACK and s.use_acc_ff[1]
     assert s.hold_z[1] == pytest.approx(want_pos[2], abs=1e-4) and not s.use_vz[1]
     assert s.target_pos[0].tolist() == [0.0, 0.0, 0.0]  # the other vehicle is untouched
+
+
+def test_the_steps_plain_mode_values_are_ctrls() -> None:
+    plain = {k: v for k, v in vars(physics.C).items() if k.isupper()}
+    assert plain == {m.name: m.value for m in physics.Ctrl}
+    assert all(type(v) is int for v in plain.values())
