@@ -90,6 +90,18 @@ def row_of(spec: TrialSpec, result: dict[str, Any]) -> dict[str, Any]:
 CONNECT_ATTEMPTS, CONNECT_RETRY_S = 4, 5.0
 
 
+def _server_start_failed(exc: BaseException) -> bool:
+    """Whether ``ray.init(address="ray://...")`` failed after reaching the cluster's client
+    proxy, in the start of this client's own server (worth another attempt), rather than for
+    want of a cluster there. Ray reports it as a ConnectionAbortedError "Initialization failure
+    from server: ..." whatever the cause (a RuntimeError "Starting Ray client server failed", a
+    psutil.ZombieProcess), or as that RuntimeError itself in older versions."""
+    text = str(exc)
+    if isinstance(exc, ConnectionAbortedError):
+        return text.startswith("Initialization failure from server")
+    return "client server failed" in text
+
+
 def connect(address: str | None, num_cpus: int | None) -> bool:
     """Start or join Ray; True if this call started it (and should shut it down). A process
     where Ray is already initialised (a notebook, the tests) keeps its session."""
@@ -109,11 +121,9 @@ def connect(address: str | None, num_cpus: int | None) -> bool:
             except (RuntimeError, ConnectionError) as exc:
                 # Ray's client proxy starts one server per client on a port of its own
                 # (23000 up); that start can fail (the port still held by a server of an
-                # earlier session, or the server process exiting at start on a loaded host),
-                # and the next attempt starts another. Ray reports it as a
-                # ConnectionAbortedError ("Initialization failure from server: ... Starting
-                # Ray client server failed"), or a RuntimeError in older versions.
-                if "client server failed" not in str(exc) or attempt == CONNECT_ATTEMPTS:
+                # earlier session, the server process exiting at start on a loaded host, or
+                # the proxy finding it a zombie), and the next attempt starts another.
+                if not _server_start_failed(exc) or attempt == CONNECT_ATTEMPTS:
                     ray.shutdown()
                     first = str(exc).strip().splitlines()[-1] if str(exc).strip() else ""
                     raise LinkError(

@@ -1,5 +1,5 @@
 """Joining a Ray cluster by address retries when Ray's client proxy fails to start the
-per-client server (seen in a full suite run beside two CPU burners: the server exited at start,
+per-client server (seen in full suite runs beside two CPU burners: the server exited at start,
 Ray raised ConnectionAbortedError), and gives up with an error that says what to check (no
 traceback) when it keeps failing or the address has no cluster."""
 
@@ -34,10 +34,22 @@ def _fake_ray(monkeypatch: pytest.MonkeyPatch, failures: list[BaseException]) ->
     return calls
 
 
+#: Seen in a busy-machine run: the proxy found the new server process already a zombie.
+ZOMBIE = ConnectionAbortedError(
+    "Initialization failure from server:\npsutil.ZombieProcess: PID still exists but it's a "
+    "zombie (pid=28671)"
+)
+
+
 def test_a_failed_client_server_start_is_retried(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = _fake_ray(monkeypatch, [FAILED, RuntimeError("Starting Ray client server failed")])
+    failures: list[BaseException] = [
+        FAILED,
+        ZOMBIE,
+        RuntimeError("Starting Ray client server failed"),
+    ]
+    calls = _fake_ray(monkeypatch, failures)
     assert engine.connect("ray://127.0.0.1:1", None) is True
-    assert calls == ["init ray://127.0.0.1:1", "shutdown"] * 2 + ["init ray://127.0.0.1:1"]
+    assert calls == ["init ray://127.0.0.1:1", "shutdown"] * 3 + ["init ray://127.0.0.1:1"]
 
 
 def test_it_gives_up_after_the_last_attempt(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -49,8 +61,16 @@ def test_it_gives_up_after_the_last_attempt(monkeypatch: pytest.MonkeyPatch) -> 
     assert calls.count("init ray://127.0.0.1:1") == engine.CONNECT_ATTEMPTS == 4
 
 
-def test_other_errors_are_not_retried(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = _fake_ray(monkeypatch, [ConnectionRefusedError("no head at that address")])
+@pytest.mark.parametrize(
+    "error",
+    [
+        ConnectionRefusedError("no head at that address"),
+        ConnectionError("ray client connection timeout"),
+        ConnectionAbortedError("something else went wrong"),
+    ],
+)
+def test_other_errors_are_not_retried(monkeypatch: pytest.MonkeyPatch, error: Exception) -> None:
+    calls = _fake_ray(monkeypatch, [error])
     with pytest.raises(
         LinkError, match=r"cannot join the Ray cluster after 1 attempt.*ray start --head"
     ):
