@@ -245,17 +245,11 @@ RECLAIM_AFTER_S = 2.0
 
 
 @pytest.mark.parametrize(
-    ("autopilot", "pilot_mode", "end_mode", "min_separation_m"),
-    [
-        ("ardupilot", "LOITER", "GUIDED", 6.0),
-        # the mission's own bound (d_wing_m, 1 m), as tests/e2e/test_copters.py for PX4: this
-        # run's closest pass, 2.6 m (2026-12-17), is two vehicles crossing into the final
-        # zigzag 100 s after the reclaim (7.2 m on PX4 without one, 7.0 m on ArduPilot with)
-        ("px4", "POSCTL", "HOLD", 1.0),
-    ],
+    ("autopilot", "pilot_mode", "end_mode"),
+    [("ardupilot", "LOITER", "GUIDED"), ("px4", "POSCTL", "HOLD")],
 )
 def test_with_reclaim_on_vehicles_switched_to_a_pilot_mode_and_rtl_are_taken_back(
-    tmp_path: Path, autopilot: str, pilot_mode: str, end_mode: str, min_separation_m: float
+    tmp_path: Path, autopilot: str, pilot_mode: str, end_mode: str
 ) -> None:
     """Issue 11, item 1 ("put back in guided ... by `run` when the mission says so"): the
     mission names a pilot's mode (ArduCopter LOITER, PX4 POSCTL) and RTL; a member of B (not
@@ -282,7 +276,12 @@ def test_with_reclaim_on_vehicles_switched_to_a_pilot_mode_and_rtl_are_taken_bac
     assert len(switched) == 2, (victims, switched)
     s = result.summary
     assert result.completed and s["mission_completed"], s.get("failure")
-    assert s["min_separation_m"] > min_separation_m
+    # The mission's own bound (d_wing_m, 1 m), as tests/e2e/test_copters.py has it. Where a
+    # reclaimed vehicle rejoins depends on how long its mode change, arming and climb take to be
+    # acked, in wall time that the mock's 20x turns into vehicle time, so the closest pass
+    # varies with the host's load: 2.6-2.7 m on PX4 in two runs (7.2 m without a reclaim);
+    # on ArduPilot 7.0 m quiet and 4.2 m in a run beside two busy loops (2026-12-17).
+    assert s["min_separation_m"] > mission.parameters.d_wing_m
     run = read_run(tmp_path)
     dt = 1.0 / mission.control.rate_hz
     for obj, victim in victims.items():
