@@ -3,15 +3,17 @@ own injecting proxy (tests/e2e/proxy.py) between `run` and the vehicles:
 
 - mid-mission, one forward-jumped time_boot_ms frame, 5 inf and 5 NaN positions (vehicle 5), a
   20 s link drop (vehicle 3, whose GCS-loss failsafe brakes it meanwhile) and a reboot
-  (vehicle 1): the mission completes, no non-finite setpoint is sent, min separation > 6 m, and
-  both 3 and 1 are prepared again, re-admitted and in the final formation;
+  (vehicle 1): the mission completes, no non-finite setpoint is sent, min separation above the
+  mission's d_wing_m, and both 3 and 1 are prepared again, re-admitted and in the final
+  formation;
 - a vehicle switched to RTL by another client mid-task: ``life_left`` at once, the phase
   machine takes it out in the next tick (alliance repaired or short), and no setpoint is sent
   to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later);
 - with the mission's ``reclaim`` on (LOITER and RTL named), one vehicle switched to LOITER and
   another to RTL by another client mid-task are taken back after ``after_s`` of vehicle time,
-  prepared, re-admitted and in the final formation, and the mission completes; on the mock's
-  PX4 personality the same with POSCTL and RTL, taken back by HOLD, then OFFBOARD.
+  prepared, re-admitted and in the final formation, and the mission completes with its
+  separation above d_wing_m; on the mock's PX4 personality the same with POSCTL and RTL, taken
+  back by HOLD, then OFFBOARD.
 """
 
 from __future__ import annotations
@@ -134,7 +136,8 @@ def test_bad_frames_a_link_drop_and_a_reboot_mid_mission(tmp_path: Path) -> None
     assert set(done) == {"drop", "reboot"}, done
     s = result.summary
     assert result.completed and s["mission_completed"], s.get("failure")
-    assert s["min_separation_m"] > 6.0
+    # the mission's own bound, as in the reclaim test below (3 and 1 rejoin where their acks let)
+    assert s["min_separation_m"] > mission.parameters.d_wing_m
     assert proxies[3].dropped > 0 and proxies[1].rewritten > 0 and proxies[5].forged == 11
     run = read_run(tmp_path)
     # 3: lost in its link drop, back when it ended, prepared again out of the failsafe's AUTO
