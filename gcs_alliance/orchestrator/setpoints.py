@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from gcs_alliance.core.dynamics import finite
 from gcs_alliance.core.fixedwing import FixedWingLimits
 from gcs_alliance.core.guidance import vertical_velocity
 from gcs_alliance.core.phases import FleetSnapshot
@@ -81,8 +82,7 @@ class SetpointOut:
         if not send.size:
             return
         # Each vehicle's own sample time (mission time) that this setpoint used.
-        served = sample_t[send]
-        self._served_t[send] = np.where(np.isnan(served), t, served)
+        self._served_t[send] = finite(sample_t[send], fill=t)
         self._sent_at[send] = t
         if self.fw.out is not None:
             fw = self.fw.mask[send]

@@ -57,7 +57,7 @@ def ray_head() -> Iterator[str]:
         **os.environ,
         "RAY_USAGE_STATS_ENABLED": "0",
         "RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S": "0",
-        WORKERS_AT_NICE_0[0]: WORKERS_AT_NICE_0[1],
+        **dict([WORKERS_AT_NICE_0]),
     }
     cmd = [
         str(BIN / "ray"), "start", "--head", "--block",
