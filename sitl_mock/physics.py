@@ -370,6 +370,9 @@ def step(
     if present[C.LAND] or present[C.HOLD]:
         descending = (s.ctrl == C.LAND) | ((s.ctrl == C.HOLD) & (s.pilot_down > 0))
         touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (s.vel[:, 2] >= 0))
+        # within 1 mm is down: a landed vehicle stands on the ground, not a step's rest above it
+        s.pos[touched_down, 2] = 0.0
+        s.vel[touched_down, 2] = 0.0
     return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
 
 

@@ -97,6 +97,24 @@ def test_fixed_wing_keeps_v_min_and_loiters() -> None:
     assert np.linalg.norm(s.pos[0, :2] - s.hold_xy[0]) == pytest.approx(200.0, rel=0.1)
 
 
+def test_a_landing_ends_on_the_ground_whatever_height_it_started_from() -> None:
+    # a descent step can end up to 1 mm above the ground, which counts as touchdown: the
+    # vehicle must then stand at z = 0 (a loaded MAVSDK flight once saw it disarmed 0.8 mm up)
+    heights = np.random.default_rng(7).uniform(1.0, 2.0, 300)
+    s = make_state(heights.size, fixed_wing=False)
+    s.ctrl[:] = physics.Ctrl.LAND
+    s.pos[:, 2] = -heights
+    z_down = np.full(heights.size, np.nan)
+    for _ in range(1000):
+        ev = physics.step(s, 0.02)
+        z_down[ev.touched_down] = s.pos[ev.touched_down, 2]
+        s.ctrl[ev.touched_down] = physics.Ctrl.GROUND
+        if not np.isnan(z_down).any():
+            break
+    assert not np.isnan(z_down).any()  # all 300 touched down
+    assert np.count_nonzero(z_down) == 0  # 15 of these 300 stopped 0.05-1 mm up before
+
+
 def test_cli_help_and_bad_args() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "sitl_mock", "--help"], capture_output=True, text=True, timeout=30
