@@ -38,6 +38,8 @@ K_POS = 0.8
 G = 9.80665
 #: Takeoff is done within this many metres of its altitude.
 TAKEOFF_TOLERANCE_M = 0.5
+#: A descent is down (touchdown) within this many metres of the ground; it then stands at z = 0.
+TOUCHDOWN_TOLERANCE_M = 1e-3
 
 BoolArray = np.ndarray
 
@@ -369,9 +371,9 @@ def step(
     touched_down = _NONE
     if present[C.LAND] or present[C.HOLD]:
         descending = (s.ctrl == C.LAND) | ((s.ctrl == C.HOLD) & (s.pilot_down > 0))
-        touched_down = np.flatnonzero(descending & (s.pos[:, 2] >= -1e-3) & (s.vel[:, 2] >= 0))
-        # within 1 mm is down: a landed vehicle stands on the ground, not a step's rest above it
-        s.pos[touched_down, 2] = 0.0
+        near = s.pos[:, 2] >= -TOUCHDOWN_TOLERANCE_M
+        touched_down = np.flatnonzero(descending & near & (s.vel[:, 2] >= 0))
+        s.pos[touched_down, 2] = 0.0  # on the ground, not where the last step stopped above it
         s.vel[touched_down, 2] = 0.0
     return StepEvents(takeoff_done=takeoff_done, touched_down=touched_down)
 

@@ -98,8 +98,9 @@ def test_fixed_wing_keeps_v_min_and_loiters() -> None:
 
 
 def test_a_landing_ends_on_the_ground_whatever_height_it_started_from() -> None:
-    # a descent step can end up to 1 mm above the ground, which counts as touchdown: the
-    # vehicle must then stand at z = 0 (a loaded MAVSDK flight once saw it disarmed 0.8 mm up)
+    # a descent step can end up to TOUCHDOWN_TOLERANCE_M (1 mm) above the ground, which counts
+    # as touchdown: the vehicle must then stand at z = 0 (a loaded MAVSDK flight once saw it
+    # disarmed 0.8 mm up)
     heights = np.random.default_rng(7).uniform(1.0, 2.0, 300)
     s = make_state(heights.size, fixed_wing=False)
     s.ctrl[:] = physics.Ctrl.LAND
