@@ -19,6 +19,7 @@ fleet:
 
 parameters:
   d_wing_m: 1.0          # a 1 m multirotor
+  d_safe_m: 10.0         # the guard's distance: two GPS errors of a few metres and a frame
   d_expect_m: 60.0       # eq. (5): >= 1 + 8^2/2 + 2*8*1 = 49 m
   lambda_c: 1.2
   v_min_mps: 2.0

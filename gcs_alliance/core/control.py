@@ -184,6 +184,7 @@ def separation_guard(
     gains: ControlGains,
     pairs: IntArray,
     active: NDArray[np.bool_],
+    present: NDArray[np.bool_] | None = None,
 ) -> FloatArray:
     """Avoidance accelerations (n, 2) for every pair, any alliance (docs/algorithm.md §8, ours).
 
@@ -195,13 +196,20 @@ def separation_guard(
     A head-on pair closing at 2 v_max is seen at the guard radius d_safe + 2 v_max T, i.e. T
     seconds before contact, while clearing d_safe sideways at u_max takes sqrt(2 d_safe / u_max)
     (4.9 s with the reference numbers), so closing speeds up to 2 v_max are handled; a vehicle
-    that does not obey (no control, lost link) is only avoided by the others.
+    ``active``: the flown vehicles; ``present`` (None: none): vehicles not flown whose position
+    is current (one that left, was released or is being prepared again). A pair of a flown
+    vehicle and such a one is guarded too, the flown one pushed twice as hard (the other does
+    not give way); the other's push is not used. A vehicle neither flown nor present (lost:
+    its position is not known) is in no pair.
     """
     n = positions.shape[0]
     if pairs.shape[0] == 0:
         return np.zeros((n, 2))
-    ok = active[pairs[:, 0]] & active[pairs[:, 1]]
+    here = active if present is None else active | present
+    a, b = pairs[:, 0], pairs[:, 1]
+    ok = here[a] & here[b] & (active[a] | active[b])
     i, j = pairs[ok, 0], pairs[ok, 1]
+    one_sided = ~(active[i] & active[j])
     r = _rows(positions, j) - _rows(positions, i)
     w = _rows(velocities, j) - _rows(velocities, i)
     ww = np.einsum("ij,ij->i", w, w)
@@ -223,6 +231,7 @@ def separation_guard(
     hit = mag > 0.0
     if not np.any(hit):
         return np.zeros((n, 2))
+    mag = np.where(one_sided, 2.0 * mag, mag)
     i, j, c, w, d_ca, mag = i[hit], j[hit], c[hit], w[hit], d_ca[hit], mag[hit]
     direction = np.empty_like(c)
     sep = d_ca > 1e-3
@@ -284,6 +293,7 @@ def accelerations(
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
     obstacles: ObstacleField | None = None,
+    present: NDArray[np.bool_] | None = None,
 ) -> FloatArray:
     """The commanded acceleration of every vehicle, (n, 2) m/s^2 (docs/algorithm.md §8).
 
@@ -301,12 +311,18 @@ def accelerations(
     ``obstacles``: the no-fly zones; their repulsion and the turning-circle guard
     (:func:`obstacle_terms_reference`, docs/obstacles.md) then act on every controlled
     vehicle after the law above, in a second compiled pass (``obstacle_kernels.obstacle_step``).
+
+    ``present``: vehicles not flown whose position is current, which the separation guard
+    keeps the flown ones clear of (:func:`separation_guard`); None: none.
     """
     n = positions.shape[0]
     if n == 0:
         return np.zeros((0, 2))
     if pairs is None:
         pairs = neighbour_pairs(positions, pair_radius(gains), sort=False)
+    here = guidance.alliance >= 0
+    if present is not None:
+        here = here | present
     # numba: imported on first use, not by every command
     from gcs_alliance.core import kernels, obstacle_kernels
 
@@ -323,6 +339,7 @@ def accelerations(
         np.ascontiguousarray(guidance.nav_velocity, dtype=np.float64),
         floor,
         np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2),
+        np.ascontiguousarray(here, dtype=np.bool_),
         gains.d_expect,
         gains.d_commu,
         gains.h,
@@ -373,6 +390,7 @@ def accelerations_reference(
     pairs: IntArray | None = None,
     v_min: ArrayLike = 0.0,
     obstacles: ObstacleField | None = None,
+    present: NDArray[np.bool_] | None = None,
 ) -> FloatArray:
     """:func:`accelerations` in numpy array operations over the pairs (docs/algorithm.md §8): the
     readable statement of the law, and the oracle the compiled kernel is tested against.
@@ -398,7 +416,8 @@ def accelerations_reference(
     if not gains.saturate_output:
         return u
     if gains.separation_guard:
-        g = separation_guard(positions, velocities, gains, pairs, guidance.alliance >= 0)
+        active = guidance.alliance >= 0
+        g = separation_guard(positions, velocities, gains, pairs, active, present)
         g = saturate(_feasible(g, velocities, v_min, gains.v_max), gains.u_max)
         budget = np.maximum(gains.u_max - norms(g), 0.0)
         u = g + saturate(u, budget)

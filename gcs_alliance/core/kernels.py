@@ -59,6 +59,7 @@ def control_step(
     nav: Any,  # (n, 2) leaders' navigation velocity
     v_min: Any,  # (n,) speed floor
     pairs: Any,  # (P, 2) intp, any radius >= d_commu
+    here: Any,  # (n,) bool: flown, or not flown with a current position (the guard's)
     d_expect: float,
     d_commu: float,
     h: float,
@@ -112,8 +113,10 @@ def control_step(
                 u[i, 1] += t1
                 u[j, 0] -= t0
                 u[j, 1] -= t1
-        if guard and alliance[i] >= 0 and alliance[j] >= 0:
-            # Separation guard (control.separation_guard): closest approach over the horizon.
+        if guard and here[i] and here[j] and (alliance[i] >= 0 or alliance[j] >= 0):
+            # Separation guard (control.separation_guard): closest approach over the horizon;
+            # a flown vehicle and one not flown: the flown one pushed twice (the other's push
+            # is not used: its row is zeroed below).
             r0 = -dx0
             r1 = -dx1
             w0 = v[j, 0] - v[i, 0]
@@ -139,6 +142,8 @@ def control_step(
             mag = u_max * threat * (1.0 - q * q)
             if mag <= 0.0:
                 continue
+            if alliance[i] < 0 or alliance[j] < 0:
+                mag *= 2.0
             if d_ca > 1e-3:
                 e0 = c0 / d_ca
                 e1 = c1 / d_ca
@@ -316,7 +321,7 @@ def warm_up() -> None:
     ids = np.zeros(2, dtype=np.intp)
     pairs = np.array([[0, 1]], dtype=np.intp)
     control_step(
-        x, x, ids, ids, x, x, np.zeros(2), pairs,
+        x, x, ids, ids, x, x, np.zeros(2), pairs, np.ones(2, dtype=np.bool_),
         290.0, 348.0, 0.2, 0.5, 5.0, 4.0, 1.0, 0.1, 1.5, 16.7, 6.0, 18.0, 0.5, False, True, True,
         True,
     )  # fmt: skip

@@ -138,7 +138,10 @@ class FleetSnapshot:
     """The fleet at one instant of vehicle time.
 
     ``sysids`` (n,), ``positions`` and ``velocities`` (n, 2) in the mission frame, ``alive``
-    (n,) False for a vehicle the ground station has declared lost.
+    (n,) False for a vehicle the ground station has declared lost (or does not fly now).
+    ``present`` (n,): True for every vehicle whose position is current, flown or not (one that
+    left, was released or is being prepared again); the separation guard keeps the flown
+    vehicles clear of it and the minimum separation counts it. None: the ``alive`` vehicles.
     """
 
     time: float
@@ -146,6 +149,12 @@ class FleetSnapshot:
     positions: FloatArray
     velocities: FloatArray
     alive: NDArray[np.bool_]
+    present: NDArray[np.bool_] | None = None
+
+    @property
+    def here(self) -> NDArray[np.bool_]:
+        """(n,) bool: ``present``, or ``alive`` when it is not given."""
+        return self.alive if self.present is None else self.present | self.alive
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,8 @@ def finite_snapshot(snap: FleetSnapshot) -> FleetSnapshot:
     pos[bad, 0] = _FAR_M + _FAR_STEP_M * np.arange(bad.size)
     pos[bad, 1] = 0.0
     vel[bad] = 0.0
-    return FleetSnapshot(snap.time, snap.sysids, pos, vel, snap.alive & ok)
+    present = None if snap.present is None else snap.present & ok
+    return FleetSnapshot(snap.time, snap.sysids, pos, vel, snap.alive & ok, present)
 
 
 def control_refresh(
@@ -150,7 +151,14 @@ def _control(
     if pairs is None:
         pairs = neighbour_pairs(snap.positions, pair_radius(gains), sort=False)
     u = accelerations(
-        snap.positions, snap.velocities, decision.guidance, gains, pairs, v_min, plan.obstacles
+        snap.positions,
+        snap.velocities,
+        decision.guidance,
+        gains,
+        pairs,
+        v_min,
+        plan.obstacles,
+        None if snap.present is None else snap.here,
     )
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0
@@ -211,7 +219,7 @@ def _clip_to_fence(
 class TickMetrics:
     communications: int
     formation_error_m: float  # worst alliance's mean pair formation error
-    min_separation_m: float  # over live vehicles
+    min_separation_m: float  # over the vehicles with a current position (snap.here)
 
 
 def tick_metrics(
@@ -236,7 +244,7 @@ def tick_metrics(
         np.ascontiguousarray(np.where(alive, g.alliance, -1), dtype=np.intp),
         np.ascontiguousarray(np.where(alive, g.leader, -1), dtype=np.intp),
         np.ascontiguousarray(g.offsets, dtype=np.float64),
-        np.ascontiguousarray(snap.alive, dtype=np.bool_),
+        np.ascontiguousarray(snap.here, dtype=np.bool_),
         np.ascontiguousarray(pairs, dtype=np.intp).reshape(-1, 2),
         gains.d_commu,
         len(decision.alliance_ids),
@@ -272,8 +280,9 @@ def tick_metrics_reference(
 
 
 def _min_separation(snap: FleetSnapshot, pairs: IntArray | None) -> float:
-    """Smallest distance between two live vehicles; from the pairs when one is among them."""
-    live = snap.alive
+    """Smallest distance between two vehicles with a current position (flown or not:
+    ``snap.here``); from the pairs when one is among them."""
+    live = snap.here
     if np.count_nonzero(live) < 2:
         return float("inf")
     if pairs is not None and pairs.shape[0]:

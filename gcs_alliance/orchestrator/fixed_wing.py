@@ -98,7 +98,9 @@ class FixedWingRows:
         assert self._limits is not None
         g = tick.decision.guidance
         pos, vel = lead_state(snap.positions, snap.velocities, tick.accelerations, lead_s)
-        ahead = refresh(FleetSnapshot(t + lead_s, snap.sysids, pos, vel, snap.alive), rows)
+        ahead = refresh(
+            FleetSnapshot(t + lead_s, snap.sysids, pos, vel, snap.alive, snap.present), rows
+        )
         return fixed_wing_command(
             pos[rows], vel[rows], ahead.accelerations[rows], g.altitude_m[rows], self._limits,
             **autopilot,

@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from gcs_alliance.core.dynamics import finite
 from gcs_alliance.core.guidance import extrapolate_to
 from gcs_alliance.core.phases import Event, FleetSnapshot, MissionPlan, MissionState
 from gcs_alliance.core.readmit import readmit
@@ -19,6 +20,9 @@ from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.orchestrator.clocks import LoopClocks
 from gcs_alliance.orchestrator.lifecycle import Lives, Spawn
+
+#: Height above the origin (m) from which a vehicle not flown still counts for the guard.
+AIRBORNE_M = 1.0
 
 
 class Roster:
@@ -67,11 +71,15 @@ class Roster:
         )
         if lives.covered.any():  # held where last seen
             alive = alive | (lives.covered & np.isfinite(mission_t))
+        # heard of now and off the ground, flown or not: the guard keeps the flown ones clear
+        # of the others, the minimum separation counts them (the law is in the plane: one
+        # landed below the formation is no threat)
+        present = alive & (finite(arrays.down, fill=0.0) <= -AIRBORNE_M)
         if self._released.any():
             alive = alive & ~self._released
         if lives.out.any():
             alive = alive & ~lives.out  # left, lost, rebooted, back: not ours to fly now
-        return FleetSnapshot(t, self.sysids, pos, vel, alive), mission_t
+        return FleetSnapshot(t, self.sysids, pos, vel, alive, present), mission_t
 
     def readmit(
         self, plan: MissionPlan, state: MissionState, snap: FleetSnapshot, t: float

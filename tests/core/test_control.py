@@ -98,6 +98,35 @@ def test_head_on_pair_is_kept_apart_by_the_guard() -> None:
     assert closest > 0.8 * GAINS.d_safe
 
 
+@pytest.mark.parametrize("off", [0.0, 2.0])
+def test_a_vehicle_not_flown_but_present_is_flown_around(off: float) -> None:
+    """A leader at 16.6 m/s straight at (or 2 m beside) a vehicle hovering where another
+    client put it (alliance -1, not flown): counted as present, the guard takes the leader
+    round it at nearly d_safe (the other gives no way and gets no command); not counted, the
+    leader flies through it."""
+
+    def closest(present: np.ndarray | None) -> float:
+        pos = np.array([[0.0, 0.0], [1500.0, off]])
+        vel = np.array([[16.6, 0.0], [0.0, 0.0]])
+        nav = np.array([[16.6, 0.0], [np.nan, np.nan]])
+        g = Guidance(np.array([0, -1], dtype=np.intp), np.array([0, -1], dtype=np.intp),
+                     np.zeros((2, 2)), nav)  # fmt: skip
+        floor = np.array([40 / 3.6, 0.0])
+        best = np.inf
+        for _ in range(1500):
+            u = accelerations(pos, vel, g, GAINS, present=present)
+            np.testing.assert_array_equal(u, accelerations_reference(
+                pos, vel, g, GAINS, present=present))  # fmt: skip
+            assert np.all(u[1] == 0.0)
+            pos, vel = step_point_mass(pos, vel, u, 0.1, floor, GAINS.v_max, GAINS.u_max)
+            best = min(best, float(np.linalg.norm(pos[0] - pos[1])))
+        assert pos[0, 0] > 2400.0  # and on its way
+        return best
+
+    assert closest(None) < 2.5  # 0.6 and 2.1 m
+    assert closest(np.array([False, True])) > 0.9 * GAINS.d_safe  # 16.5 m
+
+
 def _head_on_multirotors(gains: ControlGains, seconds: float) -> tuple[np.ndarray, np.ndarray]:
     """Two leaders of two alliances, on one line, each navigating to the other's side at
     12.5 m/s (multirotors: no speed floor); returns the positions and speeds, (steps, ...)."""

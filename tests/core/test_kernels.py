@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -69,15 +70,19 @@ def _fleet(
     spread=st.sampled_from([5.0, 60.0, 300.0, 2000.0]),
     k=st.integers(1, 5),
     variant=st.sampled_from(sorted(VARIANTS)),
+    present=st.sampled_from([None, 0.5, 1.0]),
 )
 def test_control_kernel_equals_numpy_law(
-    seed: int, n: int, spread: float, k: int, variant: str
+    seed: int, n: int, spread: float, k: int, variant: str, present: float | None
 ) -> None:
+    """``present``: None, or the share of the vehicles not flown (alliance -1) whose position
+    the guard counts (one that left, was released or is being prepared again)."""
     gains = VARIANTS[variant]
     pos, vel, g, v_min = _fleet(seed, n, spread, k)
+    here = None if present is None else np.random.default_rng(seed + 2).random(n) < present
     pairs = neighbour_pairs(pos, pair_radius(gains), sort=False)
-    got = accelerations(pos, vel, g, gains, pairs, v_min)
-    want = accelerations_reference(pos, vel, g, gains, pairs, v_min)
+    got = accelerations(pos, vel, g, gains, pairs, v_min, present=here)
+    want = accelerations_reference(pos, vel, g, gains, pairs, v_min, present=here)
     assert got.shape == (n, 2)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
     assert np.all(got[g.alliance < 0] == 0.0)
@@ -99,15 +104,16 @@ def test_control_kernel_scalar_speed_floor_and_own_pairs() -> None:
     k=st.integers(1, 5),
     radius_scale=st.sampled_from([1.0, 1.3]),
     dead=st.floats(0.0, 0.5),
+    present=st.booleans(),
 )
 def test_metrics_kernel_equals_metric_functions(
-    seed: int, n: int, spread: float, k: int, radius_scale: float, dead: float
+    seed: int, n: int, spread: float, k: int, radius_scale: float, dead: float, present: bool
 ) -> None:
     pos, vel, g, _ = _fleet(seed, n, spread, k)
-    alive = np.random.default_rng(seed + 1).random(n) >= dead
-    snap = FleetSnapshot(
-        time=12.0, sysids=np.arange(1, n + 1), positions=pos, velocities=vel, alive=alive
-    )
+    rng = np.random.default_rng(seed + 1)
+    alive = rng.random(n) >= dead
+    here = (rng.random(n) < 0.5) if present else None  # not flown, position current
+    snap = FleetSnapshot(12.0, np.arange(1, n + 1), pos, vel, alive, here)
     decision = Decision(Phase.CRUISE, g, (), k, tuple(range(k)))
     pairs = neighbour_pairs(pos, GAINS.d_commu * radius_scale, sort=False)
     got = tick_metrics(snap, decision, GAINS, pairs)
@@ -120,3 +126,21 @@ def test_metrics_kernel_equals_metric_functions(
     without = tick_metrics(snap, decision, GAINS, None)
     assert without.communications == want.communications
     assert np.isclose(without.min_separation_m, want.min_separation_m, rtol=1e-12)
+
+
+def test_min_separation_counts_a_vehicle_present_but_not_flown() -> None:
+    """Two flown vehicles 100 m apart, a third not flown (it left) 5 m from one: the step's
+    minimum separation is 5 m once the third is counted as present, 100 m without."""
+    pos = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 5.0]])
+    alive = np.array([True, True, False])
+    g = Guidance(np.array([0, 0, -1], dtype=np.intp), np.array([0, 0, -1], dtype=np.intp),
+                 np.zeros((3, 2)), np.full((3, 2), np.nan))  # fmt: skip
+    decision = Decision(Phase.CRUISE, g, (), 1, (0,))
+    ids = np.arange(1, 4)
+    for here, want in ((None, 100.0), (np.array([True, True, True]), 5.0)):
+        snap = FleetSnapshot(1.0, ids, pos, np.zeros((3, 2)), alive, here)
+        for m in (
+            tick_metrics(snap, decision, GAINS),
+            tick_metrics_reference(snap, decision, GAINS),
+        ):
+            assert m.min_separation_m == pytest.approx(want)

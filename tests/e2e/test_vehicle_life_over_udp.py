@@ -3,16 +3,16 @@ own injecting proxy (tests/e2e/proxy.py) between `run` and the vehicles:
 
 - mid-mission, one forward-jumped time_boot_ms frame, 5 inf and 5 NaN positions (vehicle 5), a
   20 s link drop (vehicle 3, whose GCS-loss failsafe brakes it meanwhile) and a reboot
-  (vehicle 1): the mission completes, no non-finite setpoint is sent, min separation above the
-  mission's d_wing_m, and both 3 and 1 are prepared again, re-admitted and in the final
-  formation;
+  (vehicle 1): the mission completes, no non-finite setpoint is sent, min separation > 6 m
+  (the vehicles not flown meanwhile counted), and both 3 and 1 are prepared again, re-admitted
+  and in the final formation;
 - a vehicle switched to RTL by another client mid-task: ``life_left`` at once, the phase
   machine takes it out in the next tick (alliance repaired or short), and no setpoint is sent
   to it after the heartbeat that showed RTL (the run is stopped 10 s of mission time later);
 - with the mission's ``reclaim`` on (LOITER and RTL named), one vehicle switched to LOITER and
   another to RTL by another client mid-task are taken back after ``after_s`` of vehicle time,
   prepared, re-admitted and in the final formation, and the mission completes with its
-  separation above d_wing_m; on the mock's PX4 personality the same with POSCTL and RTL, taken
+  separation > 6 m; on the mock's PX4 personality the same with POSCTL and RTL, taken
   back by HOLD, then OFFBOARD.
 """
 
@@ -136,8 +136,8 @@ def test_bad_frames_a_link_drop_and_a_reboot_mid_mission(tmp_path: Path) -> None
     assert set(done) == {"drop", "reboot"}, done
     s = result.summary
     assert result.completed and s["mission_completed"], s.get("failure")
-    # the mission's own bound, as in the reclaim test below (3 and 1 rejoin where their acks let)
-    assert s["min_separation_m"] > mission.parameters.d_wing_m
+    # issue 11's bound, counting 1 and 3 while they are not flown (Roster.snapshot_at)
+    assert s["min_separation_m"] > 6.0
     assert proxies[3].dropped > 0 and proxies[1].rewritten > 0 and proxies[5].forged == 11
     run = read_run(tmp_path)
     # 3: lost in its link drop, back when it ended, prepared again out of the failsafe's AUTO
@@ -279,12 +279,11 @@ def test_with_reclaim_on_vehicles_switched_to_a_pilot_mode_and_rtl_are_taken_bac
     assert len(switched) == 2, (victims, switched)
     s = result.summary
     assert result.completed and s["mission_completed"], s.get("failure")
-    # The mission's own bound (d_wing_m, 1 m), as tests/e2e/test_copters.py has it. Where a
-    # reclaimed vehicle rejoins depends on how long its mode change, arming and climb take to be
-    # acked, in wall time that the mock's 20x turns into vehicle time, so the closest pass
-    # varies with the host's load: 2.6-2.7 m on PX4 in two runs (7.2 m without a reclaim);
-    # on ArduPilot 7.0 m quiet and 4.2 m in a run beside two busy loops (2026-12-17).
-    assert s["min_separation_m"] > mission.parameters.d_wing_m
+    # Where a reclaimed vehicle rejoins depends on how long its mode change, arming and climb
+    # take to be acked, in wall time that the mock's 20x turns into vehicle time. With the
+    # guard at 3 m (copters_five's d_safe_m before it was 10 m) the closest pass was 2.6-2.7 m
+    # on PX4 and 4.2-7.0 m on ArduPilot; at 10 m, 8.3 m on both (2026-12-17).
+    assert s["min_separation_m"] > 6.0
     run = read_run(tmp_path)
     dt = 1.0 / mission.control.rate_hz
     for obj, victim in victims.items():
