@@ -195,7 +195,8 @@ def separation_guard(
     t_in the time the pair enters d_safe (0 when already inside).
     A head-on pair closing at 2 v_max is seen at the guard radius d_safe + 2 v_max T, i.e. T
     seconds before contact, while clearing d_safe sideways at u_max takes sqrt(2 d_safe / u_max)
-    (4.9 s with the reference numbers), so closing speeds up to 2 v_max are handled; a vehicle
+    (4.9 s with the reference numbers), so closing speeds up to 2 v_max are handled.
+
     ``active``: the flown vehicles; ``present`` (None: none): vehicles not flown whose position
     is current (one that left, was released or is being prepared again). A pair of a flown
     vehicle and such a one is guarded too, the flown one pushed twice as hard (the other does

@@ -153,7 +153,8 @@ class FleetSnapshot:
 
     @property
     def here(self) -> NDArray[np.bool_]:
-        """(n,) bool: ``present``, or ``alive`` when it is not given."""
+        """(n,) bool: the vehicles with a current position, ``present | alive`` (``alive``
+        when ``present`` is None)."""
         return self.alive if self.present is None else self.present | self.alive
 
 
