@@ -46,6 +46,9 @@ MAX_IN_FLIGHT = 64
 PROGRESS_ABOVE = 20
 #: Up to this many vehicles, the messages name each one.
 NAMED_UP_TO = 20
+#: Height above the origin (m) from which a vehicle is airborne: below it `prepare_again`
+#: takes it off; above it, one the loop does not fly still counts for the separation guard.
+AIRBORNE_M = 1.0
 
 
 async def _each(
@@ -327,7 +330,7 @@ async def prepare_again(
         failures = await _each(net, [key], net.commands.arm, lambda k: net.fleet.get(k).armed)
         if failures:
             raise PreflightError(_describe(failures))
-    if -net.fleet.snapshot([key], net.now()).down[0] < 1.0:
+    if -net.fleet.snapshot([key], net.now()).down[0] < AIRBORNE_M:
         steps.append(f"take off to {altitude_m:g} m")
         failures = await _each(
             net,

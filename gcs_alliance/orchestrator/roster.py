@@ -20,9 +20,7 @@ from gcs_alliance.fleet.state import FleetArrays, VehicleKey
 from gcs_alliance.link.network import Network
 from gcs_alliance.orchestrator.clocks import LoopClocks
 from gcs_alliance.orchestrator.lifecycle import Lives, Spawn
-
-#: Height above the origin (m) from which a vehicle not flown still counts for the guard.
-AIRBORNE_M = 1.0
+from gcs_alliance.orchestrator.preflight import AIRBORNE_M
 
 
 class Roster:
