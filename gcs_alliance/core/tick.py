@@ -158,7 +158,7 @@ def _control(
         pairs,
         v_min,
         plan.obstacles,
-        None if snap.present is None else snap.here,
+        snap.present,
     )
     v_sp = setpoints(snap.velocities, u, dt, v_min, gains.v_max)
     uncontrolled = decision.guidance.alliance < 0

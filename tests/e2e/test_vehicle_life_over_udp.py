@@ -282,7 +282,8 @@ def test_with_reclaim_on_vehicles_switched_to_a_pilot_mode_and_rtl_are_taken_bac
     # Where a reclaimed vehicle rejoins depends on how long its mode change, arming and climb
     # take to be acked, in wall time that the mock's 20x turns into vehicle time. With the
     # guard at 3 m (copters_five's d_safe_m before it was 10 m) the closest pass was 2.6-2.7 m
-    # on PX4 and 4.2-7.0 m on ArduPilot; at 10 m, 8.3 m on both (2026-12-17).
+    # on PX4 and 4.2-7.0 m on ArduPilot; at 10 m, 8.3 m on both quiet and 7.7-8.6 m in five
+    # runs beside two busy loops (2026-12-18).
     assert s["min_separation_m"] > 6.0
     run = read_run(tmp_path)
     dt = 1.0 / mission.control.rate_hz
